@@ -1,0 +1,54 @@
+"""The layer-wise transfer tensor RMP (K x K x phi_sh) of Sections IV-B and IV-C."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def valid_layers(depths: Sequence[int], shared_layers: int) -> np.ndarray:
+    """``valid[k, k', l]``: both task k and task k' have a layer l (0-based), i.e. ``l < min(phi_k, phi_k')``."""
+    d = np.asarray(depths)
+    layer = np.arange(shared_layers)
+    return (layer[None, None, :] < np.minimum(d[:, None], d[None, :])[:, :, None]).copy()
+
+
+def initial_rmp(depths: Sequence[int], shared_layers: int, off_diagonal: float) -> np.ndarray:
+    """Algorithm 1 line 6: ``off_diagonal`` between different tasks, 1 on the diagonal, 0 beyond either depth."""
+    k = len(depths)
+    rmp = np.full((k, k, shared_layers), float(off_diagonal))
+    rmp[np.arange(k), np.arange(k), :] = 1.0
+    rmp[~valid_layers(depths, shared_layers)] = 0.0
+    return rmp
+
+
+def draw_mask(rng: np.random.Generator, rmp: np.ndarray, task_a: int, task_b: int) -> np.ndarray:
+    """Eq. (4): ``m^l = 1`` where ``rand < rmp[task_a, task_b, l]``, independently per layer."""
+    return rng.random(rmp.shape[2]) < rmp[task_a, task_b]
+
+
+def update_rmp(
+    rmp: np.ndarray,
+    improved: np.ndarray,
+    worsened: np.ndarray,
+    valid: np.ndarray,
+    *,
+    alpha: float,
+    beta: float,
+    rmp_min: float,
+    rmp_max: float,
+) -> np.ndarray:
+    """Eq. (5) on every off-diagonal valid entry; returns a new tensor.
+
+    ``improved[k, k', l]`` / ``worsened[k, k', l]`` count offspring of task k whose mate was of task k' and that came
+    out better / worse than their reference parent when layer l was crossed. A pair is unordered, so entry
+    ``(k, k')`` and entry ``(k', k)`` share one counter ``C[k, k'] + C[k', k]`` and the tensor stays symmetric.
+    The diagonal (1) and the entries beyond a task's depth (0) are never updated.
+    """
+    c_plus = improved + np.swapaxes(improved, 0, 1)
+    c_minus = worsened + np.swapaxes(worsened, 0, 1)
+    updated = np.clip(rmp - alpha * c_minus + beta * c_plus, rmp_min, rmp_max)
+    k = rmp.shape[0]
+    adaptive = valid & ~np.eye(k, dtype=bool)[:, :, None]
+    return np.where(adaptive, updated, rmp)

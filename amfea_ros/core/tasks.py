@@ -1,0 +1,71 @@
+"""Task catalogue: the Metaworld suites, the E/M/H complexity of Table A.1 and the Table I architectures.
+
+Pure data; importing this module imports neither Metaworld nor ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+OBS_DIM = 39
+"""Metaworld v3 observation size with the goal visible (MT benchmarks)."""
+ACT_DIM = 4
+"""Metaworld action size: end-effector xyz delta and gripper."""
+
+# Table I: hidden layers per complexity level. The output layer (-> ACT_DIM) is appended.
+HIDDEN_LAYERS: dict[str, tuple[int, ...]] = {
+    "E": (256, 128, 128),
+    "M": (256, 128, 128, 128),
+    "H": (256, 128, 128, 128, 128),
+}
+
+# Table A.1: complexity of every MT50 environment (names as in Metaworld 3, suffix -v3).
+COMPLEXITY: dict[str, str] = {
+    "assembly-v3": "H", "basketball-v3": "H", "bin-picking-v3": "H", "box-close-v3": "H",
+    "button-press-topdown-v3": "M", "button-press-topdown-wall-v3": "H", "button-press-v3": "M",
+    "button-press-wall-v3": "H", "coffee-button-v3": "H", "coffee-pull-v3": "M", "coffee-push-v3": "M",
+    "dial-turn-v3": "H", "disassemble-v3": "H", "door-close-v3": "H", "door-lock-v3": "H",
+    "door-open-v3": "H", "door-unlock-v3": "M", "drawer-close-v3": "H", "drawer-open-v3": "H",
+    "faucet-close-v3": "M", "faucet-open-v3": "M", "hammer-v3": "H", "hand-insert-v3": "M",
+    "handle-press-side-v3": "H", "handle-press-v3": "H", "handle-pull-side-v3": "H", "handle-pull-v3": "H",
+    "lever-pull-v3": "M", "peg-insert-side-v3": "H", "peg-unplug-side-v3": "H", "pick-out-of-hole-v3": "H",
+    "pick-place-v3": "H", "pick-place-wall-v3": "H", "plate-slide-back-side-v3": "M",
+    "plate-slide-back-v3": "M", "plate-slide-side-v3": "M", "plate-slide-v3": "M", "push-back-v3": "E",
+    "push-v3": "E", "push-wall-v3": "M", "reach-v3": "E", "reach-wall-v3": "E", "shelf-place-v3": "H",
+    "soccer-v3": "E", "stick-pull-v3": "H", "stick-push-v3": "H", "sweep-into-v3": "E", "sweep-v3": "E",
+    "window-close-v3": "H", "window-open-v3": "H",
+}
+
+MT10: tuple[str, ...] = (
+    "reach-v3", "push-v3", "pick-place-v3", "door-open-v3", "drawer-open-v3", "drawer-close-v3",
+    "button-press-topdown-v3", "peg-insert-side-v3", "window-open-v3", "window-close-v3",
+)
+MT50: tuple[str, ...] = tuple(sorted(COMPLEXITY))
+
+SUITES: dict[str, tuple[str, ...]] = {"MT10": MT10, "MT50": MT50}
+
+
+def canonical_task_name(name: str) -> str:
+    """Return the Metaworld v3 name of ``name`` (``reach`` and ``reach-v3`` both give ``reach-v3``)."""
+    full = name if name.endswith("-v3") else f"{name}-v3"
+    if full not in COMPLEXITY:
+        raise ValueError(f"unknown Metaworld task {name!r}; expected one of the 50 MT50 names, e.g. 'reach-v3'")
+    return full
+
+
+def resolve_tasks(suite_or_tasks: str | Sequence[str]) -> list[str]:
+    """Task list from a suite name (``MT10``, ``MT50``) or a comma list / sequence of names (duplicates allowed)."""
+    if isinstance(suite_or_tasks, str):
+        if suite_or_tasks.upper() in SUITES:
+            return list(SUITES[suite_or_tasks.upper()])
+        suite_or_tasks = [t for t in suite_or_tasks.split(",") if t.strip()]
+    tasks = [canonical_task_name(t.strip()) for t in suite_or_tasks]
+    if not tasks:
+        raise ValueError("empty task list")
+    return tasks
+
+
+def architecture(task: str, hidden: dict[str, tuple[int, ...]] | None = None) -> tuple[int, ...]:
+    """Layer sizes ``(OBS_DIM, h1, ..., ACT_DIM)`` of the Table I network for ``task``."""
+    levels = HIDDEN_LAYERS if hidden is None else hidden
+    return (OBS_DIM, *levels[COMPLEXITY[canonical_task_name(task)]], ACT_DIM)

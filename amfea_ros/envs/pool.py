@@ -1,0 +1,79 @@
+"""A pool of worker processes, each building its own Metaworld envs (envs do not pickle)."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rollout import EvalResult, EvalSettings, TaskEvaluator
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    """One individual to evaluate; ``key`` is returned with its result (e.g. the individual id)."""
+
+    key: int
+    task_name: str
+    architecture: tuple[int, ...]
+    params: np.ndarray
+    episode_seeds: tuple[int, ...] | None = None
+
+
+_worker: TaskEvaluator | None = None
+
+
+def _init_worker(settings: EvalSettings) -> None:
+    global _worker
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _worker = TaskEvaluator(settings)
+
+
+def _run_job(job: EvalJob) -> tuple[int, EvalResult]:
+    seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
+    return job.key, _worker.evaluate(job.task_name, job.architecture, job.params, seeds)
+
+
+class EvaluatorPool:
+    """Evaluate jobs on ``workers`` processes (``0``: in this process, no pool). Use as a context manager."""
+
+    def __init__(self, settings: EvalSettings, workers: int | None = None) -> None:
+        self.settings = settings
+        self.workers = (os.cpu_count() or 1) if workers is None else int(workers)
+        self._local = TaskEvaluator(settings) if self.workers == 0 else None
+        self._executor = None
+        if self.workers > 0:
+            self._executor = ProcessPoolExecutor(
+                self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(settings,)
+            )
+
+    def imap(self, jobs: Sequence[EvalJob]) -> Iterator[tuple[int, EvalResult]]:
+        """Results as they complete, ``(job.key, result)``, in completion order."""
+        if self._executor is None:
+            for job in jobs:
+                seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
+                yield job.key, self._local.evaluate(job.task_name, job.architecture, job.params, seeds)
+            return
+        # Keep a bounded number in flight so parameters are not all pickled up front.
+        queue, pending = list(jobs)[::-1], set()
+        while queue or pending:
+            while queue and len(pending) < 4 * self.workers:
+                pending.add(self._executor.submit(_run_job, queue.pop()))
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                yield fut.result()
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+
+    def __enter__(self) -> EvaluatorPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,127 @@
+"""Fitness of a policy on a Metaworld task (Section IV-D): median over E episodes of the return over S steps.
+
+An episode counts as successful when ``info['success']`` is true at any step (Metaworld's own evaluation). With
+``early_success_bonus`` set, an episode ends at its first success and earns that bonus for every step it did not run
+(the default 10.0 is the largest per-step reward of Metaworld v3), so finishing early never scores below staying on.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..policy.mlp import MLPPolicy
+from .metaworld_env import GOAL_MODES, goal_seed, make_env, seed_goal
+
+FAULT_FITNESS = -1.0
+"""Fitness given to an individual whose episode failed (exception, NaN/Inf observation or reward): below any real
+return, since Metaworld rewards are >= 0."""
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """How an individual is evaluated; the same for every individual of a run."""
+
+    episodes: int = 1
+    """E. With fixed goals a Metaworld episode is deterministic, so E > 1 repeats the same return."""
+    steps: int = 150
+    """S, steps per episode."""
+    goals: str = "fixed"
+    """``fixed``: one goal per task for the whole run (MT-10); ``random``: new goals every generation (MT-10-R)."""
+    seed: int = 0
+    """Run seed; fixed goals derive from it and the task name."""
+    activation: str = "tanh"
+    early_success_bonus: float | None = None
+    """None: plain return over S steps (the paper). A number: end on success, add it per step not run."""
+
+    def __post_init__(self) -> None:
+        if self.goals not in GOAL_MODES:
+            raise ValueError(f"goals must be one of {GOAL_MODES}, got {self.goals!r}")
+        if self.episodes < 1 or self.steps < 1:
+            raise ValueError(f"episodes and steps must be >= 1, got {self.episodes}, {self.steps}")
+
+
+@dataclass
+class EvalResult:
+    fitness: float
+    success: float
+    """Fraction of the E episodes that succeeded at some step."""
+    steps: int
+    returns: list[float] = field(default_factory=list)
+    seconds: float = 0.0
+    error: str = ""
+
+
+class TaskEvaluator:
+    """Evaluates policies; builds one env per task lazily and keeps it (one process, one cache)."""
+
+    def __init__(self, settings: EvalSettings) -> None:
+        self.settings = settings
+        self._envs: dict[str, object] = {}
+
+    def env(self, task_name: str):
+        env = self._envs.get(task_name)
+        if env is None:
+            env = make_env(task_name, max_steps=self.settings.steps)
+            if self.settings.goals == "fixed":
+                seed_goal(env, goal_seed(self.settings.seed, task_name), freeze=True)
+            self._envs[task_name] = env
+        return env
+
+    def evaluate(
+        self,
+        task_name: str,
+        architecture: tuple[int, ...],
+        params: np.ndarray,
+        episode_seeds: list[int] | None = None,
+    ) -> EvalResult:
+        """Run E episodes of the decoded network on ``task_name``. Faults give FAULT_FITNESS, never an exception."""
+        start = time.perf_counter()
+        s = self.settings
+        try:
+            policy = MLPPolicy(architecture, params, s.activation)
+        except ValueError as exc:
+            return EvalResult(FAULT_FITNESS, 0.0, 0, [], time.perf_counter() - start, f"bad parameters: {exc}")
+        returns, successes, steps = [], [], 0
+        try:
+            env = self.env(task_name)
+            for e in range(s.episodes):
+                if s.goals == "random":
+                    if episode_seeds is None or len(episode_seeds) != s.episodes:
+                        raise ValueError(f"randomized goals need {s.episodes} episode seeds, got {episode_seeds}")
+                    seed_goal(env, episode_seeds[e], freeze=False)
+                ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus)
+                returns.append(ret)
+                successes.append(ok)
+                steps += n
+        except Exception as exc:  # an env fault must not take the evaluator down
+            self._envs.pop(task_name, None)
+            return EvalResult(FAULT_FITNESS, 0.0, steps, returns, time.perf_counter() - start,
+                              f"{type(exc).__name__}: {exc}")
+        return EvalResult(float(np.median(returns)), float(np.mean(successes)), steps, returns,
+                          time.perf_counter() - start)
+
+
+class EpisodeFault(RuntimeError):
+    """The simulation produced a non-finite observation or reward."""
+
+
+def run_episode(env, policy: MLPPolicy, steps: int, early_success_bonus: float | None = None) -> tuple[float, bool, int]:
+    """One episode from a reset: ``(return, success at any step, steps run)``."""
+    obs, _ = env.reset()
+    total, success = 0.0, False
+    for t in range(steps):
+        obs, reward, _, truncated, info = env.step(policy(obs))
+        if not (math.isfinite(reward) and np.all(np.isfinite(obs))):
+            raise EpisodeFault(f"non-finite observation or reward at step {t}")
+        total += float(reward)
+        if info["success"]:
+            success = True
+            if early_success_bonus is not None:
+                return total + early_success_bonus * (steps - t - 1), True, t + 1
+        if truncated:
+            return total, success, t + 1
+    return total, success, steps

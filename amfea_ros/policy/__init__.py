@@ -1,0 +1,5 @@
+"""The evolved policy network: numpy forward for rollouts, torch export for users."""
+
+from .mlp import ACTIVATIONS, MLPPolicy
+
+__all__ = ["ACTIVATIONS", "MLPPolicy"]

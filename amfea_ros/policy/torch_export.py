@@ -1,0 +1,39 @@
+"""Export a decoded policy to torch (an ``nn.Module`` or a TorchScript file). torch is imported only here."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+from .mlp import MLPPolicy
+
+
+def to_torch(architecture: Sequence[int], params: np.ndarray, activation: str = "tanh"):
+    """An ``nn.Sequential`` computing exactly :class:`MLPPolicy` (float32)."""
+    import torch
+    from torch import nn
+
+    policy = MLPPolicy(architecture, params, activation)
+    modules: list[nn.Module] = []
+    last = len(policy.layers) - 1
+    for i, (wt, b) in enumerate(policy.layers):
+        linear = nn.Linear(wt.shape[0], wt.shape[1])
+        with torch.no_grad():
+            linear.weight.copy_(torch.from_numpy(np.ascontiguousarray(wt.T)))
+            linear.bias.copy_(torch.from_numpy(b))
+        modules.append(linear)
+        modules.append(nn.Tanh() if i == last or activation == "tanh" else nn.ReLU())
+    return nn.Sequential(*modules).eval()
+
+
+def export_torchscript(
+    path: str | os.PathLike, architecture: Sequence[int], params: np.ndarray, activation: str = "tanh"
+) -> str:
+    """Write a TorchScript file of the policy; load it with ``torch.jit.load(path)``."""
+    import torch
+
+    scripted = torch.jit.script(to_torch(architecture, params, activation))
+    scripted.save(str(path))
+    return str(path)

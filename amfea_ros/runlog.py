@@ -1,0 +1,69 @@
+"""The run log: one JSON object per generation in ``run_log.jsonl``, loadable with pandas.
+
+    import pandas as pd
+    df = pd.read_json("out/run_log.jsonl", lines=True)      # one row per generation, list-valued columns
+    long = amfea_ros.runlog.per_task_frame("out/run_log.jsonl")  # one row per (generation, task)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+TIMING_KEYS = ("train_time", "eval_time", "wall_time")
+"""Fields that measure wall-clock time; everything else in a record is a deterministic function of the seed."""
+
+PER_TASK_KEYS = ("best_fitness", "median_fitness", "best_success", "success_rate", "offspring_success_rate")
+
+
+class RunLog:
+    """Append-only JSONL writer. Each record is written as one line and fsynced, so the file never holds half a
+    record; on resume, :meth:`truncate` drops the records after the checkpoint's generation."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+
+    def truncate(self, last_generation: int) -> None:
+        """Keep only complete records with ``generation <= last_generation`` (rewritten atomically)."""
+        keep = [r for r in read_records(self.path) if r["generation"] <= last_generation]
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        with open(tmp, "w") as f:
+            for record in keep:
+                f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+
+    def append(self, record: dict) -> None:
+        with open(self.path, "a") as f:
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def read_records(path: str | os.PathLike) -> list[dict]:
+    """Every complete record of a run log (an unterminated last line, from a crash mid-write, is ignored)."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    records = []
+    for line in path.read_text().splitlines(keepends=True):
+        if line.endswith("\n") and line.strip():
+            records.append(json.loads(line))
+    return records
+
+
+def per_task_frame(path: str | os.PathLike):
+    """The per-task fields of a run log as a long pandas DataFrame: generation, task_index, task, and each field."""
+    import pandas as pd
+
+    rows = []
+    for r in read_records(path):
+        for k, task in enumerate(r["tasks"]):
+            row = {"generation": r["generation"], "task_index": k, "task": task,
+                   "env_steps_total": r["env_steps_total"]}
+            row.update({key: r[key][k] for key in PER_TASK_KEYS if key in r})
+            rows.append(row)
+    return pd.DataFrame(rows)
