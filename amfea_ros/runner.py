@@ -65,6 +65,11 @@ def open_engine(cfg: RunConfig, log: RunLog) -> AMFEA:
         engine = AMFEA.load(ckpt)
         if engine.task_names != cfg.tasks:
             raise ValueError(f"checkpoint tasks {engine.task_names} differ from the requested {cfg.tasks}")
+        saved, wanted = engine.config.to_dict(), cfg.algorithm.to_dict()
+        differ = sorted(k for k in saved if k != "generations" and saved[k] != wanted[k])
+        if differ:
+            raise ValueError(f"checkpoint settings differ from the requested ones in {differ}; only generations may")
+        engine.config = cfg.algorithm  # a resumed run may be extended to more generations
         log.truncate(engine.generation if engine.population is not None else -1)
         return engine
     log.truncate(-1)
@@ -159,7 +164,8 @@ def make_run_config(args: argparse.Namespace) -> RunConfig:
     )
     return RunConfig(
         tasks=resolve_tasks(args.tasks), shared_layers=args.shared_layers, algorithm=algo, evaluation=evaluation,
-        workers=getattr(args, "workers", None), output_dir=args.out, checkpoint_every=args.checkpoint_every, resume=args.resume,
+        workers=getattr(args, "workers", None), output_dir=args.out, checkpoint_every=args.checkpoint_every,
+        resume=args.resume,
     )
 
 

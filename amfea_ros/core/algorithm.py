@@ -165,7 +165,9 @@ class AMFEA:
         suc = np.zeros(ids.size) if success is None else np.asarray(list(success), dtype=np.float64)
         stp = np.zeros(ids.size, dtype=np.int64) if steps is None else np.asarray(list(steps), dtype=np.int64)
         if not (ids.size == fit.size == suc.size == stp.size):
-            raise TellError(f"length mismatch: {ids.size} ids, {fit.size} fitness, {suc.size} success, {stp.size} steps")
+            raise TellError(
+                f"length mismatch: {ids.size} ids, {fit.size} fitness, {suc.size} success, {stp.size} steps"
+            )
         if not np.all(np.isfinite(fit)):
             raise TellError(f"non-finite fitness for ids {ids[~np.isfinite(fit)].tolist()}")
         if np.unique(ids).size != ids.size:
@@ -254,7 +256,7 @@ class AMFEA:
         child_mask = np.zeros((n, space.shared_layers), dtype=bool)
         mate = np.empty(n, dtype=np.int64)
         mate[child_a], mate[child_b] = pb, pa
-        for rows, col in ((child_a[crossed], 0), (child_b[crossed], 1)):
+        for rows in (child_a[crossed], child_b[crossed]):
             own = pop["skill"][base[rows]] == skill[rows]
             ref[rows] = np.where(own, base[rows], mate[rows])
             other = np.where(own, mate[rows], base[rows])

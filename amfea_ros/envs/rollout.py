@@ -109,7 +109,9 @@ class EpisodeFault(RuntimeError):
     """The simulation produced a non-finite observation or reward."""
 
 
-def run_episode(env, policy: MLPPolicy, steps: int, early_success_bonus: float | None = None) -> tuple[float, bool, int]:
+def run_episode(
+    env, policy: MLPPolicy, steps: int, early_success_bonus: float | None = None
+) -> tuple[float, bool, int]:
     """One episode from a reset: ``(return, success at any step, steps run)``."""
     obs, _ = env.reset()
     total, success = 0.0, False

@@ -25,13 +25,17 @@ class MLPPolicy:
         architecture: layer widths ``(n_in, h1, ..., n_out)``.
         params: flat parameters, ``param_count(architecture)`` values.
         activation: hidden activation, ``tanh`` or ``relu``; the output layer always uses tanh.
+        dtype: arithmetic precision; float32 (the default) is the fast rollout path.
     """
 
-    def __init__(self, architecture: Sequence[int], params: np.ndarray, activation: str = "tanh") -> None:
+    def __init__(
+        self, architecture: Sequence[int], params: np.ndarray, activation: str = "tanh", dtype: type = np.float32
+    ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; expected one of {ACTIVATIONS}")
         self.architecture = tuple(int(n) for n in architecture)
-        flat = np.ascontiguousarray(params, dtype=np.float32)
+        self.dtype = np.dtype(dtype)
+        flat = np.ascontiguousarray(params, dtype=self.dtype)
         expected = param_count(self.architecture)
         if flat.shape != (expected,):
             raise ValueError(f"architecture {self.architecture} needs {expected} parameters, got shape {flat.shape}")
@@ -56,8 +60,8 @@ class MLPPolicy:
         return self.architecture[-1]
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Actions for one observation ``(n_in,)`` or a batch ``(n, n_in)``; float32."""
-        x = np.asarray(obs, dtype=np.float32)
+        """Actions for one observation ``(n_in,)`` or a batch ``(n, n_in)``, in the policy's dtype."""
+        x = np.asarray(obs, dtype=self.dtype)
         last = len(self.layers) - 1
         for i, (wt, b) in enumerate(self.layers):
             x = x @ wt + b

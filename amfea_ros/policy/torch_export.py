@@ -10,16 +10,16 @@ import numpy as np
 from .mlp import MLPPolicy
 
 
-def to_torch(architecture: Sequence[int], params: np.ndarray, activation: str = "tanh"):
-    """An ``nn.Sequential`` computing exactly :class:`MLPPolicy` (float32)."""
+def to_torch(architecture: Sequence[int], params: np.ndarray, activation: str = "tanh", dtype: type = np.float32):
+    """An ``nn.Sequential`` computing :class:`MLPPolicy` with the same parameters, in ``dtype`` (float32/float64)."""
     import torch
     from torch import nn
 
-    policy = MLPPolicy(architecture, params, activation)
+    policy = MLPPolicy(architecture, params, activation, dtype)
     modules: list[nn.Module] = []
     last = len(policy.layers) - 1
     for i, (wt, b) in enumerate(policy.layers):
-        linear = nn.Linear(wt.shape[0], wt.shape[1])
+        linear = nn.Linear(wt.shape[0], wt.shape[1], dtype=torch.from_numpy(b).dtype)
         with torch.no_grad():
             linear.weight.copy_(torch.from_numpy(np.ascontiguousarray(wt.T)))
             linear.bias.copy_(torch.from_numpy(b))
@@ -29,11 +29,15 @@ def to_torch(architecture: Sequence[int], params: np.ndarray, activation: str = 
 
 
 def export_torchscript(
-    path: str | os.PathLike, architecture: Sequence[int], params: np.ndarray, activation: str = "tanh"
+    path: str | os.PathLike,
+    architecture: Sequence[int],
+    params: np.ndarray,
+    activation: str = "tanh",
+    dtype: type = np.float32,
 ) -> str:
     """Write a TorchScript file of the policy; load it with ``torch.jit.load(path)``."""
     import torch
 
-    scripted = torch.jit.script(to_torch(architecture, params, activation))
+    scripted = torch.jit.script(to_torch(architecture, params, activation, dtype))
     scripted.save(str(path))
     return str(path)

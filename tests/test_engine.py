@@ -1,0 +1,113 @@
+import numpy as np
+import pytest
+from helpers import drive, quadratic_fitness
+
+from amfea_ros.core import AMFEA, VARIANTS, AMFEAConfig, TellError, UnifiedSpace
+
+
+def synthetic(seed=0):
+    space = UnifiedSpace([(4, 6, 6, 2), (4, 6, 6, 2), (4, 6, 2)], shared_layers=2)
+    rng = np.random.default_rng(seed)
+    targets = [rng.uniform(-0.4, 0.4, space.task_param_count(k)) for k in range(3)]
+    return space, targets
+
+
+def state_arrays(engine):
+    return {k: v.copy() for k, v in engine.population.items()}, engine.rmp.copy()
+
+
+def assert_same_state(a, b):
+    (pa, ra), (pb, rb) = a, b
+    for key in pa:
+        np.testing.assert_array_equal(pa[key], pb[key], err_msg=key)
+    np.testing.assert_array_equal(ra, rb)
+
+
+def test_results_in_any_order_give_identical_runs():
+    space, targets = synthetic()
+    cfg = AMFEAConfig(pop_per_task=8, generations=12)
+    runs = []
+    for shuffle, chunk in ((None, None), (1, 3), (2, 1)):
+        eng = AMFEA(space, cfg, seed=5)
+        recs = drive(eng, quadratic_fitness(targets), shuffle_seed=shuffle, chunk=chunk)
+        runs.append((state_arrays(eng), recs))
+    for other in runs[1:]:
+        assert_same_state(runs[0][0], other[0])
+        assert runs[0][1] == other[1]
+
+
+def test_different_seeds_differ():
+    space, targets = synthetic()
+    cfg = AMFEAConfig(pop_per_task=8, generations=3)
+    a, b = AMFEA(space, cfg, seed=1), AMFEA(space, cfg, seed=2)
+    drive(a, quadratic_fitness(targets))
+    drive(b, quadratic_fitness(targets))
+    assert not np.array_equal(a.population["genes"], b.population["genes"])
+
+
+@pytest.mark.parametrize("mid_batch", [False, True])
+def test_checkpoint_resume_equals_uninterrupted(tmp_path, mid_batch):
+    space, targets = synthetic()
+    cfg = AMFEAConfig(pop_per_task=8, generations=10)
+    fit = quadratic_fitness(targets)
+    full = AMFEA(space, cfg, seed=7)
+    full_records = drive(full, fit)
+
+    part = AMFEA(space, cfg, seed=7)
+    records = drive(part, fit, stop_after=4)
+    if mid_batch:  # some of generation 5 told before the checkpoint
+        requests = part.ask()[:5]
+        part.tell([r.individual_id for r in requests], [fit(part, r) for r in requests])
+    part.save(tmp_path / "ckpt")
+    del part
+    resumed = AMFEA.load(tmp_path / "ckpt")
+    records += drive(resumed, fit)
+    assert records == full_records
+    assert_same_state(state_arrays(full), state_arrays(resumed))
+
+
+def test_tell_rejects_bad_results_and_accepts_each_once():
+    space, targets = synthetic()
+    eng = AMFEA(space, AMFEAConfig(pop_per_task=4, generations=2), seed=0)
+    ids = [r.individual_id for r in eng.ask()]
+    with pytest.raises(TellError, match="non-finite"):
+        eng.tell(ids[:2], [1.0, float("nan")])
+    with pytest.raises(TellError, match="not pending"):
+        eng.tell([10_000], [1.0])
+    eng.tell(ids[:1], [1.0])
+    with pytest.raises(TellError, match="not pending"):
+        eng.tell(ids[:2], [1.0, 2.0])  # ids[0] already told: nothing of this call is taken
+    assert eng.pending(ids[1]) and not eng.pending(ids[0])
+    assert len(eng.ask()) == len(ids) - 1
+
+
+def test_learned_rmp_favours_twin_tasks_over_unrelated():
+    """Tasks 0 and 1 share an optimum; task 2 has another. Across seeds the twin entry ends up highest."""
+    space = UnifiedSpace([(4, 8, 8, 2)] * 3)
+    for seed in range(3):
+        rng = np.random.default_rng(100 + seed)
+        twin, other = rng.uniform(-0.5, 0.5, (2, space.task_param_count(0)))
+        eng = AMFEA(space, AMFEAConfig(pop_per_task=20, generations=60), seed=seed)
+        drive(eng, quadratic_fitness([twin, twin, other]))
+        twin_rmp = eng.rmp[0, 1].mean()
+        assert twin_rmp > eng.rmp[0, 2].mean() + 0.1, (seed, eng.rmp)
+        assert twin_rmp > eng.rmp[1, 2].mean() + 0.1, (seed, eng.rmp)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_baselines_on_the_same_space(variant):
+    space, targets = synthetic()
+    eng = AMFEA(space, AMFEAConfig(pop_per_task=8, generations=8, variant=variant), seed=0)
+    records = drive(eng, quadratic_fitness(targets))
+    rmp = np.array(records[-1]["rmp"])
+    crossed = np.array(records[-1]["crossovers"])
+    inter = ~np.eye(3, dtype=bool)
+    if variant == "no_transfer":
+        assert np.all(rmp[inter] == 0) and crossed[inter].sum() == 0
+    elif variant == "full_transfer":
+        assert np.all(rmp[0, 1] == 1) and crossed[inter].sum() > 0
+    elif variant == "mfea":
+        assert np.all(rmp[0, 1] == 0.3)
+    else:
+        assert not np.all(rmp[0, 1] == 0.8)  # adapted
+    assert records[-1]["best_fitness"][0] > records[0]["best_fitness"][0]

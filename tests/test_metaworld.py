@@ -1,0 +1,123 @@
+"""Real Metaworld scenes: goals, evaluation, faults, and evolution of a reach policy to success."""
+
+import numpy as np
+import pytest
+
+from amfea_ros.core import AMFEAConfig, UnifiedSpace, architecture
+from amfea_ros.envs import FAULT_FITNESS, EvalSettings, TaskEvaluator
+from amfea_ros.envs.metaworld_env import episode_seeds, goal_seed, make_env, seed_goal
+from amfea_ros.runlog import TIMING_KEYS, read_records
+from amfea_ros.runner import RunConfig, run
+
+
+def small_policy(task, seed=0):
+    space = UnifiedSpace([architecture(task)])
+    genes = np.random.default_rng(seed).uniform(0.45, 0.55, space.dim)
+    return architecture(task), space.decode_flat(genes, 0)
+
+
+def test_env_has_goal_in_observation_and_fixed_goal_is_deterministic():
+    env = make_env("reach-v3")
+    goal = seed_goal(env, goal_seed(0, "reach-v3"), freeze=True)
+    obs, _ = env.reset()
+    assert obs.shape == (39,)
+    np.testing.assert_allclose(obs[-3:], env._target_pos)
+    obs2, _ = env.reset()
+    np.testing.assert_array_equal(obs, obs2)
+    other = make_env("reach-v3")
+    np.testing.assert_array_equal(seed_goal(other, goal_seed(0, "reach-v3"), freeze=True), goal)
+    assert not np.array_equal(seed_goal(other, goal_seed(1, "reach-v3"), freeze=True), goal)
+
+
+def test_fitness_is_median_return_and_success_any_step():
+    arch, params = small_policy("reach-v3")
+    fixed = TaskEvaluator(EvalSettings(episodes=3, steps=60))
+    r = fixed.evaluate("reach-v3", arch, params)
+    assert r.steps == 180 and len(r.returns) == 3 and r.returns[0] == r.returns[1] == r.returns[2]
+    rnd = TaskEvaluator(EvalSettings(episodes=3, steps=60, goals="random"))
+    seeds = episode_seeds(0, 4, 3)
+    r1 = rnd.evaluate("reach-v3", arch, params, seeds)
+    assert len(set(r1.returns)) == 3 and r1.fitness == pytest.approx(np.median(r1.returns))
+    r2 = TaskEvaluator(EvalSettings(episodes=3, steps=60, goals="random")).evaluate("reach-v3", arch, params, seeds)
+    assert r1.returns == r2.returns
+
+
+def test_faults_give_worst_fitness_and_the_evaluator_survives():
+    arch, params = small_policy("reach-v3")
+    ev = TaskEvaluator(EvalSettings(steps=20))
+    bad = params.copy()
+    bad[3] = np.nan
+    assert ev.evaluate("reach-v3", arch, bad).fitness == FAULT_FITNESS
+    assert ev.evaluate("reach-v3", arch, params[:-1]).error.startswith("bad parameters")
+
+    class Exploding:
+        def reset(self):
+            raise RuntimeError("simulated MuJoCo instability")
+
+    ev._envs["reach-v3"] = Exploding()
+    res = ev.evaluate("reach-v3", arch, params)
+    assert res.fitness == FAULT_FITNESS and "instability" in res.error
+    assert ev.evaluate("reach-v3", arch, params).fitness > 0  # env rebuilt
+
+
+def test_early_success_bonus_ends_episode():
+    from amfea_ros.envs.rollout import run_episode
+
+    env = make_env("reach-v3")
+    seed_goal(env, goal_seed(0, "reach-v3"), freeze=True)
+
+    class Scripted:  # move straight to the goal read from the observation
+        def __call__(self, obs):
+            return np.clip(np.r_[(obs[-3:] - obs[:3]) * 10, 0.0], -1, 1)
+
+    ret, ok, steps = run_episode(env, Scripted(), 150, early_success_bonus=10.0)
+    plain, ok2, steps2 = run_episode(env, Scripted(), 150)
+    assert ok and ok2 and steps < 150 and steps2 == 150
+    assert ret > 10.0 * (150 - steps)
+
+
+def reach_config(tmp_path, generations, **kw):
+    return RunConfig(
+        tasks=["reach-v3"],
+        algorithm=AMFEAConfig(pop_per_task=16, generations=generations),
+        evaluation=EvalSettings(steps=120, seed=0),
+        workers=2, output_dir=str(tmp_path), **kw,
+    )
+
+
+@pytest.mark.slow
+def test_reach_is_solved_within_budget(tmp_path):
+    summary = run(reach_config(tmp_path, 20))
+    records = read_records(tmp_path / "run_log.jsonl")
+    assert summary["best_success"] == [1.0]
+    assert max(r["best_success"][0] for r in records) == 1.0
+    assert records[-1]["env_steps_total"] <= 16 * 21 * 120
+    data = np.load(next((tmp_path / "best").glob("*.npz")))
+    ev = TaskEvaluator(EvalSettings(steps=120, seed=0))
+    res = ev.evaluate("reach-v3", tuple(data["architecture"]), data["params"])
+    assert res.fitness == pytest.approx(float(data["fitness"])) and res.success == 1.0
+
+
+def strip_timing(records):
+    return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in records]
+
+
+@pytest.mark.slow
+def test_same_seed_same_log_and_resume_equals_uninterrupted(tmp_path):
+    def cfg(out, generations, resume=False):
+        return RunConfig(
+            tasks=["reach-v3", "drawer-close-v3", "reach-v3"], shared_layers=3,
+            algorithm=AMFEAConfig(pop_per_task=4, generations=generations),
+            evaluation=EvalSettings(steps=40, seed=3, goals="random", episodes=2),
+            workers=2, output_dir=str(out), checkpoint_every=2, resume=resume,
+        )
+
+    run(cfg(tmp_path / "a", 5))
+    run(cfg(tmp_path / "b", 5))
+    a = strip_timing(read_records(tmp_path / "a" / "run_log.jsonl"))
+    assert len(a) == 6 and a == strip_timing(read_records(tmp_path / "b" / "run_log.jsonl"))
+    run(cfg(tmp_path / "c", 2))
+    with open(tmp_path / "c" / "run_log.jsonl", "a") as f:
+        f.write('{"generation": 3, "half')  # a record cut off by a crash
+    run(cfg(tmp_path / "c", 5, resume=True))
+    assert strip_timing(read_records(tmp_path / "c" / "run_log.jsonl")) == a

@@ -1,0 +1,90 @@
+import numpy as np
+import pytest
+from helpers import drive, quadratic_fitness
+
+from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
+from amfea_ros.core.population import elitist_selection, factorial_ranks, scalar_fitness
+from amfea_ros.core.rmp import initial_rmp, update_rmp, valid_layers
+
+
+def test_initial_rmp_structure():
+    rmp = initial_rmp([3, 4, 2], 4, 0.8)
+    assert rmp.shape == (3, 3, 4)
+    assert np.all(rmp[0, 0, :3] == 1.0) and np.all(rmp[1, 1, :4] == 1.0)
+    assert np.all(rmp[0, 1, :3] == 0.8) and rmp[0, 1, 3] == 0.0  # task 0 has no 4th layer
+    assert np.all(rmp[2, :, 2:] == 0.0) and np.all(rmp[:, 2, 2:] == 0.0)
+
+
+def test_eq5_hand_computed_case():
+    valid = valid_layers([2, 2, 2], 2)
+    rmp = initial_rmp([2, 2, 2], 2, 0.8)
+    improved = np.zeros((3, 3, 2), dtype=int)
+    worsened = np.zeros_like(improved)
+    improved[0, 1, 0] = 2  # two offspring of task 0 improved with a task-1 mate on layer 0
+    worsened[1, 0, 0] = 5  # five offspring of task 1 got worse with a task-0 mate on layer 0
+    worsened[0, 2, 1] = 3
+    improved[2, 0, 1] = 1
+    worsened[1, 2, 0] = 70
+    new = update_rmp(rmp, improved, worsened, valid, alpha=0.01, beta=0.10, rmp_min=0.15, rmp_max=0.95)
+    assert new[0, 1, 0] == pytest.approx(0.8 - 0.01 * 5 + 0.10 * 2)  # 0.95 -> exactly the upper clip
+    assert new[0, 1, 0] == pytest.approx(0.95)
+    assert new[0, 2, 1] == pytest.approx(0.8 - 0.03 + 0.10)
+    assert new[1, 2, 0] == pytest.approx(0.15)  # 0.8 - 0.70 = 0.10, clipped to rmp_min
+    assert new[0, 1, 1] == pytest.approx(0.8)  # untouched
+    np.testing.assert_array_equal(new, np.swapaxes(new, 0, 1))
+    assert np.all(new[[0, 1, 2], [0, 1, 2]] == 1.0)
+
+
+def test_rmp_invariants_over_a_run():
+    space = UnifiedSpace([(3, 4, 4, 2), (3, 4, 2), (3, 4, 4, 4, 2)], shared_layers=3)
+    rng = np.random.default_rng(0)
+    targets = [rng.uniform(-0.3, 0.3, space.task_param_count(k)) for k in range(3)]
+    eng = AMFEA(space, AMFEAConfig(pop_per_task=8, generations=25), seed=0)
+    records = drive(eng, quadratic_fitness(targets))
+    depths = space.depths
+    for rec in records:
+        rmp = np.array(rec["rmp"])
+        for k in range(3):
+            assert np.all(rmp[k, k, : depths[k]] == 1.0)
+            for k2 in range(3):
+                beyond = slice(min(depths[k], depths[k2]), None)
+                assert np.all(rmp[k, k2, beyond] == 0.0)
+                if k2 != k:
+                    inside = rmp[k, k2, : min(depths[k], depths[k2])]
+                    assert np.all((inside >= 0.15) & (inside <= 0.95)) or rec["generation"] == 0
+    assert np.sum(records[-1]["crossovers"]) > 0
+
+
+def test_factorial_rank_and_scalar_fitness():
+    skill = np.array([0, 0, 1, 1, 1])
+    fit = np.array([1.0, 3.0, 5.0, 5.0, -1.0])
+    ids = np.array([10, 11, 12, 13, 14])
+    np.testing.assert_array_equal(factorial_ranks(skill, fit, ids), [2, 1, 1, 2, 3])
+    np.testing.assert_allclose(scalar_fitness(skill, fit, ids), [0.5, 1, 1, 0.5, 1 / 3])
+
+
+def test_selection_keeps_pk_per_task_and_each_best():
+    rng = np.random.default_rng(0)
+    skill = rng.integers(0, 3, 60)
+    skill[:15] = [0] * 5 + [1] * 5 + [2] * 5
+    fit = rng.normal(size=60)
+    ids = np.arange(60)
+    keep = elitist_selection(skill, fit, ids, [5, 5, 5])
+    assert keep.size == 15
+    for k in range(3):
+        members = np.flatnonzero(skill == k)
+        kept = keep[skill[keep] == k]
+        assert kept.size == 5
+        assert members[np.argmax(fit[members])] in kept
+        assert fit[kept].min() >= np.sort(fit[members])[-5]
+
+
+def test_engine_never_loses_a_task_best():
+    space = UnifiedSpace([(3, 4, 2)] * 3)
+    rng = np.random.default_rng(1)
+    targets = [rng.uniform(-0.5, 0.5, space.task_param_count(0)) for _ in range(3)]
+    eng = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=15), seed=1)
+    records = drive(eng, quadratic_fitness(targets))
+    best = np.array([r["best_fitness"] for r in records])
+    assert np.all(np.diff(best, axis=0) >= 0)
+    assert np.all(np.bincount(eng.population["skill"]) == 6)

@@ -1,0 +1,85 @@
+import numpy as np
+import pytest
+
+from amfea_ros.core import MT10, MT50, UnifiedSpace, architecture
+from amfea_ros.core.tasks import COMPLEXITY, resolve_tasks
+
+
+def layer_params(arch):
+    return [arch[i + 1] * arch[i] + arch[i + 1] for i in range(len(arch) - 1)]
+
+
+def test_table_a1_covers_mt50_and_table_i_sizes():
+    assert len(COMPLEXITY) == 50 and set(MT10) <= set(MT50)
+    assert architecture("reach-v3") == (39, 256, 128, 128, 4)
+    assert architecture("button-press-topdown") == (39, 256, 128, 128, 128, 4)
+    assert architecture("door-open-v3") == (39, 256, 128, 128, 128, 128, 4)
+    with pytest.raises(ValueError, match="unknown Metaworld task"):
+        architecture("fly-to-moon")
+    assert resolve_tasks("reach,reach-v3,push") == ["reach-v3", "reach-v3", "push-v3"]
+
+
+@pytest.mark.parametrize("shared", [0, 2, 4, 6])
+def test_dimension_is_eq3(shared):
+    archs = [architecture(t) for t in MT10]
+    space = UnifiedSpace(archs, shared_layers=shared)
+    shared_term = sum(max(layer_params(a)[i] for a in archs if len(a) - 1 > i) for i in range(shared))
+    specific_term = sum(sum(layer_params(a)[shared:]) for a in archs)
+    assert space.dim == shared_term + specific_term
+    assert space.shared_dim == shared_term
+
+
+def test_round_trip_heterogeneous_depths(hetero_space):
+    rng = np.random.default_rng(0)
+    genotype = rng.uniform(0, 1, hetero_space.dim)
+    for k in range(hetero_space.num_tasks):
+        layers = hetero_space.decode(genotype, k, np.float64)
+        assert [w.shape for w, _ in layers] == hetero_space.layer_shapes(k)
+        again = hetero_space.encode(layers, k, genotype)
+        np.testing.assert_allclose(again, genotype, rtol=0, atol=1e-12)
+        # Encoding fresh random layers and decoding gives them back.
+        new = [(rng.uniform(-1, 1, w.shape), rng.uniform(-1, 1, b.shape)) for w, b in layers]
+        back = hetero_space.decode(hetero_space.encode(new, k, genotype), k, np.float64)
+        for (w0, b0), (w1, b1) in zip(new, back):
+            np.testing.assert_allclose(w1, w0, atol=1e-12)
+            np.testing.assert_allclose(b1, b0, atol=1e-12)
+
+
+def test_shared_slots_overlap_with_neuron_alignment(hetero_space):
+    """Layer l < phi_sh of every task reads the same slot; neuron (i, j) of a smaller layer is gene (i, j) of it."""
+    genotype = np.random.default_rng(1).uniform(0, 1, hetero_space.dim)
+    decoded = [hetero_space.decode(genotype, k, np.float64) for k in range(3)]
+    params = hetero_space.genes_to_params(genotype)
+    for layer, slot in enumerate(hetero_space.shared_slots):
+        block = params[slot.start : slot.bias_start].reshape(slot.rows, slot.cols)
+        bias = params[slot.bias_start : slot.stop]
+        users = [k for k in range(3) if hetero_space.depths[k] > layer]
+        assert len(users) >= 2
+        for k in users:
+            w, b = decoded[k][layer]
+            np.testing.assert_allclose(w, block[: w.shape[0], : w.shape[1]], atol=1e-12)
+            np.testing.assert_allclose(b, bias[: b.shape[0]], atol=1e-12)
+    # Weights and biases are separate regions: changing a bias gene never changes a decoded weight.
+    slot = hetero_space.shared_slots[0]
+    g2 = genotype.copy()
+    g2[slot.bias_start : slot.stop] = 0.0
+    for k in range(3):
+        np.testing.assert_array_equal(hetero_space.decode(g2, k)[0][0], hetero_space.decode(genotype, k)[0][0])
+
+
+def test_task_specific_regions_are_disjoint(hetero_space):
+    owners = np.zeros(hetero_space.dim, dtype=int)
+    for k in range(3):
+        for slot in hetero_space.task_slots[k][hetero_space.shared_layers :]:
+            owners[slot.start : slot.stop] += 1
+    assert owners[: hetero_space.shared_dim].sum() == 0
+    assert np.all(owners[hetero_space.shared_dim :] == 1)
+
+
+def test_bad_inputs_are_rejected(hetero_space):
+    with pytest.raises(ValueError, match="shared_layers"):
+        UnifiedSpace([(3, 2)], shared_layers=2)
+    with pytest.raises(ValueError, match="parameters"):
+        hetero_space.split_flat(np.zeros(3), 0)
+    with pytest.raises(ValueError, match="layers"):
+        hetero_space.encode([], 0)
