@@ -1,0 +1,324 @@
+"""The evolver node: pumps the core's ask/tell, leases genotypes to evaluators, publishes RMP, stats, best policies.
+
+    python -m amfea_ros.nodes.evolver --ros-args --params-file amfea_ros/config/amfea.yaml -p generations:=20
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float32MultiArray, MultiArrayDimension, String
+
+from ..core import AMFEAConfig, resolve_tasks
+from ..core.algorithm import TellError
+from ..envs import EvalSettings
+from ..envs.metaworld_env import episode_seeds
+from ..runlog import RunLog
+from ..runner import CHECKPOINT_NAME, RunConfig, open_engine, write_best_policies
+from ..transport import qos
+from ..transport.convert import from_field, optional_float, to_field
+from ..transport.interfaces import import_messages
+from .common import run_node
+
+msg_types, _ = import_messages()
+
+PARAMETERS = {
+    "tasks": "MT10",
+    "goals": "fixed",
+    "pop_per_task": 60,
+    "generations": 100,
+    "episodes": 1,
+    "steps": 150,
+    "seed": 0,
+    "variant": "adaptive",
+    "sbx_variant": "authors",
+    "init_weight_scale": 0.1,
+    "shared_layers": -1,
+    "activation": "tanh",
+    "early_success_bonus": -1.0,
+    "output_dir": "runs/ros",
+    "checkpoint_every": 10,
+    "resume": False,
+    "lease_size": 8,
+    "leases_per_evaluator": 2,
+    "lease_timeout_s": 120.0,
+    "evaluator_timeout_s": 5.0,
+    "linger_s": 2.0,
+}
+"""Every parameter of the node with its default (documented in docs/ros_api.md)."""
+
+
+@dataclass
+class Lease:
+    lease_id: int
+    evaluator_id: str
+    individual_ids: list[int]
+    sent_at: float
+
+
+@dataclass
+class Counters:
+    accepted: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)
+    reassigned: int = 0
+
+    def reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+
+class EvolverNode(Node):
+    def __init__(self) -> None:
+        super().__init__("evolver")
+        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        self.p = p
+        bonus = p["early_success_bonus"]
+        self.cfg = RunConfig(
+            tasks=resolve_tasks(p["tasks"]),
+            shared_layers=None if p["shared_layers"] < 0 else p["shared_layers"],
+            algorithm=AMFEAConfig(
+                pop_per_task=p["pop_per_task"], generations=p["generations"], variant=p["variant"],
+                sbx_variant=p["sbx_variant"],
+                init_weight_scale=None if p["init_weight_scale"] <= 0 else p["init_weight_scale"],
+            ),
+            evaluation=EvalSettings(
+                episodes=p["episodes"], steps=p["steps"], goals=p["goals"], seed=p["seed"],
+                activation=p["activation"], early_success_bonus=None if bonus < 0 else bonus,
+            ),
+            output_dir=p["output_dir"], checkpoint_every=p["checkpoint_every"], resume=p["resume"],
+        )
+        out = Path(self.cfg.output_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=1))
+        self.log = RunLog(out / "run_log.jsonl")
+        self.engine = open_engine(self.cfg, self.log)
+        self.run_id = f"{socket.gethostname()}-{p['seed']}-{int(time.time())}"
+        self.pub_genotypes = self.create_publisher(msg_types.GenotypeBatch, "/amfea/genotypes", qos.WORK)
+        self.pub_rmp = self.create_publisher(Float32MultiArray, "/amfea/rmp", qos.LATCHED)
+        self.pub_tasks = self.create_publisher(String, "/amfea/tasks", qos.LATCHED)
+        self.pub_stats = self.create_publisher(String, "/amfea/generation_stats", qos.LATCHED)
+        # One latched writer per task on the same topic: each keeps its task's latest best for late subscribers.
+        self.pub_best = [
+            self.create_publisher(msg_types.BestPolicy, "/amfea/best_policy", qos.LATCHED) for _ in self.cfg.tasks
+        ]
+        self.create_subscription(msg_types.FitnessBatch, "/amfea/fitness", self.on_fitness, qos.WORK)
+        self.create_subscription(msg_types.EvaluatorStatus, "/amfea/evaluator_status", self.on_status, qos.STATUS)
+        self.evaluators: dict[str, float] = {}
+        self.leases: dict[int, Lease] = {}
+        self.unleased: deque[int] = deque()
+        self.next_lease = 1
+        self.counters = Counters()
+        self.best_published: list[tuple[int, float] | None] = [None] * len(self.cfg.tasks)
+        self.generation_started = time.perf_counter()
+        self.ask_time = 0.0
+        self.finished = False
+        self.exit_code = 0
+        self.done_at: float | None = None
+        self.pub_tasks.publish(String(data=",".join(self.cfg.tasks)))
+        if self.engine.population is not None:  # resumed: publish the state we continue from
+            self.publish_state(None)
+        self.get_logger().info(
+            f"{len(self.cfg.tasks)} tasks, P_k={p['pop_per_task']}, {p['generations']} generations, "
+            f"genotype {self.engine.space.dim} genes; output in {out}"
+            + (f"; resumed at generation {self.engine.generation}" if p["resume"] else "")
+        )
+
+    # -- evaluators ---------------------------------------------------------------------------------------------------
+    def on_status(self, msg) -> None:
+        if msg.evaluator_id not in self.evaluators:
+            self.get_logger().info(f"evaluator {msg.evaluator_id} joined (pid {msg.pid} on {msg.hostname})")
+        self.evaluators[msg.evaluator_id] = time.monotonic()
+
+    def expire(self) -> None:
+        """Take work back from evaluators that went silent and from leases that ran past their timeout."""
+        now = time.monotonic()
+        for ev, seen in list(self.evaluators.items()):
+            if now - seen > self.p["evaluator_timeout_s"]:
+                del self.evaluators[ev]
+                self.get_logger().warning(f"evaluator {ev} vanished (no heartbeat for {now - seen:.1f} s)")
+        for lease in list(self.leases.values()):
+            gone = lease.evaluator_id not in self.evaluators
+            if gone or now - lease.sent_at > self.p["lease_timeout_s"]:
+                del self.leases[lease.lease_id]
+                back = [i for i in lease.individual_ids if self.engine.pending(i)]
+                self.unleased.extendleft(reversed(back))
+                self.counters.reassigned += len(back)
+                self.get_logger().warning(
+                    f"lease {lease.lease_id} of {lease.evaluator_id} {'lost' if gone else 'timed out'}: "
+                    f"{len(back)} individuals back in the queue"
+                )
+
+    def assign(self) -> None:
+        if not self.unleased:
+            return
+        busy: dict[str, int] = {}
+        for lease in self.leases.values():
+            busy[lease.evaluator_id] = busy.get(lease.evaluator_id, 0) + 1
+        for ev in sorted(self.evaluators, key=lambda e: busy.get(e, 0)):
+            while self.unleased and busy.get(ev, 0) < self.p["leases_per_evaluator"]:
+                self.send_lease(ev)
+                busy[ev] = busy.get(ev, 0) + 1
+
+    def send_lease(self, evaluator_id: str) -> None:
+        engine, cfg = self.engine, self.cfg
+        first = self.unleased[0]
+        task = engine.skill_factor(first)
+        ids = []
+        # One task per lease: take queued individuals of that task, keeping the others' order.
+        rest = deque()
+        while self.unleased and len(ids) < self.p["lease_size"]:
+            i = self.unleased.popleft()
+            (ids if engine.skill_factor(i) == task else rest).append(i)
+        self.unleased.extendleft(reversed(rest))
+        ev = cfg.evaluation
+        gen = engine.generation + (1 if engine.population is not None else 0)
+        msg = msg_types.GenotypeBatch()
+        msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = self.run_id, gen, self.next_lease, evaluator_id
+        msg.task_index, msg.task = task, cfg.tasks[task]
+        msg.architecture = to_field(engine.space.architectures[task], np.uint32)
+        msg.activation = ev.activation
+        msg.individual_ids = to_field(ids, np.uint64)
+        msg.parameters = to_field(np.concatenate([engine.decode(i) for i in ids]), np.float32)
+        msg.episodes, msg.steps, msg.goals, msg.seed = ev.episodes, ev.steps, ev.goals, ev.seed
+        seeds = episode_seeds(ev.seed, gen, ev.episodes) if ev.goals == "random" else []
+        msg.episode_seeds = to_field(seeds, np.uint64)
+        msg.early_success_bonus = optional_float(ev.early_success_bonus)
+        self.leases[self.next_lease] = Lease(self.next_lease, evaluator_id, ids, time.monotonic())
+        self.next_lease += 1
+        self.pub_genotypes.publish(msg)
+
+    # -- results ------------------------------------------------------------------------------------------------------
+    def on_fitness(self, msg) -> None:
+        lease = self.leases.get(msg.lease_id)
+        if msg.run_id != self.run_id:
+            return self._reject("foreign_run", f"result for run {msg.run_id!r} ignored")
+        if lease is None:
+            return self._reject("unknown_lease", f"result for unknown or finished lease {msg.lease_id} ignored")
+        if msg.evaluator_id != lease.evaluator_id:
+            return self._reject("wrong_evaluator",
+                                f"lease {msg.lease_id} belongs to {lease.evaluator_id}, not {msg.evaluator_id}")
+        ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
+        fitness = from_field(msg.fitness, np.float64)
+        success = from_field(msg.success, np.float32)
+        steps = from_field(msg.steps, np.uint32)
+        if sorted(ids.tolist()) != sorted(lease.individual_ids) or not (
+            ids.size == fitness.size == success.size == steps.size
+        ):
+            return self._reject("malformed", f"lease {msg.lease_id}: ids or lengths do not match the lease")
+        t0 = time.perf_counter()
+        try:
+            records = self.engine.tell(ids, fitness, success, steps)  # selection and RMP update when complete
+        except TellError as exc:
+            return self._reject("invalid", f"lease {msg.lease_id} rejected: {exc}")
+        tell_time = time.perf_counter() - t0
+        del self.leases[msg.lease_id]
+        self.counters.accepted += ids.size
+        for record in records:
+            self.complete(record, tell_time)
+
+    def _reject(self, reason: str, text: str) -> None:
+        self.counters.reject(reason)
+        self.get_logger().warning(text)
+
+    # -- generations --------------------------------------------------------------------------------------------------
+    def step(self) -> None:
+        if self.finished:
+            return
+        if self.engine.done:
+            self.finish()
+            return
+        self.expire()
+        if not self.unleased and not self.leases:
+            t0 = time.perf_counter()
+            requests = self.engine.ask()  # builds the next offspring (operators)
+            self.ask_time = time.perf_counter() - t0
+            self.generation_started = time.perf_counter()
+            self.unleased.extend(r.individual_id for r in requests)
+        self.assign()
+
+    def complete(self, record: dict, tell_time: float) -> None:
+        record["train_time"] = self.ask_time + tell_time
+        record["eval_time"] = time.perf_counter() - self.generation_started - tell_time
+        record["evaluators"] = len(self.evaluators)
+        record["reassigned"] = self.counters.reassigned
+        record["rejected"] = dict(self.counters.rejected)
+        self.log.append(record)
+        g = record["generation"]
+        if g % self.cfg.checkpoint_every == 0 or self.engine.done:
+            self.engine.save(Path(self.cfg.output_dir) / CHECKPOINT_NAME)
+        self.publish_state(record)
+        self.get_logger().info(
+            f"generation {g}: mean best success {np.mean(record['best_success']):.2f}, "
+            f"{record['env_steps'] / max(record['eval_time'], 1e-9):.0f} env steps/s, {len(self.evaluators)} evaluators"
+        )
+
+    def publish_state(self, record: dict | None) -> None:
+        engine = self.engine
+        rmp = engine.rmp.astype(np.float32)
+        k, _, layers = rmp.shape
+        msg = Float32MultiArray()
+        msg.layout.dim = [
+            MultiArrayDimension(label="task", size=k, stride=k * k * layers),
+            MultiArrayDimension(label="mate_task", size=k, stride=k * layers),
+            MultiArrayDimension(label="layer", size=layers, stride=layers),
+        ]
+        msg.data = to_field(rmp.ravel(), np.float32)
+        self.pub_rmp.publish(msg)
+        if record is not None:
+            stats = {key: record[key] for key in (
+                "generation", "tasks", "best_fitness", "median_fitness", "best_success", "success_rate",
+                "evaluations", "env_steps", "env_steps_total", "train_time", "eval_time", "evaluators",
+                "reassigned", "rejected")}
+            stats["env_steps_per_s"] = record["env_steps"] / max(record["eval_time"], 1e-9)
+            self.pub_stats.publish(String(data=json.dumps(stats)))
+        for task in range(engine.num_tasks):
+            best = engine.best(task)
+            key = (best["individual_id"], best["fitness"])
+            if self.best_published[task] == key:
+                continue
+            self.best_published[task] = key
+            out = msg_types.BestPolicy()
+            out.run_id, out.task_index, out.task = self.run_id, task, self.cfg.tasks[task]
+            out.architecture = to_field(engine.space.architectures[task], np.uint32)
+            out.activation = self.cfg.evaluation.activation
+            out.parameters = to_field(best["params"], np.float32)
+            out.fitness, out.success = best["fitness"], best["success"]
+            out.generation, out.individual_id = engine.generation, best["individual_id"]
+            self.pub_best[task].publish(out)
+
+    def finish(self) -> None:
+        if self.done_at is None:
+            self.done_at = time.monotonic()
+            write_best_policies(self.engine, self.cfg)
+            last = self.engine.best
+            summary = {
+                "generations": self.engine.generation,
+                "tasks": self.cfg.tasks,
+                "best_fitness": [last(k)["fitness"] for k in range(self.engine.num_tasks)],
+                "best_success": [last(k)["success"] for k in range(self.engine.num_tasks)],
+                "env_steps_total": self.engine.env_steps_total,
+                "rejected": self.counters.rejected,
+                "reassigned": self.counters.reassigned,
+                "output_dir": self.cfg.output_dir,
+            }
+            (Path(self.cfg.output_dir) / "summary.json").write_text(json.dumps(summary, indent=1))
+            self.get_logger().info(f"run complete after {self.engine.generation} generations; results in "
+                                   f"{self.cfg.output_dir}")
+        if time.monotonic() - self.done_at >= self.p["linger_s"]:
+            self.finished = True
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(EvolverNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+

@@ -1,0 +1,11 @@
+# The best policy of one task (/amfea/best_policy, transient local: a late subscriber gets every task's current best).
+string run_id
+uint32 task_index
+string task
+uint32[] architecture          # layer widths (n_in, h1, ..., n_out)
+string activation              # hidden activation; the output layer is tanh
+float32[] parameters           # W1 (out x in, row-major), b1, W2, b2, ...
+float64 fitness
+float32 success
+uint32 generation
+uint64 individual_id

@@ -1,0 +1,9 @@
+# Heartbeat of an evaluator (/amfea/evaluator_status), at least once per second.
+string evaluator_id
+string hostname
+uint32 pid
+string state                   # idle | busy
+uint64 lease_id                # lease in progress (0: none)
+uint64 evaluations             # individuals evaluated since start
+uint64 env_steps               # env steps since start
+uint32 cached_envs

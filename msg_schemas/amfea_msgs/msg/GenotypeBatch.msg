@@ -1,0 +1,21 @@
+# A lease of individuals for one evaluator (evolver -> evaluators, /amfea/genotypes).
+# All individuals of a batch belong to one task; parameters are the decoded networks, concatenated.
+string run_id
+uint32 generation
+uint64 lease_id
+string evaluator_id            # the addressee; other evaluators ignore the batch
+
+uint32 task_index
+string task                    # Metaworld name, e.g. reach-v3
+uint32[] architecture          # layer widths (n_in, h1, ..., n_out)
+string activation              # tanh | relu (output layer always tanh)
+uint64[] individual_ids
+float32[] parameters           # len(individual_ids) x param_count(architecture), row-major
+
+# How to evaluate (the same for every batch of a run)
+uint32 episodes
+uint32 steps
+string goals                   # fixed | random
+int64 seed                     # run seed (fixed goals derive from it)
+uint64[] episode_seeds         # goal seeds of the E episodes (random goals)
+float64 early_success_bonus    # NaN: off
