@@ -12,7 +12,10 @@ import os
 from pathlib import Path
 
 TIMING_KEYS = ("train_time", "eval_time", "wall_time")
-"""Fields that measure wall-clock time; everything else in a record is a deterministic function of the seed."""
+"""Fields that measure wall-clock time."""
+DEPLOYMENT_KEYS = TIMING_KEYS + ("faults", "evaluators", "reassigned", "rejected", "evaluations_by_evaluator")
+"""Fields that describe how a run was executed (timing, evaluator processes); every other field of a record is a
+deterministic function of the seed and settings."""
 
 PER_TASK_KEYS = ("best_fitness", "median_fitness", "best_success", "success_rate", "offspring_success_rate")
 

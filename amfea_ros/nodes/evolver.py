@@ -66,6 +66,7 @@ class Lease:
 @dataclass
 class Counters:
     accepted: int = 0
+    by_evaluator: dict[str, int] = field(default_factory=dict)
     rejected: dict[str, int] = field(default_factory=dict)
     reassigned: int = 0
 
@@ -219,6 +220,7 @@ class EvolverNode(Node):
         tell_time = time.perf_counter() - t0
         del self.leases[msg.lease_id]
         self.counters.accepted += ids.size
+        self.counters.by_evaluator[msg.evaluator_id] = self.counters.by_evaluator.get(msg.evaluator_id, 0) + ids.size
         for record in records:
             self.complete(record, tell_time)
 
@@ -248,6 +250,7 @@ class EvolverNode(Node):
         record["evaluators"] = len(self.evaluators)
         record["reassigned"] = self.counters.reassigned
         record["rejected"] = dict(self.counters.rejected)
+        record["evaluations_by_evaluator"] = dict(self.counters.by_evaluator)
         self.log.append(record)
         g = record["generation"]
         if g % self.cfg.checkpoint_every == 0 or self.engine.done:
@@ -304,6 +307,7 @@ class EvolverNode(Node):
                 "best_success": [last(k)["success"] for k in range(self.engine.num_tasks)],
                 "env_steps_total": self.engine.env_steps_total,
                 "rejected": self.counters.rejected,
+                "evaluations_by_evaluator": self.counters.by_evaluator,
                 "reassigned": self.counters.reassigned,
                 "output_dir": self.cfg.output_dir,
             }

@@ -1,0 +1,110 @@
+"""A simulated Sawyer arm: one Metaworld scene, driven over topics.
+
+Publishes the observation (std_msgs/Float32MultiArray, 39 values) on ``observation_topic``, steps the scene with
+every action (4 values) received on ``action_topic``, publishes ``/amfea/arm/joint_states`` (sensor_msgs/JointState)
+and, at the end of every episode, ``/amfea/arm/episode_success`` (std_msgs/Bool, latched) and
+``/amfea/arm/episode_return`` (std_msgs/Float64, latched).
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float32MultiArray, Float64
+
+from ..core.tasks import ACT_DIM, canonical_task_name
+from ..envs.metaworld_env import goal_seed, make_env, seed_goal
+from ..transport import qos
+from ..transport.convert import from_field, task_slug, to_field
+from .common import run_node
+
+PARAMETERS = {
+    "task": "reach-v3",
+    "seed": 0,
+    "steps": 150,
+    "episodes": 0,
+    "observation_topic": "",
+    "action_topic": "",
+    "resend_period_s": 0.5,
+}
+
+
+class ArmSimNode(Node):
+    def __init__(self) -> None:
+        super().__init__("arm_sim")
+        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        self.p = p
+        self.task = canonical_task_name(p["task"])
+        base = f"/amfea/policy/{task_slug(self.task, 0, False)}"
+        self.env = make_env(self.task, max_steps=p["steps"])
+        seed_goal(self.env, goal_seed(p["seed"], self.task), freeze=True)  # the goal the evolver used
+        model = self.env.model
+        self.joints = [j for j in range(model.njnt) if model.jnt_type[j] in (2, 3)]  # slide and hinge joints
+        self.joint_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in self.joints]
+        self.pub_obs = self.create_publisher(Float32MultiArray, p["observation_topic"] or f"{base}/observation",
+                                             qos.STREAM)
+        self.pub_joints = self.create_publisher(JointState, "/amfea/arm/joint_states", qos.STREAM)
+        self.pub_success = self.create_publisher(Bool, "/amfea/arm/episode_success", qos.LATCHED)
+        self.pub_return = self.create_publisher(Float64, "/amfea/arm/episode_return", qos.LATCHED)
+        self.create_subscription(Float32MultiArray, p["action_topic"] or f"{base}/action", self.on_action,
+                                 qos.STREAM)
+        self.create_timer(p["resend_period_s"], self.resend)
+        self.episode = 0
+        self.finished = False
+        self.reset()
+        self.get_logger().info(f"arm on {self.task}: {p['steps']}-step episodes")
+
+    def reset(self) -> None:
+        self.obs, _ = self.env.reset()
+        self.t, self.ret, self.success = 0, 0.0, False
+        self.publish()
+
+    def publish(self) -> None:
+        self.last_sent = time.monotonic()
+        self.pub_obs.publish(Float32MultiArray(data=to_field(self.obs, np.float32)))
+        js = JointState()
+        js.header.stamp = self.get_clock().now().to_msg()
+        js.name = self.joint_names
+        qpos, qvel = self.env.data.qpos, self.env.data.qvel
+        adr = self.env.model.jnt_qposadr[self.joints]
+        dadr = self.env.model.jnt_dofadr[self.joints]
+        js.position = qpos[adr].astype(float).tolist()
+        js.velocity = qvel[dadr].astype(float).tolist()
+        self.pub_joints.publish(js)
+
+    def resend(self) -> None:
+        """Until a controller answers, repeat the current observation (it may have started after us)."""
+        if not self.finished and time.monotonic() - self.last_sent > self.p["resend_period_s"]:
+            self.publish()
+
+    def on_action(self, msg) -> None:
+        action = from_field(msg.data, np.float32)
+        if action.shape != (ACT_DIM,) or not np.all(np.isfinite(action)) or self.finished:
+            return
+        self.obs, reward, _, _, info = self.env.step(np.clip(action, -1.0, 1.0))
+        self.t += 1
+        self.ret += float(reward)
+        self.success |= bool(info["success"])
+        if self.t >= self.p["steps"]:
+            self.pub_success.publish(Bool(data=self.success))
+            self.pub_return.publish(Float64(data=self.ret))
+            self.get_logger().info(f"episode {self.episode}: success {self.success}, return {self.ret:.1f}")
+            self.episode += 1
+            if self.p["episodes"] and self.episode >= self.p["episodes"]:
+                self.finished = True
+                return
+            self.reset()
+        else:
+            self.publish()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(ArmSimNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

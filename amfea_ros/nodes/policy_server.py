@@ -1,0 +1,113 @@
+"""The policy server: keeps the current best policy of every task and turns observations into actions.
+
+Per task: ``/amfea/policy/<task>/observation`` in (std_msgs/Float32MultiArray, 39 values) and
+``/amfea/policy/<task>/action`` out (std_msgs/Float32MultiArray, 4 values), where <task> is the task name with
+``-`` as ``_`` (e.g. ``reach_v3``; twin tasks get a ``_<index>`` suffix). Service ``/amfea/get_action``
+(amfea_msgs/srv/GetAction) for one-shot queries.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float32MultiArray, String
+
+from ..core.tasks import ACT_DIM, OBS_DIM
+from ..policy.mlp import MLPPolicy
+from ..transport import qos
+from ..transport.convert import from_field, task_slug, to_field
+from ..transport.interfaces import import_messages
+from .common import run_node
+
+msg_types, srv_types = import_messages()
+
+PARAMETERS = {"namespace": "/amfea/policy"}
+
+
+class PolicyServerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("policy_server")
+        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        self.namespace = p["namespace"].rstrip("/")
+        self.policies: dict[int, tuple[MLPPolicy, object]] = {}
+        self.tasks: list[str] = []
+        self.streams: dict[int, tuple] = {}
+        self.create_subscription(msg_types.BestPolicy, "/amfea/best_policy", self.on_best, qos.LATCHED_MANY)
+        self.create_subscription(String, "/amfea/tasks", self.on_tasks, qos.LATCHED)
+        self.create_service(srv_types.GetAction, "/amfea/get_action", self.on_get_action)
+        self.rejected = 0
+
+    def on_tasks(self, msg) -> None:
+        tasks = [t for t in msg.data.split(",") if t]
+        if tasks == self.tasks:
+            return
+        self.tasks = tasks
+        for k, task in enumerate(tasks):
+            if k in self.streams:
+                continue
+            slug = task_slug(task, k, tasks.count(task) > 1)
+            pub = self.create_publisher(Float32MultiArray, f"{self.namespace}/{slug}/action", qos.STREAM)
+            sub = self.create_subscription(
+                Float32MultiArray, f"{self.namespace}/{slug}/observation",
+                lambda m, k=k: self.on_observation(k, m), qos.STREAM,
+            )
+            self.streams[k] = (pub, sub)
+        self.get_logger().info(f"serving {len(tasks)} tasks under {self.namespace}/<task>/{{observation,action}}")
+
+    def on_best(self, msg) -> None:
+        arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
+        try:
+            policy = MLPPolicy(arch, from_field(msg.parameters, np.float32), msg.activation)
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().error(f"best policy for task {msg.task_index} ({msg.task}) rejected: {exc}")
+            return
+        old = self.policies.get(msg.task_index)
+        if old is not None and old[1].generation > msg.generation:
+            return  # an older sample arriving late
+        self.policies[msg.task_index] = (policy, msg)
+        self.get_logger().info(f"task {msg.task_index} ({msg.task}): policy of generation {msg.generation}, "
+                               f"fitness {msg.fitness:.1f}, success {msg.success:.2f}")
+
+    def act(self, task_index: int, obs: np.ndarray) -> np.ndarray:
+        policy, _ = self.policies[task_index]
+        return policy(obs)
+
+    def on_observation(self, task_index: int, msg) -> None:
+        obs = from_field(msg.data, np.float32)
+        if task_index not in self.policies or obs.shape != (OBS_DIM,) or not np.all(np.isfinite(obs)):
+            self.rejected += 1
+            return
+        out = Float32MultiArray()
+        out.data = to_field(self.act(task_index, obs), np.float32)
+        self.streams[task_index][0].publish(out)
+
+    def resolve(self, task: str) -> int | None:
+        if task.isdigit():
+            return int(task)
+        names = [t if t.endswith("-v3") else t for t in self.tasks]
+        full = task if task.endswith("-v3") else f"{task}-v3"
+        return names.index(full) if full in names else None
+
+    def on_get_action(self, request, response):
+        k = self.resolve(request.task)
+        obs = from_field(request.observation, np.float32)
+        if k is None or k not in self.policies:
+            response.ok, response.message = False, f"no policy for task {request.task!r} (known: {self.tasks})"
+        elif obs.shape != (OBS_DIM,) or not np.all(np.isfinite(obs)):
+            response.ok, response.message = False, f"observation must be {OBS_DIM} finite values, got {obs.size}"
+        else:
+            action = self.act(k, obs)
+            assert action.shape == (ACT_DIM,)
+            response.ok, response.message = True, ""
+            response.action = to_field(action, np.float32)
+            response.generation = self.policies[k][1].generation
+        return response
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(PolicyServerNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,176 @@
+#!/usr/bin/env python3
+"""Start the amfea_ros suite as separate processes: evolver, N evaluators, policy server, optional simulated arm.
+
+    python launch_scripts/bringup.py                      # short MT10 demo (a few minutes on 2 cores)
+    python launch_scripts/bringup.py --tasks MT10 --pop-per-task 60 --generations 200 --evaluators 8
+    python launch_scripts/bringup.py --arm reach-v3       # also drive a simulated arm with the best reach policy
+
+The graph runs on ROS_DOMAIN_ID 42 with LOCALHOST discovery unless --domain-id / --discovery say otherwise;
+more evaluators can join from another shell with the same settings:
+
+    ROS_DOMAIN_ID=42 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python -m amfea_ros.nodes.evaluator
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from amfea_ros.runlog import read_records  # noqa: E402
+from amfea_ros.runner import add_run_arguments  # noqa: E402
+from amfea_ros.transport import interfaces  # noqa: E402
+
+PARAMS_FILE = Path(interfaces.__file__).resolve().parents[1] / "config" / "amfea.yaml"
+STOP_GRACE_S = 5.0
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_run_arguments(p)
+    # A short demo by default: MT10, 10 individuals per task, 30 generations of 150-step episodes.
+    p.set_defaults(pop_per_task=10, generations=30, out="runs/bringup")
+    p.add_argument("--evaluators", type=int, default=os.cpu_count() or 1, help="evaluator processes (default: cores)")
+    p.add_argument("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy")
+    p.add_argument("--no-policy-server", action="store_true")
+    p.add_argument("--domain-id", type=int, default=int(os.environ.get("AMFEA_DOMAIN_ID", 42)))
+    p.add_argument("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"],
+                   help="ROS_AUTOMATIC_DISCOVERY_RANGE (SUBNET lets evaluators on other hosts join)")
+    p.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
+    return p.parse_args(argv)
+
+
+def ros_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def evolver_overrides(a) -> dict:
+    return {
+        "tasks": a.tasks, "goals": a.goals, "pop_per_task": a.pop_per_task, "generations": a.generations,
+        "episodes": a.episodes, "steps": a.steps, "seed": a.seed, "variant": a.variant, "sbx_variant": a.sbx_variant,
+        "init_weight_scale": float(a.init_weight_scale),
+        "shared_layers": -1 if a.shared_layers is None else a.shared_layers, "activation": a.activation,
+        "early_success_bonus": -1.0 if a.early_success_bonus is None else float(a.early_success_bonus),
+        "output_dir": str(Path(a.out).resolve()), "checkpoint_every": a.checkpoint_every, "resume": bool(a.resume),
+    }
+
+
+def node_cmd(module: str, params: dict) -> list[str]:
+    cmd = [sys.executable, "-m", f"amfea_ros.nodes.{module}", "--ros-args", "--params-file", str(PARAMS_FILE)]
+    for key, value in params.items():
+        cmd += ["-p", f"{key}:={ros_value(value)}"]
+    return cmd
+
+
+class Suite:
+    """The child processes, each started in its own process group and stopped by PID."""
+
+    def __init__(self, env: dict, log_dir: Path) -> None:
+        self.env, self.log_dir = env, log_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, cmd: list[str]) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", "w")
+        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.procs[name] = proc
+        return proc
+
+    def stop(self, names=None) -> dict[str, int]:
+        """SIGINT, then SIGTERM, then SIGKILL after STOP_GRACE_S; returns exit codes."""
+        targets = {n: p for n, p in self.procs.items() if names is None or n in names}
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [p for p in targets.values() if p.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                try:
+                    os.kill(p.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + (STOP_GRACE_S / 2 if sig != signal.SIGKILL else STOP_GRACE_S)
+            while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+                time.sleep(0.05)
+        return {n: p.wait() for n, p in targets.items()}
+
+
+def show_progress(log_path: Path, shown: int, started: float) -> int:
+    records = read_records(log_path)
+    for r in records[shown:]:
+        rate = r["env_steps"] / max(r.get("eval_time", 0.0), 1e-9)
+        succ = "".join("#" if s > 0 else "." for s in r["best_success"])
+        print(f"[{time.monotonic() - started:7.1f}s] gen {r['generation']:4d}  {rate:7.0f} env steps/s  "
+              f"{r['evaluations'] / max(r.get('eval_time', 0.0), 1e-9):6.1f} evals/s  "
+              f"best success {sum(s > 0 for s in r['best_success'])}/{len(r['best_success'])} [{succ}]  "
+              f"mean {sum(r['best_success']) / len(r['best_success']):.2f}", flush=True)
+    return len(records)
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    out = Path(a.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    log_dir = out / "logs"
+    log_dir.mkdir(exist_ok=True)
+    if not interfaces.available():
+        print(f"amfea_msgs is not built in this environment; building it now ({interfaces.BUILD_HINT}) ...",
+              flush=True)
+        interfaces.build()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(a.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE=a.discovery,
+               ROS_LOG_DIR=str(out / "ros_log"), PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    suite = Suite(env, log_dir)
+    interrupted = []
+    signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
+    signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))
+
+    started = time.monotonic()
+    for i in range(a.evaluators):
+        suite.start(f"evaluator_{i}", node_cmd("evaluator", {"evaluator_id": f"evaluator_{i}"}))
+    if not a.no_policy_server:
+        suite.start("policy_server", node_cmd("policy_server", {}))
+    if a.arm:
+        suite.start("arm_sim", node_cmd("arm_sim", {"task": a.arm, "seed": a.seed, "steps": a.steps}))
+    evolver = suite.start("evolver", node_cmd("evolver", evolver_overrides(a)))
+    print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
+          f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={a.domain_id} ({a.discovery}); "
+          f"logs in {log_dir}", flush=True)
+    shown = 0
+    while evolver.poll() is None and not interrupted:
+        if not a.quiet:
+            shown = show_progress(out / "run_log.jsonl", shown, started)
+        time.sleep(0.5)
+    if not a.quiet:
+        show_progress(out / "run_log.jsonl", shown, started)
+    codes = suite.stop()
+    if interrupted:
+        print(f"interrupted; stopped {len(codes)} processes (exit codes {codes}); checkpoint in {out}", flush=True)
+        return 130
+    code = codes["evolver"]
+    summary_path = out / "summary.json"
+    if code != 0 or not summary_path.exists():
+        print(f"the evolver failed (exit {code}); see {log_dir / 'evolver.log'}", file=sys.stderr)
+        return code or 1
+    summary = json.loads(summary_path.read_text())
+    print("\nsummary")
+    for task, fit, suc in zip(summary["tasks"], summary["best_fitness"], summary["best_success"]):
+        print(f"  {task:32s} best fitness {fit:9.1f}  success {suc:.2f}")
+    mean = sum(summary["best_success"]) / len(summary["best_success"])
+    print(f"  mean best success {mean:.2f} after {summary['generations']} generations, "
+          f"{summary['env_steps_total']} env steps, {time.monotonic() - started:.0f} s")
+    print(f"results: {out} (run_log.jsonl, checkpoint, best/, summary.json, logs/)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
