@@ -85,9 +85,8 @@ class PolicyServerNode(Node):
     def resolve(self, task: str) -> int | None:
         if task.isdigit():
             return int(task)
-        names = [t if t.endswith("-v3") else t for t in self.tasks]
         full = task if task.endswith("-v3") else f"{task}-v3"
-        return names.index(full) if full in names else None
+        return self.tasks.index(full) if full in self.tasks else None
 
     def on_get_action(self, request, response):
         k = self.resolve(request.task)

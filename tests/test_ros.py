@@ -1,0 +1,100 @@
+"""The node suite with real ROS 2 processes: bringup end to end, evaluators sharing work, arm <-> policy server."""
+
+import numpy as np
+import pytest
+from ros_helpers import Procs, log_generations, read_json, require_ros, ros_env, wait_for
+
+from amfea_ros.envs import EvalSettings, TaskEvaluator
+from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(autouse=True)
+def _ros():
+    require_ros()
+
+
+def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
+    env = ros_env(61, tmp_path)
+    procs = Procs(env, tmp_path / "logs")
+    tasks = ["reach-v3", "drawer-close-v3", "button-press-topdown-v3"]
+    try:
+        procs.start("probe", ["tests/ros_probe.py", "listen", str(tmp_path), "3", "120"])
+        bringup = procs.start("bringup", [
+            "launch_scripts/bringup.py", "--tasks", ",".join(tasks), "--pop-per-task", "6", "--generations", "3",
+            "--steps", "60", "--evaluators", "2", "--domain-id", "61", "--out", str(tmp_path / "run"),
+        ])
+        assert bringup.wait(timeout=180) == 0, procs.log("bringup")
+        wait_for(lambda: procs.procs["probe"].poll() is not None, 60, "the probe to finish", procs)
+    finally:
+        procs.stop_all()
+    out = procs.log("bringup")
+    assert "gen    3" in out and "summary" in out
+    probe = read_json(tmp_path / "probe.json")
+    assert probe["tasks"] == ",".join(tasks)
+    dims = probe["rmp"]["dims"]
+    assert [d[1] for d in dims] == [3, 3, 6] and [d[0] for d in dims] == ["task", "mate_task", "layer"]
+    rmp = np.array(probe["rmp"]["data"]).reshape(3, 3, 6)
+    assert np.all((rmp >= 0) & (rmp <= 1)) and np.all(rmp[0, 0, :4] == 1)
+    assert np.all(rmp[0, 1, 4:] == 0)  # reach has 4 layers
+    assert sorted(int(k) for k in probe["best"]) == [0, 1, 2]
+    for k, task in enumerate(tasks):
+        best = probe["best"][str(k)]
+        data = np.load(tmp_path / f"best_{k}.npz")
+        ev = TaskEvaluator(EvalSettings(steps=60, seed=0))
+        res = ev.evaluate(task, tuple(int(a) for a in data["architecture"]), data["params"])
+        assert res.fitness == pytest.approx(best["fitness"], rel=1e-9), task
+    log = read_records(tmp_path / "run" / "run_log.jsonl")
+    assert [r["generation"] for r in log] == [0, 1, 2, 3]
+
+
+def strip(records):
+    return [{k: v for k, v in r.items() if k not in DEPLOYMENT_KEYS} for r in records]
+
+
+def test_evaluators_share_work_late_joiner_gets_work_and_result_is_deterministic(tmp_path):
+    common = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=10, steps=100, seed=4, lease_size=2)
+    runs = {}
+    for name, domain, evaluators in (("many", 62, 2), ("one", 63, 1)):
+        out = tmp_path / name
+        procs = Procs(ros_env(domain, tmp_path / name), tmp_path / name / "logs")
+        try:
+            for i in range(evaluators):
+                procs.node(f"e{i}", "evaluator", evaluator_id=f"e{i}")
+            evolver = procs.node("evolver", "evolver", output_dir=str(out), **common)
+            if name == "many":
+                wait_for(lambda log=out / "run_log.jsonl": log_generations(log) >= 2, 120, "generation 1", procs)
+                procs.node("e2", "evaluator", evaluator_id="e2")
+            assert evolver.wait(timeout=240) == 0, procs.log("evolver")
+        finally:
+            procs.stop_all()
+        runs[name] = (read_records(out / "run_log.jsonl"), np.load(out / "checkpoint.npz"),
+                      read_json(out / "summary.json"))
+    by_eval = runs["many"][2]["evaluations_by_evaluator"]
+    assert set(by_eval) == {"e0", "e1", "e2"} and all(n > 0 for n in by_eval.values()), by_eval
+    assert sum(by_eval.values()) == 12 * 11  # every individual evaluated exactly once
+    assert strip(runs["many"][0]) == strip(runs["one"][0])
+    for key in ("pop_genes", "pop_ids", "pop_fitness", "rmp"):
+        np.testing.assert_array_equal(runs["many"][1][key], runs["one"][1][key])
+
+
+def test_arm_succeeds_with_evolved_reach_policy_over_topics(tmp_path):
+    from amfea_ros.core import AMFEAConfig
+    from amfea_ros.runner import RunConfig, run
+
+    run(RunConfig(tasks=["reach-v3"], algorithm=AMFEAConfig(pop_per_task=16, generations=20),
+                  evaluation=EvalSettings(steps=120, seed=0), workers=2, output_dir=str(tmp_path / "evolve")))
+    policy = next((tmp_path / "evolve" / "best").glob("*.npz"))
+    assert float(np.load(policy)["success"]) == 1.0
+    procs = Procs(ros_env(64, tmp_path), tmp_path / "logs")
+    try:
+        procs.start("probe", ["tests/ros_probe.py", "arm", str(tmp_path / "arm.json"), "90"])
+        procs.start("serve", ["tests/ros_probe.py", "serve", str(policy), "120"])
+        procs.node("policy_server", "policy_server")
+        procs.node("arm", "arm_sim", task="reach-v3", seed=0, steps=120, episodes=1)
+        wait_for(lambda: procs.procs["probe"].poll() is not None, 120, "an arm episode", procs)
+    finally:
+        procs.stop_all()
+    assert read_json(tmp_path / "arm.json")["success"] == [True], procs.log("arm")
+    assert "episode 0: success True" in procs.log("arm")
