@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Start the amfea_ros suite as separate processes: evolver, N evaluators, policy server, optional simulated arm.
 
-    python launch_scripts/bringup.py                      # short MT10 demo (a few minutes on 2 cores)
+    python launch_scripts/bringup.py                      # short MT10 demo (~5 minutes on 2 cores)
     python launch_scripts/bringup.py --tasks MT10 --pop-per-task 60 --generations 200 --evaluators 8
     python launch_scripts/bringup.py --arm reach-v3       # also drive a simulated arm with the best reach policy
 
@@ -29,20 +29,23 @@ from amfea_ros.runner import add_run_arguments  # noqa: E402
 from amfea_ros.transport import interfaces  # noqa: E402
 
 PARAMS_FILE = Path(interfaces.__file__).resolve().parents[1] / "config" / "amfea.yaml"
+SHM_PROFILE = Path(interfaces.__file__).resolve().parent / "fastdds_shm.xml"
 STOP_GRACE_S = 5.0
 
 
 def parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_run_arguments(p)
-    # A short demo by default: MT10, 10 individuals per task, 30 generations of 150-step episodes.
-    p.set_defaults(pop_per_task=10, generations=30, out="runs/bringup")
+    # A short demo by default: MT10, 10 individuals per task, 60 generations of 150-step episodes (~5 min, 2 cores).
+    p.set_defaults(pop_per_task=10, generations=60, out="runs/bringup")
     p.add_argument("--evaluators", type=int, default=os.cpu_count() or 1, help="evaluator processes (default: cores)")
     p.add_argument("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy")
     p.add_argument("--no-policy-server", action="store_true")
     p.add_argument("--domain-id", type=int, default=int(os.environ.get("AMFEA_DOMAIN_ID", 42)))
     p.add_argument("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"],
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE (SUBNET lets evaluators on other hosts join)")
+    p.add_argument("--shm", action="store_true",
+                   help="use the package's large shared-memory Fast DDS profile (transport/fastdds_shm.xml)")
     p.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
     return p.parse_args(argv)
 
@@ -129,6 +132,8 @@ def main(argv=None) -> int:
     env = dict(os.environ, ROS_DOMAIN_ID=str(a.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE=a.discovery,
                ROS_LOG_DIR=str(out / "ros_log"), PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)
+    if a.shm:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(SHM_PROFILE)
     suite = Suite(env, log_dir)
     interrupted = []
     signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
