@@ -16,7 +16,7 @@ import numpy as np
 from .core import AMFEA, AMFEAConfig, UnifiedSpace, architecture, resolve_tasks
 from .envs import EvalJob, EvalSettings, EvaluatorPool
 from .envs.metaworld_env import episode_seeds
-from .runlog import RunLog, read_records
+from .runlog import RunLog
 
 CHECKPOINT_NAME = "checkpoint"
 
@@ -104,6 +104,26 @@ def write_best_policies(engine: AMFEA, cfg: RunConfig) -> Path:
     return out
 
 
+def write_summary(engine: AMFEA, cfg: RunConfig, **extra) -> dict:
+    """Write the best policies and ``summary.json`` of a finished run; returns the summary."""
+    best_dir = write_best_policies(engine, cfg)
+    bests = [engine.best(k) for k in range(engine.num_tasks)]
+    summary = {
+        "generations": engine.generation,
+        "tasks": cfg.tasks,
+        "best_fitness": [b["fitness"] for b in bests],
+        "best_success": [b["success"] for b in bests],
+        "mean_best_success": float(np.mean([b["success"] for b in bests])),
+        "env_steps_total": engine.env_steps_total,
+        "output_dir": str(cfg.output_dir),
+        "run_log": str(Path(cfg.output_dir) / "run_log.jsonl"),
+        "best_policies": str(best_dir),
+        **extra,
+    }
+    (Path(cfg.output_dir) / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
 def run(cfg: RunConfig, *, progress=None) -> dict:
     """Run to ``cfg.algorithm.generations`` (or resume and finish). Returns the summary also written to disk."""
     out = Path(cfg.output_dir)
@@ -136,21 +156,7 @@ def run(cfg: RunConfig, *, progress=None) -> dict:
                     engine.save(out / CHECKPOINT_NAME)
                 if progress is not None:
                     progress(record)
-    best_dir = write_best_policies(engine, cfg)
-    last = read_records(log.path)[-1]
-    summary = {
-        "generations": engine.generation,
-        "tasks": cfg.tasks,
-        "best_fitness": last["best_fitness"],
-        "best_success": last["best_success"],
-        "mean_best_success": float(np.mean(last["best_success"])),
-        "env_steps_total": engine.env_steps_total,
-        "output_dir": str(out),
-        "run_log": str(log.path),
-        "best_policies": str(best_dir),
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    return summary
+    return write_summary(engine, cfg)
 
 
 def make_run_config(args: argparse.Namespace) -> RunConfig:

@@ -21,7 +21,7 @@ from ..core.algorithm import TellError
 from ..envs import EvalSettings
 from ..envs.metaworld_env import episode_seeds
 from ..runlog import RunLog
-from ..runner import CHECKPOINT_NAME, RunConfig, open_engine, write_best_policies
+from ..runner import CHECKPOINT_NAME, RunConfig, open_engine, write_summary
 from ..transport import qos
 from ..transport.convert import from_field, optional_float, to_field
 from ..transport.interfaces import import_messages
@@ -298,20 +298,8 @@ class EvolverNode(Node):
     def finish(self) -> None:
         if self.done_at is None:
             self.done_at = time.monotonic()
-            write_best_policies(self.engine, self.cfg)
-            last = self.engine.best
-            summary = {
-                "generations": self.engine.generation,
-                "tasks": self.cfg.tasks,
-                "best_fitness": [last(k)["fitness"] for k in range(self.engine.num_tasks)],
-                "best_success": [last(k)["success"] for k in range(self.engine.num_tasks)],
-                "env_steps_total": self.engine.env_steps_total,
-                "rejected": self.counters.rejected,
-                "evaluations_by_evaluator": self.counters.by_evaluator,
-                "reassigned": self.counters.reassigned,
-                "output_dir": self.cfg.output_dir,
-            }
-            (Path(self.cfg.output_dir) / "summary.json").write_text(json.dumps(summary, indent=1))
+            write_summary(self.engine, self.cfg, rejected=self.counters.rejected,
+                          evaluations_by_evaluator=self.counters.by_evaluator, reassigned=self.counters.reassigned)
             self.get_logger().info(f"run complete after {self.engine.generation} generations; results in "
                                    f"{self.cfg.output_dir}")
         if time.monotonic() - self.done_at >= self.p["linger_s"]:
