@@ -58,6 +58,15 @@ def new_engine(cfg: RunConfig) -> AMFEA:
     return AMFEA(build_space(cfg.tasks, cfg.shared_layers), cfg.algorithm, seed=cfg.seed, task_names=cfg.tasks)
 
 
+def start_run(cfg: RunConfig) -> tuple[AMFEA, RunLog]:
+    """Create the output directory, record the config, and open the engine and its run log."""
+    out = Path(cfg.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+    log = RunLog(out / "run_log.jsonl")
+    return open_engine(cfg, log), log
+
+
 def open_engine(cfg: RunConfig, log: RunLog) -> AMFEA:
     """A fresh engine, or with ``cfg.resume`` the checkpointed one (its run log cut back to match)."""
     ckpt = Path(cfg.output_dir) / CHECKPOINT_NAME
@@ -126,11 +135,8 @@ def write_summary(engine: AMFEA, cfg: RunConfig, **extra) -> dict:
 
 def run(cfg: RunConfig, *, progress=None) -> dict:
     """Run to ``cfg.algorithm.generations`` (or resume and finish). Returns the summary also written to disk."""
+    engine, log = start_run(cfg)
     out = Path(cfg.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
-    log = RunLog(out / "run_log.jsonl")
-    engine = open_engine(cfg, log)
     start = time.perf_counter()
     with EvaluatorPool(cfg.evaluation, cfg.workers) as pool:
         while not engine.done:
@@ -159,20 +165,35 @@ def run(cfg: RunConfig, *, progress=None) -> dict:
     return write_summary(engine, cfg)
 
 
-def make_run_config(args: argparse.Namespace) -> RunConfig:
+def config_from_settings(s: dict) -> RunConfig:
+    """A RunConfig from flat settings named as the evolver's ROS parameters (``tasks``, ``pop_per_task``, ...).
+
+    ``shared_layers`` and ``early_success_bonus`` may be None or negative (off / default), ``init_weight_scale``
+    <= 0 draws genes over the whole box.
+    """
+
+    def off_if_negative(value):
+        return None if value is None or value < 0 else value
+
     algo = AMFEAConfig(
-        pop_per_task=args.pop_per_task, generations=args.generations, variant=args.variant,
-        sbx_variant=args.sbx_variant, init_weight_scale=None if args.init_weight_scale <= 0 else args.init_weight_scale,
+        pop_per_task=s["pop_per_task"], generations=s["generations"], variant=s["variant"],
+        sbx_variant=s["sbx_variant"], init_weight_scale=None if s["init_weight_scale"] <= 0 else s["init_weight_scale"],
     )
     evaluation = EvalSettings(
-        episodes=args.episodes, steps=args.steps, goals=args.goals, seed=args.seed, activation=args.activation,
-        early_success_bonus=args.early_success_bonus,
+        episodes=s["episodes"], steps=s["steps"], goals=s["goals"], seed=s["seed"], activation=s["activation"],
+        early_success_bonus=off_if_negative(s["early_success_bonus"]),
     )
     return RunConfig(
-        tasks=resolve_tasks(args.tasks), shared_layers=args.shared_layers, algorithm=algo, evaluation=evaluation,
-        workers=getattr(args, "workers", None), output_dir=args.out, checkpoint_every=args.checkpoint_every,
-        resume=args.resume,
+        tasks=resolve_tasks(s["tasks"]), shared_layers=off_if_negative(s["shared_layers"]), algorithm=algo,
+        evaluation=evaluation, workers=s.get("workers"), output_dir=s["output_dir"],
+        checkpoint_every=s["checkpoint_every"], resume=s["resume"],
     )
+
+
+def make_run_config(args: argparse.Namespace) -> RunConfig:
+    settings = vars(args).copy()
+    settings["output_dir"] = settings.pop("out")
+    return config_from_settings(settings)
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:

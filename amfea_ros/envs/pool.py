@@ -33,9 +33,13 @@ def _init_worker(settings: EvalSettings) -> None:
     _worker = TaskEvaluator(settings)
 
 
-def _run_job(job: EvalJob) -> tuple[int, EvalResult]:
+def _evaluate(evaluator: TaskEvaluator, job: EvalJob) -> tuple[int, EvalResult]:
     seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
-    return job.key, _worker.evaluate(job.task_name, job.architecture, job.params, seeds)
+    return job.key, evaluator.evaluate(job.task_name, job.architecture, job.params, seeds)
+
+
+def _run_job(job: EvalJob) -> tuple[int, EvalResult]:
+    return _evaluate(_worker, job)
 
 
 class EvaluatorPool:
@@ -55,8 +59,7 @@ class EvaluatorPool:
         """Results as they complete, ``(job.key, result)``, in completion order."""
         if self._executor is None:
             for job in jobs:
-                seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
-                yield job.key, self._local.evaluate(job.task_name, job.architecture, job.params, seeds)
+                yield _evaluate(self._local, job)
             return
         # Keep a bounded number in flight so parameters are not all pickled up front.
         queue, pending = list(jobs)[::-1], set()

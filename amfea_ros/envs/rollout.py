@@ -62,6 +62,10 @@ class TaskEvaluator:
         self.settings = settings
         self._envs: dict[str, object] = {}
 
+    @property
+    def cached_envs(self) -> int:
+        return len(self._envs)
+
     def env(self, task_name: str):
         env = self._envs.get(task_name)
         if env is None:

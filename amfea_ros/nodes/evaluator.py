@@ -56,7 +56,7 @@ class EvaluatorNode(Node):
         msg.state = "busy" if self.current is not None else "idle"
         msg.lease_id = self.current[0].lease_id if self.current is not None else 0
         msg.evaluations, msg.env_steps = self.evaluations, self.env_steps
-        msg.cached_envs = sum(len(e._envs) for e in self.evaluators.values())
+        msg.cached_envs = sum(e.cached_envs for e in self.evaluators.values())
         self.pub_status.publish(msg)
 
     def on_batch(self, msg) -> None:

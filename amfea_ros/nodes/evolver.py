@@ -16,12 +16,9 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, String
 
-from ..core import AMFEAConfig, resolve_tasks
 from ..core.algorithm import TellError
-from ..envs import EvalSettings
 from ..envs.metaworld_env import episode_seeds
-from ..runlog import RunLog
-from ..runner import CHECKPOINT_NAME, RunConfig, open_engine, write_summary
+from ..runner import CHECKPOINT_NAME, config_from_settings, start_run, write_summary
 from ..transport import qos
 from ..transport.convert import from_field, optional_float, to_field
 from ..transport.interfaces import import_messages
@@ -79,26 +76,9 @@ class EvolverNode(Node):
         super().__init__("evolver")
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
         self.p = p
-        bonus = p["early_success_bonus"]
-        self.cfg = RunConfig(
-            tasks=resolve_tasks(p["tasks"]),
-            shared_layers=None if p["shared_layers"] < 0 else p["shared_layers"],
-            algorithm=AMFEAConfig(
-                pop_per_task=p["pop_per_task"], generations=p["generations"], variant=p["variant"],
-                sbx_variant=p["sbx_variant"],
-                init_weight_scale=None if p["init_weight_scale"] <= 0 else p["init_weight_scale"],
-            ),
-            evaluation=EvalSettings(
-                episodes=p["episodes"], steps=p["steps"], goals=p["goals"], seed=p["seed"],
-                activation=p["activation"], early_success_bonus=None if bonus < 0 else bonus,
-            ),
-            output_dir=p["output_dir"], checkpoint_every=p["checkpoint_every"], resume=p["resume"],
-        )
+        self.cfg = config_from_settings(p)
+        self.engine, self.log = start_run(self.cfg)
         out = Path(self.cfg.output_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=1))
-        self.log = RunLog(out / "run_log.jsonl")
-        self.engine = open_engine(self.cfg, self.log)
         self.run_id = f"{socket.gethostname()}-{p['seed']}-{int(time.time())}"
         self.pub_genotypes = self.create_publisher(msg_types.GenotypeBatch, "/amfea/genotypes", qos.WORK)
         self.pub_rmp = self.create_publisher(Float32MultiArray, "/amfea/rmp", qos.LATCHED)
