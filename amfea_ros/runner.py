@@ -33,6 +33,8 @@ class RunConfig:
     evaluation: EvalSettings = field(default_factory=EvalSettings)
     workers: int | None = None
     """Evaluator processes; None = one per core, 0 = evaluate in this process."""
+    fast_env: bool = True
+    """Step Metaworld through :mod:`amfea_ros.envs.fast` (same results as stock, faster); False: stock classes."""
     output_dir: str = "runs/latest"
     checkpoint_every: int = 10
     """Checkpoint every N generations (and always at the end)."""
@@ -138,7 +140,7 @@ def run(cfg: RunConfig, *, progress=None) -> dict:
     engine, log = start_run(cfg)
     out = Path(cfg.output_dir)
     start = time.perf_counter()
-    with EvaluatorPool(cfg.evaluation, cfg.workers) as pool:
+    with EvaluatorPool(cfg.evaluation, cfg.workers, fast=cfg.fast_env) as pool:
         while not engine.done:
             t0 = time.perf_counter()
             jobs = jobs_for(engine, cfg)  # builds the offspring (operators) on first ask of a generation
@@ -185,7 +187,8 @@ def config_from_settings(s: dict) -> RunConfig:
     )
     return RunConfig(
         tasks=resolve_tasks(s["tasks"]), shared_layers=off_if_negative(s["shared_layers"]), algorithm=algo,
-        evaluation=evaluation, workers=s.get("workers"), output_dir=s["output_dir"],
+        evaluation=evaluation, workers=s.get("workers"), fast_env=not s.get("stock_env", False),
+        output_dir=s["output_dir"],
         checkpoint_every=s["checkpoint_every"], resume=s["resume"],
     )
 
@@ -227,6 +230,7 @@ def print_progress(record: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = add_run_arguments(argparse.ArgumentParser(description="Run A-MFEA-RL on Metaworld (no ROS)."))
     parser.add_argument("--workers", type=int, default=None, help="evaluator processes (default: one per core)")
+    parser.add_argument("--stock-env", action="store_true", help="step stock Metaworld instead of the fast path")
     cfg = make_run_config(parser.parse_args(argv))
     summary = run(cfg, progress=print_progress)
     print(json.dumps(summary, indent=1))

@@ -26,6 +26,7 @@ evaluator:
   ros__parameters:
     evaluator_id: ""           # empty: <hostname>-<pid>
     heartbeat_period_s: 0.5
+    fast_env: true             # false: step stock Metaworld (same results, slower)
 policy_server:
   ros__parameters:
     namespace: "/amfea/policy"

@@ -24,13 +24,22 @@ def episode_seeds(run_seed: int, generation: int, episodes: int) -> list[int]:
     return [int(s) for s in state]
 
 
-def make_env(task_name: str, *, max_steps: int = 500):
-    """A raw Metaworld v3 env of ``task_name`` configured as in the MT benchmarks (goal in the observation)."""
+def make_env(task_name: str, *, max_steps: int = 500, fast: bool = True):
+    """A raw Metaworld v3 env of ``task_name`` configured as in the MT benchmarks (goal in the observation).
+
+    ``fast`` gives the same task class with its hot Python replaced (:mod:`.fast`, bit-identical results);
+    ``fast=False`` the stock class.
+    """
     from metaworld.env_dict import ALL_V3_ENVIRONMENTS, ML1_ARGS_KWARGS
 
     if task_name not in ALL_V3_ENVIRONMENTS:
         raise ValueError(f"unknown Metaworld task {task_name!r}")
-    env = ALL_V3_ENVIRONMENTS[task_name]()
+    cls = ALL_V3_ENVIRONMENTS[task_name]
+    if fast:
+        from .fast import fast_class
+
+        cls = fast_class(cls)
+    env = cls()
     kwargs = dict(ML1_ARGS_KWARGS[task_name]["kwargs"])
     kwargs.pop("task_id", None)
     env._set_task_inner(**kwargs)
@@ -43,8 +52,10 @@ def make_env(task_name: str, *, max_steps: int = 500):
     return env
 
 
-def seed_goal(env, seed: int, *, freeze: bool) -> np.ndarray:
-    """Draw a goal from ``seed`` with a real reset; ``freeze`` keeps it for every later reset. Returns the vector."""
+def seed_goal(env, seed: int, *, freeze: bool = True) -> np.ndarray:
+    """Draw a goal from ``seed`` with a real reset; ``freeze`` keeps it for every later reset. Returns the vector.
+
+    Episodes then start with ``env.reset()``, which rebuilds the same scene from the frozen vector."""
     env._freeze_rand_vec = False
     env.seeded_rand_vec = True
     env.seed(int(seed))

@@ -27,10 +27,10 @@ class EvalJob:
 _worker: TaskEvaluator | None = None
 
 
-def _init_worker(settings: EvalSettings) -> None:
+def _init_worker(settings: EvalSettings, fast: bool) -> None:
     global _worker
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _worker = TaskEvaluator(settings)
+    _worker = TaskEvaluator(settings, fast=fast)
 
 
 def _evaluate(evaluator: TaskEvaluator, job: EvalJob) -> tuple[int, EvalResult]:
@@ -43,16 +43,18 @@ def _run_job(job: EvalJob) -> tuple[int, EvalResult]:
 
 
 class EvaluatorPool:
-    """Evaluate jobs on ``workers`` processes (``0``: in this process, no pool). Use as a context manager."""
+    """Evaluate jobs on ``workers`` processes (``0``: in this process, no pool). Use as a context manager.
 
-    def __init__(self, settings: EvalSettings, workers: int | None = None) -> None:
+    ``fast=False`` evaluates on the stock Metaworld classes instead of :mod:`.fast` (same results, slower)."""
+
+    def __init__(self, settings: EvalSettings, workers: int | None = None, *, fast: bool = True) -> None:
         self.settings = settings
         self.workers = (os.cpu_count() or 1) if workers is None else int(workers)
-        self._local = TaskEvaluator(settings) if self.workers == 0 else None
+        self._local = TaskEvaluator(settings, fast=fast) if self.workers == 0 else None
         self._executor = None
         if self.workers > 0:
             self._executor = ProcessPoolExecutor(
-                self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(settings,)
+                self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(settings, fast)
             )
 
     def imap(self, jobs: Sequence[EvalJob]) -> Iterator[tuple[int, EvalResult]]:

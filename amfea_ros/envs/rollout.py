@@ -56,11 +56,17 @@ class EvalResult:
 
 
 class TaskEvaluator:
-    """Evaluates policies; builds one env per task lazily and keeps it (one process, one cache)."""
+    """Evaluates policies; builds one env per task lazily and keeps it (one process, one cache).
 
-    def __init__(self, settings: EvalSettings) -> None:
+    ``fast`` (the default) steps the envs through :mod:`.fast`, which gives the same observations, rewards and
+    success as stock Metaworld; ``fast=False`` uses the stock classes.
+    """
+
+    def __init__(self, settings: EvalSettings, *, fast: bool = True) -> None:
         self.settings = settings
+        self.fast = bool(fast)
         self._envs: dict[str, object] = {}
+        self._goals: dict[tuple[str, int], np.ndarray] = {}
 
     @property
     def cached_envs(self) -> int:
@@ -69,7 +75,7 @@ class TaskEvaluator:
     def env(self, task_name: str):
         env = self._envs.get(task_name)
         if env is None:
-            env = make_env(task_name, max_steps=self.settings.steps)
+            env = make_env(task_name, max_steps=self.settings.steps, fast=self.fast)
             if self.settings.goals == "fixed":
                 seed_goal(env, goal_seed(self.settings.seed, task_name), freeze=True)
             self._envs[task_name] = env
@@ -96,7 +102,7 @@ class TaskEvaluator:
                 if s.goals == "random":
                     if episode_seeds is None or len(episode_seeds) != s.episodes:
                         raise ValueError(f"randomized goals need {s.episodes} episode seeds, got {episode_seeds}")
-                    seed_goal(env, episode_seeds[e], freeze=False)
+                    self._set_goal(env, task_name, int(episode_seeds[e]))
                 ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus)
                 returns.append(ret)
                 successes.append(ok)
@@ -107,6 +113,19 @@ class TaskEvaluator:
                               f"{type(exc).__name__}: {exc}")
         return EvalResult(float(np.median(returns)), float(np.mean(successes)), steps, returns,
                           time.perf_counter() - start)
+
+    def _set_goal(self, env, task_name: str, seed: int) -> None:
+        """Randomized goals: the goal drawn from ``seed`` (one real reset per seed; later episodes reuse the vector,
+        and the fast env its reset). The goal vectors of the last few generations are kept."""
+        vector = self._goals.get((task_name, seed))
+        if vector is None:
+            vector = seed_goal(env, seed, freeze=True)
+            if len(self._goals) >= 256:
+                self._goals.pop(next(iter(self._goals)))
+            self._goals[(task_name, seed)] = vector
+        else:
+            env._last_rand_vec = vector.copy()
+            env._freeze_rand_vec = True
 
 
 class EpisodeFault(RuntimeError):

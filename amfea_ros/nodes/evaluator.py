@@ -26,13 +26,14 @@ from .common import run_node
 
 msg_types, _ = import_messages()
 
-PARAMETERS = {"evaluator_id": "", "heartbeat_period_s": 0.5}
+PARAMETERS = {"evaluator_id": "", "heartbeat_period_s": 0.5, "fast_env": True}
 
 
 class EvaluatorNode(Node):
     def __init__(self) -> None:
         super().__init__("evaluator")
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        self.fast_env = bool(p["fast_env"])
         self.evaluator_id = p["evaluator_id"] or f"{socket.gethostname()}-{os.getpid()}"
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, "/amfea/fitness", qos.WORK)
         self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
@@ -89,7 +90,7 @@ class EvaluatorNode(Node):
         )
         key = tuple(sorted(vars(settings).items()))
         if key not in self.evaluators:
-            self.evaluators[key] = TaskEvaluator(settings)
+            self.evaluators[key] = TaskEvaluator(settings, fast=self.fast_env)
         return self.evaluators[key]
 
     def step(self) -> None:
