@@ -11,14 +11,20 @@ SBX_VARIANTS = ("authors", "textbook")
 
 
 def sbx_spread(rng: np.random.Generator, shape: tuple[int, ...], eta: float) -> np.ndarray:
-    """The SBX spread factor c (Deb & Agrawal's beta) for distribution index ``eta``."""
-    u = rng.random(shape, dtype=np.float32)
-    inv = np.float32(1.0 / (eta + 1.0))
-    low = u <= 0.5
-    c = np.empty_like(u)
-    c[low] = np.power(2.0 * u[low], inv)
-    c[~low] = np.power(1.0 / (2.0 * (1.0 - u[~low])), inv)
-    return c
+    """The SBX spread factor c (Deb & Agrawal's beta) for distribution index ``eta``.
+
+    With u ~ U[0,1): c = (2u)^(1/(eta+1)) for u <= 0.5, else (2(1-u))^(-1/(eta+1)). Both branches are
+    exp(±log(1 - |2u - 1|)/(eta+1)) with the sign of 2u - 1, which is computed here branch-free and in place
+    (masked numpy loops are several times slower); this is the array-heavy part of a generation.
+    """
+    a = rng.random(shape, dtype=np.float32)
+    a *= np.float32(2.0)
+    a -= np.float32(1.0)
+    with np.errstate(divide="ignore"):  # u = 0 gives log(0) = -inf, hence c = 0, as (2u)^(1/(eta+1))
+        c = np.log(np.subtract(np.float32(1.0), np.abs(a)))
+    np.copysign(c, a, out=c)
+    c *= np.float32(1.0 / (eta + 1.0))
+    return np.exp(c, out=c)
 
 
 def sbx(
@@ -44,10 +50,16 @@ def sbx(
     b = np.asarray(b, dtype=np.float32)
     if a.shape != b.shape:
         raise ValueError(f"parents must have the same shape, got {a.shape} and {b.shape}")
-    mid, half = (a + b) * np.float32(0.5), (a - b) * np.float32(0.5)
+    mid, half = a + b, a - b
+    mid *= np.float32(0.5)
+    half *= np.float32(0.5)
     if variant == "authors":
-        child_a = mid + sbx_spread(rng, a.shape, eta) * half
-        child_b = mid - sbx_spread(rng, a.shape, eta) * half
+        child_a = sbx_spread(rng, a.shape, eta)
+        child_a *= half
+        child_a += mid
+        child_b = sbx_spread(rng, a.shape, eta)
+        child_b *= half
+        np.subtract(mid, child_b, out=child_b)
     elif variant == "textbook":
         spread = sbx_spread(rng, a.shape, eta) * half
         crossed = rng.random(a.shape, dtype=np.float32) < 0.5
@@ -57,8 +69,8 @@ def sbx(
         child_a, child_b = np.where(swap & crossed, child_b, child_a), np.where(swap & crossed, child_a, child_b)
     else:
         raise ValueError(f"unknown SBX variant {variant!r}; expected one of {SBX_VARIANTS}")
-    lo, hi = bounds
-    return np.clip(child_a, lo, hi), np.clip(child_b, lo, hi)
+    lo, hi = np.float32(bounds[0]), np.float32(bounds[1])
+    return np.clip(child_a, lo, hi, out=child_a), np.clip(child_b, lo, hi, out=child_b)
 
 
 def polynomial_mutation(
