@@ -17,20 +17,18 @@ import argparse
 import json
 import os
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from amfea_ros.processes import Children, ros_environment  # noqa: E402
 from amfea_ros.runlog import read_records  # noqa: E402
 from amfea_ros.runner import add_run_arguments  # noqa: E402
 from amfea_ros.transport import interfaces  # noqa: E402
 
 PARAMS_FILE = Path(interfaces.__file__).resolve().parents[1] / "config" / "amfea.yaml"
-SHM_PROFILE = Path(interfaces.__file__).resolve().parent / "fastdds_shm.xml"
-STOP_GRACE_S = 5.0
 
 
 def parse_args(argv):
@@ -76,37 +74,6 @@ def node_cmd(module: str, params: dict) -> list[str]:
     return cmd
 
 
-class Suite:
-    """The child processes, each started in its own process group and stopped by PID."""
-
-    def __init__(self, env: dict, log_dir: Path) -> None:
-        self.env, self.log_dir = env, log_dir
-        self.procs: dict[str, subprocess.Popen] = {}
-
-    def start(self, name: str, cmd: list[str]) -> subprocess.Popen:
-        log = open(self.log_dir / f"{name}.log", "w")
-        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-        self.procs[name] = proc
-        return proc
-
-    def stop(self, names=None) -> dict[str, int]:
-        """SIGINT, then SIGTERM, then SIGKILL after STOP_GRACE_S; returns exit codes."""
-        targets = {n: p for n, p in self.procs.items() if names is None or n in names}
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            alive = [p for p in targets.values() if p.poll() is None]
-            if not alive:
-                break
-            for p in alive:
-                try:
-                    os.kill(p.pid, sig)
-                except ProcessLookupError:
-                    pass
-            deadline = time.monotonic() + (STOP_GRACE_S / 2 if sig != signal.SIGKILL else STOP_GRACE_S)
-            while time.monotonic() < deadline and any(p.poll() is None for p in alive):
-                time.sleep(0.05)
-        return {n: p.wait() for n, p in targets.items()}
-
-
 def show_progress(log_path: Path, shown: int, started: float) -> int:
     records = read_records(log_path)
     for r in records[shown:]:
@@ -129,12 +96,8 @@ def main(argv=None) -> int:
         print(f"amfea_msgs is not built in this environment; building it now ({interfaces.BUILD_HINT}) ...",
               flush=True)
         interfaces.build()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(a.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE=a.discovery,
-               ROS_LOG_DIR=str(out / "ros_log"), PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    if a.shm:
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(SHM_PROFILE)
-    suite = Suite(env, log_dir)
+    env = ros_environment(a.domain_id, a.discovery, out / "ros_log", shm=a.shm)
+    suite = Children(env, log_dir)
     interrupted = []
     signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
     signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))

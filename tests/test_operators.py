@@ -96,3 +96,14 @@ def test_mfea_baseline_crosses_whole_genotype_then_mutates(hetero_space):
     for i in rows:
         assert np.all(np.any(pop["genes"][:, hetero_space.shared_dim :] != batch["genes"][i, hetero_space.shared_dim :],
                              axis=1))
+
+
+def test_sbx_spread_follows_deb_and_agrawal_from_the_same_uniforms():
+    from amfea_ros.core.operators import sbx_spread
+
+    for eta in (2.0, 15.0):
+        c = sbx_spread(np.random.default_rng(4), (200_000,), eta)
+        u = np.random.default_rng(4).random(200_000, dtype=np.float32).astype(np.float64)
+        beta = np.where(u <= 0.5, (2 * u) ** (1 / (eta + 1)), (1 / (2 * (1 - u))) ** (1 / (eta + 1)))
+        np.testing.assert_allclose(c, beta, rtol=1e-6)  # float32 arithmetic against the float64 formula
+        assert abs(np.mean(c <= 1.0) - 0.5) < 0.01  # half the children fall between their parents

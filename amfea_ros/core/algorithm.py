@@ -29,6 +29,8 @@ from .rmp import initial_rmp, update_rmp, valid_layers
 from .space import UnifiedSpace
 
 CHECKPOINT_FORMAT = 1
+_CROSS_BLOCK = 1 << 20
+"""Genes per SBX block in offspring creation."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,7 @@ class AMFEA:
         self.env_steps_total = 0
         self.evaluations_total = 0
         self.population: dict[str, np.ndarray] | None = None
+        self._spare_genes: np.ndarray | None = None  # a dead offspring gene block, reused for the next one
         # Algorithm 1 lines 4-5: P = sum P_k candidates, P_k of every skill factor.
         skill = np.repeat(np.arange(k), self.config.pop_per_task)
         self.batch = self._new_batch(self._initial_genes(skill.size), skill)
@@ -201,12 +204,16 @@ class AMFEA:
         order = rng.permutation(n)  # line 10: couple all individuals at random
         pa, pb = order[0 : n - 1 : 2], order[1:n:2]
         ta, tb = pop["skill"][pa], pop["skill"][pb]
-        genes = np.empty_like(pop["genes"])
         base = np.empty(n, dtype=np.int64)
         base[0::2][: pa.size], base[1::2][: pb.size] = pa, pb
         if n % 2:
             base[-1] = order[-1]
-        genes[:] = pop["genes"][base]
+        spare, self._spare_genes = self._spare_genes, None
+        if spare is None or spare.shape != pop["genes"].shape or spare.dtype != pop["genes"].dtype:
+            spare = np.empty_like(pop["genes"])
+        for row, parent in enumerate(base.tolist()):  # row copies: 2-3x faster than np.take/fancy indexing here
+            spare[row] = pop["genes"][parent]
+        genes = spare
         same = ta == tb
         if cfg.variant == "mfea":
             # Classic MFEA: cross (whole genotype) if same task or rand < rmp; mutation follows crossover.
@@ -219,12 +226,17 @@ class AMFEA:
         child_a, child_b = 2 * np.arange(pa.size), 2 * np.arange(pa.size) + 1
 
         def cross(rows: np.ndarray, start: int, stop: int) -> None:
-            if rows.size:
+            # In blocks of about a million genes: the temporaries then come from the heap rather than fresh pages,
+            # which at MT10/MT50 sizes costs more than the arithmetic.
+            step = max(1, _CROSS_BLOCK // max(1, stop - start))
+            for i in range(0, rows.size, step):
+                block = rows[i : i + step]
+                ia, ib = child_a[block], child_b[block]
                 ca, cb = sbx(
-                    rng, genes[child_a[rows], start:stop], genes[child_b[rows], start:stop],
+                    rng, genes[ia, start:stop], genes[ib, start:stop],
                     eta=cfg.sbx_eta, bounds=space.gene_bounds, variant=cfg.sbx_variant,
                 )
-                genes[child_a[rows], start:stop], genes[child_b[rows], start:stop] = ca, cb
+                genes[ia, start:stop], genes[ib, start:stop] = ca, cb
 
         if cfg.variant == "mfea":
             cross(np.flatnonzero(crossed), 0, space.dim)
@@ -274,7 +286,8 @@ class AMFEA:
         improved = np.zeros_like(crossovers)
         worsened = np.zeros_like(crossovers)
         if self.population is None:  # line 7: the initial population is evaluated
-            self.population = {key: batch[key] for key in keys}
+            self.population = {key: batch[key].copy() for key in keys}
+            self._spare_genes = batch["genes"]
         else:
             # Line 25: C+/C- for every crossed child, per (helped task, helping task, layer).
             rows = np.flatnonzero(batch["helping"] >= 0)
@@ -288,11 +301,14 @@ class AMFEA:
             keep = elitist_selection(
                 merged["skill"], merged["fitness"], merged["ids"], [self.config.pop_per_task] * k
             )
+            # P' is written in place: the offspring that survive take the rows of the parents that did not (the
+            # population's row order carries no meaning; pairing permutes it anyway).
             n_old = self.population["ids"].size
-            from_old, from_new = keep[keep < n_old], keep[keep >= n_old] - n_old
-            self.population = {
-                key: np.concatenate([self.population[key][from_old], batch[key][from_new]]) for key in keys
-            }
+            from_new = keep[keep >= n_old] - n_old
+            dropped = np.setdiff1d(np.arange(n_old), keep[keep < n_old], assume_unique=True)
+            for key in keys:
+                self.population[key][dropped] = batch[key][from_new]
+            self._spare_genes = batch["genes"]  # the next offspring batch is written into it
             # Line 30: eq. (5).
             if self.config.variant == "adaptive":
                 cfg = self.config
@@ -440,6 +456,7 @@ class AMFEA:
                         group[name[len(prefix):]] = data[name].copy()
         engine.population = groups["pop_"] if meta["has_population"] else None
         engine.batch = groups["batch_"] if meta["has_batch"] else None
+        engine._spare_genes = None
         return engine
 
 

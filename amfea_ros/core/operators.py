@@ -14,17 +14,16 @@ def sbx_spread(rng: np.random.Generator, shape: tuple[int, ...], eta: float) -> 
     """The SBX spread factor c (Deb & Agrawal's beta) for distribution index ``eta``.
 
     With u ~ U[0,1): c = (2u)^(1/(eta+1)) for u <= 0.5, else (2(1-u))^(-1/(eta+1)). Both branches are
-    exp(±log(1 - |2u - 1|)/(eta+1)) with the sign of 2u - 1, which is computed here branch-free and in place
-    (masked numpy loops are several times slower); this is the array-heavy part of a generation.
+    (1 - |1 - 2u|)^(±1/(eta+1)) with the sign of 1 - 2u, which is computed here branch-free and in place (masked
+    numpy loops are several times slower); this is the array-heavy part of a generation.
     """
     a = rng.random(shape, dtype=np.float32)
-    a *= np.float32(2.0)
-    a -= np.float32(1.0)
-    with np.errstate(divide="ignore"):  # u = 0 gives log(0) = -inf, hence c = 0, as (2u)^(1/(eta+1))
-        c = np.log(np.subtract(np.float32(1.0), np.abs(a)))
-    np.copysign(c, a, out=c)
-    c *= np.float32(1.0 / (eta + 1.0))
-    return np.exp(c, out=c)
+    a *= np.float32(-2.0)
+    a += np.float32(1.0)  # a = 1 - 2u, exact in float32
+    exponent = np.copysign(np.float32(1.0 / (eta + 1.0)), a)  # u <= 0.5: +1/(eta+1); u > 0.5: -1/(eta+1)
+    np.abs(a, out=a)
+    np.subtract(np.float32(1.0), a, out=a)
+    return np.power(a, exponent, out=a)
 
 
 def sbx(

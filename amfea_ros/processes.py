@@ -1,0 +1,63 @@
+"""Child processes of a suite: the ROS environment they share, started in their own sessions, stopped by PID.
+
+Used by ``launch_scripts/bringup.py`` and the benchmarks. Nothing here ever signals a process it did not start.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+SHM_PROFILE = Path(__file__).resolve().parent / "transport" / "fastdds_shm.xml"
+STOP_GRACE_S = 5.0
+
+
+def ros_environment(domain_id: int, discovery: str, log_dir: str | os.PathLike, *, shm: bool = False,
+                    base: dict | None = None) -> dict:
+    """The environment of every process of one graph: domain, discovery range, ROS log dir, optional SHM profile."""
+    env = dict(os.environ if base is None else base, ROS_DOMAIN_ID=str(domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE=discovery, ROS_LOG_DIR=str(log_dir), PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; the discovery range replaces it
+    if shm:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(SHM_PROFILE)
+    return env
+
+
+class Children:
+    """Processes started by this one, each in its own session (so a terminal's Ctrl-C reaches only us)."""
+
+    def __init__(self, env: dict, log_dir: str | os.PathLike) -> None:
+        self.env, self.log_dir = env, Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, cmd: list[str], cwd: str | os.PathLike | None = None) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", "w")
+        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                                cwd=cwd)
+        log.close()  # the child holds its own descriptor
+        self.procs[name] = proc
+        return proc
+
+    def log(self, name: str) -> str:
+        return (self.log_dir / f"{name}.log").read_text(errors="replace")
+
+    def stop(self, names=None, grace_s: float = STOP_GRACE_S) -> dict[str, int]:
+        """SIGINT, then SIGTERM, then SIGKILL, each after part of ``grace_s``; returns the exit codes."""
+        targets = {n: p for n, p in self.procs.items() if names is None or n in names}
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [p for p in targets.values() if p.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                try:
+                    os.kill(p.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + (grace_s / 2 if sig != signal.SIGKILL else grace_s)
+            while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+                time.sleep(0.02)
+        return {n: p.wait() for n, p in targets.items()}
