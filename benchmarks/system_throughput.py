@@ -1,0 +1,87 @@
+"""b) Whole-system env steps/s (bringup: evolver + ROS + N evaluators) against a bare multiprocess loop.
+
+Both sides run the same seed and settings, so they evaluate exactly the same individuals with the same rollouts:
+the ROS side is ``launch_scripts/bringup.py`` (evolver node, N evaluator node processes, policy server), the bare
+side is ``python -m amfea_ros.runner --workers N`` (the engine and N pool processes, no ROS). Throughput per
+generation is env_steps / eval_time from each run log (eval_time: from the generation's first lease or job to its
+last result); generation 0, which builds the envs, is left out. Runs alternate, so both see the same machine load.
+
+    python benchmarks/system_throughput.py            # MT10, P_k=10, S=150, 8 generations, 2 evaluators, 2 repeats
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
+from common import machine, median, table  # noqa: E402
+
+from amfea_ros.runlog import read_records  # noqa: E402
+
+
+def common_args(a, out: Path) -> list[str]:
+    return ["--tasks", a.tasks, "--pop-per-task", str(a.pop_per_task), "--generations", str(a.generations),
+            "--steps", str(a.steps), "--seed", str(a.seed), "--out", str(out), "--checkpoint-every", "1000"]
+
+
+def throughput(out: Path) -> tuple[list[float], float, list[dict]]:
+    records = [r for r in read_records(out / "run_log.jsonl") if r["generation"] >= 1]
+    rates = [r["env_steps"] / r["eval_time"] for r in records]
+    whole = sum(r["env_steps"] for r in records) / sum(r["eval_time"] + r["train_time"] for r in records)
+    return rates, whole, records
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tasks", default="MT10")
+    p.add_argument("--pop-per-task", type=int, default=10)
+    p.add_argument("--generations", type=int, default=8)
+    p.add_argument("--steps", type=int, default=150)
+    p.add_argument("--evaluators", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--domain-id", type=int, default=90)
+    p.add_argument("--shm", action="store_true", help="bringup with the large shared-memory profile")
+    a = p.parse_args(argv)
+    rates = {"bare": [], "ros": []}
+    whole = {"bare": [], "ros": []}
+    with tempfile.TemporaryDirectory(prefix="amfea_sys_") as tmp:
+        for rep in range(a.repeats):
+            bare_out, ros_out = Path(tmp) / f"bare{rep}", Path(tmp) / f"ros{rep}"
+            subprocess.run([sys.executable, "-m", "amfea_ros.runner", *common_args(a, bare_out), "--workers",
+                            str(a.evaluators)], check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+            cmd = [sys.executable, str(ROOT / "launch_scripts" / "bringup.py"), *common_args(a, ros_out),
+                   "--evaluators", str(a.evaluators), "--domain-id", str(a.domain_id), "--quiet"]
+            subprocess.run(cmd + (["--shm"] if a.shm else []), check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+            for name, out in (("bare", bare_out), ("ros", ros_out)):
+                r, w, records = throughput(out)
+                rates[name] += r
+                whole[name].append(w)
+            same = [b["best_fitness"] for b in throughput(bare_out)[2]] == [
+                r["best_fitness"] for r in throughput(ros_out)[2]]
+            print(f"repeat {rep}: bare {median(rates['bare'][-len(r):]):.0f}, ros {median(rates['ros'][-len(r):]):.0f}"
+                  f" env steps/s; identical fitness in both logs: {same}", flush=True)
+    rows = [(name, len(rates[name]), median(rates[name]), float(np.min(rates[name])), median(whole[name]))
+            for name in ("bare", "ros")]
+    print()
+    print(f"machine: {machine()}; {a.tasks}, P_k={a.pop_per_task}, S={a.steps}, E=1, {a.evaluators} evaluator "
+          f"processes, generations 1..{a.generations - 1}, {a.repeats} repeats{', SHM' if a.shm else ''}")
+    print(table(["system", "generations", "median env steps/s (eval phase)", "min", "env steps/s incl. train"],
+                rows))
+    print(f"\nROS / bare: {rows[1][2] / rows[0][2]:.3f} (eval phase), {rows[1][4] / rows[0][4]:.3f} (incl. train); "
+          "target >= 0.95")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
