@@ -17,7 +17,7 @@ evolver:
     output_dir: "runs/ros"
     checkpoint_every: 10
     resume: false
-    lease_size: 8              # individuals per lease
+    lease_size: 8              # most individuals per lease (smaller as the queue drains)
     leases_per_evaluator: 2    # leases in flight per evaluator
     lease_timeout_s: 120.0     # a lease not answered in this time goes back to the queue
     evaluator_timeout_s: 5.0   # an evaluator without heartbeat this long is considered gone

@@ -153,7 +153,11 @@ class EvolverNode(Node):
         ids = []
         # One task per lease: take queued individuals of that task, keeping the others' order.
         rest = deque()
-        while self.unleased and len(ids) < self.p["lease_size"]:
+        # Leases shrink as the queue drains, so the generation's tail is spread over every evaluator instead of
+        # leaving one to finish a full lease while the others idle.
+        slots = max(1, self.p["leases_per_evaluator"] * max(1, len(self.evaluators)))
+        size = max(1, min(self.p["lease_size"], -(-len(self.unleased) // slots)))
+        while self.unleased and len(ids) < size:
             i = self.unleased.popleft()
             (ids if engine.skill_factor(i) == task else rest).append(i)
         self.unleased.extendleft(reversed(rest))
