@@ -2,10 +2,11 @@
 
 train_time is measured: the engine runs a few generations at Table II's population (P_k = 60) with synthetic
 fitness, and each generation's ``ask`` (pairing, SBX, mutation) + ``tell`` (C+/C- counts, selection, eq. 5) is
-timed, as the runner's train_time is. eval_time at a given budget is built from measured step times: every task's fast env runs episodes of
-a random Table I MLP (reset included), and a generation costs sum_k P_k * E * S * t_step(k) / cores. Two budgets are
-printed: the default one here (E = 1, S = 150) and the paper's (E = 300 episodes of S = 200 steps, Table II/VII),
-with the paper's Table VII beside (train 4.2 s / eval 216.9 s for MT10 = 1.9 %, 19.5 / 1036.3 s for MT50).
+timed, as the runner's train_time is. eval_time at a given budget is built from measured step times: every
+task's fast env runs episodes of a random Table I MLP (reset included), and a generation costs
+sum_k P_k * E * S * t_step(k) / cores. Two budgets are printed: the default one here (E = 1, S = 150) and the
+paper's (E = 300 episodes of S = 200 steps, Table II/VII), with the paper's Table VII beside (train 4.2 s /
+eval 216.9 s for MT10 = 1.9 %, 19.5 / 1036.3 s for MT50).
 
     python benchmarks/evolver_overhead.py            # MT10 and MT50, 4 generations each
 """
