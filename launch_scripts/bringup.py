@@ -110,6 +110,8 @@ def main(argv=None) -> int:
     if a.arm:
         suite.start("arm_sim", node_cmd("arm_sim", {"task": a.arm, "seed": a.seed, "steps": a.steps}))
     evolver = suite.start("evolver", node_cmd("evolver", evolver_overrides(a)))
+    (out / "pids.json").write_text(json.dumps({"bringup": os.getpid(),
+                                               **{n: p.pid for n, p in suite.procs.items()}}))
     print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
           f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={a.domain_id} ({a.discovery}); "
           f"logs in {log_dir}", flush=True)
@@ -120,10 +122,12 @@ def main(argv=None) -> int:
         time.sleep(0.5)
     if not a.quiet:
         show_progress(out / "run_log.jsonl", shown, started)
+    stop_started = time.monotonic()
     codes = suite.stop()
     if interrupted:
-        print(f"interrupted; stopped {len(codes)} processes (exit codes {codes}); checkpoint in {out}", flush=True)
-        return 130
+        print(f"interrupted by {signal.Signals(interrupted[0]).name}; stopped {len(codes)} processes in "
+              f"{time.monotonic() - stop_started:.1f} s (exit codes {codes}); checkpoint in {out}", flush=True)
+        return 128 + int(interrupted[0])  # 130 for SIGINT (Ctrl-C), 143 for SIGTERM
     code = codes["evolver"]
     summary_path = out / "summary.json"
     if code != 0 or not summary_path.exists():

@@ -74,6 +74,13 @@ def test_tell_rejects_bad_results_and_accepts_each_once():
         eng.tell(ids[:2], [1.0, float("nan")])
     with pytest.raises(TellError, match="not pending"):
         eng.tell([10_000], [1.0])
+    with pytest.raises(TellError, match="success outside"):
+        eng.tell(ids[:2], [1.0, 2.0], success=[0.5, float("nan")])
+    with pytest.raises(TellError, match="success outside"):
+        eng.tell(ids[:1], [1.0], success=[1.5])
+    with pytest.raises(TellError, match="negative step"):
+        eng.tell(ids[:1], [1.0], steps=[-3])
+    assert len(eng.ask()) == len(ids)  # none of the rejected calls took anything
     eng.tell(ids[:1], [1.0])
     with pytest.raises(TellError, match="not pending"):
         eng.tell(ids[:2], [1.0, 2.0])  # ids[0] already told: nothing of this call is taken

@@ -160,8 +160,8 @@ class AMFEA:
     ) -> list[dict]:
         """Record results. Returns the records of the generations this call completed (zero or one).
 
-        Raises TellError, accepting none of the given results, for an id that is not pending, a repeated id, or a
-        non-finite fitness.
+        Raises TellError, accepting none of the given results, for an id that is not pending, a repeated id, a
+        non-finite fitness, a success outside [0, 1] or a negative step count.
         """
         ids = np.asarray(list(individual_ids), dtype=np.int64)
         fit = np.asarray(list(fitness), dtype=np.float64)
@@ -173,6 +173,10 @@ class AMFEA:
             )
         if not np.all(np.isfinite(fit)):
             raise TellError(f"non-finite fitness for ids {ids[~np.isfinite(fit)].tolist()}")
+        if not np.all((suc >= 0) & (suc <= 1)):  # also catches NaN
+            raise TellError(f"success outside [0, 1] for ids {ids[~((suc >= 0) & (suc <= 1))].tolist()}")
+        if np.any(stp < 0):
+            raise TellError(f"negative step counts for ids {ids[stp < 0].tolist()}")
         if np.unique(ids).size != ids.size:
             raise TellError(f"repeated ids in one tell: {ids.tolist()}")
         if self.done or ids.size == 0:

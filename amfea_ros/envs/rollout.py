@@ -8,17 +8,27 @@ An episode counts as successful when ``info['success']`` is true at any step (Me
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from ..policy.mlp import MLPPolicy
 from .metaworld_env import GOAL_MODES, goal_seed, make_env, seed_goal
 
 FAULT_FITNESS = -1.0
-"""Fitness given to an individual whose episode failed (exception, NaN/Inf observation or reward): below any real
-return, since Metaworld rewards are >= 0."""
+"""Fitness given to an individual whose episode failed (an exception inside the env, a NaN/Inf observation or
+reward, or MuJoCo reporting an unstable simulation): below any real return, since Metaworld rewards are >= 0. The
+result carries the reason in ``error``; the env is rebuilt for the next individual."""
+
+_UNSTABLE = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")
+"""MuJoCo warnings that mean the simulation blew up (MuJoCo then resets the state and carries on silently)."""
+
+INJECT_ENV = "AMFEA_INJECT_FAULTS"
+"""Fault injection for tests and drills: ``exception@3,nan_obs@5,unstable@7`` makes the 3rd, 5th and 7th
+evaluation of each evaluator process fail in that way, inside a real episode."""
 
 
 @dataclass(frozen=True)
@@ -67,6 +77,8 @@ class TaskEvaluator:
         self.fast = bool(fast)
         self._envs: dict[str, object] = {}
         self._goals: dict[tuple[str, int], np.ndarray] = {}
+        self._evaluations = 0
+        self._inject = parse_faults(os.environ.get(INJECT_ENV, ""))
 
     @property
     def cached_envs(self) -> int:
@@ -96,8 +108,12 @@ class TaskEvaluator:
         except ValueError as exc:
             return EvalResult(FAULT_FITNESS, 0.0, 0, [], time.perf_counter() - start, f"bad parameters: {exc}")
         returns, successes, steps = [], [], 0
+        self._evaluations += 1
+        fault = self._inject.get(self._evaluations)
         try:
             env = self.env(task_name)
+            if fault is not None:
+                env = _FaultyEnv(env, fault)
             for e in range(s.episodes):
                 if s.goals == "random":
                     if episode_seeds is None or len(episode_seeds) != s.episodes:
@@ -129,15 +145,64 @@ class TaskEvaluator:
 
 
 class EpisodeFault(RuntimeError):
-    """The simulation produced a non-finite observation or reward."""
+    """The simulation produced a non-finite observation or reward, or MuJoCo found it unstable."""
+
+
+def parse_faults(spec: str) -> dict[int, str]:
+    """``"exception@3,nan_obs@5"`` -> ``{3: "exception", 5: "nan_obs"}`` (see INJECT_ENV)."""
+    out = {}
+    for item in filter(None, (part.strip() for part in spec.split(","))):
+        kind, _, at = item.partition("@")
+        if kind not in ("exception", "nan_obs", "unstable") or not at.isdigit():
+            raise ValueError(f"{INJECT_ENV}: bad item {item!r}; expected exception|nan_obs|unstable@N")
+        out[int(at)] = kind
+    return out
+
+
+class _FaultyEnv:
+    """Wraps a real env for one evaluation and makes its 10th step fail the requested way."""
+
+    def __init__(self, env, kind: str) -> None:
+        self._env, self._kind, self._t = env, kind, 0
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
+
+    def reset(self, *args, **kwargs):
+        return self._env.reset(*args, **kwargs)
+
+    def step(self, action):
+        self._t += 1
+        if self._t == 10:
+            if self._kind == "exception":
+                raise RuntimeError("injected fault: exception inside env.step")
+            if self._kind == "unstable":
+                self._env.data.qvel[:] = 1e20  # a real blow-up: MuJoCo warns and resets the state
+        obs, reward, terminated, truncated, info = self._env.step(action)
+        if self._t == 10 and self._kind == "nan_obs":
+            obs = obs.copy()
+            obs[5] = np.nan
+        return obs, reward, terminated, truncated, info
+
+
+def _instability(env) -> int:
+    data = getattr(env, "data", None)
+    if data is None:
+        return 0
+    return sum(int(data.warning[int(getattr(mujoco.mjtWarning, w))].number) for w in _UNSTABLE)
 
 
 def run_episode(
     env, policy: MLPPolicy, steps: int, early_success_bonus: float | None = None
 ) -> tuple[float, bool, int]:
-    """One episode from a reset: ``(return, success at any step, steps run)``."""
+    """One episode from a reset: ``(return, success at any step, steps run)``.
+
+    Raises EpisodeFault for a non-finite observation or reward, or when MuJoCo reported the simulation unstable
+    during the episode (it then resets the state itself, so the numbers would look normal but mean nothing).
+    """
     obs, _ = env.reset()
-    total, success = 0.0, False
+    unstable = _instability(env)
+    total, success, ran = 0.0, False, steps
     for t in range(steps):
         obs, reward, _, truncated, info = env.step(policy(obs))
         if not (math.isfinite(reward) and np.all(np.isfinite(obs))):
@@ -146,7 +211,12 @@ def run_episode(
         if info["success"]:
             success = True
             if early_success_bonus is not None:
-                return total + early_success_bonus * (steps - t - 1), True, t + 1
+                total += early_success_bonus * (steps - t - 1)
+                ran = t + 1
+                break
         if truncated:
-            return total, success, t + 1
-    return total, success, steps
+            ran = t + 1
+            break
+    if _instability(env) != unstable:
+        raise EpisodeFault("MuJoCo reported an unstable simulation (bad qpos/qvel/qacc) during the episode")
+    return total, success, ran

@@ -20,7 +20,7 @@ from ..core.tasks import ACT_DIM, canonical_task_name
 from ..envs.metaworld_env import goal_seed, make_env, seed_goal
 from ..transport import qos
 from ..transport.convert import from_field, task_slug, to_field
-from .common import run_node
+from .common import Health, run_node
 
 PARAMETERS = {
     "task": "reach-v3",
@@ -37,6 +37,7 @@ class ArmSimNode(Node):
     def __init__(self) -> None:
         super().__init__("arm_sim")
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        self.health = Health(self, "arm_sim")
         self.p = p
         self.task = canonical_task_name(p["task"])
         base = f"/amfea/policy/{task_slug(self.task, 0, False)}"
@@ -83,8 +84,11 @@ class ArmSimNode(Node):
 
     def on_action(self, msg) -> None:
         action = from_field(msg.data, np.float32)
-        if action.shape != (ACT_DIM,) or not np.all(np.isfinite(action)) or self.finished:
+        if self.finished:
             return
+        if action.shape != (ACT_DIM,) or not np.all(np.isfinite(action)):
+            return self.health.reject("bad_action", f"action must be {ACT_DIM} finite values, got {action[:8]}")
+        self.health.count("actions")
         self.obs, reward, _, _, info = self.env.step(np.clip(action, -1.0, 1.0))
         self.t += 1
         self.ret += float(reward)

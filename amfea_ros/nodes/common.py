@@ -1,45 +1,113 @@
-"""What every node process shares: rclpy start-up with our own signal handling, and a clean spin loop.
+"""What every node process shares: rclpy start-up with our own signal handling, a clean spin loop, isolation
+defaults, and the health counters published on ``/diagnostics``.
 
 rclpy's default SIGINT handler can miss a signal while blocked in rcl_wait (seen with processes started in the
 background). Nodes here install their own SIGINT/SIGTERM handlers that only set a flag, and spin in short
 ``spin_once`` slices, so a stop request is seen within one slice.
+
+Isolation: a node started without ``ROS_DOMAIN_ID`` / ``ROS_AUTOMATIC_DISCOVERY_RANGE`` joins domain 42 with
+localhost-only discovery (what bringup uses), never the wide-open defaults (domain 0, whole subnet). Set both
+variables to reach other hosts (docs/ros_api.md, "Isolation and several hosts").
 """
 
 from __future__ import annotations
 
+import os
 import signal
+import socket
 import sys
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.signals import SignalHandlerOptions
+
+DEFAULT_DOMAIN_ID = 42
+DEFAULT_DISCOVERY = "LOCALHOST"
+
+
+def isolation_defaults(env=os.environ) -> tuple[str, str]:
+    """Fill in the suite's domain and discovery range where the environment leaves them unset; returns both."""
+    env.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID))
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY)
+    return env["ROS_DOMAIN_ID"], env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+
+
+class Health:
+    """A node's counters (accepted work, rejected input by reason, faults, ...), published every ``period_s`` on
+    ``/diagnostics`` as one ``diagnostic_msgs/DiagnosticStatus`` named ``amfea/<name>``. Rejections are logged with
+    their reason; a flood of one reason is logged for the first 10 and then every 100th."""
+
+    def __init__(self, node, name: str, period_s: float = 1.0) -> None:
+        from ..transport import qos
+
+        self.node, self.name = node, name
+        self.counts: dict[str, int] = {}
+        self.info: dict[str, object] = {}
+        self._reported_rejections = 0
+        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", qos.STATUS)
+        node.create_timer(period_s, self.publish)
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counts[key] = self.counts.get(key, 0) + n
+
+    def reject(self, reason: str, text: str) -> None:
+        key = f"rejected.{reason}"
+        self.count(key)
+        n = self.counts[key]
+        if n <= 10 or n % 100 == 0:
+            self.node.get_logger().warning(f"rejected ({reason}, #{n}): {text}")
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        return {k.split(".", 1)[1]: v for k, v in self.counts.items() if k.startswith("rejected.")}
+
+    def publish(self) -> None:
+        total = sum(self.rejected.values())
+        status = DiagnosticStatus()
+        status.name, status.hardware_id = f"amfea/{self.name}", socket.gethostname()
+        fresh = total - self._reported_rejections
+        self._reported_rejections = total
+        status.level = DiagnosticStatus.WARN if fresh else DiagnosticStatus.OK
+        status.message = f"{fresh} inputs rejected in the last period" if fresh else "ok"
+        values = {"pid": os.getpid(), **self.info, **self.counts, "rejected.total": total}
+        status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.status = [status]
+        self.pub.publish(msg)
 
 
 class Stopper:
     def __init__(self) -> None:
         self.requested = False
+        self.signum = 0
         signal.signal(signal.SIGINT, self._handle)
         signal.signal(signal.SIGTERM, self._handle)
 
     def _handle(self, signum, frame) -> None:
         self.requested = True
+        self.signum = signum
 
 
 def run_node(make_node, argv: list[str] | None = None, *, slice_s: float = 0.05) -> int:
     """Start rclpy, build the node, spin until it finishes or a signal arrives; returns the exit code."""
     argv = sys.argv if argv is None else argv
     stopper = Stopper()
+    domain, discovery = isolation_defaults()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
         node = make_node()
+        node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")
         while rclpy.ok() and not stopper.requested and not getattr(node, "finished", False):
             # A node with work in hand only polls; an idle one waits up to one slice for events.
             rclpy.spin_once(node, timeout_sec=0.0 if getattr(node, "busy", False) else slice_s)
             step = getattr(node, "step", None)
             if step is not None:
                 step()
-        code = int(getattr(node, "exit_code", 0))
+        # stopped by a signal: the shell convention 128 + signal (130 for SIGINT, 143 for SIGTERM)
+        code = 128 + stopper.signum if stopper.requested else int(getattr(node, "exit_code", 0))
     except KeyboardInterrupt:
         code = 130
     finally:

@@ -8,6 +8,7 @@ the evolver starts leasing them work. Envs are built on first use per task and k
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import time
@@ -16,17 +17,46 @@ from collections import deque
 import numpy as np
 from rclpy.node import Node
 
-from ..core.tasks import COMPLEXITY
+from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..envs import EvalSettings, TaskEvaluator
-from ..policy.mlp import param_count
+from ..envs.metaworld_env import GOAL_MODES
+from ..policy.mlp import ACTIVATIONS, param_count
 from ..transport import qos
 from ..transport.convert import float_or_none, from_field, to_field
 from ..transport.interfaces import import_messages
-from .common import run_node
+from .common import Health, run_node
 
 msg_types, _ = import_messages()
 
-PARAMETERS = {"evaluator_id": "", "heartbeat_period_s": 0.5, "fast_env": True}
+PARAMETERS = {"evaluator_id": "", "heartbeat_period_s": 0.5, "fast_env": True, "max_queue": 64,
+              "max_parameters": 64 * 1024 * 1024}
+"""``max_parameters``: most float32 values one lease may carry (256 MB); larger leases are rejected unread."""
+MAX_EPISODES, MAX_STEPS = 10_000, 100_000
+
+
+def validate_lease(msg, max_parameters: int) -> tuple[str, str] | None:
+    """``(reason, explanation)`` when a GenotypeBatch cannot be evaluated, else None. Never raises."""
+    arch = from_field(msg.architecture, np.uint32)
+    n = len(msg.individual_ids)
+    if msg.task not in COMPLEXITY:
+        return "unknown_task", f"unknown task {msg.task[:80]!r}"
+    if not (2 <= arch.size <= 16) or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or arch.max() > 4096 or n == 0:
+        return "bad_architecture", f"architecture {arch.tolist()[:10]} or no individuals"
+    if len(msg.parameters) > max_parameters:
+        return "oversized", f"{len(msg.parameters)} parameters (limit {max_parameters})"
+    if len(msg.parameters) != n * param_count(arch):
+        return "wrong_length", f"{len(msg.parameters)} parameters for {n} x {param_count(arch)}"
+    if not np.all(np.isfinite(from_field(msg.parameters, np.float32))):
+        return "non_finite", "NaN or Inf parameters"
+    if msg.activation not in ACTIVATIONS:
+        return "bad_settings", f"unknown activation {msg.activation[:20]!r}"
+    if not (1 <= msg.episodes <= MAX_EPISODES and 1 <= msg.steps <= MAX_STEPS) or msg.goals not in GOAL_MODES:
+        return "bad_settings", f"episodes {msg.episodes}, steps {msg.steps}, goals {msg.goals[:20]!r}"
+    if msg.goals == "random" and len(msg.episode_seeds) != msg.episodes:
+        return "bad_settings", f"{len(msg.episode_seeds)} episode seeds for {msg.episodes} episodes"
+    if math.isinf(msg.early_success_bonus):
+        return "bad_settings", "infinite early-success bonus"
+    return None
 
 
 class EvaluatorNode(Node):
@@ -44,6 +74,11 @@ class EvaluatorNode(Node):
         self.evaluators: dict[tuple, TaskEvaluator] = {}
         self.evaluations = 0
         self.env_steps = 0
+        self.max_queue = int(p["max_queue"])
+        self.max_parameters = int(p["max_parameters"])
+        self.run_id = ""
+        self.health = Health(self, f"evaluator/{self.evaluator_id}")
+        self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env)
         self.heartbeat()
         self.get_logger().info(f"evaluator {self.evaluator_id} ready")
 
@@ -62,26 +97,30 @@ class EvaluatorNode(Node):
 
     def on_batch(self, msg) -> None:
         if msg.evaluator_id != self.evaluator_id:
-            return
+            return  # another evaluator's lease (every evaluator hears every lease)
         problem = self.validate(msg)
         if problem:
-            self.get_logger().error(f"lease {msg.lease_id} rejected: {problem}")
-            return
+            return self.health.reject(problem[0], f"lease {msg.lease_id}: {problem[1]}")
+        if msg.run_id != self.run_id:
+            if self.run_id:
+                stale = [m for m in self.queue if m.run_id != msg.run_id]
+                self.queue = deque(m for m in self.queue if m.run_id == msg.run_id)
+                if stale:
+                    self.health.count("dropped_stale_leases", len(stale))
+                    self.get_logger().warning(f"new run {msg.run_id}: dropped {len(stale)} queued leases of "
+                                              f"run {self.run_id}")
+            self.run_id = msg.run_id
+        if any(m.lease_id == msg.lease_id and m.run_id == msg.run_id for m in self.queue) or (
+                self.current is not None and self.current[0].lease_id == msg.lease_id
+                and self.current[0].run_id == msg.run_id):
+            return self.health.reject("duplicate_lease", f"lease {msg.lease_id} is already queued")
+        if len(self.queue) >= self.max_queue:
+            return self.health.reject("queue_full", f"lease {msg.lease_id}: {len(self.queue)} leases queued")
+        self.health.count("leases")
         self.queue.append(msg)
 
-    @staticmethod
-    def validate(msg) -> str:
-        arch = from_field(msg.architecture, np.uint32)
-        n = len(msg.individual_ids)
-        if msg.task not in COMPLEXITY:
-            return f"unknown task {msg.task!r}"
-        if arch.size < 2 or n == 0:
-            return f"bad architecture {arch.tolist()} or no individuals"
-        if len(msg.parameters) != n * param_count(arch):
-            return f"{len(msg.parameters)} parameters for {n} x {param_count(arch)}"
-        if msg.goals == "random" and len(msg.episode_seeds) != msg.episodes:
-            return f"{len(msg.episode_seeds)} episode seeds for {msg.episodes} episodes"
-        return ""
+    def validate(self, msg) -> tuple[str, str] | None:
+        return validate_lease(msg, self.max_parameters)
 
     def evaluator_for(self, msg) -> TaskEvaluator:
         settings = EvalSettings(
@@ -106,13 +145,19 @@ class EvaluatorNode(Node):
         seeds = [int(s) for s in msg.episode_seeds] or None
         result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds)
         if result.error:
-            self.get_logger().warning(f"individual {msg.individual_ids[len(results)]}: {result.error}")
+            self.health.count("faults")
+            self.get_logger().warning(f"individual {msg.individual_ids[len(results)]} on {msg.task}: "
+                                      f"{result.error}; fitness {result.fitness} (fault)")
         results.append(result)
         self.evaluations += 1
         self.env_steps += result.steps
+        self.health.info.update(evaluations=self.evaluations, env_steps=self.env_steps)
         if len(results) == len(msg.individual_ids):
-            self.reply(msg, results, time.perf_counter() - started)
+            seconds = time.perf_counter() - started
+            self.reply(msg, results, seconds)
             self.current = None
+            self.get_logger().info(f"lease {msg.lease_id} (generation {msg.generation}, {msg.task}): "
+                                   f"{len(results)} individuals in {seconds:.2f} s")
 
     def reply(self, msg, results, seconds: float) -> None:
         out = msg_types.FitnessBatch()

@@ -22,7 +22,7 @@ from ..runner import CHECKPOINT_NAME, config_from_settings, start_run, write_sum
 from ..transport import qos
 from ..transport.convert import from_field, optional_float, to_field
 from ..transport.interfaces import import_messages
-from .common import run_node
+from .common import Health, run_node
 
 msg_types, _ = import_messages()
 
@@ -58,6 +58,7 @@ class Lease:
     evaluator_id: str
     individual_ids: list[int]
     sent_at: float
+    generation: int = 0
 
 
 @dataclass
@@ -91,10 +92,13 @@ class EvolverNode(Node):
         self.create_subscription(msg_types.FitnessBatch, "/amfea/fitness", self.on_fitness, qos.WORK)
         self.create_subscription(msg_types.EvaluatorStatus, "/amfea/evaluator_status", self.on_status, qos.STATUS)
         self.evaluators: dict[str, float] = {}
+        self.evaluator_pids: dict[str, tuple[str, int]] = {}
         self.leases: dict[int, Lease] = {}
         self.unleased: deque[int] = deque()
         self.next_lease = 1
         self.counters = Counters()
+        self.health = Health(self, "evolver")
+        self.finished_leases: deque[int] = deque(maxlen=10_000)  # recent completed leases: replies again = duplicate
         self.best_published: list[tuple[int, float] | None] = [None] * len(self.cfg.tasks)
         self.generation_started = time.perf_counter()
         self.ask_time = 0.0
@@ -112,9 +116,28 @@ class EvolverNode(Node):
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
     def on_status(self, msg) -> None:
+        if not msg.evaluator_id or len(msg.evaluator_id) > 256:
+            return self._reject("bad_heartbeat", f"heartbeat with evaluator id {msg.evaluator_id[:40]!r}")
+        known = self.evaluator_pids.get(msg.evaluator_id)
         if msg.evaluator_id not in self.evaluators:
             self.get_logger().info(f"evaluator {msg.evaluator_id} joined (pid {msg.pid} on {msg.hostname})")
+        elif known is not None and known != (msg.hostname, msg.pid):
+            # the same id from a new process: whatever the old one held is gone with it
+            self.withdraw(msg.evaluator_id, f"restarted (pid {known[1]} -> {msg.pid})")
         self.evaluators[msg.evaluator_id] = time.monotonic()
+        self.evaluator_pids[msg.evaluator_id] = (msg.hostname, msg.pid)
+
+    def withdraw(self, evaluator_id: str, why: str) -> None:
+        """Put every lease of ``evaluator_id`` back in the queue."""
+        for lease in [le for le in self.leases.values() if le.evaluator_id == evaluator_id]:
+            self.requeue(lease, f"of {evaluator_id} withdrawn: evaluator {why}")
+
+    def requeue(self, lease: Lease, why: str) -> None:
+        del self.leases[lease.lease_id]
+        back = [i for i in lease.individual_ids if self.engine.pending(i)]
+        self.unleased.extendleft(reversed(back))
+        self.counters.reassigned += len(back)
+        self.get_logger().warning(f"lease {lease.lease_id} {why}: {len(back)} individuals back in the queue")
 
     def expire(self) -> None:
         """Take work back from evaluators that went silent and from leases that ran past their timeout."""
@@ -124,16 +147,10 @@ class EvolverNode(Node):
                 del self.evaluators[ev]
                 self.get_logger().warning(f"evaluator {ev} vanished (no heartbeat for {now - seen:.1f} s)")
         for lease in list(self.leases.values()):
-            gone = lease.evaluator_id not in self.evaluators
-            if gone or now - lease.sent_at > self.p["lease_timeout_s"]:
-                del self.leases[lease.lease_id]
-                back = [i for i in lease.individual_ids if self.engine.pending(i)]
-                self.unleased.extendleft(reversed(back))
-                self.counters.reassigned += len(back)
-                self.get_logger().warning(
-                    f"lease {lease.lease_id} of {lease.evaluator_id} {'lost' if gone else 'timed out'}: "
-                    f"{len(back)} individuals back in the queue"
-                )
+            if lease.evaluator_id not in self.evaluators:
+                self.requeue(lease, f"of {lease.evaluator_id} lost: the evaluator vanished")
+            elif now - lease.sent_at > self.p["lease_timeout_s"]:
+                self.requeue(lease, f"of {lease.evaluator_id} timed out after {self.p['lease_timeout_s']} s")
 
     def assign(self) -> None:
         if not self.unleased:
@@ -174,28 +191,19 @@ class EvolverNode(Node):
         seeds = episode_seeds(ev.seed, gen, ev.episodes) if ev.goals == "random" else []
         msg.episode_seeds = to_field(seeds, np.uint64)
         msg.early_success_bonus = optional_float(ev.early_success_bonus)
-        self.leases[self.next_lease] = Lease(self.next_lease, evaluator_id, ids, time.monotonic())
+        self.leases[self.next_lease] = Lease(self.next_lease, evaluator_id, ids, time.monotonic(), gen)
         self.next_lease += 1
         self.pub_genotypes.publish(msg)
 
     # -- results ------------------------------------------------------------------------------------------------------
     def on_fitness(self, msg) -> None:
-        lease = self.leases.get(msg.lease_id)
-        if msg.run_id != self.run_id:
-            return self._reject("foreign_run", f"result for run {msg.run_id!r} ignored")
-        if lease is None:
-            return self._reject("unknown_lease", f"result for unknown or finished lease {msg.lease_id} ignored")
-        if msg.evaluator_id != lease.evaluator_id:
-            return self._reject("wrong_evaluator",
-                                f"lease {msg.lease_id} belongs to {lease.evaluator_id}, not {msg.evaluator_id}")
+        problem = self.check_fitness(msg)
+        if problem:
+            return self._reject(*problem)
         ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
         fitness = from_field(msg.fitness, np.float64)
         success = from_field(msg.success, np.float32)
         steps = from_field(msg.steps, np.uint32)
-        if sorted(ids.tolist()) != sorted(lease.individual_ids) or not (
-            ids.size == fitness.size == success.size == steps.size
-        ):
-            return self._reject("malformed", f"lease {msg.lease_id}: ids or lengths do not match the lease")
         t0 = time.perf_counter()
         try:
             records = self.engine.tell(ids, fitness, success, steps)  # selection and RMP update when complete
@@ -203,14 +211,52 @@ class EvolverNode(Node):
             return self._reject("invalid", f"lease {msg.lease_id} rejected: {exc}")
         tell_time = time.perf_counter() - t0
         del self.leases[msg.lease_id]
+        self.finished_leases.append(msg.lease_id)
+        faults = sum(1 for e in msg.errors if e)
+        if faults:
+            self.health.count("faults", faults)
+            self.get_logger().warning(f"lease {msg.lease_id} from {msg.evaluator_id}: {faults} individuals faulted "
+                                      f"({next(e for e in msg.errors if e)[:200]}); they keep the fault fitness")
         self.counters.accepted += ids.size
         self.counters.by_evaluator[msg.evaluator_id] = self.counters.by_evaluator.get(msg.evaluator_id, 0) + ids.size
         for record in records:
             self.complete(record, tell_time)
 
+    def check_fitness(self, msg) -> tuple[str, str] | None:
+        """``(reason, explanation)`` when a reply cannot be taken, else None. Never raises; a rejected reply changes
+        nothing (its lease stays out until answered properly, timed out or its evaluator vanishes)."""
+        if msg.run_id != self.run_id:
+            return "foreign_run", f"result for run {msg.run_id[:80]!r} ignored"
+        if msg.lease_id in self.finished_leases:
+            return "duplicate", f"second reply for lease {msg.lease_id} (from {msg.evaluator_id[:80]!r}) ignored"
+        lease = self.leases.get(msg.lease_id)
+        if lease is None:
+            return "unknown_lease", f"result for unknown or withdrawn lease {msg.lease_id} ignored"
+        if msg.evaluator_id not in self.evaluators and msg.evaluator_id != lease.evaluator_id:
+            return "unknown_evaluator", f"lease {msg.lease_id}: reply from unknown evaluator {msg.evaluator_id[:80]!r}"
+        if msg.evaluator_id != lease.evaluator_id:
+            return "wrong_evaluator", f"lease {msg.lease_id} belongs to {lease.evaluator_id}, not {msg.evaluator_id}"
+        if msg.generation != lease.generation:
+            return "stale_generation", (f"lease {msg.lease_id}: reply for generation {msg.generation}, "
+                                        f"leased in {lease.generation}")
+        n = len(lease.individual_ids)
+        lengths = (len(msg.individual_ids), len(msg.fitness), len(msg.success), len(msg.steps), len(msg.errors))
+        if any(length != n for length in lengths):
+            return "wrong_length", f"lease {msg.lease_id}: lengths {lengths} for {n} individuals"
+        ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
+        if sorted(ids.tolist()) != sorted(lease.individual_ids):
+            return "wrong_ids", f"lease {msg.lease_id}: ids {ids.tolist()[:10]} are not the leased ones"
+        fitness = from_field(msg.fitness, np.float64)
+        if not np.all(np.isfinite(fitness)):
+            return "non_finite", f"lease {msg.lease_id}: NaN/Inf fitness"
+        success = from_field(msg.success, np.float32)
+        if not np.all((success >= 0) & (success <= 1)):
+            return "bad_success", f"lease {msg.lease_id}: success outside [0, 1]: {success.tolist()[:10]}"
+        return None
+
     def _reject(self, reason: str, text: str) -> None:
         self.counters.reject(reason)
-        self.get_logger().warning(text)
+        self.health.reject(reason, text)
 
     # -- generations --------------------------------------------------------------------------------------------------
     def step(self) -> None:
@@ -237,6 +283,8 @@ class EvolverNode(Node):
         record["evaluations_by_evaluator"] = dict(self.counters.by_evaluator)
         self.log.append(record)
         g = record["generation"]
+        self.health.info.update(generation=g, evaluators=len(self.evaluators), accepted=self.counters.accepted,
+                                reassigned=self.counters.reassigned)
         if g % self.cfg.checkpoint_every == 0 or self.engine.done:
             self.engine.save(Path(self.cfg.output_dir) / CHECKPOINT_NAME)
         self.publish_state(record)
@@ -278,6 +326,14 @@ class EvolverNode(Node):
             out.fitness, out.success = best["fitness"], best["success"]
             out.generation, out.individual_id = engine.generation, best["individual_id"]
             self.pub_best[task].publish(out)
+
+    def close(self) -> None:
+        """On a stop request: checkpoint where the run stands, mid-generation included (results already in are
+        kept; a resumed run leases only what is still pending)."""
+        if not self.engine.done:
+            self.engine.save(Path(self.cfg.output_dir) / CHECKPOINT_NAME)
+            self.get_logger().info(f"stopped: checkpoint at generation {self.engine.generation} "
+                                   f"({sum(1 for _ in self.engine.ask())} individuals still pending)")
 
     def finish(self) -> None:
         if self.done_at is None:

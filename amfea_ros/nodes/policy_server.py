@@ -12,16 +12,19 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, String
 
-from ..core.tasks import ACT_DIM, OBS_DIM
+from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..policy.mlp import MLPPolicy
 from ..transport import qos
 from ..transport.convert import from_field, task_slug, to_field
 from ..transport.interfaces import import_messages
-from .common import run_node
+from .common import Health, run_node
 
 msg_types, srv_types = import_messages()
 
 PARAMETERS = {"namespace": "/amfea/policy"}
+MAX_TASKS = 1000
+MAX_WIDTH = 4096
+"""Bounds on what a best-policy message may ask the server to build (a forged one cannot exhaust memory)."""
 
 
 class PolicyServerNode(Node):
@@ -35,12 +38,19 @@ class PolicyServerNode(Node):
         self.create_subscription(msg_types.BestPolicy, "/amfea/best_policy", self.on_best, qos.LATCHED_MANY)
         self.create_subscription(String, "/amfea/tasks", self.on_tasks, qos.LATCHED)
         self.create_service(srv_types.GetAction, "/amfea/get_action", self.on_get_action)
-        self.rejected = 0
+        self.health = Health(self, "policy_server")
 
     def on_tasks(self, msg) -> None:
         tasks = [t for t in msg.data.split(",") if t]
+        unknown = [t for t in tasks if t not in COMPLEXITY]
+        if not tasks or unknown or len(tasks) > MAX_TASKS:
+            return self.health.reject("bad_tasks", f"task list {msg.data[:200]!r}: unknown {unknown[:5]} or empty")
         if tasks == self.tasks:
             return
+        if self.tasks and tasks[: len(self.tasks)] != self.tasks:
+            # a new run with other tasks: policies of the old task indices no longer apply
+            self.get_logger().info("the task list changed: dropping the policies of the previous run")
+            self.policies.clear()
         self.tasks = tasks
         for k, task in enumerate(tasks):
             if k in self.streams:
@@ -56,12 +66,18 @@ class PolicyServerNode(Node):
 
     def on_best(self, msg) -> None:
         arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
+        where = f"best policy for task {msg.task_index} ({msg.task[:80]!r})"
+        if self.tasks and (msg.task_index >= len(self.tasks) or self.tasks[msg.task_index] != msg.task):
+            return self.health.reject("unknown_task", f"{where}: not in the task list {self.tasks}")
+        if len(arch) < 2 or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or max(arch) > MAX_WIDTH:
+            return self.health.reject("bad_architecture", f"{where}: architecture {list(arch)[:10]}")
+        params = from_field(msg.parameters, np.float32)
+        if not np.all(np.isfinite(params)):
+            return self.health.reject("non_finite", f"{where}: NaN/Inf parameters")
         try:
-            policy = MLPPolicy(arch, from_field(msg.parameters, np.float32), msg.activation)
+            policy = MLPPolicy(arch, params, msg.activation)
         except ValueError as exc:
-            self.rejected += 1
-            self.get_logger().error(f"best policy for task {msg.task_index} ({msg.task}) rejected: {exc}")
-            return
+            return self.health.reject("bad_parameters", f"{where}: {exc}")
         old = self.policies.get(msg.task_index)
         if old is not None and old[1].generation > msg.generation:
             return  # an older sample arriving late
@@ -75,9 +91,12 @@ class PolicyServerNode(Node):
 
     def on_observation(self, task_index: int, msg) -> None:
         obs = from_field(msg.data, np.float32)
-        if task_index not in self.policies or obs.shape != (OBS_DIM,) or not np.all(np.isfinite(obs)):
-            self.rejected += 1
-            return
+        if task_index not in self.policies:
+            return self.health.reject("no_policy", f"observation for task {task_index} before any policy arrived")
+        if obs.shape != (OBS_DIM,) or not np.all(np.isfinite(obs)):
+            return self.health.reject("bad_observation", f"task {task_index}: observation must be {OBS_DIM} "
+                                                         f"finite values, got {obs.size}")
+        self.health.count("actions")
         out = Float32MultiArray()
         out.data = to_field(self.act(task_index, obs), np.float32)
         self.streams[task_index][0].publish(out)
@@ -92,10 +111,13 @@ class PolicyServerNode(Node):
         k = self.resolve(request.task)
         obs = from_field(request.observation, np.float32)
         if k is None or k not in self.policies:
-            response.ok, response.message = False, f"no policy for task {request.task!r} (known: {self.tasks})"
+            response.ok, response.message = False, f"no policy for task {request.task[:80]!r} (known: {self.tasks})"
+            self.health.reject("no_policy", response.message)
         elif obs.shape != (OBS_DIM,) or not np.all(np.isfinite(obs)):
             response.ok, response.message = False, f"observation must be {OBS_DIM} finite values, got {obs.size}"
+            self.health.reject("bad_observation", response.message)
         else:
+            self.health.count("service_calls")
             action = self.act(k, obs)
             assert action.shape == (ACT_DIM,)
             response.ok, response.message = True, ""
