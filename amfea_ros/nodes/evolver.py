@@ -232,9 +232,10 @@ class EvolverNode(Node):
         lease = self.leases.get(msg.lease_id)
         if lease is None:
             return "unknown_lease", f"result for unknown or withdrawn lease {msg.lease_id} ignored"
-        if msg.evaluator_id not in self.evaluators and msg.evaluator_id != lease.evaluator_id:
-            return "unknown_evaluator", f"lease {msg.lease_id}: reply from unknown evaluator {msg.evaluator_id[:80]!r}"
         if msg.evaluator_id != lease.evaluator_id:
+            if msg.evaluator_id not in self.evaluators:
+                return "unknown_evaluator", (f"lease {msg.lease_id}: reply from unknown evaluator "
+                                             f"{msg.evaluator_id[:80]!r}")
             return "wrong_evaluator", f"lease {msg.lease_id} belongs to {lease.evaluator_id}, not {msg.evaluator_id}"
         if msg.generation != lease.generation:
             return "stale_generation", (f"lease {msg.lease_id}: reply for generation {msg.generation}, "

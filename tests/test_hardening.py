@@ -1,0 +1,213 @@
+"""Faults with real processes: evaluators and the evolver killed, hostile input, episode faults, clean stops."""
+
+import json
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+from ros_helpers import ROOT, Procs, log_generations, read_json, require_ros, ros_env, wait_for
+
+from amfea_ros.core import AMFEA
+from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
+
+pytestmark = pytest.mark.slow
+
+SETTINGS = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=8, steps=80, seed=5)
+"""One small run shared by the tests below; its no-ROS reference is computed once."""
+
+
+@pytest.fixture(autouse=True)
+def _ros():
+    require_ros()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The same run through the runner (engine + a process pool, no ROS): what every ROS run must reproduce."""
+    from amfea_ros.runner import config_from_settings, run
+
+    out = tmp_path_factory.mktemp("reference")
+    s = dict(goals="fixed", episodes=1, variant="adaptive", sbx_variant="authors", init_weight_scale=0.1,
+             shared_layers=-1, activation="tanh", early_success_bonus=-1.0, output_dir=str(out),
+             checkpoint_every=1, resume=False, workers=2, **SETTINGS)
+    run(config_from_settings(s))
+    return read_records(out / "run_log.jsonl"), np.load(out / "checkpoint.npz")
+
+
+def strip(records):
+    return [{k: v for k, v in r.items() if k not in DEPLOYMENT_KEYS} for r in records]
+
+
+def assert_same_as_reference(out, reference):
+    records, ckpt = reference
+    assert strip(read_records(out / "run_log.jsonl")) == strip(records)
+    got = np.load(out / "checkpoint.npz")
+    for key in ("pop_genes", "pop_ids", "pop_fitness", "pop_skill", "rmp"):
+        np.testing.assert_array_equal(got[key], ckpt[key], err_msg=key)
+
+
+def total_individuals():
+    return 2 * SETTINGS["pop_per_task"] * (SETTINGS["generations"] + 1)
+
+
+def test_evaluator_killed_mid_generation_run_completes_exactly_once_and_restart_rejoins(tmp_path, reference):
+    out = tmp_path / "run"
+    procs = Procs(ros_env(65, tmp_path), tmp_path / "logs")
+    try:
+        procs.node("e0", "evaluator", evaluator_id="e0")
+        procs.node("e1", "evaluator", evaluator_id="e1")
+        evolver = procs.node("evolver", "evolver", output_dir=str(out), lease_size=2, evaluator_timeout_s=1.5,
+                             **SETTINGS)
+        wait_for(lambda: log_generations(out / "run_log.jsonl") >= 2, 120, "generation 1", procs)
+        wait_for(lambda: "lease" in procs.log("e0").split("ready", 1)[-1], 30, "e0 at work", procs)
+        procs.procs["e0"].send_signal(signal.SIGKILL)  # mid-generation: leases in flight are lost with it
+        procs.procs["e0"].wait()
+        wait_for(lambda: "vanished" in procs.log("evolver"), 30, "the evolver to notice", procs)
+        procs.node("e0_restarted", "evaluator", evaluator_id="e0")
+        assert evolver.wait(timeout=240) == 0, procs.log("evolver")
+        restarted_log = procs.log("e0_restarted")
+    finally:
+        procs.stop_all()
+    log = procs.log("evolver")
+    assert "evaluator e0 vanished" in log and "individuals back in the queue" in log
+    assert "lease" in restarted_log.split("ready", 1)[-1], "the restarted evaluator got no work"
+    summary = read_json(out / "summary.json")
+    assert sum(summary["evaluations_by_evaluator"].values()) == total_individuals()  # none lost, none twice
+    assert summary["reassigned"] > 0
+    assert_same_as_reference(out, reference)
+
+
+def test_evolver_killed_resumes_from_checkpoint_and_matches_uninterrupted_run(tmp_path, reference):
+    out = tmp_path / "run"
+    procs = Procs(ros_env(66, tmp_path), tmp_path / "logs")
+    try:
+        procs.node("e0", "evaluator", evaluator_id="e0")
+        procs.node("e1", "evaluator", evaluator_id="e1")
+        first = procs.node("evolver", "evolver", output_dir=str(out), checkpoint_every=2, **SETTINGS)
+        wait_for(lambda: log_generations(out / "run_log.jsonl") >= 5, 180, "generation 4", procs)
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+        # what a kill leaves on disk is whole: the checkpoint loads, the log parses (a torn last line is dropped)
+        saved = AMFEA.load(out / "checkpoint")
+        assert saved.generation >= 2 and saved.generation % 2 == 0
+        assert all(json.loads(line) for line in (out / "run_log.jsonl").read_text().splitlines()[:-1])
+        second = procs.node("evolver2", "evolver", output_dir=str(out), checkpoint_every=2, resume=True,
+                            **SETTINGS)
+        assert second.wait(timeout=240) == 0, procs.log("evolver2")
+    finally:
+        procs.stop_all()
+    assert f"resumed at generation {saved.generation}" in procs.log("evolver2")
+    assert_same_as_reference(out, reference)
+
+
+def test_bad_input_on_every_topic_and_service_is_rejected_counted_and_changes_nothing(tmp_path, reference):
+    out = tmp_path / "run"
+    procs = Procs(ros_env(67, tmp_path), tmp_path / "logs")
+    try:
+        procs.node("e0", "evaluator", evaluator_id="e0", max_parameters=200_000)
+        procs.node("policy_server", "policy_server")
+        procs.node("arm", "arm_sim", task="reach-v3", seed=5, steps=80)
+        procs.start("fuzz", ["tests/ros_fuzz.py", str(tmp_path / "fuzz.json"), "150"])
+        evolver = procs.node("evolver", "evolver", output_dir=str(out), lease_size=2, evaluator_timeout_s=1.5,
+                             linger_s=6.0, **SETTINGS)
+        assert evolver.wait(timeout=300) == 0, procs.log("evolver")
+        wait_for(lambda: procs.procs["fuzz"].poll() is not None, 60, "the fuzzer to finish", procs)
+        alive = {name: procs.procs[name].poll() is None for name in ("e0", "policy_server", "arm")}
+    finally:
+        procs.stop_all()
+    assert all(alive.values()), alive  # nothing crashed
+    fuzz = read_json(tmp_path / "fuzz.json")
+    assert set(fuzz["sent"]) == {"evolver", "evaluator", "policy_server", "duplicate"}, fuzz["sent"]
+    diag = fuzz["diag"]
+
+    def rejected(node, reason):
+        return int(diag.get(f"amfea/{node}", {}).get(f"rejected.{reason}", 0))
+
+    for reason in ("foreign_run", "unknown_lease", "unknown_evaluator", "wrong_evaluator", "stale_generation",
+                   "wrong_length", "wrong_ids", "non_finite", "bad_success", "bad_heartbeat", "duplicate"):
+        assert rejected("evolver", reason) >= 1, (reason, diag.get("amfea/evolver"))
+    assert rejected("evolver", "non_finite") >= 2
+    for reason in ("unknown_task", "bad_architecture", "wrong_length", "non_finite", "bad_settings", "oversized"):
+        assert rejected("evaluator/e0", reason) >= 1, (reason, diag.get("amfea/evaluator/e0"))
+    for reason in ("bad_tasks", "unknown_task", "bad_architecture", "non_finite", "bad_parameters"):
+        assert rejected("policy_server", reason) >= 1, (reason, diag.get("amfea/policy_server"))
+    assert rejected("policy_server", "bad_observation") + rejected("policy_server", "no_policy") >= 3
+    assert rejected("arm_sim", "bad_action") >= 2, diag.get("amfea/arm_sim")
+    assert [ok for ok, _ in fuzz["answers"]] == [False, False, False]
+    log = procs.log("evolver")
+    assert "rejected (stale_generation" in log and "rejected (duplicate" in log
+    assert "rejected (oversized" in procs.log("e0")
+    assert_same_as_reference(out, reference)  # nothing of it entered the population
+
+
+def test_episode_faults_get_the_fault_fitness_and_the_evaluator_carries_on(tmp_path):
+    out = tmp_path / "run"
+    env = dict(ros_env(68, tmp_path), AMFEA_INJECT_FAULTS="exception@3,nan_obs@5,unstable@7")
+    procs = Procs(env, tmp_path / "logs")
+    try:
+        procs.node("e0", "evaluator", evaluator_id="e0")
+        evolver = procs.node("evolver", "evolver", output_dir=str(out), tasks="reach-v3", pop_per_task=4,
+                             generations=2, steps=60, seed=1)
+        assert evolver.wait(timeout=180) == 0, procs.log("evolver")
+        alive = procs.procs["e0"].poll() is None
+    finally:
+        procs.stop_all()
+    assert alive
+    log = procs.log("e0")
+    assert "injected fault: exception inside env.step; fitness -1.0 (fault)" in log
+    assert "non-finite observation or reward at step 9; fitness -1.0 (fault)" in log
+    assert "MuJoCo reported an unstable simulation" in log
+    assert log.count("(fault)") == 3
+    assert procs.log("evolver").count("faulted") == 3
+    summary = read_json(out / "summary.json")
+    assert summary["generations"] == 2 and sum(summary["evaluations_by_evaluator"].values()) == 12
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_bringup_within_5_s_without_orphans_or_shm_leaks(tmp_path, sig):
+    shm_before = set(os.listdir("/dev/shm"))
+    out = tmp_path / "run"
+    domain = 69 if sig == signal.SIGINT else 70
+    procs = Procs(ros_env(domain, tmp_path), tmp_path / "logs")
+    try:
+        bringup = procs.start("bringup", [
+            "launch_scripts/bringup.py", "--tasks", "reach-v3,push-v3", "--pop-per-task", "6", "--generations",
+            "500", "--steps", "80", "--evaluators", "2", "--arm", "reach-v3", "--shm", "--domain-id", str(domain),
+            "--out", str(out), "--checkpoint-every", "1000",
+        ])
+        wait_for(lambda: log_generations(out / "run_log.jsonl") >= 2, 120, "generation 1", procs)
+        pids = read_json(out / "pids.json")
+        logged = log_generations(out / "run_log.jsonl")
+        sent = time.monotonic()
+        bringup.send_signal(sig)
+        code = bringup.wait(timeout=30)
+        took = time.monotonic() - sent
+    finally:
+        procs.stop_all()
+    assert code == 128 + sig, procs.log("bringup")
+    assert took <= 5.0, f"bringup took {took:.1f} s to stop"
+    children = {name: pid for name, pid in pids.items() if name != "bringup"}
+    assert set(children) >= {"evolver", "evaluator_0", "evaluator_1", "policy_server", "arm_sim"}
+    for name, pid in children.items():
+        assert not os.path.exists(f"/proc/{pid}"), f"{name} (pid {pid}) still exists"
+    leaked = [f for f in set(os.listdir("/dev/shm")) - shm_before if "fastrtps" in f or "fast_datasharing" in f]
+    assert not leaked, leaked
+    engine = AMFEA.load(out / "checkpoint")  # flushed on stop, although checkpoint_every is 1000
+    assert engine.generation >= logged - 1
+    assert "interrupted by" in procs.log("bringup")
+
+
+def test_isolation_defaults_keep_the_graph_on_localhost_and_a_nonzero_domain():
+    import importlib.util
+
+    from amfea_ros.nodes.common import isolation_defaults
+
+    assert isolation_defaults({}) == ("42", "LOCALHOST")
+    assert isolation_defaults({"ROS_DOMAIN_ID": "7", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == ("7", "SUBNET")
+    spec = importlib.util.spec_from_file_location("bringup", ROOT / "launch_scripts" / "bringup.py")
+    bringup = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bringup)
+    defaults = bringup.parse_args([])
+    assert defaults.domain_id == 42 and defaults.discovery == "LOCALHOST"
