@@ -72,6 +72,40 @@ class Counters:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
 
+def check_reply(msg, run_id: str, leases: dict, evaluators, finished) -> tuple[str, str] | None:
+    """``(reason, explanation)`` when a FitnessBatch cannot be taken, else None. Never raises; a rejected reply
+    changes nothing (its lease stays out until answered properly, timed out or its evaluator vanishes)."""
+    if msg.run_id != run_id:
+        return "foreign_run", f"result for run {msg.run_id[:80]!r} ignored"
+    if msg.lease_id in finished:
+        return "duplicate", f"second reply for lease {msg.lease_id} (from {msg.evaluator_id[:80]!r}) ignored"
+    lease = leases.get(msg.lease_id)
+    if lease is None:
+        return "unknown_lease", f"result for unknown or withdrawn lease {msg.lease_id} ignored"
+    if msg.evaluator_id != lease.evaluator_id:
+        if msg.evaluator_id not in evaluators:
+            return "unknown_evaluator", (f"lease {msg.lease_id}: reply from unknown evaluator "
+                                         f"{msg.evaluator_id[:80]!r}")
+        return "wrong_evaluator", f"lease {msg.lease_id} belongs to {lease.evaluator_id}, not {msg.evaluator_id}"
+    if msg.generation != lease.generation:
+        return "stale_generation", (f"lease {msg.lease_id}: reply for generation {msg.generation}, "
+                                    f"leased in {lease.generation}")
+    n = len(lease.individual_ids)
+    lengths = (len(msg.individual_ids), len(msg.fitness), len(msg.success), len(msg.steps), len(msg.errors))
+    if any(length != n for length in lengths):
+        return "wrong_length", f"lease {msg.lease_id}: lengths {lengths} for {n} individuals"
+    ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
+    if sorted(ids.tolist()) != sorted(lease.individual_ids):
+        return "wrong_ids", f"lease {msg.lease_id}: ids {ids.tolist()[:10]} are not the leased ones"
+    fitness = from_field(msg.fitness, np.float64)
+    if not np.all(np.isfinite(fitness)):
+        return "non_finite", f"lease {msg.lease_id}: NaN/Inf fitness"
+    success = from_field(msg.success, np.float32)
+    if not np.all((success >= 0) & (success <= 1)):
+        return "bad_success", f"lease {msg.lease_id}: success outside [0, 1]: {success.tolist()[:10]}"
+    return None
+
+
 class EvolverNode(Node):
     def __init__(self) -> None:
         super().__init__("evolver")
@@ -223,37 +257,7 @@ class EvolverNode(Node):
             self.complete(record, tell_time)
 
     def check_fitness(self, msg) -> tuple[str, str] | None:
-        """``(reason, explanation)`` when a reply cannot be taken, else None. Never raises; a rejected reply changes
-        nothing (its lease stays out until answered properly, timed out or its evaluator vanishes)."""
-        if msg.run_id != self.run_id:
-            return "foreign_run", f"result for run {msg.run_id[:80]!r} ignored"
-        if msg.lease_id in self.finished_leases:
-            return "duplicate", f"second reply for lease {msg.lease_id} (from {msg.evaluator_id[:80]!r}) ignored"
-        lease = self.leases.get(msg.lease_id)
-        if lease is None:
-            return "unknown_lease", f"result for unknown or withdrawn lease {msg.lease_id} ignored"
-        if msg.evaluator_id != lease.evaluator_id:
-            if msg.evaluator_id not in self.evaluators:
-                return "unknown_evaluator", (f"lease {msg.lease_id}: reply from unknown evaluator "
-                                             f"{msg.evaluator_id[:80]!r}")
-            return "wrong_evaluator", f"lease {msg.lease_id} belongs to {lease.evaluator_id}, not {msg.evaluator_id}"
-        if msg.generation != lease.generation:
-            return "stale_generation", (f"lease {msg.lease_id}: reply for generation {msg.generation}, "
-                                        f"leased in {lease.generation}")
-        n = len(lease.individual_ids)
-        lengths = (len(msg.individual_ids), len(msg.fitness), len(msg.success), len(msg.steps), len(msg.errors))
-        if any(length != n for length in lengths):
-            return "wrong_length", f"lease {msg.lease_id}: lengths {lengths} for {n} individuals"
-        ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
-        if sorted(ids.tolist()) != sorted(lease.individual_ids):
-            return "wrong_ids", f"lease {msg.lease_id}: ids {ids.tolist()[:10]} are not the leased ones"
-        fitness = from_field(msg.fitness, np.float64)
-        if not np.all(np.isfinite(fitness)):
-            return "non_finite", f"lease {msg.lease_id}: NaN/Inf fitness"
-        success = from_field(msg.success, np.float32)
-        if not np.all((success >= 0) & (success <= 1)):
-            return "bad_success", f"lease {msg.lease_id}: success outside [0, 1]: {success.tolist()[:10]}"
-        return None
+        return check_reply(msg, self.run_id, self.leases, self.evaluators, self.finished_leases)
 
     def _reject(self, reason: str, text: str) -> None:
         self.counters.reject(reason)

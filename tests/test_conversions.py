@@ -1,0 +1,126 @@
+"""Property-based tests of the message <-> array conversions and of the input validators (hypothesis)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from amfea_ros.transport.convert import TYPECODES, float_or_none, from_field, optional_float, task_slug, to_field
+
+DTYPES = list(TYPECODES)
+
+
+@given(st.sampled_from(DTYPES).flatmap(lambda dt: hnp.arrays(dt, hnp.array_shapes(max_dims=1, max_side=300))))
+def test_to_field_from_field_round_trip_is_exact(values):
+    dtype = values.dtype.type
+    field = to_field(values, dtype)
+    back = from_field(field, dtype)
+    assert len(field) == values.size and back.dtype == values.dtype
+    assert back.tobytes() == values.tobytes()  # bit for bit: NaN payloads, -0.0, Inf and subnormals included
+
+
+@given(hnp.arrays(np.float64, hnp.array_shapes(min_dims=2, max_dims=3, max_side=12)))
+def test_to_field_flattens_row_major(values):
+    with np.errstate(over="ignore"):  # float64 beyond float32's range becomes Inf, in both
+        expected = values.astype(np.float32).ravel()
+        np.testing.assert_array_equal(from_field(to_field(values, np.float32), np.float32), expected)
+
+
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=50))
+def test_from_field_accepts_plain_lists(values):
+    np.testing.assert_array_equal(from_field(values, np.float64), np.asarray(values, dtype=np.float64))
+
+
+@given(st.one_of(st.none(), st.floats(allow_nan=False)))
+def test_optional_float_round_trip(value):
+    assert float_or_none(optional_float(value)) == value
+
+
+@given(st.integers(0, 49), st.integers(0, 999), st.booleans())
+def test_task_slug_is_a_legal_ros_name_segment(task_index, index, duplicated):
+    import re
+
+    from amfea_ros.core import MT50
+
+    slug = task_slug(MT50[task_index], index, duplicated)
+    assert re.fullmatch(r"[a-z][a-z0-9_]*", slug) and slug.endswith(f"_{index}") == duplicated or (
+        not duplicated and slug == MT50[task_index].replace("-", "_"))
+
+
+# -- validators: any message gives an answer, never an exception -----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def ros_types():
+    pytest.importorskip("rclpy")
+    from amfea_ros.transport.interfaces import available, import_messages
+
+    if not available():
+        pytest.skip("amfea_msgs not built")
+    return import_messages()
+
+
+lease_fields = st.fixed_dictionaries({
+    "task": st.one_of(st.sampled_from(["reach-v3", "push-v3"]), st.text(max_size=20)),
+    "architecture": st.lists(st.integers(0, 2**32 - 1), max_size=6),
+    "individual_ids": st.lists(st.integers(0, 2**64 - 1), max_size=4),
+    "parameters": hnp.arrays(np.float32, st.integers(0, 3000)),
+    "activation": st.sampled_from(["tanh", "relu", "", "sigmoid"]),
+    "episodes": st.integers(0, 2**32 - 1), "steps": st.integers(0, 2**32 - 1),
+    "goals": st.sampled_from(["fixed", "random", "other"]),
+    "episode_seeds": st.lists(st.integers(0, 2**64 - 1), max_size=3),
+    "early_success_bonus": st.floats(),
+})
+
+
+@settings(max_examples=300, suppress_health_check=[HealthCheck.function_scoped_fixture], deadline=None)
+@given(fields=lease_fields)
+def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(ros_types, fields):
+    from amfea_ros.nodes.evaluator import validate_lease
+    from amfea_ros.policy.mlp import param_count
+
+    msgs, _ = ros_types
+    msg = msgs.GenotypeBatch()
+    for key, value in fields.items():
+        if key in ("architecture",):
+            value = to_field(value, np.uint32)
+        elif key in ("individual_ids", "episode_seeds"):
+            value = to_field(value, np.uint64)
+        elif key == "parameters":
+            value = to_field(value, np.float32)
+        setattr(msg, key, value)
+    problem = validate_lease(msg, 10_000)
+    if problem is None:  # then it really can be evaluated
+        arch = list(fields["architecture"])
+        assert fields["task"] in ("reach-v3", "push-v3") and arch[0] == 39 and arch[-1] == 4
+        assert len(fields["parameters"]) == len(fields["individual_ids"]) * param_count(arch)
+        assert np.all(np.isfinite(fields["parameters"])) and not math.isinf(fields["early_success_bonus"])
+        assert 1 <= fields["episodes"] and 1 <= fields["steps"]
+    else:
+        reason, text = problem
+        assert reason and text
+
+
+@settings(max_examples=200, suppress_health_check=[HealthCheck.function_scoped_fixture], deadline=None)
+@given(n=st.integers(0, 4), fit=st.lists(st.floats(), max_size=5), suc=st.lists(st.floats(width=32), max_size=5),
+       gen=st.integers(0, 3), lease_id=st.integers(0, 3), evaluator=st.sampled_from(["e0", "e1", "x", ""]),
+       run=st.sampled_from(["run", "other"]))
+def test_evolver_reply_check_never_raises_and_passes_only_clean_replies(ros_types, n, fit, suc, gen, lease_id,
+                                                                       evaluator, run):
+    from amfea_ros.nodes.evolver import Lease, check_reply
+
+    msgs, _ = ros_types
+    leases = {1: Lease(1, "e0", [10, 11], 0.0, 2)}
+    msg = msgs.FitnessBatch()
+    msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = run, gen, lease_id, evaluator
+    msg.individual_ids = to_field([10, 11, 12, 13][:n], np.uint64)
+    msg.fitness = to_field(fit, np.float64)
+    msg.success = to_field(suc, np.float32)
+    msg.steps = to_field([5] * n, np.uint32)
+    msg.errors = [""] * n
+    problem = check_reply(msg, "run", leases, {"e0", "e1"}, finished=[3])
+    clean = (run == "run" and lease_id == 1 and evaluator == "e0" and gen == 2 and n == 2 and len(fit) == 2
+             and len(suc) == 2 and all(math.isfinite(f) for f in fit) and all(0 <= s <= 1 for s in suc))
+    assert (problem is None) == clean, problem
