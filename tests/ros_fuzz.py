@@ -140,6 +140,7 @@ def main(out_path: str, timeout: float) -> None:
                     state["answers"].append([future.result().ok, future.result().message])
         state["sent"].append("policy_server")
 
+    print("ready", flush=True)  # the test starts the evolver only after this
     deadline = time.monotonic() + timeout
     last_beat, attacked_evolver, finished_at = 0.0, False, None
     while time.monotonic() < deadline:

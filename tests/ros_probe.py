@@ -33,6 +33,7 @@ def listen(out_dir, k, timeout):
     node.create_subscription(Float32MultiArray, "/amfea/rmp", on_rmp, qos.LATCHED)
     node.create_subscription(String, "/amfea/tasks", lambda m: got.__setitem__("tasks", m.data), qos.LATCHED)
     node.create_subscription(msgs.BestPolicy, "/amfea/best_policy", on_best, qos.LATCHED_MANY)
+    print("ready", flush=True)  # the test starts the graph only after this
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)

@@ -14,7 +14,7 @@ from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 pytestmark = pytest.mark.slow
 
-SETTINGS = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=8, steps=80, seed=5)
+SETTINGS = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=8, steps=150, seed=5)
 """One small run shared by the tests below; its no-ROS reference is computed once."""
 
 
@@ -108,8 +108,9 @@ def test_bad_input_on_every_topic_and_service_is_rejected_counted_and_changes_no
     try:
         procs.node("e0", "evaluator", evaluator_id="e0", max_parameters=200_000)
         procs.node("policy_server", "policy_server")
-        procs.node("arm", "arm_sim", task="reach-v3", seed=5, steps=80)
+        procs.node("arm", "arm_sim", task="reach-v3", seed=5, steps=150)
         procs.start("fuzz", ["tests/ros_fuzz.py", str(tmp_path / "fuzz.json"), "150"])
+        wait_for(lambda: "ready" in procs.log("fuzz"), 60, "the fuzzer to start", procs)
         evolver = procs.node("evolver", "evolver", output_dir=str(out), lease_size=2, evaluator_timeout_s=1.5,
                              linger_s=6.0, **SETTINGS)
         assert evolver.wait(timeout=300) == 0, procs.log("evolver")

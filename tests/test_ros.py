@@ -21,6 +21,7 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
     tasks = ["reach-v3", "drawer-close-v3", "button-press-topdown-v3"]
     try:
         procs.start("probe", ["tests/ros_probe.py", "listen", str(tmp_path), "3", "120"])
+        wait_for(lambda: "ready" in procs.log("probe"), 60, "the probe to subscribe", procs)
         bringup = procs.start("bringup", [
             "launch_scripts/bringup.py", "--tasks", ",".join(tasks), "--pop-per-task", "6", "--generations", "3",
             "--steps", "60", "--evaluators", "2", "--domain-id", "61", "--out", str(tmp_path / "run"),
