@@ -55,7 +55,8 @@ def strip(records):
 
 
 def test_evaluators_share_work_late_joiner_gets_work_and_result_is_deterministic(tmp_path):
-    common = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=10, steps=100, seed=4, lease_size=2)
+    # long enough that an evaluator started after generation 1 still finds work on a fast machine
+    common = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=30, steps=150, seed=4, lease_size=2)
     runs = {}
     for name, domain, evaluators in (("many", 62, 2), ("one", 63, 1)):
         out = tmp_path / name
@@ -74,7 +75,7 @@ def test_evaluators_share_work_late_joiner_gets_work_and_result_is_deterministic
                       read_json(out / "summary.json"))
     by_eval = runs["many"][2]["evaluations_by_evaluator"]
     assert set(by_eval) == {"e0", "e1", "e2"} and all(n > 0 for n in by_eval.values()), by_eval
-    assert sum(by_eval.values()) == 12 * 11  # every individual evaluated exactly once
+    assert sum(by_eval.values()) == 12 * 31  # every individual evaluated exactly once
     assert strip(runs["many"][0]) == strip(runs["one"][0])
     for key in ("pop_genes", "pop_ids", "pop_fitness", "rmp"):
         np.testing.assert_array_equal(runs["many"][1][key], runs["one"][1][key])
