@@ -193,7 +193,10 @@ def test_signal_stops_bringup_within_5_s_without_orphans_or_shm_leaks(tmp_path, 
     assert set(children) >= {"evolver", "evaluator_0", "evaluator_1", "policy_server", "arm_sim"}
     for name, pid in children.items():
         assert not os.path.exists(f"/proc/{pid}"), f"{name} (pid {pid}) still exists"
-    leaked = [f for f in set(os.listdir("/dev/shm")) - shm_before if "fastrtps" in f or "fast_datasharing" in f]
+    # Fast DDS keeps one small lock file per port (fastrtps_port<N>, reused by the next participant on that port,
+    # also after a clean exit); what a dirty exit leaks are the memory segments: none may be left.
+    new = set(os.listdir("/dev/shm")) - shm_before
+    leaked = [f for f in new if ("fastrtps_" in f and "fastrtps_port" not in f) or "fast_datasharing" in f]
     assert not leaked, leaked
     engine = AMFEA.load(out / "checkpoint")  # flushed on stop, although checkpoint_every is 1000
     assert engine.generation >= logged - 1
