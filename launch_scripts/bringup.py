@@ -140,7 +140,14 @@ def main(argv=None) -> int:
     mean = sum(summary["best_success"]) / len(summary["best_success"])
     print(f"  mean best success {mean:.2f} after {summary['generations']} generations, "
           f"{summary['env_steps_total']} env steps, {time.monotonic() - started:.0f} s")
-    print(f"results: {out} (run_log.jsonl, checkpoint, best/, summary.json, logs/)")
+    try:
+        from amfea_ros.figures import render
+
+        figures = render(out)
+        print(f"figures: {', '.join(str(f) for f in figures)}")
+    except ImportError:
+        print("figures: matplotlib is not installed (pip install -e '.[analysis]'), none written")
+    print(f"results: {out} (run_log.jsonl, checkpoint, best/, summary.json, figures/, logs/)")
     return 0
 
 

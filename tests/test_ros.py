@@ -48,6 +48,8 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
         assert res.fitness == pytest.approx(best["fitness"], rel=1e-9), task
     log = read_records(tmp_path / "run" / "run_log.jsonl")
     assert [r["generation"] for r in log] == [0, 1, 2, 3]
+    for name in ("transfer_bubbles.png", "rmp_final.png", "rmp_generations.png", "success.png"):
+        assert (tmp_path / "run" / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
 
 def strip(records):

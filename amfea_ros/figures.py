@@ -1,0 +1,189 @@
+"""Figures of a run, rendered from its run log (matplotlib, PNG):
+
+- ``transfer_bubbles.png`` — the transfer bubble matrix of the paper's Fig. 3: helping task (x) × helped task (y),
+  one bubble per layer, its area the number of crossovers through that layer that improved the helped task's child
+  over its parent, summed over the run (own-task crossovers on the diagonal are left out);
+- ``rmp_final.png`` — the final RMP tensor as one K × K heatmap per layer;
+- ``rmp_generations.png`` — per layer, every task pair's rmp over generations (rows: pairs k -> k');
+- ``success.png`` — best success per task over generations, and the mean against env steps.
+
+    python -m amfea_ros.figures runs/mt10                # writes the PNGs into runs/mt10/figures/
+    python -m amfea_ros.figures runs/mt10 --out docs/figures/mt10
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from .runlog import read_records
+
+FIGURES = ("transfer_bubbles.png", "rmp_final.png", "rmp_generations.png", "success.png")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, no display needed
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _labels(tasks: list[str]) -> list[str]:
+    short = [t.removesuffix("-v3") for t in tasks]
+    return [f"{s} #{short[:i].count(s) + 1}" if short.count(s) > 1 else s for i, s in enumerate(short)]
+
+
+def transfer_counts(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """Summed (improvements, crossovers) per (helped, helping, layer) over the run."""
+    improved = sum(np.asarray(r["improvements"], dtype=np.int64) for r in records if "improvements" in r)
+    crossed = sum(np.asarray(r["crossovers"], dtype=np.int64) for r in records if "crossovers" in r)
+    return np.asarray(improved), np.asarray(crossed)
+
+
+def transfer_bubbles(records: list[dict], path: Path, title: str = "") -> None:
+    plt = _pyplot()
+    tasks = _labels(records[-1]["tasks"])
+    improved, _ = transfer_counts(records)
+    k, _, layers = improved.shape
+    fig, ax = plt.subplots(figsize=(max(6.5, 2.5 + 0.75 * k), max(4.5, 1.5 + 0.6 * k)))
+    colors = plt.get_cmap("viridis")(np.linspace(0.05, 0.9, layers))
+    top = max(1, int(max((improved[h, g].max() for h in range(k) for g in range(k) if h != g), default=1)))
+    for layer in range(layers):
+        xs, ys, sizes = [], [], []
+        for helped in range(k):
+            for helping in range(k):
+                n = improved[helped, helping, layer]
+                if helped != helping and n > 0:
+                    xs.append(helping + (layer - (layers - 1) / 2) * 0.8 / layers)
+                    ys.append(helped)
+                    sizes.append(400.0 * n / top)
+        ax.scatter(xs, ys, s=sizes, color=colors[layer], alpha=0.75, label=f"layer {layer + 1}", linewidths=0)
+    ax.set_xticks(range(k), tasks, rotation=60, ha="right")
+    ax.set_yticks(range(k), tasks)
+    ax.set_xlim(-0.6, k - 0.4)
+    ax.set_ylim(k - 0.4, -0.6)
+    ax.set_xlabel("helping task")
+    ax.set_ylabel("helped task")
+    ax.grid(True, alpha=0.2)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, markerscale=0.5, title="bubble area:\n"
+              f"improving transfers\n(largest = {top})", title_fontsize=8)
+    ax.set_title(title or "Successful inter-task transfers per layer")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def rmp_final(records: list[dict], path: Path, title: str = "") -> None:
+    plt = _pyplot()
+    tasks = _labels(records[-1]["tasks"])
+    rmp = np.asarray(records[-1]["rmp"], dtype=float)
+    k, _, layers = rmp.shape
+    cols = min(layers, 3)
+    rows = -(-layers // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols + 1.2, 3.0 * rows + 0.6), squeeze=False)
+    for layer in range(rows * cols):
+        ax = axes[layer // cols][layer % cols]
+        if layer >= layers:
+            ax.axis("off")
+            continue
+        image = ax.imshow(rmp[:, :, layer], vmin=0, vmax=1, cmap="magma")
+        ax.set_title(f"layer {layer + 1}", fontsize=9)
+        ticks = range(k) if k <= 12 else []
+        ax.set_xticks(ticks, [tasks[i] for i in ticks], rotation=90, fontsize=6)
+        ax.set_yticks(ticks, [tasks[i] for i in ticks], fontsize=6)
+    fig.colorbar(image, ax=axes, shrink=0.7, label="rmp (row: task, column: mate task)")
+    fig.suptitle(title or f"RMP after generation {records[-1]['generation']}")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def rmp_generations(records: list[dict], path: Path, title: str = "") -> None:
+    plt = _pyplot()
+    tasks = _labels(records[-1]["tasks"])
+    rmp = np.asarray([r["rmp"] for r in records], dtype=float)  # G x K x K x L
+    gens = [r["generation"] for r in records]
+    _, k, _, layers = rmp.shape
+    pairs = [(a, b) for a in range(k) for b in range(k) if a != b]
+    fig, axes = plt.subplots(1, layers, figsize=(2.6 * layers + 2.4, max(3.2, 1.8 + 0.09 * len(pairs))),
+                             squeeze=False)
+    fig.subplots_adjust(top=0.82, left=0.16, bottom=0.2)
+    for layer in range(layers):
+        ax = axes[0][layer]
+        grid = np.array([[rmp[g, a, b, layer] for g in range(len(gens))] for a, b in pairs])
+        image = ax.imshow(grid, vmin=0, vmax=1, aspect="auto", cmap="magma", interpolation="nearest",
+                          extent=(gens[0] - 0.5, gens[-1] + 0.5, len(pairs) - 0.5, -0.5))
+        ax.set_title(f"layer {layer + 1}", fontsize=9)
+        ax.set_xlabel("generation")
+        if layer == 0 and len(pairs) <= 40:
+            ax.set_yticks(range(len(pairs)), [f"{tasks[a]} <- {tasks[b]}" for a, b in pairs], fontsize=6)
+        elif layer == 0:
+            ax.set_ylabel(f"{len(pairs)} task pairs (k, k')")
+            ax.set_yticks([])
+        else:
+            ax.set_yticks([])
+    fig.colorbar(image, ax=axes, shrink=0.8, label="rmp")
+    fig.suptitle(title or "RMP of every task pair over generations")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def success(records: list[dict], path: Path, title: str = "") -> None:
+    plt = _pyplot()
+    tasks = _labels(records[-1]["tasks"])
+    gens = [r["generation"] for r in records]
+    best = np.asarray([r["best_success"] for r in records], dtype=float)
+    steps = np.asarray([r.get("env_steps_total", 0) for r in records], dtype=float)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    cmap = plt.get_cmap("tab20" if len(tasks) > 10 else "tab10")
+    for k, name in enumerate(tasks):
+        jitter = (k - len(tasks) / 2) * 0.004  # overlapping 0/1 lines stay visible
+        a1.plot(gens, best[:, k] + jitter, color=cmap(k % cmap.N), lw=1.2, label=name)
+    a1.set_xlabel("generation")
+    a1.set_ylabel("success of the best individual")
+    a1.set_ylim(-0.05, 1.05)
+    if len(tasks) <= 12:
+        a1.legend(fontsize=7, ncol=2)
+    a2.plot(steps, best.mean(axis=1), color="k")
+    a2.set_xlabel("env steps")
+    a2.set_ylabel("mean over tasks")
+    a2.set_ylim(-0.05, 1.05)
+    a2.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+    fig.suptitle(title or "Success per task")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def render(run_dir: str | Path, out_dir: str | Path | None = None, title: str = "") -> list[Path]:
+    """Write every figure of ``run_dir``'s run log; returns the paths. Raises ValueError on an empty log."""
+    run_dir = Path(run_dir)
+    records = read_records(run_dir / "run_log.jsonl")
+    if not records:
+        raise ValueError(f"{run_dir / 'run_log.jsonl'} has no generation records")
+    out = Path(out_dir) if out_dir is not None else run_dir / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    prefix = f"{title}: " if title else ""
+    transfer_bubbles(records, out / FIGURES[0], prefix + "successful inter-task transfers per layer")
+    rmp_final(records, out / FIGURES[1], prefix + f"RMP after generation {records[-1]['generation']}")
+    rmp_generations(records, out / FIGURES[2], prefix + "RMP of every task pair over generations")
+    success(records, out / FIGURES[3], prefix + "success per task")
+    return [out / name for name in FIGURES]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dir")
+    p.add_argument("--out", default=None, help="output folder (default: RUN_DIR/figures)")
+    p.add_argument("--title", default="")
+    a = p.parse_args(argv)
+    for path in render(a.run_dir, a.out, a.title):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
