@@ -208,7 +208,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=1, help="E, episodes per evaluation")
     p.add_argument("--steps", type=int, default=150, help="S, steps per episode")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--variant", default="adaptive", help="adaptive | no_transfer | full_transfer | mfea")
+    p.add_argument("--variant", default="adaptive", help="adaptive | no_transfer | full_transfer | mfea | improved")
     p.add_argument("--sbx-variant", default="authors", choices=["authors", "textbook"])
     p.add_argument("--init-weight-scale", type=float, default=0.1, help="initial weights in +-this; <=0: whole box")
     p.add_argument("--shared-layers", type=int, default=None, help="phi_sh (default: every layer position)")

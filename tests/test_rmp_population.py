@@ -88,3 +88,17 @@ def test_engine_never_loses_a_task_best():
     best = np.array([r["best_fitness"] for r in records])
     assert np.all(np.diff(best, axis=0) >= 0)
     assert np.all(np.bincount(eng.population["skill"]) == 6)
+
+
+def test_improved_selection_ranks_success_first_and_passes_over_clones():
+    from amfea_ros.core.population import elitist_selection
+
+    skill = np.zeros(6, dtype=np.int64)
+    fitness = np.array([100.0, 100.0, 100.0, 50.0, 40.0, 30.0])
+    success = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    ids = np.arange(6)
+    paper = elitist_selection(skill, fitness, ids, [3])
+    assert paper.tolist() == [0, 1, 2]  # three clones of the best return
+    improved = elitist_selection(skill, fitness, ids, [3], success=success, distinct=True)
+    assert improved.tolist() == [5, 0, 3]  # the successful one first, then one clone, then the next distinct
+    assert elitist_selection(skill, fitness, ids, [5], distinct=True).tolist() == [0, 3, 4, 5, 1]  # clones fill up

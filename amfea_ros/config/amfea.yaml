@@ -8,7 +8,7 @@ evolver:
     episodes: 1                # E
     steps: 150                 # S
     seed: 0
-    variant: "adaptive"        # adaptive | no_transfer | full_transfer | mfea
+    variant: "adaptive"        # adaptive | no_transfer | full_transfer | mfea | improved
     sbx_variant: "authors"     # authors | textbook
     init_weight_scale: 0.1     # initial weights in +-this; <= 0: genes over the whole box
     shared_layers: -1          # phi_sh; -1: every layer position

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import AMFEAConfig
+from .config import ADAPTIVE_VARIANTS, AMFEAConfig
 from .operators import polynomial_mutation, sbx
 from .population import elitist_selection, factorial_ranks
 from .rmp import initial_rmp, update_rmp, valid_layers
@@ -92,9 +92,8 @@ class AMFEA:
     # -- setup --------------------------------------------------------------------------------------------------------
     def _initial_off_diagonal(self) -> float:
         variant = self.config.variant
-        return {"adaptive": self.config.rmp_init, "no_transfer": 0.0, "full_transfer": 1.0}.get(
-            variant, self.config.mfea_rmp
-        )
+        return {"adaptive": self.config.rmp_init, "improved": self.config.rmp_init, "no_transfer": 0.0,
+                "full_transfer": 1.0}.get(variant, self.config.mfea_rmp)
 
     def _initial_genes(self, n: int) -> np.ndarray:
         lo, hi = self.space.gene_bounds
@@ -258,12 +257,13 @@ class AMFEA:
         skill[child_a[crossed]] = np.where(pick_b[crossed, 0], tb[crossed], ta[crossed])
         skill[child_b[crossed]] = np.where(pick_b[crossed, 1], tb[crossed], ta[crossed])
         mutate = np.ones(n, dtype=bool)
-        if cfg.variant != "mfea":  # A-MFEA-RL: mutation *instead of* crossover, never both
+        prob = self.mutation_prob
+        if cfg.variant == "improved":  # every child, with a stronger rate
+            prob = min(1.0, cfg.improved_mutation_genes / space.dim)
+        elif cfg.variant != "mfea":  # A-MFEA-RL: mutation *instead of* crossover, never both
             mutate[child_a[crossed]] = mutate[child_b[crossed]] = False
         for i in np.flatnonzero(mutate):
-            genes[i] = polynomial_mutation(
-                rng, genes[i], eta=cfg.mutation_eta, prob=self.mutation_prob, bounds=space.gene_bounds
-            )
+            genes[i] = polynomial_mutation(rng, genes[i], eta=cfg.mutation_eta, prob=prob, bounds=space.gene_bounds)
 
         # Each crossed child is compared with the parent whose skill factor it inherited (its base parent when both
         # parents share it); the other parent is the "helping" one.
@@ -301,9 +301,12 @@ class AMFEA:
                 r, layer = np.nonzero(batch["mask"][rows][sel])
                 np.add.at(counts, (helped[sel][r], helping[sel][r], layer), 1)
             # Lines 28-29: P' = P u Q, keep the best P_k of every task by scalar fitness.
-            merged = {key: np.concatenate([self.population[key], batch[key]]) for key in ("skill", "fitness", "ids")}
+            merged = {key: np.concatenate([self.population[key], batch[key]])
+                      for key in ("skill", "fitness", "ids", "success")}
+            improved_variant = self.config.variant == "improved"
             keep = elitist_selection(
-                merged["skill"], merged["fitness"], merged["ids"], [self.config.pop_per_task] * k
+                merged["skill"], merged["fitness"], merged["ids"], [self.config.pop_per_task] * k,
+                success=merged["success"] if improved_variant else None, distinct=improved_variant,
             )
             # P' is written in place: the offspring that survive take the rows of the parents that did not (the
             # population's row order carries no meaning; pairing permutes it anyway).
@@ -314,7 +317,7 @@ class AMFEA:
                 self.population[key][dropped] = batch[key][from_new]
             self._spare_genes = batch["genes"]  # the next offspring batch is written into it
             # Line 30: eq. (5).
-            if self.config.variant == "adaptive":
+            if self.config.variant in ADAPTIVE_VARIANTS:
                 cfg = self.config
                 self.rmp = update_rmp(
                     self.rmp, improved, worsened, self.valid,

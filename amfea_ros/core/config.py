@@ -6,10 +6,17 @@ from dataclasses import asdict, dataclass, fields
 
 from .operators import SBX_VARIANTS
 
-VARIANTS = ("adaptive", "no_transfer", "full_transfer", "mfea")
+VARIANTS = ("adaptive", "no_transfer", "full_transfer", "mfea", "improved")
 """``adaptive``: A-MFEA-RL (eq. 4-5). ``no_transfer``: rmp 0 between different tasks. ``full_transfer``: rmp 1 between
 different tasks on every layer both have. ``mfea``: classic MFEA, a fixed scalar rmp (``mfea_rmp``) deciding SBX over
-the whole genotype, always followed by mutation. The last three never update the tensor."""
+the whole genotype, always followed by mutation. These three never update the tensor.
+``improved`` (not in the paper; docs/algorithm.md): A-MFEA-RL's adaptive transfer plus three changes against the
+failure modes of the faithful operators: selection ranks successful individuals before unsuccessful ones (then by
+fitness), drops behavioural clones (equal fitness within a task: with fixed goals an episode is deterministic) before
+selection unless places would stay empty, and mutates every child, crossed or not, with ``improved_mutation_genes``
+genes on average."""
+ADAPTIVE_VARIANTS = ("adaptive", "improved")
+"""Variants that learn the RMP tensor with eq. (5)."""
 
 
 @dataclass(frozen=True)
@@ -44,6 +51,8 @@ class AMFEAConfig:
     """Per-gene mutation probability; ``None`` means 1/D with D the genotype size."""
     init_weight_scale: float | None = 0.1
     """Initial parameters uniform in +-this (genes near the box centre); ``None`` draws genes over the whole box."""
+    improved_mutation_genes: float = 4.0
+    """``improved`` only: expected genes mutated per child (per-gene probability this / D), crossed children too."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -61,6 +70,8 @@ class AMFEAConfig:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.mutation_prob is not None and not 0.0 <= self.mutation_prob <= 1.0:
             raise ValueError(f"mutation_prob must be in [0, 1] or None, got {self.mutation_prob}")
+        if self.improved_mutation_genes < 0:
+            raise ValueError(f"improved_mutation_genes must be >= 0, got {self.improved_mutation_genes}")
         if self.init_weight_scale is not None and self.init_weight_scale <= 0:
             raise ValueError(f"init_weight_scale must be > 0 or None, got {self.init_weight_scale}")
 

@@ -29,17 +29,37 @@ def scalar_fitness(skill_factor: np.ndarray, fitness: np.ndarray, ids: np.ndarra
 
 
 def elitist_selection(
-    skill_factor: np.ndarray, fitness: np.ndarray, ids: np.ndarray, pop_per_task: Sequence[int]
+    skill_factor: np.ndarray,
+    fitness: np.ndarray,
+    ids: np.ndarray,
+    pop_per_task: Sequence[int],
+    *,
+    success: np.ndarray | None = None,
+    distinct: bool = False,
 ) -> np.ndarray:
     """Indices of the survivors of P u Q: the ``pop_per_task[k]`` best of every task k by scalar fitness.
 
-    Survivors are returned grouped by task and sorted by rank within a task.
+    Survivors are returned grouped by task and sorted by rank within a task. The paper's selection is the default;
+    two options serve the ``improved`` variant: ``success`` ranks individuals with success > 0 before the others
+    (fitness decides within each group), and ``distinct`` passes over candidates whose fitness equals that of a
+    better-ranked one of the same task (clones), taking them only if places would otherwise stay empty.
     """
-    ranks = factorial_ranks(skill_factor, fitness, ids)
+    key = fitness if success is None else fitness + np.where(np.asarray(success) > 0, _SUCCESS_FIRST, 0.0)
+    ranks = factorial_ranks(skill_factor, key, ids)
     keep = []
     for task, size in enumerate(pop_per_task):
         members = np.flatnonzero(skill_factor == task)
         if members.size < size:
             raise ValueError(f"task {task} has {members.size} candidates for {size} places")
-        keep.append(members[np.argsort(ranks[members])][:size])
+        ordered = members[np.argsort(ranks[members])]
+        if distinct:
+            _, first = np.unique(fitness[ordered], return_index=True)
+            unique = np.zeros(ordered.size, dtype=bool)
+            unique[first] = True  # the best-ranked of each fitness value
+            ordered = np.concatenate([ordered[unique], ordered[~unique]])
+        keep.append(ordered[:size])
     return np.concatenate(keep)
+
+
+_SUCCESS_FIRST = 1e9
+"""Added to the selection key of successful individuals: above any Metaworld return (at most 10 per step)."""
