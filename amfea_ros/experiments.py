@@ -1,0 +1,224 @@
+"""The research questions of the paper as experiments: a config per (experiment, budget) and one command each.
+
+    python -m amfea_ros.experiments list
+    python -m amfea_ros.experiments run rq4 --budget smoke            # runs, then writes tables and figures
+    python -m amfea_ros.experiments report rq4 --budget smoke         # tables and figures again from finished runs
+
+Runs go through the runner (``python -m amfea_ros.runner``: the engine, the evaluation code and the worker pool the
+evaluator nodes use) into ``runs/experiments/<experiment>/<budget>/<run>/``; a run already complete there is not run
+again, an interrupted one resumes from its checkpoint. ``report`` writes the small summaries (CSV/JSON) into
+``docs/results/`` and the figures into ``docs/figures/<experiment>_<budget>/``; docs/results.md quotes them.
+
+Budgets (P_k individuals per task, generations, S steps, E episodes):
+
+- ``smoke`` — minutes on 2 cores: P_k 10, 30 generations, S 150, E 1 (3 with random goals);
+- ``laptop`` — the ≤ 2-hour run: P_k 30, 400 generations, S 200, E 1;
+- ``paper`` — Table II: P_k 60, 1000 generations (600 for RQ1), S 200, E 300 — for a cluster.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .runlog import read_records
+
+RQ1_TASKS = ["reach-v3", "drawer-close-v3", "button-press-v3", "door-open-v3", "window-close-v3"] * 2
+VARIANT_ORDER = ("adaptive", "no_transfer", "full_transfer", "mfea", "improved")
+
+
+@dataclass(frozen=True)
+class Budget:
+    pop_per_task: int
+    generations: int
+    steps: int
+    episodes: int
+    random_episodes: int
+
+
+BUDGETS = {
+    "smoke": Budget(10, 30, 150, 1, 3),
+    "laptop": Budget(30, 400, 200, 1, 3),
+    "paper": Budget(60, 1000, 200, 300, 300),
+}
+
+
+@dataclass(frozen=True)
+class Run:
+    name: str
+    tasks: str
+    goals: str = "fixed"
+    variant: str = "adaptive"
+    seed: int = 0
+    early_success_bonus: float | None = None
+    pop_per_task: int | None = None  # overrides of the budget
+    generations: int | None = None
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    question: str
+    runs: tuple[Run, ...] = field(default_factory=tuple)
+
+
+def _rq4_runs(seeds=(0, 1, 2)) -> tuple[Run, ...]:
+    return tuple(Run(f"{v}_s{s}", "MT10", variant=v, seed=s) for v in VARIANT_ORDER for s in seeds)
+
+
+EXPERIMENTS = {
+    "rq1": Experiment("rq1", "RQ1: five tasks twice each (K = 10): which tasks help which, per layer",
+                      (Run("twins", ",".join(RQ1_TASKS)),)),
+    "rq2": Experiment("rq2", "RQ2: MT10 with fixed goals and with goals randomized every generation (MT-10-R)",
+                      (Run("mt10_fixed", "MT10"), Run("mt10_random", "MT10", goals="random"))),
+    "rq3": Experiment("rq3", "RQ3: MT50 at a reduced budget",
+                      (Run("mt50", "MT50", pop_per_task=4, generations=20),)),
+    "rq4": Experiment("rq4", "RQ4: adaptive vs no transfer vs full transfer vs MFEA (rmp 0.3) vs improved, "
+                             "equal env-step budget, 3 seeds", _rq4_runs()),
+    "rq5": Experiment("rq5", "RQ5: train_time vs eval_time per generation for one task, MT10 and MT50",
+                      (Run("single", "reach-v3"), Run("mt10", "MT10"),
+                       Run("mt50", "MT50", pop_per_task=4, generations=10))),
+    "ladder": Experiment("ladder", "Budget ladder: MT10 fixed goals, return fitness and early-success bonus",
+                         (Run("return", "MT10"), Run("bonus", "MT10", early_success_bonus=10.0))),
+}
+
+
+def run_dir(root: Path, experiment: str, budget: str, run: Run) -> Path:
+    return root / experiment / budget / run.name
+
+
+def run_args(run: Run, budget: Budget, out: Path, workers: int | None) -> list[str]:
+    episodes = budget.random_episodes if run.goals == "random" else budget.episodes
+    args = ["--tasks", run.tasks, "--goals", run.goals, "--variant", run.variant, "--seed", str(run.seed),
+            "--pop-per-task", str(run.pop_per_task or budget.pop_per_task),
+            "--generations", str(run.generations or budget.generations), "--steps", str(budget.steps),
+            "--episodes", str(episodes), "--out", str(out), "--checkpoint-every", "10", "--resume"]
+    if run.early_success_bonus is not None:
+        args += ["--early-success-bonus", str(run.early_success_bonus)]
+    if workers is not None:
+        args += ["--workers", str(workers)]
+    return args
+
+
+def complete(out: Path, run: Run, budget: Budget) -> bool:
+    records = read_records(out / "run_log.jsonl") if (out / "run_log.jsonl").exists() else []
+    return bool(records) and records[-1]["generation"] >= (run.generations or budget.generations)
+
+
+def execute(name: str, budget_name: str, root: Path, workers: int | None, only: list[str] | None = None) -> None:
+    from .runner import main as runner_main
+
+    experiment, budget = EXPERIMENTS[name], BUDGETS[budget_name]
+    for run in experiment.runs:
+        if only and run.name not in only:
+            continue
+        out = run_dir(root, name, budget_name, run)
+        if complete(out, run, budget):
+            print(f"{name}/{budget_name}/{run.name}: complete, skipped", flush=True)
+            continue
+        start = time.perf_counter()
+        print(f"{name}/{budget_name}/{run.name}: running", flush=True)
+        runner_main(run_args(run, budget, out, workers))
+        print(f"{name}/{budget_name}/{run.name}: {time.perf_counter() - start:.0f} s", flush=True)
+
+
+def run_summary(out: Path) -> dict:
+    records = read_records(out / "run_log.jsonl")
+    last = records[-1]
+    config = json.loads((out / "config.json").read_text())
+    return {
+        "tasks": last["tasks"], "generations": last["generation"], "env_steps": last["env_steps_total"],
+        "best_success": last["best_success"], "best_fitness": last["best_fitness"],
+        "mean_best_success": float(np.mean(last["best_success"])),
+        "wall_s": float(sum(r.get("wall_time", r["eval_time"] + r["train_time"]) for r in records)),
+        "train_time": float(np.median([r["train_time"] for r in records[1:]] or [0.0])),
+        "eval_time": float(np.median([r["eval_time"] for r in records[1:]] or [0.0])),
+        "first_full_success_generation": next((r["generation"] for r in records if min(r["best_success"]) > 0),
+                                              None),
+        "success_curve": [[r["env_steps_total"], float(np.mean(r["best_success"]))] for r in records],
+        "config": {k: config[k] for k in ("tasks", "algorithm", "evaluation") if k in config},
+    }
+
+
+def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
+    """Summaries of every finished run of the experiment into docs/results, figures into docs/figures."""
+    experiment, budget = EXPERIMENTS[name], BUDGETS[budget_name]
+    results_dir, figures_dir = docs / "results", docs / "figures" / f"{name}_{budget_name}"
+    results_dir.mkdir(parents=True, exist_ok=True)
+    summaries = {}
+    for run in experiment.runs:
+        out = run_dir(root, name, budget_name, run)
+        if not (out / "run_log.jsonl").exists():
+            continue
+        summaries[run.name] = run_summary(out)
+        summaries[run.name]["complete"] = complete(out, run, budget)
+        try:
+            from .figures import render
+
+            render(out, figures_dir / run.name, title=f"{name} {budget_name} {run.name}")
+        except ImportError:
+            pass
+    payload = {"experiment": name, "question": experiment.question, "budget": budget_name,
+               "budget_settings": vars(budget), "runs": summaries}
+    (results_dir / f"{name}_{budget_name}.json").write_text(json.dumps(payload, indent=1))
+    with open(results_dir / f"{name}_{budget_name}.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["run", "task", "best_success", "best_fitness", "generations", "env_steps", "wall_s"])
+        for run_name, s in summaries.items():
+            for task, succ, fit in zip(s["tasks"], s["best_success"], s["best_fitness"]):
+                writer.writerow([run_name, task, succ, round(fit, 2), s["generations"], s["env_steps"],
+                                 round(s["wall_s"], 1)])
+    if name == "rq4":
+        payload["table"] = rq4_table(summaries)
+        (results_dir / f"{name}_{budget_name}.json").write_text(json.dumps(payload, indent=1))
+    return payload
+
+
+def rq4_table(summaries: dict) -> list[dict]:
+    rows = []
+    for variant in VARIANT_ORDER:
+        runs = [s for n, s in summaries.items() if n.rsplit("_s", 1)[0] == variant]
+        if not runs:
+            continue
+        values = np.array([s["mean_best_success"] for s in runs])
+        rows.append({"variant": variant, "seeds": len(runs), "mean": float(values.mean()),
+                     "std": float(values.std(ddof=1)) if len(values) > 1 else 0.0,
+                     "min": float(values.min()), "max": float(values.max()),
+                     "env_steps": int(np.mean([s["env_steps"] for s in runs]))})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    sub.add_parser("list")
+    for command in ("run", "report"):
+        c = sub.add_parser(command)
+        c.add_argument("experiment", choices=sorted(EXPERIMENTS))
+        c.add_argument("--budget", default="smoke", choices=sorted(BUDGETS))
+        c.add_argument("--root", default="runs/experiments")
+        c.add_argument("--docs", default="docs")
+        c.add_argument("--workers", type=int, default=None)
+        c.add_argument("--only", nargs="*", help="run only these runs of the experiment")
+    a = p.parse_args(argv)
+    if a.command == "list":
+        for e in EXPERIMENTS.values():
+            print(f"{e.name}: {e.question}; runs: {', '.join(r.name for r in e.runs)}")
+        for n, b in BUDGETS.items():
+            print(f"budget {n}: {vars(b)}")
+        return 0
+    if a.command == "run":
+        execute(a.experiment, a.budget, Path(a.root), a.workers, a.only)
+    payload = report(a.experiment, a.budget, Path(a.root), Path(a.docs))
+    print(json.dumps({n: round(s["mean_best_success"], 3) for n, s in payload["runs"].items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
