@@ -11,6 +11,7 @@ again, an interrupted one resumes from its checkpoint. ``report`` writes the sma
 
 Budgets (P_k individuals per task, generations, S steps, E episodes):
 
+- ``tiny`` — seconds: what the test suite runs of the ladder;
 - ``smoke`` — minutes on 2 cores: P_k 10, 30 generations, S 150, E 1 (3 with random goals);
 - ``laptop`` — the ≤ 2-hour run: P_k 30, 400 generations, S 200, E 1;
 - ``paper`` — Table II: P_k 60, 1000 generations (600 for RQ1), S 200, E 300 — for a cluster.
@@ -43,6 +44,7 @@ class Budget:
 
 
 BUDGETS = {
+    "tiny": Budget(4, 3, 40, 1, 2),  # the slice of the smoke ladder that the test suite runs
     "smoke": Budget(10, 30, 150, 1, 3),
     "laptop": Budget(30, 400, 200, 1, 3),
     "paper": Budget(60, 1000, 200, 300, 300),

@@ -1,0 +1,30 @@
+"""The experiment commands at the ``tiny`` budget (the slice of the smoke ladder the suite can afford)."""
+
+import json
+
+import pytest
+
+from amfea_ros.experiments import BUDGETS, EXPERIMENTS, main
+
+
+def test_rq4_runs_every_variant_at_an_equal_budget_and_reports(tmp_path, capsys):
+    root, docs = tmp_path / "runs", tmp_path / "docs"
+    seeds0 = [r.name for r in EXPERIMENTS["rq4"].runs if r.name.endswith("_s0")]
+    assert len(seeds0) == 5
+    assert main(["run", "rq4", "--budget", "tiny", "--root", str(root), "--docs", str(docs), "--workers", "0",
+                 "--only", *seeds0]) == 0
+    payload = json.loads((docs / "results" / "rq4_tiny.json").read_text())
+    assert sorted(payload["runs"]) == sorted(seeds0)
+    steps = {r["env_steps"] for r in payload["table"]}
+    b = BUDGETS["tiny"]
+    assert steps == {10 * b.pop_per_task * (b.generations + 1) * b.steps}  # the same env-step budget for all
+    assert [r["variant"] for r in payload["table"]] == ["adaptive", "no_transfer", "full_transfer", "mfea",
+                                                       "improved"]
+    csv_lines = (docs / "results" / "rq4_tiny.csv").read_text().splitlines()
+    assert len(csv_lines) == 1 + 5 * 10
+    pytest.importorskip("matplotlib")
+    assert (docs / "figures" / "rq4_tiny" / "adaptive_s0" / "transfer_bubbles.png").exists()
+    capsys.readouterr()
+    main(["run", "rq4", "--budget", "tiny", "--root", str(root), "--docs", str(docs), "--workers", "0",
+          "--only", "adaptive_s0"])
+    assert "complete, skipped" in capsys.readouterr().out  # finished runs are not run again
