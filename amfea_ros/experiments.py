@@ -138,7 +138,7 @@ def run_summary(out: Path) -> dict:
         "tasks": last["tasks"], "generations": last["generation"], "env_steps": last["env_steps_total"],
         "best_success": last["best_success"], "best_fitness": last["best_fitness"],
         "mean_best_success": float(np.mean(last["best_success"])),
-        "wall_s": float(sum(r.get("wall_time", r["eval_time"] + r["train_time"]) for r in records)),
+        "wall_s": float(sum(r["eval_time"] + r["train_time"] for r in records)),  # evolution time, start-up aside
         "train_time": float(np.median([r["train_time"] for r in records[1:]] or [0.0])),
         "eval_time": float(np.median([r["eval_time"] for r in records[1:]] or [0.0])),
         "first_full_success_generation": next((r["generation"] for r in records if min(r["best_success"]) > 0),
@@ -196,10 +196,111 @@ def rq4_table(summaries: dict) -> list[dict]:
     return rows
 
 
+PAPER_TABLE_III = {"reach-v3": (86.3, 86.6), "drawer-close-v3": (100, 100), "button-press-v3": (97.6, 99.3),
+                   "door-open-v3": (100, 100), "window-close-v3": (100, 100)}
+"""Success (%) of A-MFEA-RL in RQ1, twin #1 and #2 (the paper's Table III)."""
+PAPER_TABLE_A1 = {  # A-MFEA-RL (column C): MT-10, MT-10-R
+    "reach-v3": (100, 98), "push-v3": (100, 59), "pick-place-v3": (0, 0), "door-open-v3": (100, 100),
+    "drawer-open-v3": (100, 99), "drawer-close-v3": (100, 100), "button-press-topdown-v3": (100, 91),
+    "peg-insert-side-v3": (0, 0), "window-open-v3": (100, 99), "window-close-v3": (100, 100),
+}
+"""Success (%) per MT10 task of A-MFEA-RL in the paper's Table A.1 (its reach entries are misaligned in the text;
+read as 100 / 98). Averages: 80.0 (MT-10), 73.9 (MT-10-R); MT-50: 60.0, MT-50-R: 59.7."""
+PAPER_TABLE_VI = {"no_transfer": 73.2, "full_transfer": 63.4, "mfea": 63.1, "adaptive": 73.9}
+"""Mean success (%) on MT-10-R in the paper's Table VI."""
+PAPER_TABLE_VII = {"single": (0.36, 23.53), "mt10": (4.2, 216.9), "mt50": (19.5, 1036.3)}
+"""train_time, eval_time (s per generation) in the paper's Table VII (56 cores, E = 300, S = 200)."""
+
+
+def _pct(x) -> str:
+    return "—" if x is None else f"{100 * x:.0f}%"
+
+
+def markdown_tables(budget: str, docs: Path) -> str:
+    """The tables of docs/results.md, from the summaries ``report`` wrote."""
+    def load(name):
+        path = docs / "results" / f"{name}_{budget}.json"
+        return json.loads(path.read_text()) if path.exists() else None
+
+    out = []
+    rq1 = load("rq1")
+    if rq1 and "twins" in rq1["runs"]:
+        s = rq1["runs"]["twins"]
+        out.append(f"### RQ1: success per task, twins ({budget}; paper's Table III beside)\n")
+        out.append("| task | twin #1 | twin #2 | paper twin #1 | paper twin #2 |\n|---|---|---|---|---|")
+        half = len(s["tasks"]) // 2
+        for i, task in enumerate(s["tasks"][:half]):
+            p = PAPER_TABLE_III.get(task, (None, None))
+            out.append(f"| {task} | {_pct(s['best_success'][i])} | {_pct(s['best_success'][i + half])} | "
+                       f"{p[0]}% | {p[1]}% |")
+        out.append(f"\n{s['generations']} generations, {s['env_steps']:,} env steps, {s['wall_s']:.0f} s.\n")
+    rq2 = load("rq2")
+    if rq2:
+        runs = rq2["runs"]
+        out.append(f"### RQ2: MT10 success per task ({budget}; paper's Table A.1, A-MFEA-RL, beside)\n")
+        out.append("| task | MT-10 (ours) | MT-10-R (ours) | MT-10 (paper) | MT-10-R (paper) |\n|---|---|---|---|---|")
+        fixed, rnd = runs.get("mt10_fixed"), runs.get("mt10_random")
+        tasks = (fixed or rnd)["tasks"]
+        for i, task in enumerate(tasks):
+            p = PAPER_TABLE_A1.get(task, (None, None))
+            out.append(f"| {task} | {_pct(fixed['best_success'][i]) if fixed else '—'} | "
+                       f"{_pct(rnd['best_success'][i]) if rnd else '—'} | {p[0]}% | {p[1]}% |")
+        out.append(f"| **mean** | {_pct(fixed['mean_best_success']) if fixed else '—'} | "
+                   f"{_pct(rnd['mean_best_success']) if rnd else '—'} | 80.0% | 73.9% |")
+        for name, s in runs.items():
+            out.append(f"\n{name}: {s['generations']} generations, {s['env_steps']:,} env steps, {s['wall_s']:.0f} s.")
+        out.append("")
+    rq3 = load("rq3")
+    if rq3 and "mt50" in rq3["runs"]:
+        s = rq3["runs"]["mt50"]
+        solved = [t for t, v in zip(s["tasks"], s["best_success"]) if v > 0]
+        out.append(f"### RQ3: MT50 ({budget}, reduced)\n")
+        out.append(f"Mean best success {_pct(s['mean_best_success'])} (paper, MT-50: 60.0%) after "
+                   f"{s['generations']} generations, {s['env_steps']:,} env steps, {s['wall_s']:.0f} s; solved "
+                   f"({len(solved)}): {', '.join(t.removesuffix('-v3') for t in solved)}.\n")
+    rq4 = load("rq4")
+    if rq4 and rq4.get("table"):
+        out.append(f"### RQ4: variants at an equal env-step budget ({budget}, MT10 fixed goals; paper's Table VI, "
+                   "MT-10-R, beside)\n")
+        out.append("| variant | seeds | mean success | ± std | min–max | env steps per run | paper (MT-10-R) |")
+        out.append("|---|---|---|---|---|---|---|")
+        for r in rq4["table"]:
+            paper = PAPER_TABLE_VI.get(r["variant"])
+            out.append(f"| {r['variant']} | {r['seeds']} | {_pct(r['mean'])} | {100 * r['std']:.0f} | "
+                       f"{_pct(r['min'])}–{_pct(r['max'])} | {r['env_steps']:,} | "
+                       f"{'—' if paper is None else f'{paper}%'} |")
+        out.append("")
+    rq5 = load("rq5")
+    if rq5:
+        out.append(f"### RQ5: time per generation ({budget}; paper's Table VII beside)\n")
+        out.append("| setting | population | train_time s | eval_time s | train/eval | paper train s | paper eval s |")
+        out.append("|---|---|---|---|---|---|---|")
+        for name, s in rq5["runs"].items():
+            p = PAPER_TABLE_VII.get(name, (None, None))
+            pop = len(s["tasks"]) * s["config"]["algorithm"]["pop_per_task"]
+            out.append(f"| {name} ({len(s['tasks'])} tasks) | {pop} | {s['train_time']:.3f} | {s['eval_time']:.2f} | "
+                       f"{100 * s['train_time'] / max(s['eval_time'], 1e-9):.1f}% | {p[0]} | {p[1]} |")
+        out.append("")
+    ladder = load("ladder")
+    if ladder:
+        out.append(f"### Budget ladder: MT10 fixed goals ({budget})\n")
+        out.append("| fitness | mean best success | tasks solved | generations | env steps | wall s |")
+        out.append("|---|---|---|---|---|---|")
+        for name, s in ladder["runs"].items():
+            label = "median return (paper)" if name == "return" else "return + early-success bonus 10"
+            out.append(f"| {label} | {_pct(s['mean_best_success'])} | {sum(v > 0 for v in s['best_success'])}/10 | "
+                       f"{s['generations']} | {s['env_steps']:,} | {s['wall_s']:.0f} |")
+        out.append("")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list")
+    t = sub.add_parser("tables", help="print the markdown tables of docs/results.md for one budget")
+    t.add_argument("--budget", default="smoke", choices=sorted(BUDGETS))
+    t.add_argument("--docs", default="docs")
     for command in ("run", "report"):
         c = sub.add_parser(command)
         c.add_argument("experiment", choices=sorted(EXPERIMENTS))
@@ -214,6 +315,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{e.name}: {e.question}; runs: {', '.join(r.name for r in e.runs)}")
         for n, b in BUDGETS.items():
             print(f"budget {n}: {vars(b)}")
+        return 0
+    if a.command == "tables":
+        print(markdown_tables(a.budget, Path(a.docs)))
         return 0
     if a.command == "run":
         execute(a.experiment, a.budget, Path(a.root), a.workers, a.only)
