@@ -93,8 +93,9 @@ def rmp_final(records: list[dict], path: Path, title: str = "") -> None:
         image = ax.imshow(rmp[:, :, layer], vmin=0, vmax=1, cmap="magma")
         ax.set_title(f"layer {layer + 1}", fontsize=9)
         ticks = range(k) if k <= 12 else []
-        ax.set_xticks(ticks, [tasks[i] for i in ticks], rotation=90, fontsize=6)
-        ax.set_yticks(ticks, [tasks[i] for i in ticks], fontsize=6)
+        first_col, last_row = layer % cols == 0, layer // cols == rows - 1 or layer + cols >= layers
+        ax.set_xticks(ticks, [tasks[i] for i in ticks] if last_row else [], rotation=90, fontsize=6)
+        ax.set_yticks(ticks, [tasks[i] for i in ticks] if first_col else [], fontsize=6)
     fig.colorbar(image, ax=axes, shrink=0.7, label="rmp (row: task, column: mate task)")
     fig.suptitle(title or f"RMP after generation {records[-1]['generation']}")
     fig.savefig(path, dpi=110)
