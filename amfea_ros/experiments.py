@@ -13,7 +13,7 @@ Budgets (P_k individuals per task, generations, S steps, E episodes):
 
 - ``tiny`` — seconds: what the test suite runs of the ladder;
 - ``smoke`` — minutes on 2 cores: P_k 10, 30 generations, S 150, E 1 (3 with random goals);
-- ``laptop`` — the ≤ 2-hour run: P_k 30, 400 generations, S 200, E 1;
+- ``laptop`` — the ≤ 2-hour run: P_k 30, 300 generations, S 200, E 1 (about 30 min per run on 2 cores);
 - ``paper`` — Table II: P_k 60, 1000 generations (600 for RQ1), S 200, E 300 — for a cluster.
 """
 
@@ -46,7 +46,7 @@ class Budget:
 BUDGETS = {
     "tiny": Budget(4, 3, 40, 1, 2),  # the slice of the smoke ladder that the test suite runs
     "smoke": Budget(10, 30, 150, 1, 3),
-    "laptop": Budget(30, 400, 200, 1, 3),
+    "laptop": Budget(30, 300, 200, 1, 3),
     "paper": Budget(60, 1000, 200, 300, 300),
 }
 
@@ -68,6 +68,8 @@ class Experiment:
     name: str
     question: str
     runs: tuple[Run, ...] = field(default_factory=tuple)
+    figure_runs: tuple[str, ...] | None = None
+    """Runs whose figures ``report`` renders into docs/ (None: all); the others keep theirs in their run folder."""
 
 
 def _rq4_runs(seeds=(0, 1, 2)) -> tuple[Run, ...]:
@@ -82,10 +84,10 @@ EXPERIMENTS = {
     "rq3": Experiment("rq3", "RQ3: MT50 at a reduced budget",
                       (Run("mt50", "MT50", pop_per_task=4, generations=20),)),
     "rq4": Experiment("rq4", "RQ4: adaptive vs no transfer vs full transfer vs MFEA (rmp 0.3) vs improved, "
-                             "equal env-step budget, 3 seeds", _rq4_runs()),
+                             "equal env-step budget, 3 seeds", _rq4_runs(), tuple(f"{v}_s0" for v in VARIANT_ORDER)),
     "rq5": Experiment("rq5", "RQ5: train_time vs eval_time per generation for one task, MT10 and MT50",
                       (Run("single", "reach-v3"), Run("mt10", "MT10"),
-                       Run("mt50", "MT50", pop_per_task=4, generations=10))),
+                       Run("mt50", "MT50", pop_per_task=4, generations=10)), ()),
     "ladder": Experiment("ladder", "Budget ladder: MT10 fixed goals, return fitness and early-success bonus",
                          (Run("return", "MT10"), Run("bonus", "MT10", early_success_bonus=10.0))),
 }
@@ -160,6 +162,8 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
             continue
         summaries[run.name] = run_summary(out)
         summaries[run.name]["complete"] = complete(out, run, budget)
+        if experiment.figure_runs is not None and run.name not in experiment.figure_runs:
+            continue
         try:
             from .figures import render
 

@@ -21,6 +21,7 @@ import numpy as np
 from .runlog import read_records
 
 FIGURES = ("transfer_bubbles.png", "rmp_final.png", "rmp_generations.png", "success.png")
+DPI = 90
 
 
 def _pyplot():
@@ -73,7 +74,7 @@ def transfer_bubbles(records: list[dict], path: Path, title: str = "") -> None:
               f"improving transfers\n(largest = {top})", title_fontsize=8)
     ax.set_title(title or "Successful inter-task transfers per layer")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 
@@ -98,7 +99,7 @@ def rmp_final(records: list[dict], path: Path, title: str = "") -> None:
         ax.set_yticks(ticks, [tasks[i] for i in ticks] if first_col else [], fontsize=6)
     fig.colorbar(image, ax=axes, shrink=0.7, label="rmp (row: task, column: mate task)")
     fig.suptitle(title or f"RMP after generation {records[-1]['generation']}")
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 
@@ -109,6 +110,13 @@ def rmp_generations(records: list[dict], path: Path, title: str = "") -> None:
     gens = [r["generation"] for r in records]
     _, k, _, layers = rmp.shape
     pairs = [(a, b) for a in range(k) for b in range(k) if a != b]
+    if not pairs:  # one task: there is no inter-task entry to show
+        fig, ax = plt.subplots(figsize=(5, 2))
+        ax.axis("off")
+        ax.text(0.5, 0.5, "a single task: no inter-task rmp", ha="center", va="center")
+        fig.savefig(path, dpi=DPI)
+        plt.close(fig)
+        return
     fig, axes = plt.subplots(1, layers, figsize=(2.6 * layers + 2.4, max(3.2, 1.8 + 0.09 * len(pairs))),
                              squeeze=False)
     fig.subplots_adjust(top=0.82, left=0.16, bottom=0.2)
@@ -128,7 +136,7 @@ def rmp_generations(records: list[dict], path: Path, title: str = "") -> None:
             ax.set_yticks([])
     fig.colorbar(image, ax=axes, shrink=0.8, label="rmp")
     fig.suptitle(title or "RMP of every task pair over generations")
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 
@@ -155,7 +163,7 @@ def success(records: list[dict], path: Path, title: str = "") -> None:
     a2.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
     fig.suptitle(title or "Success per task")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 

@@ -39,3 +39,11 @@ def test_render_refuses_an_empty_log(tmp_path):
     (tmp_path / "run_log.jsonl").write_text("")
     with pytest.raises(ValueError, match="no generation records"):
         render(tmp_path)
+
+
+def test_render_handles_a_single_task_run(tmp_path):
+    from amfea_ros.runner import main
+
+    main(["--tasks", "reach-v3", "--pop-per-task", "4", "--generations", "2", "--steps", "30", "--workers", "0",
+          "--out", str(tmp_path / "one")])
+    assert all(p.exists() for p in render(tmp_path / "one"))
