@@ -111,14 +111,13 @@ class TaskEvaluator:
         self._evaluations += 1
         fault = self._inject.get(self._evaluations)
         try:
-            env = self.env(task_name)
-            if fault is not None:
-                env = _FaultyEnv(env, fault)
+            real = self.env(task_name)
+            env = real if fault is None else _FaultyEnv(real, fault)
             for e in range(s.episodes):
                 if s.goals == "random":
                     if episode_seeds is None or len(episode_seeds) != s.episodes:
                         raise ValueError(f"randomized goals need {s.episodes} episode seeds, got {episode_seeds}")
-                    self._set_goal(env, task_name, int(episode_seeds[e]))
+                    self._set_goal(real, task_name, int(episode_seeds[e]))  # on the env itself, not a wrapper
                 ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus)
                 returns.append(ret)
                 successes.append(ok)
@@ -165,11 +164,8 @@ class _FaultyEnv:
     def __init__(self, env, kind: str) -> None:
         self._env, self._kind, self._t = env, kind, 0
 
-    def __getattr__(self, name):
+    def __getattr__(self, name):  # reset, data, ... are the real env's
         return getattr(self._env, name)
-
-    def reset(self, *args, **kwargs):
-        return self._env.reset(*args, **kwargs)
 
     def step(self, action):
         self._t += 1

@@ -65,11 +65,7 @@ class Lease:
 class Counters:
     accepted: int = 0
     by_evaluator: dict[str, int] = field(default_factory=dict)
-    rejected: dict[str, int] = field(default_factory=dict)
     reassigned: int = 0
-
-    def reject(self, reason: str) -> None:
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
 
 def check_reply(msg, run_id: str, leases: dict, evaluators, finished) -> tuple[str, str] | None:
@@ -260,7 +256,6 @@ class EvolverNode(Node):
         return check_reply(msg, self.run_id, self.leases, self.evaluators, self.finished_leases)
 
     def _reject(self, reason: str, text: str) -> None:
-        self.counters.reject(reason)
         self.health.reject(reason, text)
 
     # -- generations --------------------------------------------------------------------------------------------------
@@ -284,7 +279,7 @@ class EvolverNode(Node):
         record["eval_time"] = time.perf_counter() - self.generation_started - tell_time
         record["evaluators"] = len(self.evaluators)
         record["reassigned"] = self.counters.reassigned
-        record["rejected"] = dict(self.counters.rejected)
+        record["rejected"] = self.health.rejected
         record["evaluations_by_evaluator"] = dict(self.counters.by_evaluator)
         self.log.append(record)
         g = record["generation"]
@@ -343,7 +338,7 @@ class EvolverNode(Node):
     def finish(self) -> None:
         if self.done_at is None:
             self.done_at = time.monotonic()
-            write_summary(self.engine, self.cfg, rejected=self.counters.rejected,
+            write_summary(self.engine, self.cfg, rejected=self.health.rejected,
                           evaluations_by_evaluator=self.counters.by_evaluator, reassigned=self.counters.reassigned)
             self.get_logger().info(f"run complete after {self.engine.generation} generations; results in "
                                    f"{self.cfg.output_dir}")
