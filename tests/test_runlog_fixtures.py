@@ -1,0 +1,34 @@
+"""The engine and the runner reproduce, bit for bit, run logs recorded before the code was reorganised
+(tests/fixtures/record_runlogs.py): every variant, a small MT10 run, a small twins run with randomized goals, and the
+engine alone on a synthetic problem."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+sys.path.insert(0, str(FIXTURES))
+
+import record_runlogs as rec  # noqa: E402
+
+
+def expected(name: str):
+    return json.loads((FIXTURES / "runlogs" / f"{name}.json").read_text())
+
+
+@pytest.mark.parametrize("name", sorted(rec.ENGINE_CASES))
+def test_engine_reproduces_recorded_state(name):
+    assert rec.engine_run(name) == expected(f"engine_{name}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", rec.VARIANTS)
+@pytest.mark.parametrize("case", sorted(rec.CASES))
+def test_runner_reproduces_recorded_log(tmp_path, case, variant):
+    records = rec.record(case, variant, tmp_path / "run")
+    recorded = expected(f"{case}_{variant}")
+    assert len(records) == len(recorded) == 4
+    for got, want in zip(records, recorded):
+        assert got == want, f"generation {want['generation']} differs"
