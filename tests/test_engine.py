@@ -13,7 +13,7 @@ def synthetic(seed=0):
 
 
 def state_arrays(engine):
-    return {k: v.copy() for k, v in engine.population.items()}, engine.rmp.copy()
+    return {k: v.copy() for k, v in engine.population.arrays().items()}, engine.rmp.copy()
 
 
 def assert_same_state(a, b):
@@ -42,7 +42,7 @@ def test_different_seeds_differ():
     a, b = AMFEA(space, cfg, seed=1), AMFEA(space, cfg, seed=2)
     drive(a, quadratic_fitness(targets))
     drive(b, quadratic_fitness(targets))
-    assert not np.array_equal(a.population["genes"], b.population["genes"])
+    assert not np.array_equal(a.population.genes, b.population.genes)
 
 
 @pytest.mark.parametrize("mid_batch", [False, True])

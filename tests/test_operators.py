@@ -43,32 +43,32 @@ def make_engine(hetero_space, **kw):
 
 
 def parent_genes(eng, ids):
-    return {int(i): g for i, g in zip(eng.population["ids"], eng.population["genes"])}
+    return {int(i): g for i, g in zip(eng.population.ids, eng.population.genes)}
 
 
 def test_crossover_touches_only_masked_shared_layers_and_mutation_only_without_mask(hetero_space):
     eng = make_engine(hetero_space)
     pop, batch, space = eng.population, eng.batch, hetero_space
     # Reconstruct each child's base parent from the pairing: children 2i, 2i+1 descend from a pair.
-    genes_by_row = pop["genes"]
-    for i in range(batch["ids"].size):
-        child = batch["genes"][i]
-        crossed = batch["helping"][i] >= 0
+    genes_by_row = pop.genes
+    for i in range(batch.ids.size):
+        child = batch.genes[i]
+        crossed = batch.helping[i] >= 0
         # The base parent is the population member equal to the child outside the touched region.
         dist = np.count_nonzero(genes_by_row != child, axis=1)
         base = int(np.argmin(dist))
         changed = np.flatnonzero(genes_by_row[base] != child)
         if not crossed:
             assert dist[base] <= max(3, 5 * space.dim * eng.mutation_prob)  # a few mutated genes only
-            assert not batch["mask"][i].any()
+            assert not batch.mask[i].any()
             continue
         allowed = np.zeros(space.dim, dtype=bool)
-        for layer in np.flatnonzero(batch["mask"][i]):
+        for layer in np.flatnonzero(batch.mask[i]):
             start, stop = space.shared_layer_range(layer)
             allowed[start:stop] = True
-        if batch["helping"][i] == pop["skill"][base] == batch["skill"][i]:
+        if batch.helping[i] == pop.skill[base] == batch.skill[i]:
             # same-task pair: that task's own layers may be crossed too
-            for slot in space.task_slots[batch["skill"][i]][space.shared_layers :]:
+            for slot in space.task_slots[batch.skill[i]][space.shared_layers :]:
                 allowed[slot.start : slot.stop] = True
         assert allowed[changed].all(), f"child {i} changed genes outside its masked layers"
 
@@ -79,8 +79,8 @@ def test_inter_task_crossover_never_changes_task_specific_layers(hetero_space):
     specific = np.zeros(space.dim, dtype=bool)
     specific[space.shared_dim :] = True
     n_inter = 0
-    for i in np.flatnonzero((batch["helping"] >= 0) & (batch["helping"] != batch["skill"])):
-        base_candidates = np.flatnonzero(np.all(pop["genes"][:, specific] == batch["genes"][i, specific], axis=1))
+    for i in np.flatnonzero((batch.helping >= 0) & (batch.helping != batch.skill)):
+        base_candidates = np.flatnonzero(np.all(pop.genes[:, specific] == batch.genes[i, specific], axis=1))
         assert base_candidates.size >= 1  # task-specific genes are an exact copy of a parent's
         n_inter += 1
     assert n_inter > 0
@@ -89,12 +89,12 @@ def test_inter_task_crossover_never_changes_task_specific_layers(hetero_space):
 def test_mfea_baseline_crosses_whole_genotype_then_mutates(hetero_space):
     eng = make_engine(hetero_space, variant="mfea")
     pop, batch = eng.population, eng.batch
-    crossed = batch["helping"] >= 0
+    crossed = batch.helping >= 0
     assert crossed.any()
     # A crossed MFEA child differs from every parent in the task-specific part too (SBX over all genes).
-    rows = np.flatnonzero(crossed & (batch["helping"] != batch["skill"]))
+    rows = np.flatnonzero(crossed & (batch.helping != batch.skill))
     for i in rows:
-        assert np.all(np.any(pop["genes"][:, hetero_space.shared_dim :] != batch["genes"][i, hetero_space.shared_dim :],
+        assert np.all(np.any(pop.genes[:, hetero_space.shared_dim :] != batch.genes[i, hetero_space.shared_dim :],
                              axis=1))
 
 

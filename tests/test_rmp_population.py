@@ -87,7 +87,7 @@ def test_engine_never_loses_a_task_best():
     records = drive(eng, quadratic_fitness(targets))
     best = np.array([r["best_fitness"] for r in records])
     assert np.all(np.diff(best, axis=0) >= 0)
-    assert np.all(np.bincount(eng.population["skill"]) == 6)
+    assert np.all(np.bincount(eng.population.skill) == 6)
 
 
 def test_improved_selection_ranks_success_first_and_passes_over_clones():

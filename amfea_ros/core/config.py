@@ -1,79 +1,74 @@
-"""Hyper-parameters of A-MFEA-RL (Table II) and of the RQ4 baselines, in one dataclass."""
+"""Hyper-parameters of A-MFEA-RL (Table II) and of the RQ4 baselines, in one dataclass; and :func:`setting`, the way
+every setting of the project is declared (a dataclass field carrying its help text, type constraints and whether a
+run depends on it), from which :mod:`amfea_ros.settings` derives CLI flags, ROS parameters and the YAML file."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
 
 from .operators import SBX_VARIANTS
 
+
+def setting(default: Any, help: str, *, choices: tuple | None = None, low: float | None = None,
+            high: float | None = None, read_only: bool = True) -> Any:
+    """A dataclass field with its description. ``choices``: the allowed values; ``low``/``high``: inclusive range;
+    ``read_only``: the value defines a run (a ROS parameter that cannot change once the node runs)."""
+    return field(default=default, metadata={"help": help, "choices": choices, "low": low, "high": high,
+                                            "read_only": read_only})
+
+
+def check_fields(obj) -> None:
+    """Raise ValueError naming the field, its value and what was expected, for any value outside its declaration."""
+    for f in fields(obj):
+        m, value = f.metadata, getattr(obj, f.name)
+        if not m:
+            continue
+        if m["choices"] is not None and value not in m["choices"]:
+            raise ValueError(f"{f.name} must be one of {m['choices']}, got {value!r}")
+        if m["low"] is not None and not value >= m["low"]:
+            raise ValueError(f"{f.name} must be >= {m['low']}, got {value!r}")
+        if m["high"] is not None and not value <= m["high"]:
+            raise ValueError(f"{f.name} must be <= {m['high']}, got {value!r}")
+
+
 VARIANTS = ("adaptive", "no_transfer", "full_transfer", "mfea", "improved")
-"""``adaptive``: A-MFEA-RL (eq. 4-5). ``no_transfer``: rmp 0 between different tasks. ``full_transfer``: rmp 1 between
-different tasks on every layer both have. ``mfea``: classic MFEA, a fixed scalar rmp (``mfea_rmp``) deciding SBX over
-the whole genotype, always followed by mutation. These three never update the tensor.
-``improved`` (not in the paper; docs/algorithm.md): A-MFEA-RL's adaptive transfer plus three changes against the
-failure modes of the faithful operators: selection ranks successful individuals before unsuccessful ones (then by
-fitness), drops behavioural clones (equal fitness within a task: with fixed goals an episode is deterministic) before
-selection unless places would stay empty, and mutates every child, crossed or not, with ``improved_mutation_genes``
-genes on average."""
-ADAPTIVE_VARIANTS = ("adaptive", "improved")
-"""Variants that learn the RMP tensor with eq. (5)."""
+"""The variants of :mod:`.variants` (docs/algorithm.md): A-MFEA-RL and the RQ4 baselines."""
 
 
 @dataclass(frozen=True)
 class AMFEAConfig:
-    """Everything that decides the search, with the paper's values as defaults where it gives one."""
+    """Everything that decides the search: Table II's constants (the paper's values as defaults) and the budget (a
+    short demo by default; ``--preset paper`` gives Table II's P_k and maxGen)."""
 
-    pop_per_task: int = 60
-    """P_k, individuals per task (Table II: 60)."""
-    generations: int = 1000
-    """maxGen (Table II: 600 for RQ1, 1000 otherwise)."""
-    variant: str = "adaptive"
-    """One of VARIANTS."""
-    rmp_init: float = 0.8
-    """start_rmp, every off-diagonal valid entry at generation 0 (Table II)."""
-    rmp_min: float = 0.15
-    """Lower clip of eq. (5) (Table II)."""
-    rmp_max: float = 0.95
-    """Upper clip of eq. (5) (Table II)."""
-    alpha: float = 0.01
-    """Decrease per worse offspring in eq. (5) (Table II)."""
-    beta: float = 0.10
-    """Increase per better offspring in eq. (5) (Table II)."""
-    mfea_rmp: float = 0.3
-    """The fixed random mating probability of the ``mfea`` baseline."""
-    sbx_eta: float = 2.0
-    """SBX distribution index."""
-    sbx_variant: str = "authors"
-    """``authors`` (every gene of a crossed layer blended) or ``textbook`` (per-gene 0.5, swap)."""
-    mutation_eta: float = 5.0
-    """Polynomial mutation distribution index."""
-    mutation_prob: float | None = None
-    """Per-gene mutation probability; ``None`` means 1/D with D the genotype size."""
-    init_weight_scale: float | None = 0.1
-    """Initial parameters uniform in +-this (genes near the box centre); ``None`` draws genes over the whole box."""
-    improved_mutation_genes: float = 4.0
-    """``improved`` only: expected genes mutated per child (per-gene probability this / D), crossed children too."""
+    pop_per_task: int = setting(10, "P_k, individuals per task (Table II: 60)", low=2)
+    generations: int = setting(60, "maxGen, generations after the initial population (Table II: 1000; 600 in RQ1)",
+                               low=0)
+    variant: str = setting("adaptive", "adaptive (A-MFEA-RL) | no_transfer | full_transfer | mfea (classic MFEA, "
+                           "scalar rmp) | improved (adaptive + success-first selection, clone removal, mutation of "
+                           "every child)", choices=VARIANTS)
+    rmp_init: float = setting(0.8, "start_rmp, every off-diagonal entry of the RMP tensor at generation 0 (Table II)",
+                              low=0.0, high=1.0)
+    rmp_min: float = setting(0.15, "lower clip of eq. (5) (Table II)", low=0.0, high=1.0)
+    rmp_max: float = setting(0.95, "upper clip of eq. (5) (Table II)", low=0.0, high=1.0)
+    alpha: float = setting(0.01, "decrease of an RMP entry per worse offspring, eq. (5) (Table II)", low=0.0)
+    beta: float = setting(0.10, "increase of an RMP entry per better offspring, eq. (5) (Table II)", low=0.0)
+    mfea_rmp: float = setting(0.3, "the fixed random mating probability of the mfea variant", low=0.0, high=1.0)
+    sbx_eta: float = setting(2.0, "SBX distribution index (Table II)", low=0.0)
+    sbx_variant: str = setting("authors", "authors (every gene of a crossed layer blended) | textbook (per-gene 0.5, "
+                               "swap)", choices=SBX_VARIANTS)
+    mutation_eta: float = setting(5.0, "polynomial mutation distribution index (Table II)", low=0.0)
+    mutation_prob: float = setting(0.0, "per-gene mutation probability; 0: 1/D with D the genotype size",
+                                   low=0.0, high=1.0)
+    init_weight_scale: float = setting(0.1, "initial parameters uniform in +-this (genes near the box centre); "
+                                       "0: genes uniform over the whole box", low=0.0)
+    improved_mutation_genes: float = setting(4.0, "improved variant only: expected genes mutated per child "
+                                             "(per-gene probability this / D), crossed children too", low=0.0)
 
     def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
-            raise ValueError(f"unknown variant {self.variant!r}; expected one of {VARIANTS}")
-        if self.sbx_variant not in SBX_VARIANTS:
-            raise ValueError(f"unknown sbx_variant {self.sbx_variant!r}; expected one of {SBX_VARIANTS}")
-        if self.pop_per_task < 2:
-            raise ValueError(f"pop_per_task must be >= 2, got {self.pop_per_task}")
-        if self.generations < 0:
-            raise ValueError(f"generations must be >= 0, got {self.generations}")
-        if not 0.0 <= self.rmp_min <= self.rmp_max <= 1.0:
-            raise ValueError(f"need 0 <= rmp_min <= rmp_max <= 1, got {self.rmp_min}, {self.rmp_max}")
-        for name in ("rmp_init", "mfea_rmp"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
-        if self.mutation_prob is not None and not 0.0 <= self.mutation_prob <= 1.0:
-            raise ValueError(f"mutation_prob must be in [0, 1] or None, got {self.mutation_prob}")
-        if self.improved_mutation_genes < 0:
-            raise ValueError(f"improved_mutation_genes must be >= 0, got {self.improved_mutation_genes}")
-        if self.init_weight_scale is not None and self.init_weight_scale <= 0:
-            raise ValueError(f"init_weight_scale must be > 0 or None, got {self.init_weight_scale}")
+        check_fields(self)
+        if self.rmp_min > self.rmp_max:
+            raise ValueError(f"need rmp_min <= rmp_max, got {self.rmp_min} > {self.rmp_max}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -44,7 +44,7 @@ class UnifiedSpace:
 
     Args:
         architectures: per task, layer widths ``(n_in, h1, ..., n_out)``; task k has ``phi_k = len - 1`` layers.
-        shared_layers: phi_sh, the number of leading layer positions shared by all tasks. ``None`` shares every layer
+        shared_layers: phi_sh, the number of leading layer positions shared by all tasks. ``-1`` shares every layer
             position (phi_sh = max_k phi_k). A task with fewer layers than phi_sh simply does not read the slots beyond
             its depth.
         gene_bounds: the box of every gene, ``(low, high)``.
@@ -55,7 +55,7 @@ class UnifiedSpace:
         self,
         architectures: Sequence[Sequence[int]],
         *,
-        shared_layers: int | None = None,
+        shared_layers: int = -1,
         gene_bounds: tuple[float, float] = (0.0, 1.0),
         weight_bounds: tuple[float, float] = (-1.0, 1.0),
     ) -> None:
@@ -67,7 +67,7 @@ class UnifiedSpace:
                 raise ValueError(f"architecture of task {k} must be >= 2 positive widths, got {arch}")
         self.depths = [len(a) - 1 for a in self.architectures]
         max_depth = max(self.depths)
-        phi_sh = max_depth if shared_layers is None else int(shared_layers)
+        phi_sh = max_depth if shared_layers == -1 else int(shared_layers)
         if not 0 <= phi_sh <= max_depth:
             raise ValueError(f"shared_layers must be in [0, {max_depth}], got {shared_layers}")
         if gene_bounds[1] <= gene_bounds[0] or weight_bounds[1] <= weight_bounds[0]:

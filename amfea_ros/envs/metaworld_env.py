@@ -1,5 +1,8 @@
 """Metaworld 3.1.1 scenes for evaluation: MT-style envs (goal visible), fixed or per-episode randomized goals.
 
+This module is the one place outside :mod:`.fast` (which subclasses the task classes) that touches Metaworld's
+private attributes: how a task is configured without a benchmark object, how a goal is drawn, frozen and read.
+
 Goals are drawn the way Metaworld draws them (``_get_state_rand_vec`` inside ``reset``, which also rejects
 invalid layouts), from the env's own seeded generator, so a (task, seed) pair always gives the same goal.
 """
@@ -10,7 +13,9 @@ import zlib
 
 import numpy as np
 
-GOAL_MODES = ("fixed", "random")
+from ..settings import GOAL_MODES
+
+__all__ = ["GOAL_MODES", "episode_seeds", "freeze_goal", "goal_position", "goal_seed", "make_env", "seed_goal"]
 
 
 def goal_seed(run_seed: int, task_name: str) -> int:
@@ -63,3 +68,14 @@ def seed_goal(env, seed: int, *, freeze: bool = True) -> np.ndarray:
     if freeze:
         env._freeze_rand_vec = True
     return np.array(env._last_rand_vec)
+
+
+def freeze_goal(env, vector: np.ndarray) -> None:
+    """Make every later reset rebuild the scene of a goal vector returned by :func:`seed_goal`."""
+    env._last_rand_vec = np.array(vector)
+    env._freeze_rand_vec = True
+
+
+def goal_position(env) -> np.ndarray:
+    """The goal position of the current episode (what the last 3 observation values show)."""
+    return np.array(env._target_pos)

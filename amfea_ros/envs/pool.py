@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..settings import EvaluatorSettings
 from .rollout import EvalResult, EvalSettings, TaskEvaluator
 
 
@@ -43,13 +44,16 @@ def _run_job(job: EvalJob) -> tuple[int, EvalResult]:
 
 
 class EvaluatorPool:
-    """Evaluate jobs on ``workers`` processes (``0``: in this process, no pool). Use as a context manager.
+    """Evaluate jobs on ``workers`` processes (``-1``: one per core; ``0``: in this process, no pool). Use as a
+    context manager. ``fast=False`` evaluates on the stock Metaworld classes instead of :mod:`.fast` (same results,
+    slower)."""
 
-    ``fast=False`` evaluates on the stock Metaworld classes instead of :mod:`.fast` (same results, slower)."""
-
-    def __init__(self, settings: EvalSettings, workers: int | None = None, *, fast: bool = True) -> None:
+    def __init__(self, settings: EvalSettings, workers: int = EvaluatorSettings.workers, *,
+                 fast: bool = EvaluatorSettings.fast_env) -> None:
+        if workers < -1:
+            raise ValueError(f"workers must be -1 (one per core), 0 (in process) or more, got {workers}")
         self.settings = settings
-        self.workers = (os.cpu_count() or 1) if workers is None else int(workers)
+        self.workers = (os.cpu_count() or 1) if workers == -1 else int(workers)
         self._local = TaskEvaluator(settings, fast=fast) if self.workers == 0 else None
         self._executor = None
         if self.workers > 0:

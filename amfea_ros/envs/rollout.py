@@ -1,14 +1,13 @@
 """Fitness of a policy on a Metaworld task (Section IV-D): median over E episodes of the return over S steps.
 
 An episode counts as successful when ``info['success']`` is true at any step (Metaworld's own evaluation). With
-``early_success_bonus`` set, an episode ends at its first success and earns that bonus for every step it did not run
-(the default 10.0 is the largest per-step reward of Metaworld v3), so finishing early never scores below staying on.
+``early_success_bonus`` > 0, an episode ends at its first success and earns that bonus for every step it did not run
+(10 is the largest per-step reward of Metaworld v3), so finishing early never scores below staying on.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 
@@ -16,7 +15,9 @@ import mujoco
 import numpy as np
 
 from ..policy.mlp import MLPPolicy
-from .metaworld_env import GOAL_MODES, goal_seed, make_env, seed_goal
+from ..settings import GOAL_MODES, EvaluationSettings, EvaluatorSettings, RunSettings, SpaceSettings
+from .faults import FaultPlan
+from .metaworld_env import freeze_goal, goal_seed, make_env, seed_goal
 
 FAULT_FITNESS = -1.0
 """Fitness given to an individual whose episode failed (an exception inside the env, a NaN/Inf observation or
@@ -26,32 +27,38 @@ result carries the reason in ``error``; the env is rebuilt for the next individu
 _UNSTABLE = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")
 """MuJoCo warnings that mean the simulation blew up (MuJoCo then resets the state and carries on silently)."""
 
-INJECT_ENV = "AMFEA_INJECT_FAULTS"
-"""Fault injection for tests and drills: ``exception@3,nan_obs@5,unstable@7`` makes the 3rd, 5th and 7th
-evaluation of each evaluator process fail in that way, inside a real episode."""
-
 
 @dataclass(frozen=True)
 class EvalSettings:
-    """How an individual is evaluated; the same for every individual of a run."""
+    """How an individual is evaluated, the same for every individual of a run: what an evaluator needs of the
+    settings tree (its defaults are the tree's)."""
 
-    episodes: int = 1
+    episodes: int = EvaluationSettings.episodes
     """E. With fixed goals a Metaworld episode is deterministic, so E > 1 repeats the same return."""
-    steps: int = 150
+    steps: int = EvaluationSettings.steps
     """S, steps per episode."""
-    goals: str = "fixed"
+    goals: str = EvaluationSettings.goals
     """``fixed``: one goal per task for the whole run (MT-10); ``random``: new goals every generation (MT-10-R)."""
-    seed: int = 0
+    seed: int = RunSettings.seed
     """Run seed; fixed goals derive from it and the task name."""
-    activation: str = "tanh"
-    early_success_bonus: float | None = None
-    """None: plain return over S steps (the paper). A number: end on success, add it per step not run."""
+    activation: str = SpaceSettings.activation
+    early_success_bonus: float = EvaluationSettings.early_success_bonus
+    """0: plain return over S steps (the paper). > 0: end on success, add it per step not run."""
+
+    @classmethod
+    def of(cls, settings) -> EvalSettings:
+        """From a :class:`amfea_ros.settings.Settings` tree."""
+        ev = settings.evaluation
+        return cls(episodes=ev.episodes, steps=ev.steps, goals=ev.goals, seed=settings.run.seed,
+                   activation=settings.space.activation, early_success_bonus=ev.early_success_bonus)
 
     def __post_init__(self) -> None:
         if self.goals not in GOAL_MODES:
             raise ValueError(f"goals must be one of {GOAL_MODES}, got {self.goals!r}")
         if self.episodes < 1 or self.steps < 1:
             raise ValueError(f"episodes and steps must be >= 1, got {self.episodes}, {self.steps}")
+        if not (math.isfinite(self.early_success_bonus) and self.early_success_bonus >= 0):
+            raise ValueError(f"early_success_bonus must be finite and >= 0, got {self.early_success_bonus}")
 
 
 @dataclass
@@ -72,13 +79,12 @@ class TaskEvaluator:
     success as stock Metaworld; ``fast=False`` uses the stock classes.
     """
 
-    def __init__(self, settings: EvalSettings, *, fast: bool = True) -> None:
+    def __init__(self, settings: EvalSettings, *, fast: bool = EvaluatorSettings.fast_env) -> None:
         self.settings = settings
         self.fast = bool(fast)
         self._envs: dict[str, object] = {}
         self._goals: dict[tuple[str, int], np.ndarray] = {}
-        self._evaluations = 0
-        self._inject = parse_faults(os.environ.get(INJECT_ENV, ""))
+        self._faults = FaultPlan()
 
     @property
     def cached_envs(self) -> int:
@@ -108,11 +114,9 @@ class TaskEvaluator:
         except ValueError as exc:
             return EvalResult(FAULT_FITNESS, 0.0, 0, [], time.perf_counter() - start, f"bad parameters: {exc}")
         returns, successes, steps = [], [], 0
-        self._evaluations += 1
-        fault = self._inject.get(self._evaluations)
         try:
             real = self.env(task_name)
-            env = real if fault is None else _FaultyEnv(real, fault)
+            env = self._faults.wrap(real)
             for e in range(s.episodes):
                 if s.goals == "random":
                     if episode_seeds is None or len(episode_seeds) != s.episodes:
@@ -139,46 +143,11 @@ class TaskEvaluator:
                 self._goals.pop(next(iter(self._goals)))
             self._goals[(task_name, seed)] = vector
         else:
-            env._last_rand_vec = vector.copy()
-            env._freeze_rand_vec = True
+            freeze_goal(env, vector)
 
 
 class EpisodeFault(RuntimeError):
     """The simulation produced a non-finite observation or reward, or MuJoCo found it unstable."""
-
-
-def parse_faults(spec: str) -> dict[int, str]:
-    """``"exception@3,nan_obs@5"`` -> ``{3: "exception", 5: "nan_obs"}`` (see INJECT_ENV)."""
-    out = {}
-    for item in filter(None, (part.strip() for part in spec.split(","))):
-        kind, _, at = item.partition("@")
-        if kind not in ("exception", "nan_obs", "unstable") or not at.isdigit():
-            raise ValueError(f"{INJECT_ENV}: bad item {item!r}; expected exception|nan_obs|unstable@N")
-        out[int(at)] = kind
-    return out
-
-
-class _FaultyEnv:
-    """Wraps a real env for one evaluation and makes its 10th step fail the requested way."""
-
-    def __init__(self, env, kind: str) -> None:
-        self._env, self._kind, self._t = env, kind, 0
-
-    def __getattr__(self, name):  # reset, data, ... are the real env's
-        return getattr(self._env, name)
-
-    def step(self, action):
-        self._t += 1
-        if self._t == 10:
-            if self._kind == "exception":
-                raise RuntimeError("injected fault: exception inside env.step")
-            if self._kind == "unstable":
-                self._env.data.qvel[:] = 1e20  # a real blow-up: MuJoCo warns and resets the state
-        obs, reward, terminated, truncated, info = self._env.step(action)
-        if self._t == 10 and self._kind == "nan_obs":
-            obs = obs.copy()
-            obs[5] = np.nan
-        return obs, reward, terminated, truncated, info
 
 
 def _instability(env) -> int:
@@ -189,7 +158,7 @@ def _instability(env) -> int:
 
 
 def run_episode(
-    env, policy: MLPPolicy, steps: int, early_success_bonus: float | None = None
+    env, policy: MLPPolicy, steps: int, early_success_bonus: float = 0.0
 ) -> tuple[float, bool, int]:
     """One episode from a reset: ``(return, success at any step, steps run)``.
 
@@ -206,7 +175,7 @@ def run_episode(
         total += float(reward)
         if info["success"]:
             success = True
-            if early_success_bonus is not None:
+            if early_success_bonus > 0:
                 total += early_success_bonus * (steps - t - 1)
                 ran = t + 1
                 break
