@@ -58,7 +58,7 @@ class Run:
     goals: str = "fixed"
     variant: str = "adaptive"
     seed: int = 0
-    early_success_bonus: float | None = None
+    early_success_bonus: float = 0.0
     pop_per_task: int | None = None  # overrides of the budget
     generations: int | None = None
 
@@ -102,9 +102,8 @@ def run_args(run: Run, budget: Budget, out: Path, workers: int | None) -> list[s
     args = ["--tasks", run.tasks, "--goals", run.goals, "--variant", run.variant, "--seed", str(run.seed),
             "--pop-per-task", str(run.pop_per_task or budget.pop_per_task),
             "--generations", str(run.generations or budget.generations), "--steps", str(budget.steps),
-            "--episodes", str(episodes), "--out", str(out), "--checkpoint-every", "10", "--resume"]
-    if run.early_success_bonus is not None:
-        args += ["--early-success-bonus", str(run.early_success_bonus)]
+            "--episodes", str(episodes), "--early-success-bonus", str(run.early_success_bonus),
+            "--output-dir", str(out), "--checkpoint-every", "10", "--resume"]
     if workers is not None:
         args += ["--workers", str(workers)]
     return args
@@ -146,7 +145,7 @@ def run_summary(out: Path) -> dict:
         "first_full_success_generation": next((r["generation"] for r in records if min(r["best_success"]) > 0),
                                               None),
         "success_curve": [[r["env_steps_total"], float(np.mean(r["best_success"]))] for r in records],
-        "config": {k: config[k] for k in ("tasks", "algorithm", "evaluation") if k in config},
+        "config": {k: config[k] for k in ("run", "space", "algorithm", "evaluation") if k in config},
     }
 
 

@@ -26,7 +26,6 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from .core.config import AMFEAConfig, check_fields, setting
-
 from .core.tasks import resolve_tasks
 from .policy.mlp import ACTIVATIONS
 

@@ -55,7 +55,7 @@ def subscriber(index: int) -> int:
     from std_msgs.msg import String
 
     from amfea_ros.transport import qos
-    from amfea_ros.transport.interfaces import import_messages
+    from amfea_ros.transport.messages import import_messages
 
     msgs, _ = import_messages()
     node = rclpy.create_node(f"bench_evaluator_{index}")
@@ -87,7 +87,7 @@ def publisher(subscribers: int, rounds: int, pop_per_task: int, result: str) -> 
 
     from amfea_ros.transport import qos
     from amfea_ros.transport.convert import to_field
-    from amfea_ros.transport.interfaces import import_messages
+    from amfea_ros.transport.messages import import_messages
 
     msgs, _ = import_messages()
     node = rclpy.create_node("bench_evolver")

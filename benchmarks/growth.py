@@ -41,7 +41,7 @@ def memory_probe() -> int:
     try:
         import rclpy  # noqa: F401
 
-        from amfea_ros.transport.interfaces import import_messages
+        from amfea_ros.transport.messages import import_messages
 
         import_messages()
     except Exception:  # a probe without ROS still measures the envs
@@ -60,7 +60,7 @@ def memory_probe() -> int:
 def run_suite(suite: str, args, out: Path) -> list[dict]:
     cmd = [sys.executable, "-m", "amfea_ros.runner", "--tasks", suite, "--pop-per-task", str(args.pop_per_task),
            "--generations", str(args.generations), "--steps", str(args.steps), "--episodes", "1",
-           "--workers", str(args.workers), "--out", str(out), "--checkpoint-every", "1000"]
+           "--workers", str(args.workers), "--output-dir", str(out), "--checkpoint-every", "1000"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return [r for r in read_records(out / "run_log.jsonl") if r["generation"] >= 1]
 

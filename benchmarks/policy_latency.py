@@ -37,7 +37,7 @@ def client(samples: int, calls: int, result: str) -> int:
     from amfea_ros.core import UnifiedSpace, architecture
     from amfea_ros.transport import qos
     from amfea_ros.transport.convert import to_field
-    from amfea_ros.transport.interfaces import import_messages
+    from amfea_ros.transport.messages import import_messages
 
     msgs, srvs = import_messages()
     rclpy.init()

@@ -5,8 +5,9 @@
     python launch_scripts/bringup.py --tasks MT10 --pop-per-task 60 --generations 200 --evaluators 8
     python launch_scripts/bringup.py --arm reach-v3       # also drive a simulated arm with the best reach policy
 
-The graph runs on ROS_DOMAIN_ID 42 with LOCALHOST discovery unless --domain-id / --discovery say otherwise;
-more evaluators can join from another shell with the same settings:
+Every flag of the run is a setting of amfea_ros/settings.py (the same names as the runner's flags and the evolver's
+ROS parameters). The graph runs on ROS_DOMAIN_ID 42 with LOCALHOST discovery unless --domain-id / --discovery say
+otherwise; more evaluators can join from another shell with the same settings:
 
     ROS_DOMAIN_ID=42 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python -m amfea_ros.nodes.evaluator
 """
@@ -25,17 +26,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from amfea_ros.processes import Children, ros_environment  # noqa: E402
 from amfea_ros.runlog import read_records  # noqa: E402
-from amfea_ros.runner import add_run_arguments  # noqa: E402
-from amfea_ros.transport import interfaces  # noqa: E402
-
-PARAMS_FILE = Path(interfaces.__file__).resolve().parents[1] / "config" / "amfea.yaml"
+from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, RUN_SECTIONS, add_arguments, parse  # noqa: E402
+from amfea_ros.tools import build_interfaces  # noqa: E402
+from amfea_ros.transport.messages import BUILD_HINT, available  # noqa: E402
 
 
 def parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_run_arguments(p)
-    # A short demo by default: MT10, 10 individuals per task, 60 generations of 150-step episodes (~5 min, 2 cores).
-    p.set_defaults(pop_per_task=10, generations=60, out="runs/bringup")
+    # The defaults are a short demo: MT10, 10 individuals per task, 60 generations of 150-step episodes (~5 min).
+    add_arguments(p, (*RUN_SECTIONS, "transport"), ("fast_env",))
     p.add_argument("--evaluators", type=int, default=os.cpu_count() or 1, help="evaluator processes (default: cores)")
     p.add_argument("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy")
     p.add_argument("--no-policy-server", action="store_true")
@@ -45,30 +44,20 @@ def parse_args(argv):
     p.add_argument("--shm", action="store_true",
                    help="use the package's large shared-memory Fast DDS profile (transport/fastdds_shm.xml)")
     p.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
-    return p.parse_args(argv)
+    return parse(p, argv)
 
 
 def ros_value(value) -> str:
+    """A parameter value as ``-p name:=value`` expects it (YAML): booleans lower case, strings quoted."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def evolver_overrides(a) -> dict:
-    return {
-        "tasks": a.tasks, "goals": a.goals, "pop_per_task": a.pop_per_task, "generations": a.generations,
-        "episodes": a.episodes, "steps": a.steps, "seed": a.seed, "variant": a.variant, "sbx_variant": a.sbx_variant,
-        "init_weight_scale": float(a.init_weight_scale),
-        "shared_layers": -1 if a.shared_layers is None else a.shared_layers, "activation": a.activation,
-        "early_success_bonus": -1.0 if a.early_success_bonus is None else float(a.early_success_bonus),
-        "output_dir": str(Path(a.out).resolve()), "checkpoint_every": a.checkpoint_every, "resume": bool(a.resume),
-    }
+    if isinstance(value, str):
+        return json.dumps(value)
+    return repr(value)
 
 
 def node_cmd(module: str, params: dict) -> list[str]:
-    cmd = [sys.executable, "-m", f"amfea_ros.nodes.{module}", "--ros-args", "--params-file", str(PARAMS_FILE)]
+    cmd = [sys.executable, "-m", f"amfea_ros.nodes.{module}", "--ros-args", "--params-file", PACKAGE_YAML]
     for key, value in params.items():
         cmd += ["-p", f"{key}:={ros_value(value)}"]
     return cmd
@@ -87,15 +76,16 @@ def show_progress(log_path: Path, shown: int, started: float) -> int:
 
 
 def main(argv=None) -> int:
-    a = parse_args(argv)
-    out = Path(a.out).resolve()
+    settings, a = parse_args(argv)
+    out = Path(settings.run.output_dir).resolve()
+    settings = settings.updated(output_dir=str(out))
+    flat = settings.flat()
     out.mkdir(parents=True, exist_ok=True)
     log_dir = out / "logs"
     log_dir.mkdir(exist_ok=True)
-    if not interfaces.available():
-        print(f"amfea_msgs is not built in this environment; building it now ({interfaces.BUILD_HINT}) ...",
-              flush=True)
-        interfaces.build()
+    if not available():
+        print(f"amfea_msgs is not built in this environment; building it now ({BUILD_HINT}) ...", flush=True)
+        build_interfaces.build()
     env = ros_environment(a.domain_id, a.discovery, out / "ros_log", shm=a.shm)
     suite = Children(env, log_dir)
     interrupted = []
@@ -104,12 +94,14 @@ def main(argv=None) -> int:
 
     started = time.monotonic()
     for i in range(a.evaluators):
-        suite.start(f"evaluator_{i}", node_cmd("evaluator", {"evaluator_id": f"evaluator_{i}"}))
+        suite.start(f"evaluator_{i}", node_cmd("evaluator", {"evaluator_id": f"evaluator_{i}",
+                                                             "fast_env": settings.evaluator.fast_env}))
     if not a.no_policy_server:
         suite.start("policy_server", node_cmd("policy_server", {}))
     if a.arm:
-        suite.start("arm_sim", node_cmd("arm_sim", {"task": a.arm, "seed": a.seed, "steps": a.steps}))
-    evolver = suite.start("evolver", node_cmd("evolver", evolver_overrides(a)))
+        suite.start("arm_sim", node_cmd("arm_sim", {"task": a.arm, "seed": settings.run.seed,
+                                                    "steps": settings.evaluation.steps}))
+    evolver = suite.start("evolver", node_cmd("evolver", {name: flat[name] for name in NODE_SETTINGS["evolver"]}))
     (out / "pids.json").write_text(json.dumps({"bringup": os.getpid(),
                                                **{n: p.pid for n, p in suite.procs.items()}}))
     print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"

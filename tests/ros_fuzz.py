@@ -18,7 +18,7 @@ from std_msgs.msg import Float32MultiArray, String
 
 from amfea_ros.transport import qos
 from amfea_ros.transport.convert import to_field
-from amfea_ros.transport.interfaces import import_messages
+from amfea_ros.transport.messages import import_messages
 
 msgs, srvs = import_messages()
 

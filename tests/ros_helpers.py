@@ -1,8 +1,6 @@
 """Process management for the ROS tests: own domain per test, localhost discovery, temp log dir, stop by PID."""
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -10,37 +8,31 @@ from pathlib import Path
 
 import pytest
 
+from amfea_ros.processes import Children, ros_environment
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 
 
 def require_ros():
     pytest.importorskip("rclpy")
-    from amfea_ros.transport.interfaces import available
+    from amfea_ros.transport.messages import available
 
     if not available():
-        pytest.skip("amfea_msgs not built (python -m amfea_ros.transport.interfaces)")
+        pytest.skip("amfea_msgs not built (python -m amfea_ros.tools.build_interfaces)")
 
 
 def ros_env(domain_id: int, tmp_path: Path) -> dict:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_LOG_DIR=str(tmp_path / "ros_log"), PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
+    """The test's own domain, localhost discovery, ROS logs in its temp dir."""
+    return ros_environment(domain_id, "LOCALHOST", tmp_path / "ros_log")
 
 
-class Procs:
-    """Started processes, each stopped by its own PID at the end of the test."""
-
-    def __init__(self, env: dict, log_dir: Path) -> None:
-        self.env, self.log_dir, self.procs = env, log_dir, {}
-        log_dir.mkdir(parents=True, exist_ok=True)
+class Procs(Children):
+    """The library's child processes, started from the repository root with this interpreter; each is stopped by
+    its own PID at the end of the test."""
 
     def start(self, name: str, args: list[str]) -> subprocess.Popen:
-        log = open(self.log_dir / f"{name}.log", "w")
-        proc = subprocess.Popen([PY, *args], cwd=ROOT, env=self.env, stdout=log, stderr=subprocess.STDOUT)
-        self.procs[name] = proc
-        return proc
+        return super().start(name, [PY, *args], cwd=ROOT)
 
     def node(self, name: str, module: str, **params) -> subprocess.Popen:
         args = ["-m", f"amfea_ros.nodes.{module}", "--ros-args"]
@@ -49,20 +41,8 @@ class Procs:
             args += ["-p", f"{k}:={v}"]
         return self.start(name, args)
 
-    def log(self, name: str) -> str:
-        return (self.log_dir / f"{name}.log").read_text()
-
     def stop_all(self) -> None:
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 10
-        for proc in self.procs.values():
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        self.stop(grace_s=10.0)
 
 
 def wait_for(predicate, timeout: float, what: str, procs: Procs | None = None):

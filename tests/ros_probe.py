@@ -15,7 +15,7 @@ from std_msgs.msg import Bool, Float32MultiArray, String
 
 from amfea_ros.transport import qos
 from amfea_ros.transport.convert import from_field, to_field
-from amfea_ros.transport.interfaces import import_messages
+from amfea_ros.transport.messages import import_messages
 
 msgs, _ = import_messages()
 

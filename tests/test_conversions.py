@@ -1,14 +1,14 @@
 """Property-based tests of the message <-> array conversions and of the input validators (hypothesis)."""
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
-import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from amfea_ros.transport.convert import TYPECODES, float_or_none, from_field, optional_float, task_slug, to_field
+from amfea_ros.transport.convert import TYPECODES, from_field, task_slug, to_field
 
 DTYPES = list(TYPECODES)
 
@@ -34,11 +34,6 @@ def test_from_field_accepts_plain_lists(values):
     np.testing.assert_array_equal(from_field(values, np.float64), np.asarray(values, dtype=np.float64))
 
 
-@given(st.one_of(st.none(), st.floats(allow_nan=False)))
-def test_optional_float_round_trip(value):
-    assert float_or_none(optional_float(value)) == value
-
-
 @given(st.integers(0, 49), st.integers(0, 999), st.booleans())
 def test_task_slug_is_a_legal_ros_name_segment(task_index, index, duplicated):
     import re
@@ -51,15 +46,8 @@ def test_task_slug_is_a_legal_ros_name_segment(task_index, index, duplicated):
 
 
 # -- validators: any message gives an answer, never an exception -----------------------------------------------------
-
-@pytest.fixture(scope="module")
-def ros_types():
-    pytest.importorskip("rclpy")
-    from amfea_ros.transport.interfaces import available, import_messages
-
-    if not available():
-        pytest.skip("amfea_msgs not built")
-    return import_messages()
+# They read messages by field only; the messages here are plain objects with the fields of amfea_msgs' GenotypeBatch
+# and FitnessBatch (field values as rclpy gives them: array.array for numeric sequences), so no rclpy is needed.
 
 
 lease_fields = st.fixed_dictionaries({
@@ -75,14 +63,13 @@ lease_fields = st.fixed_dictionaries({
 })
 
 
-@settings(max_examples=300, suppress_health_check=[HealthCheck.function_scoped_fixture], deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(fields=lease_fields)
-def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(ros_types, fields):
-    from amfea_ros.nodes.evaluator import validate_lease
+def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(fields):
     from amfea_ros.policy.mlp import param_count
+    from amfea_ros.scheduler import validate_lease
 
-    msgs, _ = ros_types
-    msg = msgs.GenotypeBatch()
+    msg = SimpleNamespace()
     for key, value in fields.items():
         if key in ("architecture",):
             value = to_field(value, np.uint32)
@@ -96,24 +83,23 @@ def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(ros
         arch = list(fields["architecture"])
         assert fields["task"] in ("reach-v3", "push-v3") and arch[0] == 39 and arch[-1] == 4
         assert len(fields["parameters"]) == len(fields["individual_ids"]) * param_count(arch)
-        assert np.all(np.isfinite(fields["parameters"])) and not math.isinf(fields["early_success_bonus"])
+        assert np.all(np.isfinite(fields["parameters"]))
+        assert math.isfinite(fields["early_success_bonus"]) and fields["early_success_bonus"] >= 0
         assert 1 <= fields["episodes"] and 1 <= fields["steps"]
     else:
         reason, text = problem
         assert reason and text
 
 
-@settings(max_examples=200, suppress_health_check=[HealthCheck.function_scoped_fixture], deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(n=st.integers(0, 4), fit=st.lists(st.floats(), max_size=5), suc=st.lists(st.floats(width=32), max_size=5),
        gen=st.integers(0, 3), lease_id=st.integers(0, 3), evaluator=st.sampled_from(["e0", "e1", "x", ""]),
        run=st.sampled_from(["run", "other"]))
-def test_evolver_reply_check_never_raises_and_passes_only_clean_replies(ros_types, n, fit, suc, gen, lease_id,
-                                                                       evaluator, run):
-    from amfea_ros.nodes.evolver import Lease, check_reply
+def test_evolver_reply_check_never_raises_and_passes_only_clean_replies(n, fit, suc, gen, lease_id, evaluator, run):
+    from amfea_ros.scheduler import Lease, check_reply
 
-    msgs, _ = ros_types
     leases = {1: Lease(1, "e0", [10, 11], 0.0, 2)}
-    msg = msgs.FitnessBatch()
+    msg = SimpleNamespace()
     msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = run, gen, lease_id, evaluator
     msg.individual_ids = to_field([10, 11, 12, 13][:n], np.uint64)
     msg.fitness = to_field(fit, np.float64)

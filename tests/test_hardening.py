@@ -26,13 +26,11 @@ def _ros():
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The same run through the runner (engine + a process pool, no ROS): what every ROS run must reproduce."""
-    from amfea_ros.runner import config_from_settings, run
+    from amfea_ros.runner import run
+    from amfea_ros.settings import Settings
 
     out = tmp_path_factory.mktemp("reference")
-    s = dict(goals="fixed", episodes=1, variant="adaptive", sbx_variant="authors", init_weight_scale=0.1,
-             shared_layers=-1, activation="tanh", early_success_bonus=-1.0, output_dir=str(out),
-             checkpoint_every=1, resume=False, workers=2, **SETTINGS)
-    run(config_from_settings(s))
+    run(Settings.from_flat(dict(output_dir=str(out), checkpoint_every=1, workers=2, **SETTINGS)))
     return read_records(out / "run_log.jsonl"), np.load(out / "checkpoint.npz")
 
 
@@ -176,7 +174,7 @@ def test_signal_stops_bringup_within_5_s_without_orphans_or_shm_leaks(tmp_path, 
         bringup = procs.start("bringup", [
             "launch_scripts/bringup.py", "--tasks", "reach-v3,push-v3", "--pop-per-task", "6", "--generations",
             "500", "--steps", "80", "--evaluators", "2", "--arm", "reach-v3", "--shm", "--domain-id", str(domain),
-            "--out", str(out), "--checkpoint-every", "1000",
+            "--output-dir", str(out), "--checkpoint-every", "1000",
         ])
         wait_for(lambda: log_generations(out / "run_log.jsonl") >= 2, 120, "generation 1", procs)
         pids = read_json(out / "pids.json")
@@ -213,5 +211,5 @@ def test_isolation_defaults_keep_the_graph_on_localhost_and_a_nonzero_domain():
     spec = importlib.util.spec_from_file_location("bringup", ROOT / "launch_scripts" / "bringup.py")
     bringup = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bringup)
-    defaults = bringup.parse_args([])
+    _, defaults = bringup.parse_args([])
     assert defaults.domain_id == 42 and defaults.discovery == "LOCALHOST"

@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from amfea_ros.core import AMFEAConfig, UnifiedSpace, architecture
+from amfea_ros.core import UnifiedSpace, architecture
 from amfea_ros.envs import FAULT_FITNESS, EvalSettings, TaskEvaluator
-from amfea_ros.envs.metaworld_env import episode_seeds, goal_seed, make_env, seed_goal
+from amfea_ros.envs.metaworld_env import episode_seeds, goal_position, goal_seed, make_env, seed_goal
 from amfea_ros.runlog import TIMING_KEYS, read_records
-from amfea_ros.runner import RunConfig, run
+from amfea_ros.runner import run
+from amfea_ros.settings import Settings
 
 
 def small_policy(task, seed=0):
@@ -21,7 +22,7 @@ def test_env_has_goal_in_observation_and_fixed_goal_is_deterministic():
     goal = seed_goal(env, goal_seed(0, "reach-v3"), freeze=True)
     obs, _ = env.reset()
     assert obs.shape == (39,)
-    np.testing.assert_allclose(obs[-3:], env._target_pos)
+    np.testing.assert_allclose(obs[-3:], goal_position(env))
     obs2, _ = env.reset()
     np.testing.assert_array_equal(obs, obs2)
     other = make_env("reach-v3")
@@ -77,12 +78,8 @@ def test_early_success_bonus_ends_episode():
 
 
 def reach_config(tmp_path, generations, **kw):
-    return RunConfig(
-        tasks=["reach-v3"],
-        algorithm=AMFEAConfig(pop_per_task=16, generations=generations),
-        evaluation=EvalSettings(steps=120, seed=0),
-        workers=2, output_dir=str(tmp_path), **kw,
-    )
+    return Settings.from_flat(dict(tasks="reach-v3", pop_per_task=16, generations=generations, steps=120, seed=0,
+                                   workers=2, output_dir=str(tmp_path), **kw))
 
 
 @pytest.mark.slow
@@ -105,12 +102,10 @@ def strip_timing(records):
 @pytest.mark.slow
 def test_same_seed_same_log_and_resume_equals_uninterrupted(tmp_path):
     def cfg(out, generations, resume=False):
-        return RunConfig(
-            tasks=["reach-v3", "drawer-close-v3", "reach-v3"], shared_layers=3,
-            algorithm=AMFEAConfig(pop_per_task=4, generations=generations),
-            evaluation=EvalSettings(steps=40, seed=3, goals="random", episodes=2),
-            workers=2, output_dir=str(out), checkpoint_every=2, resume=resume,
-        )
+        return Settings.from_flat(dict(
+            tasks="reach-v3,drawer-close-v3,reach-v3", shared_layers=3, pop_per_task=4, generations=generations,
+            steps=40, seed=3, goals="random", episodes=2, workers=2, output_dir=str(out), checkpoint_every=2,
+            resume=resume))
 
     run(cfg(tmp_path / "a", 5))
     run(cfg(tmp_path / "b", 5))

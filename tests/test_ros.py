@@ -24,7 +24,7 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
         wait_for(lambda: "ready" in procs.log("probe"), 60, "the probe to subscribe", procs)
         bringup = procs.start("bringup", [
             "launch_scripts/bringup.py", "--tasks", ",".join(tasks), "--pop-per-task", "6", "--generations", "3",
-            "--steps", "60", "--evaluators", "2", "--domain-id", "61", "--out", str(tmp_path / "run"),
+            "--steps", "60", "--evaluators", "2", "--domain-id", "61", "--output-dir", str(tmp_path / "run"),
         ])
         assert bringup.wait(timeout=180) == 0, procs.log("bringup")
         wait_for(lambda: procs.procs["probe"].poll() is not None, 60, "the probe to finish", procs)
@@ -84,11 +84,11 @@ def test_evaluators_share_work_late_joiner_gets_work_and_result_is_deterministic
 
 
 def test_arm_succeeds_with_evolved_reach_policy_over_topics(tmp_path):
-    from amfea_ros.core import AMFEAConfig
-    from amfea_ros.runner import RunConfig, run
+    from amfea_ros.runner import run
+    from amfea_ros.settings import Settings
 
-    run(RunConfig(tasks=["reach-v3"], algorithm=AMFEAConfig(pop_per_task=16, generations=20),
-                  evaluation=EvalSettings(steps=120, seed=0), workers=2, output_dir=str(tmp_path / "evolve")))
+    run(Settings.from_flat(dict(tasks="reach-v3", pop_per_task=16, generations=20, steps=120, seed=0, workers=2,
+                                output_dir=str(tmp_path / "evolve"))))
     policy = next((tmp_path / "evolve" / "best").glob("*.npz"))
     assert float(np.load(policy)["success"]) == 1.0
     procs = Procs(ros_env(64, tmp_path), tmp_path / "logs")
@@ -96,7 +96,7 @@ def test_arm_succeeds_with_evolved_reach_policy_over_topics(tmp_path):
         procs.start("probe", ["tests/ros_probe.py", "arm", str(tmp_path / "arm.json"), "90"])
         procs.start("serve", ["tests/ros_probe.py", "serve", str(policy), "120"])
         procs.node("policy_server", "policy_server")
-        procs.node("arm", "arm_sim", task="reach-v3", seed=0, steps=120, episodes=1)
+        procs.node("arm", "arm_sim", task="reach-v3", seed=0, steps=120, max_episodes=1)
         wait_for(lambda: procs.procs["probe"].poll() is not None, 120, "an arm episode", procs)
     finally:
         procs.stop_all()

@@ -1,41 +1,54 @@
-# Default parameters of the amfea_ros nodes (docs/ros_api.md explains each one).
+# Default parameters of the amfea_ros nodes, generated from amfea_ros/settings.py
+# (python -m amfea_ros.settings yaml > amfea_ros/config/amfea.yaml); docs/ros_api.md explains them.
 evolver:
   ros__parameters:
-    tasks: "MT10"              # MT10, MT50, or a comma list of Metaworld names (duplicates allowed)
-    goals: "fixed"             # fixed (MT-10) | random (MT-10-R)
-    pop_per_task: 60           # P_k
-    generations: 100           # maxGen
-    episodes: 1                # E
-    steps: 150                 # S
-    seed: 0
-    variant: "adaptive"        # adaptive | no_transfer | full_transfer | mfea | improved
-    sbx_variant: "authors"     # authors | textbook
-    init_weight_scale: 0.1     # initial weights in +-this; <= 0: genes over the whole box
-    shared_layers: -1          # phi_sh; -1: every layer position
-    activation: "tanh"         # tanh | relu
-    early_success_bonus: -1.0  # < 0: off; else end on success, add this per step not run
-    output_dir: "runs/ros"
-    checkpoint_every: 10
-    resume: false
-    lease_size: 8              # most individuals per lease (smaller as the queue drains)
-    leases_per_evaluator: 2    # leases in flight per evaluator
-    lease_timeout_s: 120.0     # a lease not answered in this time goes back to the queue
-    evaluator_timeout_s: 5.0   # an evaluator without heartbeat this long is considered gone
-    linger_s: 2.0              # stay up this long after the run, serving latched topics
+    tasks: "MT10"  # MT10, MT50, or a comma list of Metaworld task names (duplicates allowed)
+    seed: 0  # seed of the run: the engine's generator, fixed goals and goal draws derive from it
+    output_dir: "runs/latest"  # output directory: config, run log, checkpoints, best policies, summary
+    checkpoint_every: 10  # checkpoint every N generations (and always at the end and on a stop)
+    resume: false  # continue from the output directory's checkpoint when there is one
+    shared_layers: -1  # phi_sh, leading layer positions shared by all tasks; -1: every position
+    activation: "tanh"  # hidden and output activation of the policy MLP
+    pop_per_task: 10  # P_k, individuals per task (Table II: 60)
+    generations: 60  # maxGen, generations after the initial population (Table II: 1000; 600 in RQ1)
+    variant: "adaptive"  # adaptive (A-MFEA-RL) | no_transfer | full_transfer | mfea (classic MFEA, scalar rmp) | improved (adaptive + success-first selection, clone removal, mutation of every child)
+    rmp_init: 0.8  # start_rmp, every off-diagonal entry of the RMP tensor at generation 0 (Table II)
+    rmp_min: 0.15  # lower clip of eq. (5) (Table II)
+    rmp_max: 0.95  # upper clip of eq. (5) (Table II)
+    alpha: 0.01  # decrease of an RMP entry per worse offspring, eq. (5) (Table II)
+    beta: 0.1  # increase of an RMP entry per better offspring, eq. (5) (Table II)
+    mfea_rmp: 0.3  # the fixed random mating probability of the mfea variant
+    sbx_eta: 2.0  # SBX distribution index (Table II)
+    sbx_variant: "authors"  # authors (every gene of a crossed layer blended) | textbook (per-gene 0.5, swap)
+    mutation_eta: 5.0  # polynomial mutation distribution index (Table II)
+    mutation_prob: 0.0  # per-gene mutation probability; 0: 1/D with D the genotype size
+    init_weight_scale: 0.1  # initial parameters uniform in +-this (genes near the box centre); 0: genes uniform over the whole box
+    improved_mutation_genes: 4.0  # improved variant only: expected genes mutated per child (per-gene probability this / D), crossed children too
+    goals: "fixed"  # fixed: one goal per task for the run (MT-10); random: new goals every generation (MT-10-R)
+    episodes: 1  # E, episodes per evaluation (Table II: 300); fitness is their median return
+    steps: 150  # S, steps per episode (Table II: 200)
+    early_success_bonus: 0.0  # 0: the paper's plain return over S steps; > 0: an episode ends at its first success and earns this per step not run (10 is Metaworld's largest per-step reward)
+    lease_size: 8  # most individuals per lease (smaller as a generation's queue drains)
+    leases_per_evaluator: 2  # leases in flight per evaluator
+    lease_timeout_s: 120.0  # a lease not answered in this time goes back to the queue
+    evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
+    linger_s: 2.0  # the evolver stays up this long after the run, serving latched topics
 evaluator:
   ros__parameters:
-    evaluator_id: ""           # empty: <hostname>-<pid>
-    heartbeat_period_s: 0.5
-    fast_env: true             # false: step stock Metaworld (same results, slower)
+    fast_env: true  # step Metaworld through amfea_ros.envs.fast (bit-identical results, faster); false: the stock classes
+    evaluator_id: ""  # evaluator node: its id in leases and heartbeats; empty: <hostname>-<pid>
+    heartbeat_period_s: 0.5  # evaluator node: seconds between heartbeats
+    max_queue: 64  # evaluator node: most leases it queues; more are rejected
+    max_parameters: 67108864  # evaluator node: most float32 values one lease may carry; larger leases are rejected unread
 policy_server:
   ros__parameters:
-    namespace: "/amfea/policy"
+    namespace: "/amfea/policy"  # prefix of the per-task observation/action topics
 arm_sim:
   ros__parameters:
-    task: "reach-v3"
-    seed: 0                    # the evolver's seed: fixed goals derive from it
-    steps: 150
-    episodes: 0                # 0: run episodes forever
-    observation_topic: ""      # empty: /amfea/policy/<task>/observation
-    action_topic: ""           # empty: /amfea/policy/<task>/action
-    resend_period_s: 0.5
+    task: "reach-v3"  # the Metaworld task of the scene
+    seed: 0  # seed of the run: the engine's generator, fixed goals and goal draws derive from it
+    steps: 150  # S, steps per episode (Table II: 200)
+    max_episodes: 0  # episodes to run before the node exits; 0: forever
+    observation_topic: ""  # empty: <namespace>/<task>/observation
+    action_topic: ""  # empty: <namespace>/<task>/action
+    resend_period_s: 0.5  # repeat the observation this often until a controller answers

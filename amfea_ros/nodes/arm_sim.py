@@ -20,44 +20,35 @@ from ..core.tasks import ACT_DIM, canonical_task_name
 from ..envs.metaworld_env import goal_seed, make_env, seed_goal
 from ..transport import qos
 from ..transport.convert import from_field, task_slug, to_field
-from .common import Health, run_node
-
-PARAMETERS = {
-    "task": "reach-v3",
-    "seed": 0,
-    "steps": 150,
-    "episodes": 0,
-    "observation_topic": "",
-    "action_topic": "",
-    "resend_period_s": 0.5,
-}
+from .common import Health, declare_settings, run_node
 
 
 class ArmSimNode(Node):
     def __init__(self) -> None:
         super().__init__("arm_sim")
-        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        settings = declare_settings(self, "arm_sim")
         self.health = Health(self, "arm_sim")
-        self.p = p
-        self.task = canonical_task_name(p["task"])
+        self.p = p = settings.arm
+        self.steps = settings.evaluation.steps
+        self.task = canonical_task_name(p.task)
         base = f"/amfea/policy/{task_slug(self.task, 0, False)}"
-        self.env = make_env(self.task, max_steps=p["steps"])
-        seed_goal(self.env, goal_seed(p["seed"], self.task), freeze=True)  # the goal the evolver used
+        self.env = make_env(self.task, max_steps=self.steps)
+        seed_goal(self.env, goal_seed(settings.run.seed, self.task), freeze=True)  # the goal the evolver used
         model = self.env.model
         self.joints = [j for j in range(model.njnt) if model.jnt_type[j] in (2, 3)]  # slide and hinge joints
         self.joint_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in self.joints]
-        self.pub_obs = self.create_publisher(Float32MultiArray, p["observation_topic"] or f"{base}/observation",
+        self.pub_obs = self.create_publisher(Float32MultiArray, p.observation_topic or f"{base}/observation",
                                              qos.STREAM)
         self.pub_joints = self.create_publisher(JointState, "/amfea/arm/joint_states", qos.STREAM)
         self.pub_success = self.create_publisher(Bool, "/amfea/arm/episode_success", qos.LATCHED)
         self.pub_return = self.create_publisher(Float64, "/amfea/arm/episode_return", qos.LATCHED)
-        self.create_subscription(Float32MultiArray, p["action_topic"] or f"{base}/action", self.on_action,
+        self.create_subscription(Float32MultiArray, p.action_topic or f"{base}/action", self.on_action,
                                  qos.STREAM)
-        self.create_timer(p["resend_period_s"], self.resend)
+        self.create_timer(p.resend_period_s, self.resend)
         self.episode = 0
         self.finished = False
         self.reset()
-        self.get_logger().info(f"arm on {self.task}: {p['steps']}-step episodes")
+        self.get_logger().info(f"arm on {self.task}: {self.steps}-step episodes")
 
     def reset(self) -> None:
         self.obs, _ = self.env.reset()
@@ -79,7 +70,7 @@ class ArmSimNode(Node):
 
     def resend(self) -> None:
         """Until a controller answers, repeat the current observation (it may have started after us)."""
-        if not self.finished and time.monotonic() - self.last_sent > self.p["resend_period_s"]:
+        if not self.finished and time.monotonic() - self.last_sent > self.p.resend_period_s:
             self.publish()
 
     def on_action(self, msg) -> None:
@@ -93,12 +84,12 @@ class ArmSimNode(Node):
         self.t += 1
         self.ret += float(reward)
         self.success |= bool(info["success"])
-        if self.t >= self.p["steps"]:
+        if self.t >= self.steps:
             self.pub_success.publish(Bool(data=self.success))
             self.pub_return.publish(Float64(data=self.ret))
             self.get_logger().info(f"episode {self.episode}: success {self.success}, return {self.ret:.1f}")
             self.episode += 1
-            if self.p["episodes"] and self.episode >= self.p["episodes"]:
+            if self.p.max_episodes and self.episode >= self.p.max_episodes:
                 self.finished = True
                 return
             self.reset()

@@ -19,7 +19,10 @@ import sys
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.signals import SignalHandlerOptions
+
+from ..settings import NODE_SETTINGS, SPECS, Settings
 
 DEFAULT_DOMAIN_ID = 42
 DEFAULT_DISCOVERY = "LOCALHOST"
@@ -30,6 +33,57 @@ def isolation_defaults(env=os.environ) -> tuple[str, str]:
     env.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY)
     return env["ROS_DOMAIN_ID"], env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+
+
+_PARAMETER_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+                    float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+
+
+def descriptor(name: str) -> ParameterDescriptor:
+    """A setting's ROS parameter descriptor: description, type, range, choices, read-only."""
+    spec = SPECS[name]
+    d = ParameterDescriptor(name=name, type=_PARAMETER_TYPES[spec.type], description=spec.help,
+                            read_only=spec.read_only)
+    if spec.choices:
+        d.additional_constraints = "one of: " + ", ".join(map(str, spec.choices))
+    if spec.low is not None or spec.high is not None:
+        if spec.type is int:
+            d.integer_range = [IntegerRange(from_value=int(-(2**63) if spec.low is None else spec.low),
+                                            to_value=int(2**63 - 1 if spec.high is None else spec.high), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(
+                from_value=-sys.float_info.max if spec.low is None else float(spec.low),
+                to_value=sys.float_info.max if spec.high is None else float(spec.high), step=0.0)]
+    return d
+
+
+def declare_settings(node, role: str, on_change=None) -> Settings:
+    """Declare the settings of a node of ``role`` (:data:`amfea_ros.settings.NODE_SETTINGS`) as parameters with
+    descriptors and return the tree they give. Raises ValueError, naming the parameter, for a value of the wrong type
+    or out of range. ``on_change(settings)`` is called when a parameter that is not read-only is set at run time; a
+    value the tree refuses is refused with its reason."""
+    names = NODE_SETTINGS[role]
+    values = {}
+    for name in names:
+        try:
+            values[name] = node.declare_parameter(name, SPECS[name].default, descriptor(name)).value
+        except Exception as exc:  # rclpy's InvalidParameterTypeException / InvalidParameterValueException
+            raise ValueError(f"parameter {name}: {exc}") from exc
+    settings = Settings.from_flat(values)
+    state = {"settings": settings}
+
+    def on_set(params) -> SetParametersResult:
+        try:
+            updated = state["settings"].updated(**{p.name: p.value for p in params if p.name in SPECS})
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        state["settings"] = updated
+        if on_change is not None:
+            on_change(updated)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    return settings
 
 
 class Health:
@@ -98,7 +152,11 @@ def run_node(make_node, argv: list[str] | None = None, *, slice_s: float = 0.05)
     node = None
     code = 0
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except ValueError as exc:  # a setting refused: say which and why, no traceback
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            return 2
         node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")
         while rclpy.ok() and not stopper.requested and not getattr(node, "finished", False):
             # A node with work in hand only polls; an idle one waits up to one slice for events.

@@ -8,7 +8,6 @@ the evolver starts leasing them work. Envs are built on first use per task and k
 
 from __future__ import annotations
 
-import math
 import os
 import socket
 import time
@@ -17,65 +16,33 @@ from collections import deque
 import numpy as np
 from rclpy.node import Node
 
-from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..envs import EvalSettings, TaskEvaluator
-from ..envs.metaworld_env import GOAL_MODES
-from ..policy.mlp import ACTIVATIONS, param_count
+from ..policy.mlp import param_count
+from ..scheduler import validate_lease
 from ..transport import qos
-from ..transport.convert import float_or_none, from_field, to_field
-from ..transport.interfaces import import_messages
-from .common import Health, run_node
+from ..transport.convert import from_field, to_field
+from ..transport.messages import import_messages
+from .common import Health, declare_settings, run_node
 
 msg_types, _ = import_messages()
-
-PARAMETERS = {"evaluator_id": "", "heartbeat_period_s": 0.5, "fast_env": True, "max_queue": 64,
-              "max_parameters": 64 * 1024 * 1024}
-"""``max_parameters``: most float32 values one lease may carry (256 MB); larger leases are rejected unread."""
-MAX_EPISODES, MAX_STEPS = 10_000, 100_000
-
-
-def validate_lease(msg, max_parameters: int) -> tuple[str, str] | None:
-    """``(reason, explanation)`` when a GenotypeBatch cannot be evaluated, else None. Never raises."""
-    arch = from_field(msg.architecture, np.uint32)
-    n = len(msg.individual_ids)
-    if msg.task not in COMPLEXITY:
-        return "unknown_task", f"unknown task {msg.task[:80]!r}"
-    if not (2 <= arch.size <= 16) or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or arch.max() > 4096 or n == 0:
-        return "bad_architecture", f"architecture {arch.tolist()[:10]} or no individuals"
-    if len(msg.parameters) > max_parameters:
-        return "oversized", f"{len(msg.parameters)} parameters (limit {max_parameters})"
-    if len(msg.parameters) != n * param_count(arch):
-        return "wrong_length", f"{len(msg.parameters)} parameters for {n} x {param_count(arch)}"
-    if not np.all(np.isfinite(from_field(msg.parameters, np.float32))):
-        return "non_finite", "NaN or Inf parameters"
-    if msg.activation not in ACTIVATIONS:
-        return "bad_settings", f"unknown activation {msg.activation[:20]!r}"
-    if not (1 <= msg.episodes <= MAX_EPISODES and 1 <= msg.steps <= MAX_STEPS) or msg.goals not in GOAL_MODES:
-        return "bad_settings", f"episodes {msg.episodes}, steps {msg.steps}, goals {msg.goals[:20]!r}"
-    if msg.goals == "random" and len(msg.episode_seeds) != msg.episodes:
-        return "bad_settings", f"{len(msg.episode_seeds)} episode seeds for {msg.episodes} episodes"
-    if math.isinf(msg.early_success_bonus):
-        return "bad_settings", "infinite early-success bonus"
-    return None
 
 
 class EvaluatorNode(Node):
     def __init__(self) -> None:
         super().__init__("evaluator")
-        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
-        self.fast_env = bool(p["fast_env"])
-        self.evaluator_id = p["evaluator_id"] or f"{socket.gethostname()}-{os.getpid()}"
+        p = declare_settings(self, "evaluator").evaluator
+        self.fast_env = p.fast_env
+        self.evaluator_id = p.evaluator_id or f"{socket.gethostname()}-{os.getpid()}"
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, "/amfea/fitness", qos.WORK)
         self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
         self.create_subscription(msg_types.GenotypeBatch, "/amfea/genotypes", self.on_batch, qos.WORK)
-        self.create_timer(p["heartbeat_period_s"], self.heartbeat)
+        self.create_timer(p.heartbeat_period_s, self.heartbeat)
         self.queue: deque = deque()
         self.current = None  # (msg, evaluator, params, results, started)
         self.evaluators: dict[tuple, TaskEvaluator] = {}
         self.evaluations = 0
         self.env_steps = 0
-        self.max_queue = int(p["max_queue"])
-        self.max_parameters = int(p["max_parameters"])
+        self.max_queue, self.max_parameters = p.max_queue, p.max_parameters
         self.run_id = ""
         self.health = Health(self, f"evaluator/{self.evaluator_id}")
         self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env)
@@ -125,7 +92,7 @@ class EvaluatorNode(Node):
     def evaluator_for(self, msg) -> TaskEvaluator:
         settings = EvalSettings(
             episodes=msg.episodes, steps=msg.steps, goals=msg.goals, seed=msg.seed, activation=msg.activation,
-            early_success_bonus=float_or_none(msg.early_success_bonus),
+            early_success_bonus=msg.early_success_bonus,
         )
         key = tuple(sorted(vars(settings).items()))
         if key not in self.evaluators:

@@ -16,12 +16,11 @@ from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..policy.mlp import MLPPolicy
 from ..transport import qos
 from ..transport.convert import from_field, task_slug, to_field
-from ..transport.interfaces import import_messages
-from .common import Health, run_node
+from ..transport.messages import import_messages
+from .common import Health, declare_settings, run_node
 
 msg_types, srv_types = import_messages()
 
-PARAMETERS = {"namespace": "/amfea/policy"}
 MAX_TASKS = 1000
 MAX_WIDTH = 4096
 """Bounds on what a best-policy message may ask the server to build (a forged one cannot exhaust memory)."""
@@ -30,8 +29,7 @@ MAX_WIDTH = 4096
 class PolicyServerNode(Node):
     def __init__(self) -> None:
         super().__init__("policy_server")
-        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
-        self.namespace = p["namespace"].rstrip("/")
+        self.namespace = declare_settings(self, "policy_server").policy_server.namespace.rstrip("/")
         self.policies: dict[int, tuple[MLPPolicy, object]] = {}
         self.tasks: list[str] = []
         self.streams: dict[int, tuple] = {}

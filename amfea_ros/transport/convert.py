@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import array
-import math
 
 import numpy as np
 
@@ -23,14 +22,6 @@ def from_field(field, dtype: type) -> np.ndarray:
     if isinstance(field, array.array):
         return np.frombuffer(field, dtype=dtype) if len(field) else np.zeros(0, dtype=dtype)
     return np.asarray(field, dtype=dtype)
-
-
-def optional_float(value: float | None) -> float:
-    return math.nan if value is None else float(value)
-
-
-def float_or_none(value: float) -> float | None:
-    return None if math.isnan(value) else float(value)
 
 
 def task_slug(task: str, index: int, duplicated: bool) -> str:

@@ -18,4 +18,4 @@ uint32 steps
 string goals                   # fixed | random
 int64 seed                     # run seed (fixed goals derive from it)
 uint64[] episode_seeds         # goal seeds of the E episodes (random goals)
-float64 early_success_bonus    # NaN: off
+float64 early_success_bonus    # 0: off; > 0: end on success, add this per step not run

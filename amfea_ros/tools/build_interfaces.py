@@ -1,7 +1,7 @@
 """Build and install the ``amfea_msgs`` interface package into the active Python environment.
 
-    python -m amfea_ros.transport.interfaces          # build msg_schemas/amfea_msgs into sys.prefix
-    python -m amfea_ros.transport.interfaces --check  # exit 0 when amfea_msgs is importable
+    python -m amfea_ros.tools.build_interfaces          # build msg_schemas/amfea_msgs into sys.prefix
+    python -m amfea_ros.tools.build_interfaces --check  # exit 0 when amfea_msgs is importable
 
 On a native ROS 2 Jazzy install, build the package with colcon instead (``colcon build --base-paths msg_schemas``) and
 source the workspace; this module is then not needed.
@@ -10,7 +10,6 @@ source the workspace; this module is then not needed.
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import shutil
 import subprocess
@@ -18,28 +17,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-PACKAGE = "amfea_msgs"
+from ..transport.messages import PACKAGE, available
+
 SOURCE = Path(__file__).resolve().parents[2] / "msg_schemas" / PACKAGE
-BUILD_HINT = "python -m amfea_ros.transport.interfaces"
-
-
-def available() -> bool:
-    try:
-        importlib.import_module(f"{PACKAGE}.msg")
-        return True
-    except ImportError:
-        return False
-
-
-def import_messages():
-    """``amfea_msgs.msg`` and ``amfea_msgs.srv``, or a clear error saying how to build them."""
-    try:
-        return importlib.import_module(f"{PACKAGE}.msg"), importlib.import_module(f"{PACKAGE}.srv")
-    except ImportError as exc:
-        raise ImportError(
-            f"the ROS interface package {PACKAGE} is not built in this environment ({exc}). "
-            f"Build it once with: {BUILD_HINT}"
-        ) from exc
 
 
 def build(source: Path = SOURCE, prefix: str = sys.prefix, verbose: bool = False) -> None:

@@ -1,0 +1,228 @@
+"""Work scheduling between the evolver and its evaluators, without ROS: leases, heartbeats, reassignment,
+exactly-once acceptance, and the validators of both sides.
+
+The evolver leases the engine's pending individuals to evaluators in small batches of one task (a lease). An
+evaluator is alive while its heartbeats arrive; when it goes silent, restarts (same id, new pid) or a lease runs past
+its timeout, the lease's individuals go back to the queue. A reply is accepted exactly once, only from the evaluator
+holding the lease, for the generation it was leased in, with clean numbers; everything else is rejected with a reason
+and changes nothing. Messages are read by their fields only (any object with the fields of ``amfea_msgs``'
+GenotypeBatch / FitnessBatch will do), so all of this is tested without rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .core import AMFEA, TellError
+from .core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
+from .policy.mlp import ACTIVATIONS, param_count
+from .settings import GOAL_MODES, SPECS, TransportSettings
+from .transport.convert import from_field
+
+Problem = tuple[str, str]
+"""``(reason, explanation)`` of a rejected input; the reason is a counter name on /diagnostics."""
+
+
+@dataclass
+class Lease:
+    lease_id: int
+    evaluator_id: str
+    individual_ids: list[int]
+    sent_at: float
+    generation: int = 0
+    task: int = 0
+
+
+@dataclass
+class Counters:
+    accepted: int = 0
+    by_evaluator: dict[str, int] = field(default_factory=dict)
+    reassigned: int = 0
+
+
+def check_reply(msg, run_id: str, leases: dict[int, Lease], evaluators, finished) -> Problem | None:
+    """Why a FitnessBatch cannot be taken, or None. Never raises; a rejected reply changes nothing (its lease stays
+    out until answered properly, timed out or its evaluator vanishes)."""
+    if msg.run_id != run_id:
+        return "foreign_run", f"result for run {msg.run_id[:80]!r} ignored"
+    if msg.lease_id in finished:
+        return "duplicate", f"second reply for lease {msg.lease_id} (from {msg.evaluator_id[:80]!r}) ignored"
+    lease = leases.get(msg.lease_id)
+    if lease is None:
+        return "unknown_lease", f"result for unknown or withdrawn lease {msg.lease_id} ignored"
+    if msg.evaluator_id != lease.evaluator_id:
+        if msg.evaluator_id not in evaluators:
+            return "unknown_evaluator", (f"lease {msg.lease_id}: reply from unknown evaluator "
+                                         f"{msg.evaluator_id[:80]!r}")
+        return "wrong_evaluator", f"lease {msg.lease_id} belongs to {lease.evaluator_id}, not {msg.evaluator_id}"
+    if msg.generation != lease.generation:
+        return "stale_generation", (f"lease {msg.lease_id}: reply for generation {msg.generation}, "
+                                    f"leased in {lease.generation}")
+    n = len(lease.individual_ids)
+    lengths = (len(msg.individual_ids), len(msg.fitness), len(msg.success), len(msg.steps), len(msg.errors))
+    if any(length != n for length in lengths):
+        return "wrong_length", f"lease {msg.lease_id}: lengths {lengths} for {n} individuals"
+    ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
+    if sorted(ids.tolist()) != sorted(lease.individual_ids):
+        return "wrong_ids", f"lease {msg.lease_id}: ids {ids.tolist()[:10]} are not the leased ones"
+    if not np.all(np.isfinite(from_field(msg.fitness, np.float64))):
+        return "non_finite", f"lease {msg.lease_id}: NaN/Inf fitness"
+    success = from_field(msg.success, np.float32)
+    if not np.all((success >= 0) & (success <= 1)):
+        return "bad_success", f"lease {msg.lease_id}: success outside [0, 1]: {success.tolist()[:10]}"
+    return None
+
+
+def validate_lease(msg, max_parameters: int) -> Problem | None:
+    """Why a GenotypeBatch cannot be evaluated, or None. Never raises."""
+    arch = from_field(msg.architecture, np.uint32)
+    n = len(msg.individual_ids)
+    episodes, steps = SPECS["episodes"], SPECS["steps"]
+    if msg.task not in COMPLEXITY:
+        return "unknown_task", f"unknown task {msg.task[:80]!r}"
+    if not (2 <= arch.size <= 16) or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or arch.max() > 4096 or n == 0:
+        return "bad_architecture", f"architecture {arch.tolist()[:10]} or no individuals"
+    if len(msg.parameters) > max_parameters:
+        return "oversized", f"{len(msg.parameters)} parameters (limit {max_parameters})"
+    if len(msg.parameters) != n * param_count(arch):
+        return "wrong_length", f"{len(msg.parameters)} parameters for {n} x {param_count(arch)}"
+    if not np.all(np.isfinite(from_field(msg.parameters, np.float32))):
+        return "non_finite", "NaN or Inf parameters"
+    if msg.activation not in ACTIVATIONS:
+        return "bad_settings", f"unknown activation {msg.activation[:20]!r}"
+    if (not (episodes.low <= msg.episodes <= episodes.high and steps.low <= msg.steps <= steps.high)
+            or msg.goals not in GOAL_MODES):
+        return "bad_settings", f"episodes {msg.episodes}, steps {msg.steps}, goals {msg.goals[:20]!r}"
+    if msg.goals == "random" and len(msg.episode_seeds) != msg.episodes:
+        return "bad_settings", f"{len(msg.episode_seeds)} episode seeds for {msg.episodes} episodes"
+    if not (math.isfinite(msg.early_success_bonus) and msg.early_success_bonus >= 0):
+        return "bad_settings", f"early-success bonus {msg.early_success_bonus} (must be finite and >= 0)"
+    return None
+
+
+class Scheduler:
+    """The evolver's side: which individuals are out with whom, and what comes back.
+
+    Args:
+        engine: the ask/tell engine whose pending individuals are leased.
+        settings: lease sizes and timeouts (read on every call, so a new value applies at once).
+        run_id: the id replies must carry.
+        log: ``log(level, text)`` for joins, departures and reassignments (level ``info`` or ``warning``).
+        clock: seconds, monotonic.
+    """
+
+    def __init__(self, engine: AMFEA, settings: TransportSettings, run_id: str, *,
+                 log: Callable[[str, str], None] = lambda level, text: None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.engine, self.settings, self.run_id, self.log, self.clock = engine, settings, run_id, log, clock
+        self.evaluators: dict[str, float] = {}  # id -> last heartbeat
+        self.evaluator_pids: dict[str, tuple[str, int]] = {}
+        self.leases: dict[int, Lease] = {}
+        self.unleased: deque[int] = deque()
+        self.finished_leases: deque[int] = deque(maxlen=10_000)  # replies to these again are duplicates
+        self.next_lease = 1
+        self.counters = Counters()
+
+    # -- evaluators ---------------------------------------------------------------------------------------------------
+    def heartbeat(self, evaluator_id: str, hostname: str, pid: int) -> Problem | None:
+        if not evaluator_id or len(evaluator_id) > 256:
+            return "bad_heartbeat", f"heartbeat with evaluator id {evaluator_id[:40]!r}"
+        known = self.evaluator_pids.get(evaluator_id)
+        if evaluator_id not in self.evaluators:
+            self.log("info", f"evaluator {evaluator_id} joined (pid {pid} on {hostname})")
+        elif known is not None and known != (hostname, pid):
+            # the same id from a new process: whatever the old one held is gone with it
+            self.withdraw(evaluator_id, f"restarted (pid {known[1]} -> {pid})")
+        self.evaluators[evaluator_id] = self.clock()
+        self.evaluator_pids[evaluator_id] = (hostname, pid)
+        return None
+
+    def withdraw(self, evaluator_id: str, why: str) -> None:
+        """Put every lease of ``evaluator_id`` back in the queue."""
+        for lease in [le for le in self.leases.values() if le.evaluator_id == evaluator_id]:
+            self._requeue(lease, f"of {evaluator_id} withdrawn: evaluator {why}")
+
+    def _requeue(self, lease: Lease, why: str) -> None:
+        del self.leases[lease.lease_id]
+        back = [i for i in lease.individual_ids if self.engine.pending(i)]
+        self.unleased.extendleft(reversed(back))
+        self.counters.reassigned += len(back)
+        self.log("warning", f"lease {lease.lease_id} {why}: {len(back)} individuals back in the queue")
+
+    def expire(self) -> None:
+        """Take work back from evaluators that went silent and from leases that ran past their timeout."""
+        now, s = self.clock(), self.settings
+        for ev, seen in list(self.evaluators.items()):
+            if now - seen > s.evaluator_timeout_s:
+                del self.evaluators[ev]
+                self.log("warning", f"evaluator {ev} vanished (no heartbeat for {now - seen:.1f} s)")
+        for lease in list(self.leases.values()):
+            if lease.evaluator_id not in self.evaluators:
+                self._requeue(lease, f"of {lease.evaluator_id} lost: the evaluator vanished")
+            elif now - lease.sent_at > s.lease_timeout_s:
+                self._requeue(lease, f"of {lease.evaluator_id} timed out after {s.lease_timeout_s} s")
+
+    # -- work ---------------------------------------------------------------------------------------------------------
+    @property
+    def idle(self) -> bool:
+        """Nothing queued and nothing out: the next generation's offspring may be asked for."""
+        return not self.unleased and not self.leases
+
+    def refill(self) -> None:
+        """Queue the engine's pending individuals (builds the next offspring)."""
+        self.unleased.extend(r.individual_id for r in self.engine.ask())
+
+    def assign(self) -> list[Lease]:
+        """New leases for the least busy evaluators, up to ``leases_per_evaluator`` each."""
+        out: list[Lease] = []
+        busy: dict[str, int] = {}
+        for lease in self.leases.values():
+            busy[lease.evaluator_id] = busy.get(lease.evaluator_id, 0) + 1
+        for ev in sorted(self.evaluators, key=lambda e: busy.get(e, 0)):
+            while self.unleased and busy.get(ev, 0) < self.settings.leases_per_evaluator:
+                out.append(self._lease(ev))
+                busy[ev] = busy.get(ev, 0) + 1
+        return out
+
+    def _lease(self, evaluator_id: str) -> Lease:
+        engine, s = self.engine, self.settings
+        task = engine.skill_factor(self.unleased[0])
+        # One task per lease: take queued individuals of that task, keeping the others' order. Leases shrink as the
+        # queue drains, so a generation's tail is spread over every evaluator instead of leaving one to finish a
+        # full lease while the others idle.
+        slots = max(1, s.leases_per_evaluator * max(1, len(self.evaluators)))
+        size = max(1, min(s.lease_size, -(-len(self.unleased) // slots)))
+        ids, rest = [], deque()
+        while self.unleased and len(ids) < size:
+            i = self.unleased.popleft()
+            (ids if engine.skill_factor(i) == task else rest).append(i)
+        self.unleased.extendleft(reversed(rest))
+        gen = engine.generation + (1 if engine.population is not None else 0)
+        lease = Lease(self.next_lease, evaluator_id, ids, self.clock(), gen, task)
+        self.leases[lease.lease_id] = lease
+        self.next_lease += 1
+        return lease
+
+    def accept(self, msg) -> tuple[list[dict], Problem | None]:
+        """Take a FitnessBatch: the engine records it completed (zero or one) or why it was rejected."""
+        problem = check_reply(msg, self.run_id, self.leases, self.evaluators, self.finished_leases)
+        if problem:
+            return [], problem
+        ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
+        try:
+            records = self.engine.tell(ids, from_field(msg.fitness, np.float64), from_field(msg.success, np.float32),
+                                       from_field(msg.steps, np.uint32))
+        except TellError as exc:
+            return [], ("invalid", f"lease {msg.lease_id} rejected: {exc}")
+        del self.leases[msg.lease_id]
+        self.finished_leases.append(msg.lease_id)
+        c = self.counters
+        c.accepted += ids.size
+        c.by_evaluator[msg.evaluator_id] = c.by_evaluator.get(msg.evaluator_id, 0) + ids.size
+        return records, None

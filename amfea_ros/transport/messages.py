@@ -1,0 +1,90 @@
+"""The suite's messages: importing the ``amfea_msgs`` interfaces, and packing engine state into messages.
+
+Packing lives here so the nodes stay adapters: a node hands a lease or a record over and publishes what comes back.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+import numpy as np
+
+from .convert import to_field
+
+PACKAGE = "amfea_msgs"
+BUILD_HINT = "python -m amfea_ros.tools.build_interfaces"
+STATS_KEYS = ("generation", "tasks", "best_fitness", "median_fitness", "best_success", "success_rate", "evaluations",
+              "env_steps", "env_steps_total", "train_time", "eval_time", "evaluators", "reassigned", "rejected")
+"""The fields of a run-log record published on /amfea/generation_stats."""
+
+
+def available() -> bool:
+    try:
+        importlib.import_module(f"{PACKAGE}.msg")
+        return True
+    except ImportError:
+        return False
+
+
+def import_messages():
+    """``amfea_msgs.msg`` and ``amfea_msgs.srv``, or a clear error saying how to build them."""
+    try:
+        return importlib.import_module(f"{PACKAGE}.msg"), importlib.import_module(f"{PACKAGE}.srv")
+    except ImportError as exc:
+        raise ImportError(f"the ROS interface package {PACKAGE} is not built in this environment ({exc}). "
+                          f"Build it once with: {BUILD_HINT}") from exc
+
+
+def genotype_batch(msg_types, lease, engine, settings, run_id: str, episode_seeds: list[int]):
+    """A GenotypeBatch carrying ``lease``'s individuals, decoded for their task, with the run's evaluation."""
+    ev, task = settings.evaluation, lease.task
+    msg = msg_types.GenotypeBatch()
+    msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = run_id, lease.generation, lease.lease_id, \
+        lease.evaluator_id
+    msg.task_index, msg.task = task, engine.task_names[task]
+    msg.architecture = to_field(engine.space.architectures[task], np.uint32)
+    msg.activation = settings.space.activation
+    msg.individual_ids = to_field(lease.individual_ids, np.uint64)
+    msg.parameters = to_field(np.concatenate([engine.decode(i) for i in lease.individual_ids]), np.float32)
+    msg.episodes, msg.steps, msg.goals, msg.seed = ev.episodes, ev.steps, ev.goals, settings.run.seed
+    msg.episode_seeds = to_field(episode_seeds, np.uint64)
+    msg.early_success_bonus = float(ev.early_success_bonus)
+    return msg
+
+
+def rmp_array(rmp: np.ndarray):
+    """The RMP tensor as a std_msgs/Float32MultiArray with labelled dims (task, mate_task, layer)."""
+    from std_msgs.msg import Float32MultiArray, MultiArrayDimension
+
+    rmp = rmp.astype(np.float32)
+    k, _, layers = rmp.shape
+    msg = Float32MultiArray()
+    msg.layout.dim = [
+        MultiArrayDimension(label="task", size=k, stride=k * k * layers),
+        MultiArrayDimension(label="mate_task", size=k, stride=k * layers),
+        MultiArrayDimension(label="layer", size=layers, stride=layers),
+    ]
+    msg.data = to_field(rmp.ravel(), np.float32)
+    return msg
+
+
+def generation_stats(record: dict):
+    """A std_msgs/String of a record's statistics as JSON (plus env steps per second)."""
+    from std_msgs.msg import String
+
+    stats = {key: record[key] for key in STATS_KEYS}
+    stats["env_steps_per_s"] = record["env_steps"] / max(record["eval_time"], 1e-9)
+    return String(data=json.dumps(stats))
+
+
+def best_policy(msg_types, run_id: str, engine, task: int, activation: str, best: dict):
+    """A BestPolicy of ``best`` (from ``engine.best(task)``)."""
+    out = msg_types.BestPolicy()
+    out.run_id, out.task_index, out.task = run_id, task, engine.task_names[task]
+    out.architecture = to_field(engine.space.architectures[task], np.uint32)
+    out.activation = activation
+    out.parameters = to_field(best["params"], np.float32)
+    out.fitness, out.success = best["fitness"], best["success"]
+    out.generation, out.individual_id = engine.generation, best["individual_id"]
+    return out

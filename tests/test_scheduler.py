@@ -1,0 +1,174 @@
+"""The lease scheduler without ROS: leases, heartbeats, reassignment, exactly-once acceptance (a fake clock)."""
+
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from helpers import drive, quadratic_fitness
+
+from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
+from amfea_ros.scheduler import Scheduler
+from amfea_ros.settings import TransportSettings
+from amfea_ros.transport.convert import to_field
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def problem_setup(generations=3):
+    space = UnifiedSpace([(4, 6, 2), (4, 6, 6, 2)], shared_layers=1)
+    rng = np.random.default_rng(0)
+    targets = [rng.uniform(-0.4, 0.4, space.task_param_count(k)) for k in range(2)]
+    cfg = AMFEAConfig(pop_per_task=6, generations=generations)
+    return space, cfg, quadratic_fitness(targets)
+
+
+@pytest.fixture
+def setup():
+    space, cfg, fit = problem_setup()
+    clock, logs = Clock(), []
+    engine = AMFEA(space, cfg, seed=1)
+    sched = Scheduler(engine, TransportSettings(lease_size=4, leases_per_evaluator=2, evaluator_timeout_s=5.0,
+                                                lease_timeout_s=60.0), "run", clock=clock,
+                      log=lambda level, text: logs.append((level, text)))
+    return SimpleNamespace(engine=engine, sched=sched, clock=clock, logs=logs, fit=fit, held=[])
+
+
+def reply(s, lease, evaluator=None, **changes):
+    engine = s.engine
+    fitness = ([1.0] * len(lease.individual_ids) if "fitness" in changes else
+               [s.fit(engine, SimpleNamespace(individual_id=i, task=engine.skill_factor(i)))
+                for i in lease.individual_ids])
+    msg = SimpleNamespace(run_id="run", lease_id=lease.lease_id, evaluator_id=evaluator or lease.evaluator_id,
+                          generation=lease.generation, individual_ids=to_field(lease.individual_ids, np.uint64),
+                          fitness=to_field(fitness, np.float64), success=to_field([0.0] * len(fitness), np.float32),
+                          steps=to_field([0] * len(fitness), np.uint32), errors=[""] * len(fitness))
+    for key, value in changes.items():
+        setattr(msg, key, value)
+    return msg
+
+
+def test_leases_respect_size_in_flight_limit_and_one_task_each(setup):
+    s = setup
+    assert s.sched.heartbeat("e0", "h", 1) is None and s.sched.heartbeat("e1", "h", 2) is None
+    s.sched.refill()
+    leases = s.sched.assign()
+    assert len(leases) == 4  # two in flight per evaluator
+    assert {le.evaluator_id for le in leases} == {"e0", "e1"}
+    for lease in leases:
+        assert 1 <= len(lease.individual_ids) <= 4
+        assert {s.engine.skill_factor(i) for i in lease.individual_ids} == {lease.task}
+    out = [i for le in leases for i in le.individual_ids]
+    assert len(out) == len(set(out))
+    assert s.sched.assign() == []  # nothing more until something comes back
+
+
+def test_a_reply_is_accepted_exactly_once_and_hostile_replies_change_nothing(setup):
+    s = setup
+    s.sched.heartbeat("e0", "h", 1)
+    s.sched.heartbeat("e1", "h", 2)
+    s.sched.refill()
+    lease = s.sched.assign()[0]
+    for bad, reason in ((dict(run_id="other"), "foreign_run"), (dict(lease_id=999), "unknown_lease"),
+                        (dict(evaluator_id="e1"), "wrong_evaluator"), (dict(evaluator_id="mallory"),
+                                                                       "unknown_evaluator"),
+                        (dict(generation=7), "stale_generation"),
+                        (dict(fitness=to_field([np.nan] * len(lease.individual_ids), np.float64)), "non_finite")):
+        records, problem = s.sched.accept(reply(s, lease, **bad))
+        assert records == [] and problem[0] == reason
+    assert lease.lease_id in s.sched.leases and s.sched.counters.accepted == 0
+    records, problem = s.sched.accept(reply(s, lease))
+    assert problem is None and s.sched.counters.accepted == len(lease.individual_ids)
+    _, problem = s.sched.accept(reply(s, lease))
+    assert problem[0] == "duplicate"
+    assert s.sched.counters.accepted == len(lease.individual_ids)
+
+
+def run_to_end(s, dead_after: dict[str, int] | None = None):
+    """Pump the scheduler as the evolver node does; live evaluators answer every lease and beat every second. An
+    evaluator in ``dead_after`` stops answering and beating after that step (its leases stay out)."""
+    records, step, dead_after = [], 0, dead_after or {}
+    alive = lambda ev: step <= dead_after.get(ev, 10**9)  # noqa: E731
+    while not s.engine.done:
+        step += 1
+        s.sched.expire()
+        if s.sched.idle:
+            s.sched.refill()
+        for lease in s.sched.assign():
+            if alive(lease.evaluator_id):
+                got, problem = s.sched.accept(reply(s, lease))
+                assert problem is None, problem
+                records += got
+            else:
+                s.held.append(lease)
+        s.clock.t += 1.0
+        for ev, (host, pid) in s.sched.evaluator_pids.items():
+            if alive(ev):
+                s.sched.heartbeat(ev, host, pid)
+        assert step < 1000
+    return records
+
+
+def reference_records():
+    space, cfg, fit = problem_setup()
+    return drive(AMFEA(space, cfg, seed=1), fit)
+
+
+def test_scheduled_run_equals_a_direct_run(setup):
+    setup.sched.heartbeat("e0", "h", 1)
+    assert run_to_end(setup) == reference_records()
+    assert setup.sched.counters.accepted == 12 * 4 and setup.sched.counters.reassigned == 0
+
+
+def test_silent_evaluator_loses_its_leases_and_the_run_completes_exactly_once(setup):
+    s = setup
+    s.sched.heartbeat("e0", "h", 1)
+    s.sched.heartbeat("e1", "h", 2)
+    records = run_to_end(s, {"e1": 1})
+    assert records == reference_records()
+    assert s.held and s.sched.counters.reassigned >= 1
+    assert "e1" not in s.sched.evaluators
+    assert any("vanished" in text for _, text in s.logs)
+    assert sum(s.sched.counters.by_evaluator.values()) == 12 * 4  # every individual once
+    late, problem = s.sched.accept(reply(s, s.held[0], fitness=to_field([1.0] * len(s.held[0].individual_ids),
+                                                                         np.float64)))
+    assert problem[0] in ("unknown_lease", "stale_generation", "unknown_evaluator") and late == []
+
+
+def test_restarted_evaluator_gives_its_leases_back_at_once(setup):
+    s = setup
+    s.sched.heartbeat("e0", "h", 1)
+    s.sched.refill()
+    held = s.sched.assign()
+    assert held and all(le.evaluator_id == "e0" for le in held)
+    s.sched.heartbeat("e0", "h", 99)  # same id, new pid
+    assert not s.sched.leases and s.sched.counters.reassigned == sum(len(le.individual_ids) for le in held)
+    assert any("restarted" in text for _, text in s.logs)
+
+
+def test_lease_timeout_requeues_and_new_settings_apply_at_once(setup):
+    s = setup
+    s.sched.heartbeat("e0", "h", 1)
+    s.sched.refill()
+    first = s.sched.assign()
+    s.clock.t = 61.0
+    s.sched.heartbeat("e0", "h", 1)
+    s.sched.expire()
+    assert not s.sched.leases and any("timed out" in text for _, text in s.logs)
+    s.sched.settings = replace(s.sched.settings, lease_size=1, leases_per_evaluator=3)
+    again = s.sched.assign()
+    assert len(again) == 3 and all(len(le.individual_ids) == 1 for le in again)
+    requeued = {i for le in first for i in le.individual_ids}
+    assert {le.individual_ids[0] for le in again} <= requeued  # requeued work goes out first
+
+
+def test_bad_heartbeat_is_refused(setup):
+    assert setup.sched.heartbeat("", "h", 1)[0] == "bad_heartbeat"
+    assert setup.sched.heartbeat("x" * 300, "h", 1)[0] == "bad_heartbeat"
+    assert not setup.sched.evaluators
