@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .runlog import read_records
+from .settings import add_arguments
 
 RQ1_TASKS = ["reach-v3", "drawer-close-v3", "button-press-v3", "door-open-v3", "window-close-v3"] * 2
 VARIANT_ORDER = ("adaptive", "no_transfer", "full_transfer", "mfea", "improved")
@@ -97,15 +98,13 @@ def run_dir(root: Path, experiment: str, budget: str, run: Run) -> Path:
     return root / experiment / budget / run.name
 
 
-def run_args(run: Run, budget: Budget, out: Path, workers: int | None) -> list[str]:
+def run_args(run: Run, budget: Budget, out: Path, workers: int) -> list[str]:
     episodes = budget.random_episodes if run.goals == "random" else budget.episodes
     args = ["--tasks", run.tasks, "--goals", run.goals, "--variant", run.variant, "--seed", str(run.seed),
             "--pop-per-task", str(run.pop_per_task or budget.pop_per_task),
             "--generations", str(run.generations or budget.generations), "--steps", str(budget.steps),
             "--episodes", str(episodes), "--early-success-bonus", str(run.early_success_bonus),
-            "--output-dir", str(out), "--checkpoint-every", "10", "--resume"]
-    if workers is not None:
-        args += ["--workers", str(workers)]
+            "--output-dir", str(out), "--checkpoint-every", "10", "--resume", "--workers", str(workers)]
     return args
 
 
@@ -114,7 +113,7 @@ def complete(out: Path, run: Run, budget: Budget) -> bool:
     return bool(records) and records[-1]["generation"] >= (run.generations or budget.generations)
 
 
-def execute(name: str, budget_name: str, root: Path, workers: int | None, only: list[str] | None = None) -> None:
+def execute(name: str, budget_name: str, root: Path, workers: int, only: list[str] | None = None) -> None:
     from .runner import main as runner_main
 
     experiment, budget = EXPERIMENTS[name], BUDGETS[budget_name]
@@ -310,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
         c.add_argument("--budget", default="smoke", choices=sorted(BUDGETS))
         c.add_argument("--root", default="runs/experiments")
         c.add_argument("--docs", default="docs")
-        c.add_argument("--workers", type=int, default=None)
+        add_arguments(c, (), ("workers",), presets=False)
         c.add_argument("--only", nargs="*", help="run only these runs of the experiment")
     a = p.parse_args(argv)
     if a.command == "list":

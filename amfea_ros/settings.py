@@ -13,7 +13,7 @@ Values that mean "automatic" are written in the setting's own type and documente
 translated on the way between CLI, YAML, ROS and the engine.
 
     python -m amfea_ros.settings yaml        # the parameter file
-    python -m amfea_ros.settings markdown    # the table of docs/ros_api.md
+    python -m amfea_ros.settings markdown    # the parameter tables of docs/ros_api.md
 """
 
 from __future__ import annotations
@@ -248,11 +248,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 
 def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = RUN_SECTIONS,
-                  extra: tuple[str, ...] = ()) -> argparse.ArgumentParser:
+                  extra: tuple[str, ...] = (), *, presets: bool = True) -> argparse.ArgumentParser:
     """A flag per setting of ``sections`` (and the settings named in ``extra``), plus ``--preset``."""
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="demo",
-                        help="start from these values: " + "; ".join(f"{k}: {v or 'the defaults'}"
-                                                                      for k, v in PRESETS.items()))
+    if presets:
+        parser.add_argument("--preset", choices=sorted(PRESETS), default="demo",
+                            help="start from these values: " + "; ".join(f"{k}: {v or 'the defaults'}"
+                                                                          for k, v in PRESETS.items()))
     for spec in SPECS.values():
         if spec.section not in sections and spec.name not in extra:
             continue
@@ -296,15 +297,20 @@ def yaml_text() -> str:
 
 
 def markdown_table() -> str:
-    """Every setting: name (flag and ROS parameter), section, default, range or choices, read-only, help."""
-    rows = ["| setting | section | default | allowed | read-only | meaning |", "|---|---|---|---|---|---|"]
-    for s in SPECS.values():
-        allowed = " \\| ".join(map(str, s.choices)) if s.choices else (
-            f"[{'' if s.low is None else s.low}, {'' if s.high is None else s.high}]"
-            if s.low is not None or s.high is not None else "")
-        rows.append(f"| `{s.name}` | {s.section} | `{s.default!r}` | {allowed} | {'yes' if s.read_only else 'no'} "
-                    f"| {s.help.replace('|', '/')} |")
-    return "\n".join(rows) + "\n"
+    """The parameters of every node as markdown tables (docs/ros_api.md holds this text; a test compares)."""
+    type_names = {bool: "bool", int: "int", float: "double", str: "string"}
+    out = []
+    for node, names in NODE_SETTINGS.items():
+        out += [f"### {node}", "", "| Name | Type | Default | Allowed | Read-only | Meaning |",
+                "|---|---|---|---|---|---|"]
+        for name in names:
+            s = SPECS[name]
+            allowed = ", ".join(f"`{c}`" for c in s.choices) if s.choices else (
+                f"≥ {s.low}" if s.high is None else f"[{s.low}, {s.high}]") if s.low is not None else ""
+            out.append(f"| `{name}` | {type_names[s.type]} | `{_yaml_value(s.default)}` | {allowed} | "
+                       f"{'yes' if s.read_only else 'no'} | {s.help.replace('|', '/')} |")
+        out.append("")
+    return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,220 @@
+"""One settings tree: the runner's and bringup's flags, the nodes' ROS parameters (with descriptors), the parameter
+file and the launch arguments all come from amfea_ros/settings.py, with one name and one default per setting."""
+
+import argparse
+import ast
+import importlib.util
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from amfea_ros.core import AMFEAConfig
+from amfea_ros.settings import (
+    NODE_SETTINGS,
+    PACKAGE_YAML,
+    PRESETS,
+    RUN_SECTIONS,
+    SPECS,
+    Settings,
+    add_arguments,
+    parse,
+    yaml_text,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLE_II = ("pop_per_task", "generations", "rmp_init", "rmp_min", "rmp_max", "alpha", "beta", "sbx_eta",
+            "mutation_eta", "episodes", "steps")
+
+
+def load_script(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "launch_scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_committed_parameter_file_is_the_generated_one():
+    assert Path(PACKAGE_YAML).read_text() == yaml_text(), "run: python -m amfea_ros.settings yaml > " + PACKAGE_YAML
+
+
+def test_parameter_file_parses_to_the_defaults_of_every_node():
+    yaml = pytest.importorskip("yaml")
+    data = yaml.safe_load(Path(PACKAGE_YAML).read_text())
+    assert set(data) == set(NODE_SETTINGS)
+    for node, names in NODE_SETTINGS.items():
+        params = data[node]["ros__parameters"]
+        assert list(params) == list(names)
+        for name in names:
+            assert params[name] == SPECS[name].default and type(params[name]) is SPECS[name].type, name
+
+
+def test_runner_flags_are_the_tree_with_its_defaults():
+    from amfea_ros.runner import RUNNER_EXTRA, parser
+
+    settings, args = parse(parser(), [])
+    assert settings == Settings()
+    flags = {a.dest for a in parser()._actions if a.dest in SPECS}
+    assert flags == {s.name for s in SPECS.values() if s.section in RUN_SECTIONS} | set(RUNNER_EXTRA)
+    assert set(TABLE_II) <= flags
+
+
+def test_bringup_flags_are_the_tree_with_its_defaults():
+    bringup = load_script("bringup")
+    settings, args = bringup.parse_args([])
+    assert settings == Settings()
+    settings, _ = bringup.parse_args(["--preset", "paper", "--alpha", "0.02", "--no-fast-env", "--lease-size", "3"])
+    assert (settings.algorithm.pop_per_task, settings.algorithm.generations, settings.evaluation.episodes,
+            settings.evaluation.steps) == (60, 1000, 300, 200)
+    assert settings.algorithm.alpha == 0.02 and settings.evaluator.fast_env is False
+    assert settings.transport.lease_size == 3
+
+
+def test_flags_refuse_bad_values_with_the_setting_named(capsys):
+    p = add_arguments(argparse.ArgumentParser(prog="x"))
+    for argv, words in ((["--pop-per-task", "1"], "pop_per_task must be >= 2"),
+                        (["--rmp-min", "0.9", "--rmp-max", "0.5"], "rmp_min <= rmp_max"),
+                        (["--tasks", "reach-v3,nope"], "unknown Metaworld task 'nope'"),
+                        (["--variant", "bogus"], "invalid choice")):
+        with pytest.raises(SystemExit):
+            parse(p, argv)
+        assert words in capsys.readouterr().err
+
+
+def test_updated_checks_names_types_and_ranges():
+    s = Settings()
+    assert s.updated(alpha=1).algorithm.alpha == 1.0  # an int is taken for a float
+    for bad, words in (({"nope": 1}, "unknown settings"), ({"pop_per_task": 2.5}, "pop_per_task must be int"),
+                       ({"resume": 1}, "resume must be bool"), ({"episodes": 0}, "episodes must be >= 1"),
+                       ({"goals": "some"}, "goals must be one of")):
+        with pytest.raises(ValueError, match=words):
+            s.updated(**bad)
+    assert Settings.from_dict(s.updated(seed=4, steps=9).to_dict()) == s.updated(seed=4, steps=9)
+
+
+def test_presets_use_table_ii_values():
+    assert PRESETS["paper"] == {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200}
+    paper = Settings.from_flat(PRESETS["paper"])
+    cfg = AMFEAConfig()
+    assert (cfg.rmp_init, cfg.rmp_min, cfg.rmp_max, cfg.alpha, cfg.beta, cfg.sbx_eta, cfg.mutation_eta) == (
+        0.8, 0.15, 0.95, 0.01, 0.1, 2.0, 5.0)
+    assert paper.algorithm.pop_per_task == 60
+
+
+def test_every_table_ii_constant_is_a_ros_parameter_of_the_evolver():
+    assert set(TABLE_II) <= set(NODE_SETTINGS["evolver"])
+
+
+def test_defaults_and_declarations_live_only_in_the_tree():
+    """No module but the tree declares a ROS parameter or a flag of a setting, and no node keeps a table of
+    parameter defaults of its own."""
+    offenders = []
+    flags = {s.flag for s in SPECS.values()}
+    for path in [*ROOT.glob("amfea_ros/**/*.py"), *ROOT.glob("launch_scripts/*.py")]:
+        text = path.read_text()
+        rel = path.relative_to(ROOT).as_posix()
+        if rel != "amfea_ros/nodes/common.py" and "declare_parameter(" in text:
+            offenders.append(f"{rel}: declare_parameter")
+        if rel != "amfea_ros/settings.py":
+            for node in ast.walk(ast.parse(text)):
+                if isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "add_argument":
+                    names = {a.value for a in node.args if isinstance(a, ast.Constant)}
+                    offenders += [f"{rel}: flag {n}" for n in names & flags]
+        if re.search(r"^PARAMETERS\s*=", text, re.M):
+            offenders.append(f"{rel}: PARAMETERS table")
+    assert not offenders
+
+
+def test_launch_file_declares_every_evolver_setting():
+    pytest.importorskip("launch_ros", reason="ros2 launch is not installed (../shared/ros2-tools/install)")
+    launch = load_script("amfea.launch")
+    description = launch.generate_launch_description()
+    from launch.actions import DeclareLaunchArgument
+
+    declared = {a.name: a.default_value[0].text for a in description.entities if isinstance(a, DeclareLaunchArgument)}
+    for name in NODE_SETTINGS["evolver"]:
+        assert declared[name] == launch.launch_text(SPECS[name].default), name
+        assert launch.typed(name, declared[name]) == SPECS[name].default
+
+
+# -- ROS parameters -------------------------------------------------------------------------------------------------
+
+def test_descriptors_carry_description_type_range_and_read_only():
+    pytest.importorskip("rclpy")
+    from rcl_interfaces.msg import ParameterType
+
+    from amfea_ros.nodes.common import descriptor
+
+    for name, spec in SPECS.items():
+        d = descriptor(name)
+        assert d.description == spec.help and d.read_only == spec.read_only
+        assert d.type == {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+                          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[spec.type]
+        if spec.low is not None:
+            r = (d.integer_range or d.floating_point_range)[0]
+            assert r.from_value == spec.low
+        if spec.choices:
+            assert all(str(c) in d.additional_constraints for c in spec.choices)
+    assert not descriptor("lease_timeout_s").read_only and descriptor("pop_per_task").read_only
+
+
+def ros_node_env(tmp_path, domain):
+    from amfea_ros.processes import ros_environment
+
+    return ros_environment(domain, "LOCALHOST", tmp_path / "ros_log")
+
+
+@pytest.mark.parametrize("param, words", [("pop_per_task:=1", "pop_per_task"), ("alpha:=1", "alpha"),
+                                          ("variant:=bogus", "variant must be one of")])
+def test_evolver_refuses_invalid_parameters_with_a_clear_message(tmp_path, param, words):
+    pytest.importorskip("rclpy")
+    from amfea_ros.transport.messages import available
+
+    if not available():
+        pytest.skip("amfea_msgs not built")
+    proc = subprocess.run([sys.executable, "-m", "amfea_ros.nodes.evolver", "--ros-args", "-p", param, "-p",
+                           f"output_dir:={tmp_path / 'run'}"], env=ros_node_env(tmp_path, 71), cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert words in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_ros2_param_describe_and_set_on_a_running_evolver(tmp_path):
+    """With the real CLI: descriptions and ranges are visible, a run-defining parameter cannot be set, a transport
+    timeout can, and an out-of-range one is refused."""
+    if shutil.which("ros2") is None:
+        pytest.skip("the ros2 CLI is not installed (../shared/ros2-tools/install)")
+    from ros_helpers import Procs, wait_for
+
+    env = ros_node_env(tmp_path, 72)
+    procs = Procs(env, tmp_path / "logs")
+
+    def ros2(*args):
+        return subprocess.run(["ros2", *args], env=env, capture_output=True, text=True, timeout=60)
+
+    try:  # no evaluator: the evolver waits for one, which is all this test needs
+        procs.node("evolver", "evolver", output_dir=str(tmp_path / "run"), generations=1)
+        wait_for(lambda: "param" in ros2("param", "list", "/evolver").stdout or
+                 "pop_per_task" in ros2("param", "list", "/evolver").stdout, 60, "evolver parameters", procs)
+        described = ros2("param", "describe", "/evolver", "pop_per_task", "lease_timeout_s").stdout
+        assert "P_k, individuals per task" in described and "Read only: true" in described.replace("True", "true")
+        assert "Min value: 2" in described and "Min value: 0.1" in described
+        refused = ros2("param", "set", "/evolver", "pop_per_task", "20")
+        assert "Setting parameter failed" in refused.stdout + refused.stderr
+        assert "Set parameter successful" in ros2("param", "set", "/evolver", "lease_timeout_s", "30.0").stdout
+        assert "30.0" in ros2("param", "get", "/evolver", "lease_timeout_s").stdout
+        bad = ros2("param", "set", "/evolver", "lease_timeout_s", "0.0")
+        assert "Setting parameter failed" in bad.stdout + bad.stderr
+    finally:
+        procs.stop_all()
+
+
+def test_docs_parameter_tables_are_the_generated_ones():
+    from amfea_ros.settings import markdown_table
+
+    text = (ROOT / "docs" / "ros_api.md").read_text()
+    block = text.split("<!-- settings:begin -->\n", 1)[1].split("<!-- settings:end -->", 1)[0]
+    assert block == markdown_table(), "run: python -m amfea_ros.settings markdown, into docs/ros_api.md"
