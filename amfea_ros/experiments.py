@@ -42,13 +42,17 @@ class Budget:
     steps: int
     episodes: int
     random_episodes: int
+    held_out_episodes: int = 50
+    """Episodes per task of the final held-out evaluation (Metaworld's protocol)."""
+    held_out_every: int = 10
 
 
 BUDGETS = {
-    "tiny": Budget(4, 3, 40, 1, 2),  # the slice of the smoke ladder that the test suite runs
+    "tiny": Budget(4, 3, 40, 1, 2, held_out_episodes=1, held_out_every=0),  # what the test suite runs
     "smoke": Budget(10, 30, 150, 1, 3),
-    "laptop": Budget(30, 300, 200, 1, 3),
-    "paper": Budget(60, 1000, 200, 300, 300),
+    "demo": Budget(10, 60, 150, 1, 3, held_out_every=20),  # bringup's default run
+    "laptop": Budget(30, 300, 200, 1, 3, held_out_every=25),
+    "paper": Budget(60, 1000, 200, 300, 300, held_out_every=50),
 }
 
 
@@ -62,6 +66,7 @@ class Run:
     early_success_bonus: float = 0.0
     pop_per_task: int | None = None  # overrides of the budget
     generations: int | None = None
+    episodes: int | None = None
 
 
 @dataclass(frozen=True)
@@ -91,26 +96,41 @@ EXPERIMENTS = {
                        Run("mt50", "MT50", pop_per_task=4, generations=10)), ()),
     "ladder": Experiment("ladder", "Budget ladder: MT10 fixed goals, return fitness and early-success bonus",
                          (Run("return", "MT10"), Run("bonus", "MT10", early_success_bonus=10.0))),
+    "generalization": Experiment(
+        "generalization", "Held-out success (Metaworld's own evaluation) of what a run produces, at an equal "
+        "env-step budget: fixed goals (MT-10) against randomized goals with survivors re-evaluated (MT-10-R, E = 1, "
+        "half the generations since each evaluates P twice), and ideas beyond the paper",
+        (Run("fixed", "MT10"), Run("random", "MT10", goals="random", generations=-2, episodes=1),
+         Run("random_improved", "MT10", goals="random", variant="improved", generations=-2, episodes=1),
+         Run("random_bonus", "MT10", goals="random", early_success_bonus=10.0, generations=-2, episodes=1))),
 }
+"""A negative ``generations`` of a run divides the budget's generations by its absolute value."""
 
 
 def run_dir(root: Path, experiment: str, budget: str, run: Run) -> Path:
     return root / experiment / budget / run.name
 
 
+def generations(run: Run, budget: Budget) -> int:
+    if run.generations is not None and run.generations < 0:
+        return budget.generations // -run.generations
+    return run.generations or budget.generations
+
+
 def run_args(run: Run, budget: Budget, out: Path, workers: int) -> list[str]:
-    episodes = budget.random_episodes if run.goals == "random" else budget.episodes
+    episodes = run.episodes or (budget.random_episodes if run.goals == "random" else budget.episodes)
     args = ["--tasks", run.tasks, "--goals", run.goals, "--variant", run.variant, "--seed", str(run.seed),
             "--pop-per-task", str(run.pop_per_task or budget.pop_per_task),
-            "--generations", str(run.generations or budget.generations), "--steps", str(budget.steps),
+            "--generations", str(generations(run, budget)), "--steps", str(budget.steps),
             "--episodes", str(episodes), "--early-success-bonus", str(run.early_success_bonus),
+            "--held-out-episodes", str(budget.held_out_episodes), "--held-out-every", str(budget.held_out_every),
             "--output-dir", str(out), "--checkpoint-every", "10", "--resume", "--workers", str(workers)]
     return args
 
 
 def complete(out: Path, run: Run, budget: Budget) -> bool:
     records = read_records(out / "run_log.jsonl") if (out / "run_log.jsonl").exists() else []
-    return bool(records) and records[-1]["generation"] >= (run.generations or budget.generations)
+    return bool(records) and records[-1]["generation"] >= generations(run, budget)
 
 
 def execute(name: str, budget_name: str, root: Path, workers: int, only: list[str] | None = None) -> None:
@@ -144,6 +164,11 @@ def run_summary(out: Path) -> dict:
         "first_full_success_generation": next((r["generation"] for r in records if min(r["best_success"]) > 0),
                                               None),
         "success_curve": [[r["env_steps_total"], float(np.mean(r["best_success"]))] for r in records],
+        "held_out_success": last.get("held_out_success"),
+        "held_out_success_per_task": last.get("held_out_success_per_task"),
+        "held_out_episodes": last.get("held_out_episodes", 0),
+        "held_out_curve": [[r["env_steps_total"], r["held_out_success"], r["held_out_episodes"]]
+                           for r in records if "held_out_success" in r],
         "config": {k: config[k] for k in ("run", "space", "algorithm", "evaluation") if k in config},
     }
 
@@ -282,6 +307,19 @@ def markdown_tables(budget: str, docs: Path) -> str:
             pop = len(s["tasks"]) * s["config"]["algorithm"]["pop_per_task"]
             out.append(f"| {name} ({len(s['tasks'])} tasks) | {pop} | {s['train_time']:.3f} | {s['eval_time']:.2f} | "
                        f"{100 * s['train_time'] / max(s['eval_time'], 1e-9):.1f}% | {p[0]} | {p[1]} |")
+        out.append("")
+    gen = load("generalization")
+    if gen:
+        out.append(f"### Generalization: held-out success by Metaworld's own evaluation ({budget})\n")
+        out.append("| run | goals | variant | held-out success | training success | generations | env steps "
+                   "(training) | held-out episodes per task |")
+        out.append("|---|---|---|---|---|---|---|---|")
+        for name, s in gen["runs"].items():
+            ev, bonus = s["config"]["evaluation"], s["config"]["evaluation"]["early_success_bonus"]
+            out.append(f"| {name} | {ev['goals']} | {s['config']['algorithm']['variant']}"
+                       f"{f' + early-success bonus {bonus:g}' if bonus else ''} | "
+                       f"{_pct(s['held_out_success'])} | {_pct(s['mean_best_success'])} | {s['generations']} | "
+                       f"{s['env_steps']:,} | {s['held_out_episodes']} |")
         out.append("")
     ladder = load("ladder")
     if ladder:

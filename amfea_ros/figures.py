@@ -5,7 +5,8 @@
   over its parent, summed over the run (own-task crossovers on the diagonal are left out);
 - ``rmp_final.png`` — the final RMP tensor as one K × K heatmap per layer;
 - ``rmp_generations.png`` — per layer, every task pair's rmp over generations (rows: pairs k -> k');
-- ``success.png`` — best success per task over generations, and the mean against env steps.
+- ``success.png`` — best success per task over generations, and the mean against env steps: training success and,
+  where the log has it, held-out success by Metaworld's own evaluation.
 
     python -m amfea_ros.figures runs/mt10                # writes the PNGs into runs/mt10/figures/
     python -m amfea_ros.figures runs/mt10 --out docs/figures/mt10
@@ -156,7 +157,11 @@ def success(records: list[dict], path: Path, title: str = "") -> None:
     a1.set_ylim(-0.05, 1.05)
     if len(tasks) <= 12:
         a1.legend(fontsize=7, ncol=2)
-    a2.plot(steps, best.mean(axis=1), color="k")
+    a2.plot(steps, best.mean(axis=1), color="k", label="training success (training goals)")
+    held = [(r.get("env_steps_total", 0), r["held_out_success"]) for r in records if "held_out_success" in r]
+    if held:
+        a2.plot(*zip(*held), color="tab:red", marker="o", ms=3, label="held-out success (Metaworld's evaluation)")
+    a2.legend(fontsize=7)
     a2.set_xlabel("env steps")
     a2.set_ylabel("mean over tasks")
     a2.set_ylim(-0.05, 1.05)

@@ -23,10 +23,12 @@ CHECKPOINT_NAME = "checkpoint"
 
 
 def new_engine(settings: Settings) -> AMFEA:
-    """The engine of a fresh run of ``settings``."""
+    """The engine of a fresh run of ``settings``. With randomized goals the survivors are evaluated again with every
+    generation's offspring, on the same goals (common random numbers; docs/algorithm.md)."""
     tasks = settings.run.task_list
     space = UnifiedSpace([architecture(t) for t in tasks], shared_layers=settings.space.shared_layers)
-    return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks)
+    return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks,
+                 reevaluate=settings.evaluation.goals == "random")
 
 
 class RunDirectory:
@@ -87,13 +89,19 @@ class RunDirectory:
         """Write the best policies and ``summary.json`` of a finished run; returns the summary."""
         best_dir = self.write_best_policies(engine)
         bests = [engine.best(k) for k in range(engine.num_tasks)]
+        last = next(iter(reversed(self.log.records())), {})
         summary = {
             "generations": engine.generation,
             "tasks": engine.task_names,
+            "held_out_success": last.get("held_out_success"),
+            "held_out_success_per_task": last.get("held_out_success_per_task"),
+            "held_out_episodes": last.get("held_out_episodes", 0),
+            "training_success": float(np.mean([b["success"] for b in bests])),
             "best_fitness": [b["fitness"] for b in bests],
             "best_success": [b["success"] for b in bests],
             "mean_best_success": float(np.mean([b["success"] for b in bests])),
             "env_steps_total": engine.env_steps_total,
+            "held_out_env_steps_total": sum(r.get("held_out_env_steps", 0) for r in self.log.records()),
             "output_dir": str(self.path),
             "run_log": str(self.log.path),
             "best_policies": str(best_dir),

@@ -11,7 +11,7 @@ import json
 import os
 from pathlib import Path
 
-TIMING_KEYS = ("train_time", "eval_time", "wall_time")
+TIMING_KEYS = ("train_time", "eval_time", "wall_time", "held_out_time")
 """Fields that measure wall-clock time."""
 DEPLOYMENT_KEYS = TIMING_KEYS + ("faults", "evaluators", "reassigned", "rejected", "evaluations_by_evaluator")
 """Fields that describe how a run was executed (timing, evaluator processes); every other field of a record is a
@@ -38,6 +38,9 @@ class RunLog:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, self.path)
+
+    def records(self) -> list[dict]:
+        return read_records(self.path)
 
     def append(self, record: dict) -> None:
         with open(self.path, "a") as f:

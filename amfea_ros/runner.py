@@ -12,27 +12,14 @@ import time
 
 import numpy as np
 
-from .core import AMFEA
-from .envs import EvalJob, EvalSettings, EvaluatorPool
-from .envs.metaworld_env import episode_seeds
+from .envs import EvalSettings, EvaluatorPool
+from .envs.held_out import summarize
+from .jobs import held_out_episodes, held_out_jobs, jobs_for
 from .rundir import RunDirectory
 from .settings import RUN_SECTIONS, Settings, add_arguments, parse
 
 RUNNER_EXTRA = ("fast_env", "workers")
 """Settings of the evaluator section that the runner uses (its pool)."""
-
-
-def jobs_for(engine: AMFEA, settings: Settings) -> list[EvalJob]:
-    """The engine's pending individuals as evaluation jobs (decoded parameters of their own task)."""
-    requests = engine.ask()
-    if not requests:
-        return []
-    ev = settings.evaluation
-    seeds = (tuple(episode_seeds(settings.run.seed, requests[0].generation, ev.episodes))
-             if ev.goals == "random" else None)
-    archs = engine.space.architectures
-    return [EvalJob(r.individual_id, engine.task_names[r.task], archs[r.task], engine.decode(r.individual_id), seeds)
-            for r in requests]
 
 
 def run(settings: Settings, *, progress=None) -> dict:
@@ -57,8 +44,14 @@ def run(settings: Settings, *, progress=None) -> dict:
             records = engine.tell(ids, fit, suc, steps)  # selection and RMP update
             t3 = time.perf_counter()
             for record in records:
-                record.update(train_time=(t1 - t0) + (t3 - t2), eval_time=t2 - t1, faults=faults,
-                              wall_time=time.perf_counter() - start)
+                record.update(train_time=(t1 - t0) + (t3 - t2), eval_time=t2 - t1, faults=faults)
+                held_out = held_out_episodes(settings, record["generation"], engine.done)
+                if held_out:
+                    t4 = time.perf_counter()
+                    record.update(summarize(engine.task_names, dict(pool.imap(held_out_jobs(engine, settings,
+                                                                                          held_out)))))
+                    record["held_out_time"] = time.perf_counter() - t4
+                record["wall_time"] = time.perf_counter() - start
                 rundir.record(engine, record)
                 if progress is not None:
                     progress(record)
@@ -71,8 +64,10 @@ def parser(description: str = "Run A-MFEA-RL on Metaworld (no ROS).") -> argpars
 
 def print_progress(record: dict) -> None:
     succ = " ".join(f"{s:.0f}" for s in record["best_success"])
-    print(f"gen {record['generation']:4d}  mean best success {np.mean(record['best_success']):.2f}  [{succ}]  "
-          f"eval {record['eval_time']:.1f}s  train {record['train_time']:.2f}s", flush=True)
+    held_out = (f"  held-out {record['held_out_success']:.2f} ({record['held_out_episodes']} ep/task)"
+                if "held_out_success" in record else "")
+    print(f"gen {record['generation']:4d}  training success {np.mean(record['best_success']):.2f}  [{succ}]"
+          f"{held_out}  eval {record['eval_time']:.1f}s  train {record['train_time']:.2f}s", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,6 +21,7 @@ import numpy as np
 
 from .core import AMFEA, TellError
 from .core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
+from .envs.held_out import SUITES, HeldOutJob, HeldOutResult
 from .policy.mlp import ACTIVATIONS, param_count
 from .settings import GOAL_MODES, SPECS, TransportSettings
 from .transport.convert import from_field
@@ -37,6 +38,8 @@ class Lease:
     sent_at: float
     generation: int = 0
     task: int = 0
+    held_out: HeldOutJob | None = None
+    """A held-out evaluation of one task's best policy (``individual_ids`` is then ``[job.key]``)."""
 
 
 @dataclass
@@ -96,6 +99,12 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
         return "non_finite", "NaN or Inf parameters"
     if msg.activation not in ACTIVATIONS:
         return "bad_settings", f"unknown activation {msg.activation[:20]!r}"
+    if msg.held_out_protocol:
+        if msg.held_out_protocol not in (*SUITES, "custom") or not 1 <= msg.episodes <= episodes.high \
+                or msg.seed < 1:
+            return "bad_settings", (f"held-out protocol {msg.held_out_protocol[:20]!r}, episodes {msg.episodes}, "
+                                    f"seed {msg.seed}")
+        return None
     if (not (episodes.low <= msg.episodes <= episodes.high and steps.low <= msg.steps <= steps.high)
             or msg.goals not in GOAL_MODES):
         return "bad_settings", f"episodes {msg.episodes}, steps {msg.steps}, goals {msg.goals[:20]!r}"
@@ -128,6 +137,8 @@ class Scheduler:
         self.finished_leases: deque[int] = deque(maxlen=10_000)  # replies to these again are duplicates
         self.next_lease = 1
         self.counters = Counters()
+        self.held_out_queue: deque[HeldOutJob] = deque()
+        self.held_out_results: dict[int, HeldOutResult] = {}
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
     def heartbeat(self, evaluator_id: str, hostname: str, pid: int) -> Problem | None:
@@ -150,6 +161,10 @@ class Scheduler:
 
     def _requeue(self, lease: Lease, why: str) -> None:
         del self.leases[lease.lease_id]
+        if lease.held_out is not None:
+            self.held_out_queue.appendleft(lease.held_out)
+            self.log("warning", f"held-out lease {lease.lease_id} {why}: back in the queue")
+            return
         back = [i for i in lease.individual_ids if self.engine.pending(i)]
         self.unleased.extendleft(reversed(back))
         self.counters.reassigned += len(back)
@@ -172,7 +187,16 @@ class Scheduler:
     @property
     def idle(self) -> bool:
         """Nothing queued and nothing out: the next generation's offspring may be asked for."""
-        return not self.unleased and not self.leases
+        return not self.unleased and not self.leases and not self.held_out_queue
+
+    def queue_held_out(self, jobs: list[HeldOutJob]) -> None:
+        """Held-out evaluations to lease before any further training work (one policy per lease)."""
+        self.held_out_results = {}
+        self.held_out_queue.extend(jobs)
+
+    @property
+    def held_out_done(self) -> bool:
+        return not self.held_out_queue and not any(le.held_out is not None for le in self.leases.values())
 
     def refill(self) -> None:
         """Queue the engine's pending individuals (builds the next offspring)."""
@@ -185,10 +209,19 @@ class Scheduler:
         for lease in self.leases.values():
             busy[lease.evaluator_id] = busy.get(lease.evaluator_id, 0) + 1
         for ev in sorted(self.evaluators, key=lambda e: busy.get(e, 0)):
-            while self.unleased and busy.get(ev, 0) < self.settings.leases_per_evaluator:
-                out.append(self._lease(ev))
+            while (self.held_out_queue or self.unleased) and busy.get(ev, 0) < self.settings.leases_per_evaluator:
+                out.append(self._held_out_lease(ev) if self.held_out_queue else self._lease(ev))
                 busy[ev] = busy.get(ev, 0) + 1
         return out
+
+    def _held_out_lease(self, evaluator_id: str) -> Lease:
+        job = self.held_out_queue.popleft()
+        engine = self.engine
+        lease = Lease(self.next_lease, evaluator_id, [job.key], self.clock(), engine.generation, job.key,
+                      held_out=job)  # of the generation just completed
+        self.leases[lease.lease_id] = lease
+        self.next_lease += 1
+        return lease
 
     def _lease(self, evaluator_id: str) -> Lease:
         engine, s = self.engine, self.settings
@@ -214,6 +247,14 @@ class Scheduler:
         problem = check_reply(msg, self.run_id, self.leases, self.evaluators, self.finished_leases)
         if problem:
             return [], problem
+        lease = self.leases[msg.lease_id]
+        if lease.held_out is not None:
+            job = lease.held_out
+            self.held_out_results[job.key] = HeldOutResult(float(msg.success[0]), float(msg.fitness[0]), job.episodes,
+                                                           int(msg.steps[0]), float(msg.seconds))
+            del self.leases[msg.lease_id]
+            self.finished_leases.append(msg.lease_id)
+            return [], None
         ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
         try:
             records = self.engine.tell(ids, from_field(msg.fitness, np.float64), from_field(msg.success, np.float32),

@@ -14,6 +14,7 @@ translated on the way between CLI, YAML, ROS and the engine.
 
     python -m amfea_ros.settings yaml        # the parameter file
     python -m amfea_ros.settings markdown    # the parameter tables of docs/ros_api.md
+    python -m amfea_ros.settings write       # rewrite both files in the repository
 """
 
 from __future__ import annotations
@@ -80,6 +81,15 @@ class EvaluationSettings:
     early_success_bonus: float = setting(0.0, "0: the paper's plain return over S steps; > 0: an episode ends at "
                                          "its first success and earns this per step not run (10 is Metaworld's "
                                          "largest per-step reward)", low=0.0)
+    held_out_episodes: int = setting(50, "episodes per task of the held-out evaluation at the end of a run, by "
+                                     "Metaworld's own protocol (metaworld.evaluation: its goals, 500-step episodes "
+                                     "ending at success); 0: none", low=0, high=10_000)
+    held_out_every: int = setting(20, "every N generations a cheaper held-out evaluation "
+                                  "(held_out_subset_episodes per task) goes into the run log; 0: only at the end",
+                                  low=0)
+    held_out_subset_episodes: int = setting(5, "episodes per task of the every-N-generations held-out evaluation",
+                                            low=1, high=10_000)
+    held_out_seed: int = setting(1, "seed of Metaworld's held-out goal sets (gym.make_vec(..., seed=...))", low=1)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -138,6 +148,8 @@ class ArmSettings:
     action_topic: str = setting("", "empty: <namespace>/<task>/action")
     resend_period_s: float = setting(0.5, "repeat the observation this often until a controller answers",
                                      low=0.01)
+    end_on_success: bool = setting(True, "an episode ends at its first success (as in Metaworld's evaluation); "
+                                   "false: it always runs `steps` steps")
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -232,7 +244,8 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
                      if s.section in ("run", "space", "algorithm", "evaluation", "transport")),
     "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters"),
     "policy_server": ("namespace",),
-    "arm_sim": ("task", "seed", "steps", "max_episodes", "observation_topic", "action_topic", "resend_period_s"),
+    "arm_sim": ("task", "seed", "steps", "max_episodes", "observation_topic", "action_topic", "resend_period_s",
+                "end_on_success"),
 }
 """The ROS parameters of each node, by setting name."""
 
@@ -313,10 +326,27 @@ def markdown_table() -> str:
     return "\n".join(out)
 
 
+def write_generated(root: str) -> list[str]:
+    """Rewrite the generated files under the repository ``root``: the parameter file and the tables of
+    docs/ros_api.md (between its ``settings:begin`` / ``settings:end`` markers). Returns the paths written."""
+    docs = os.path.join(root, "docs", "ros_api.md")
+    with open(PACKAGE_YAML, "w") as f:
+        f.write(yaml_text())
+    text = open(docs).read()
+    head, rest = text.split("<!-- settings:begin -->\n", 1)
+    tail = rest.split("<!-- settings:end -->", 1)[1]
+    with open(docs, "w") as f:
+        f.write(f"{head}<!-- settings:begin -->\n{markdown_table()}<!-- settings:end -->{tail}")
+    return [PACKAGE_YAML, docs]
+
+
 def main(argv: list[str] | None = None) -> int:
     what = (argv if argv is not None else sys.argv[1:]) or ["yaml"]
+    if what[0] == "write":
+        print("\n".join(write_generated(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))))
+        return 0
     if what[0] not in ("yaml", "markdown"):
-        print("usage: python -m amfea_ros.settings yaml|markdown", file=sys.stderr)
+        print("usage: python -m amfea_ros.settings yaml|markdown|write", file=sys.stderr)
         return 2
     sys.stdout.write(yaml_text() if what[0] == "yaml" else markdown_table())
     return 0

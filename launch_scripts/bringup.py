@@ -70,8 +70,9 @@ def show_progress(log_path: Path, shown: int, started: float) -> int:
         succ = "".join("#" if s > 0 else "." for s in r["best_success"])
         print(f"[{time.monotonic() - started:7.1f}s] gen {r['generation']:4d}  {rate:7.0f} env steps/s  "
               f"{r['evaluations'] / max(r.get('eval_time', 0.0), 1e-9):6.1f} evals/s  "
-              f"best success {sum(s > 0 for s in r['best_success'])}/{len(r['best_success'])} [{succ}]  "
-              f"mean {sum(r['best_success']) / len(r['best_success']):.2f}", flush=True)
+              f"training success {sum(s > 0 for s in r['best_success'])}/{len(r['best_success'])} [{succ}] "
+              f"{sum(r['best_success']) / len(r['best_success']):.2f}"
+              + (f"  held-out success {r['held_out_success']:.2f}" if "held_out_success" in r else ""), flush=True)
     return len(records)
 
 
@@ -107,6 +108,11 @@ def main(argv=None) -> int:
     print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
           f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={a.domain_id} ({a.discovery}); "
           f"logs in {log_dir}", flush=True)
+    if a.arm:
+        print(f"command the arm's goal (frame world, metres; within the task's goal space) from a shell with "
+              f"ROS_DOMAIN_ID={a.domain_id}:\n  ros2 topic pub --once --qos-durability transient_local "
+              f"--qos-reliability reliable /amfea/arm/goal geometry_msgs/msg/PointStamped "
+              f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
     shown = 0
     while evolver.poll() is None and not interrupted:
         if not a.quiet:
@@ -126,11 +132,15 @@ def main(argv=None) -> int:
         print(f"the evolver failed (exit {code}); see {log_dir / 'evolver.log'}", file=sys.stderr)
         return code or 1
     summary = json.loads(summary_path.read_text())
-    print("\nsummary")
-    for task, fit, suc in zip(summary["tasks"], summary["best_fitness"], summary["best_success"]):
-        print(f"  {task:32s} best fitness {fit:9.1f}  success {suc:.2f}")
-    mean = sum(summary["best_success"]) / len(summary["best_success"])
-    print(f"  mean best success {mean:.2f} after {summary['generations']} generations, "
+    held = summary.get("held_out_success_per_task") or [None] * len(summary["tasks"])
+    print(f"\nsummary: training success (training goals) and held-out success (Metaworld's own evaluation, "
+          f"{summary.get('held_out_episodes', 0)} episodes per task on goals training never used)")
+    for task, fit, suc, ho in zip(summary["tasks"], summary["best_fitness"], summary["best_success"], held):
+        print(f"  {task:32s} best fitness {fit:9.1f}  training {suc:.2f}  held-out "
+              f"{'—' if ho is None else f'{ho:.2f}'}")
+    held_out = summary.get("held_out_success")
+    print(f"  training success {summary['training_success']:.2f}, held-out success "
+          f"{'—' if held_out is None else f'{held_out:.2f}'} after {summary['generations']} generations, "
           f"{summary['env_steps_total']} env steps, {time.monotonic() - started:.0f} s")
     try:
         from amfea_ros.figures import render

@@ -142,24 +142,35 @@ def main(out_path: str, timeout: float) -> None:
 
     print("ready", flush=True)  # the test starts the evolver only after this
     deadline = time.monotonic() + timeout
-    last_beat, attacked_evolver, finished_at = 0.0, False, None
+    last_beat, attacked_evolver, attacked_others = 0.0, False, False
+
+    def counted(diag):
+        def total(name):
+            return int(diag.get(name, {}).get("rejected.total", 0))
+
+        return (total("amfea/evolver") >= 12 and total("amfea/evaluator/e0") >= 7
+                and total("amfea/policy_server") >= 5 and total("amfea/arm_sim") >= 2)
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
         now = time.monotonic()
-        if not attacked_evolver and now - last_beat > 0.3:
-            heartbeat()  # mallory (and mallory2) stay alive until the attack, then go silent
+        evolver_counted = int(state["diag"].get("amfea/evolver", {}).get("rejected.total", 0)) >= 10
+        if not evolver_counted and now - last_beat > 0.3:
+            # mallory (and mallory2) stay alive until the evolver has counted the attack, then go silent
+            heartbeat()
             heartbeat("mallory2")
             last_beat = now
-        matched = all(p.get_subscription_count() > 0 for p in (pub_fit, pub_geno, pub_obs, pub_act, pub_best))
-        if state["mallory_lease"] is not None and not attacked_evolver and matched:
+        # The evolver is attacked as soon as mallory holds a lease (before the evolver, seeing no heartbeat, takes
+        # it back); the other nodes once all their subscriptions have matched.
+        if state["mallory_lease"] is not None and not attacked_evolver and pub_fit.get_subscription_count() > 0:
             attacked_evolver = True
             attack_evolver(state["mallory_lease"])
+        matched = all(p.get_subscription_count() > 0 for p in (pub_geno, pub_obs, pub_act, pub_best))
+        if attacked_evolver and not attacked_others and matched:
+            attacked_others = True
             attack_evaluator()
             attack_policy_server()
-        if attacked_evolver and state["replayed"] and finished_at is None:
-            finished_at = now
-        if finished_at is not None and now - finished_at > 3.0:  # let the nodes publish their counters
-            break
+        if attacked_others and state["replayed"] and counted(state["diag"]):
+            break  # every node has published counters that include the attacks
     with open(out_path, "w") as f:
         json.dump({"sent": state["sent"], "diag": state["diag"], "answers": state["answers"]}, f)
     node.destroy_node()

@@ -3,6 +3,9 @@
     python tests/ros_probe.py listen OUT_DIR K TIMEOUT     # /amfea/rmp, /amfea/tasks, every task's /amfea/best_policy
     python tests/ros_probe.py serve POLICY.npz TIMEOUT       # latch one best policy (task 0) + /amfea/tasks
     python tests/ros_probe.py arm OUT.json TIMEOUT           # wait for /amfea/arm/episode_success
+    python tests/ros_probe.py goals TASK N SEED OUT.json TIMEOUT
+        # drive the arm with Metaworld's scripted expert over its topics, refuse-test two bad goals, then command
+        # N random goals from the task's goal space and record each episode's goal and success
 """
 
 import json
@@ -78,6 +81,74 @@ def arm(out_path, timeout):
         json.dump({"success": got}, f)
 
 
+def goals(task, n, seed, out_path, timeout):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped
+    from metaworld.policies import ENV_POLICY_MAP
+
+    from amfea_ros.envs.metaworld_env import goal_space, make_env
+
+    node = rclpy.create_node("probe_goals")
+    slug = task.replace("-", "_")
+    expert = ENV_POLICY_MAP[task]()
+    act = node.create_publisher(Float32MultiArray, f"/amfea/policy/{slug}/action", qos.STREAM)
+    goal_pub = node.create_publisher(PointStamped, "/amfea/arm/goal", qos.LATCHED)
+    got = {"goals": [], "success": [], "obs": None, "diag": {}}
+
+    def on_obs(m):
+        obs = from_field(m.data, np.float32).astype(np.float64)
+        got["obs"] = obs
+        act.publish(Float32MultiArray(data=to_field(np.clip(expert.get_action(obs), -1, 1), np.float32)))
+
+    def on_diag(m):
+        for st in m.status:
+            got["diag"][st.name] = {kv.key: kv.value for kv in st.values}
+
+    node.create_subscription(Float32MultiArray, f"/amfea/policy/{slug}/observation", on_obs, qos.STREAM)
+    node.create_subscription(PointStamped, "/amfea/arm/episode_goal",
+                             lambda m: got["goals"].append([m.point.x, m.point.y, m.point.z]), qos.LATCHED_MANY)
+    node.create_subscription(Bool, "/amfea/arm/episode_success", lambda m: got["success"].append(m.data),
+                             qos.LATCHED_MANY)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos.STATUS)
+
+    def command(xyz, frame="world"):
+        m = PointStamped()
+        m.header.frame_id = frame
+        m.point.x, m.point.y, m.point.z = (float(v) for v in xyz)
+        goal_pub.publish(m)
+
+    def spin_until(pred):
+        while time.monotonic() < deadline and not pred():
+            rclpy.spin_once(node, timeout_sec=0.02)
+        return pred()
+
+    deadline = time.monotonic() + timeout
+    low, high = goal_space(make_env(task))
+    rng = np.random.default_rng(seed)
+    spin_until(lambda: got["obs"] is not None and goal_pub.get_subscription_count() > 0)
+    rejected = lambda reason: int(got["diag"].get("amfea/arm_sim", {}).get(f"rejected.{reason}", 0))  # noqa: E731
+    command(high + 0.5)  # outside the goal space
+    spin_until(lambda: rejected("goal_out_of_space") >= 1)
+    command((low + high) / 2, frame="map")  # another frame
+    spin_until(lambda: rejected("goal_frame") >= 1)
+    episodes, shown = [], []
+    for _ in range(n):
+        goal = rng.uniform(low, high)
+        start = len(got["goals"])
+        command(goal)
+        # the first observation of the new episode shows the goal (last 3 values)
+        shown.append(spin_until(lambda g=goal: got["obs"] is not None and np.allclose(got["obs"][-3:], g, atol=1e-6)))
+        done = spin_until(lambda g=goal, s=start: any(np.allclose(x, g, atol=1e-6) for x in got["goals"][s:])
+                          and len(got["success"]) >= len(got["goals"]))
+        if not done:
+            break
+        i = next(i for i in range(start, len(got["goals"])) if np.allclose(got["goals"][i], goal, atol=1e-6))
+        episodes.append({"goal": goal.tolist(), "success": bool(got["success"][i])})
+    with open(out_path, "w") as f:
+        json.dump({"episodes": episodes, "shown": shown, "rejected": {r: rejected(r) for r in (
+            "goal_out_of_space", "goal_frame")}}, f)
+
+
 if __name__ == "__main__":
     rclpy.init()
     mode, *args = sys.argv[1:]
@@ -86,6 +157,8 @@ if __name__ == "__main__":
             listen(args[0], int(args[1]), float(args[2]))
         elif mode == "serve":
             serve(args[0], float(args[1]))
+        elif mode == "goals":
+            goals(args[0], int(args[1]), int(args[2]), args[3], float(args[4]))
         else:
             arm(args[0], float(args[1]))
     finally:

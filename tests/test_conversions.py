@@ -60,6 +60,8 @@ lease_fields = st.fixed_dictionaries({
     "goals": st.sampled_from(["fixed", "random", "other"]),
     "episode_seeds": st.lists(st.integers(0, 2**64 - 1), max_size=3),
     "early_success_bonus": st.floats(),
+    "held_out_protocol": st.sampled_from(["", "", "", "MT10", "custom", "bogus"]),
+    "seed": st.integers(-2, 5),
 })
 
 
@@ -83,9 +85,12 @@ def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(fie
         arch = list(fields["architecture"])
         assert fields["task"] in ("reach-v3", "push-v3") and arch[0] == 39 and arch[-1] == 4
         assert len(fields["parameters"]) == len(fields["individual_ids"]) * param_count(arch)
-        assert np.all(np.isfinite(fields["parameters"]))
-        assert math.isfinite(fields["early_success_bonus"]) and fields["early_success_bonus"] >= 0
-        assert 1 <= fields["episodes"] and 1 <= fields["steps"]
+        assert np.all(np.isfinite(fields["parameters"])) and 1 <= fields["episodes"]
+        if fields["held_out_protocol"]:  # a held-out evaluation: Metaworld's protocol sets steps and goals
+            assert fields["held_out_protocol"] in ("MT10", "custom") and fields["seed"] >= 1
+        else:
+            assert math.isfinite(fields["early_success_bonus"]) and fields["early_success_bonus"] >= 0
+            assert 1 <= fields["steps"] and fields["goals"] in ("fixed", "random")
     else:
         reason, text = problem
         assert reason and text

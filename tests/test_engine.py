@@ -118,3 +118,39 @@ def test_baselines_on_the_same_space(variant):
     else:
         assert not np.all(rmp[0, 1] == 0.8)  # adapted
     assert records[-1]["best_fitness"][0] > records[0]["best_fitness"][0]
+
+
+def test_reevaluation_compares_survivors_and_offspring_on_the_same_goals(tmp_path):
+    """A fitness whose level shifts each generation (like new goals): with re-evaluation every survivor carries the
+    value measured in the current generation, and eq. (5) compares a child with its parent measured alongside it."""
+    space, targets = synthetic()
+    base = quadratic_fitness(targets)
+    told = {}
+
+    def noisy(engine, request):  # a generation-wide offset: every individual of a generation shares it
+        value = base(engine, request) + 1000.0 * request.generation
+        told[(request.generation, request.individual_id)] = value
+        return value
+
+    for reevaluate in (True, False):
+        eng = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=6), seed=2, reevaluate=reevaluate)
+        improvements, crossovers = 0, 0
+        while not eng.done:
+            requests = eng.ask()
+            gen = requests[0].generation
+            if gen > 0:
+                assert len(requests) == (36 if reevaluate else 18)  # offspring, then P again
+            genes = {r.individual_id: eng.genotype(r.individual_id).copy() for r in requests}
+            (record,) = eng.tell([r.individual_id for r in requests], [noisy(eng, r) for r in requests])
+            improvements += np.sum(record["improvements"])
+            crossovers += np.sum(record["crossovers"])
+            pop = eng.population
+            if reevaluate:  # every survivor's fitness is this generation's measurement
+                for i, f in zip(pop.ids, pop.fitness):
+                    same = [rid for rid in genes if np.array_equal(genes[rid], pop.genes[pop.ids == i][0])]
+                    assert any(told[(gen, rid)] == f for rid in same)
+        if reevaluate:
+            assert 0 < improvements < crossovers  # like with like: some children better, some worse
+        else:
+            assert improvements == crossovers > 0  # stale parents: every child looks better
+        assert AMFEA.load(eng.save(tmp_path / f"ckpt_{reevaluate}")).reevaluate is reevaluate

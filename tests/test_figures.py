@@ -15,7 +15,7 @@ def run_dir(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("run")
     main(["--tasks", "reach-v3,reach-v3,push-v3", "--pop-per-task", "6", "--generations", "4", "--steps", "40",
-          "--workers", "0", "--output-dir", str(out)])
+          "--workers", "0", "--output-dir", str(out), "--held-out-episodes", "1", "--held-out-every", "2"])
     return out
 
 
@@ -45,5 +45,5 @@ def test_render_handles_a_single_task_run(tmp_path):
     from amfea_ros.runner import main
 
     main(["--tasks", "reach-v3", "--pop-per-task", "4", "--generations", "2", "--steps", "30", "--workers", "0",
-          "--output-dir", str(tmp_path / "one")])
+          "--output-dir", str(tmp_path / "one"), "--held-out-episodes", "0"])
     assert all(p.exists() for p in render(tmp_path / "one"))

@@ -79,7 +79,7 @@ def test_early_success_bonus_ends_episode():
 
 def reach_config(tmp_path, generations, **kw):
     return Settings.from_flat(dict(tasks="reach-v3", pop_per_task=16, generations=generations, steps=120, seed=0,
-                                   workers=2, output_dir=str(tmp_path), **kw))
+                                   workers=2, output_dir=str(tmp_path), held_out_episodes=0, **kw))
 
 
 @pytest.mark.slow
@@ -105,7 +105,7 @@ def test_same_seed_same_log_and_resume_equals_uninterrupted(tmp_path):
         return Settings.from_flat(dict(
             tasks="reach-v3,drawer-close-v3,reach-v3", shared_layers=3, pop_per_task=4, generations=generations,
             steps=40, seed=3, goals="random", episodes=2, workers=2, output_dir=str(out), checkpoint_every=2,
-            resume=resume))
+            resume=resume, held_out_episodes=0))
 
     run(cfg(tmp_path / "a", 5))
     run(cfg(tmp_path / "b", 5))

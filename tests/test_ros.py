@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from ros_helpers import Procs, log_generations, read_json, require_ros, ros_env, wait_for
 
-from amfea_ros.envs import EvalSettings, TaskEvaluator
+from amfea_ros.envs import EvalSettings, HeldOutJob, TaskEvaluator
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 pytestmark = pytest.mark.slow
@@ -25,6 +25,8 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
         bringup = procs.start("bringup", [
             "launch_scripts/bringup.py", "--tasks", ",".join(tasks), "--pop-per-task", "6", "--generations", "3",
             "--steps", "60", "--evaluators", "2", "--domain-id", "61", "--output-dir", str(tmp_path / "run"),
+            "--linger-s", "15",  # a run this short can end before discovery has matched the probe to every writer
+            "--held-out-episodes", "2", "--held-out-every", "2",
         ])
         assert bringup.wait(timeout=180) == 0, procs.log("bringup")
         wait_for(lambda: procs.procs["probe"].poll() is not None, 60, "the probe to finish", procs)
@@ -48,6 +50,14 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
         assert res.fitness == pytest.approx(best["fitness"], rel=1e-9), task
     log = read_records(tmp_path / "run" / "run_log.jsonl")
     assert [r["generation"] for r in log] == [0, 1, 2, 3]
+    # held-out success, measured by the evaluator nodes, on the run's cadence and at the end, as a replay measures it
+    assert [r.get("held_out_episodes") for r in log] == [2, None, 2, 2]
+    summary = read_json(tmp_path / "run" / "summary.json")
+    for k, path in enumerate(sorted((tmp_path / "run" / "best").glob("*.npz"))):
+        best = np.load(path)
+        replay = HeldOutJob.of(k, tasks, k, 1, best["architecture"], best["params"], str(best["activation"]), 2).run()
+        assert replay.success == summary["held_out_success_per_task"][k] == log[-1]["held_out_success_per_task"][k]
+    assert "held-out success" in out
     for name in ("transfer_bubbles.png", "rmp_final.png", "rmp_generations.png", "success.png"):
         assert (tmp_path / "run" / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
@@ -58,7 +68,8 @@ def strip(records):
 
 def test_evaluators_share_work_late_joiner_gets_work_and_result_is_deterministic(tmp_path):
     # long enough that an evaluator started after generation 1 still finds work on a fast machine
-    common = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=30, steps=150, seed=4, lease_size=2)
+    common = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=30, steps=150, seed=4, lease_size=2,
+                  held_out_episodes=2, held_out_every=10)
     runs = {}
     for name, domain, evaluators in (("many", 62, 2), ("one", 63, 1)):
         out = tmp_path / name
@@ -88,6 +99,7 @@ def test_arm_succeeds_with_evolved_reach_policy_over_topics(tmp_path):
     from amfea_ros.settings import Settings
 
     run(Settings.from_flat(dict(tasks="reach-v3", pop_per_task=16, generations=20, steps=120, seed=0, workers=2,
+                                held_out_episodes=0,
                                 output_dir=str(tmp_path / "evolve"))))
     policy = next((tmp_path / "evolve" / "best").glob("*.npz"))
     assert float(np.load(policy)["success"]) == 1.0
@@ -102,3 +114,25 @@ def test_arm_succeeds_with_evolved_reach_policy_over_topics(tmp_path):
         procs.stop_all()
     assert read_json(tmp_path / "arm.json")["success"] == [True], procs.log("arm")
     assert "episode 0: success True" in procs.log("arm")
+
+
+def test_goals_commanded_over_ros_succeed_as_often_as_metaworld_evaluation_says(tmp_path):
+    """Metaworld's scripted reach expert drives the arm over its topics; 10 random goals are commanded on
+    /amfea/arm/goal. Each new episode shows its goal in the observation, bad goals are refused and counted, and the
+    success rate over topics matches the held-out evaluation of the same policy by Metaworld's own protocol."""
+    procs = Procs(ros_env(69, tmp_path), tmp_path / "logs")
+    try:
+        procs.node("arm", "arm_sim", task="reach-v3", seed=0, steps=500)
+        probe = procs.start("probe", ["tests/ros_probe.py", "goals", "reach-v3", "10", "7", str(tmp_path / "g.json"),
+                                      "150"])
+        wait_for(lambda: probe.poll() is not None, 170, "the goal probe", procs)
+    finally:
+        procs.stop_all()
+    result = read_json(tmp_path / "g.json")
+    assert len(result["episodes"]) == 10 and all(result["shown"]), (result, procs.log("arm")[-2000:])
+    assert result["rejected"] == {"goal_out_of_space": 1, "goal_frame": 1}
+    log = procs.log("arm")
+    assert "rejected (goal_out_of_space, #1)" in log and "keeping the goal" in log
+    over_ros = np.mean([e["success"] for e in result["episodes"]])
+    offline = HeldOutJob.of(0, ["reach-v3"], 0, 1, (), None, "tanh", 10).run().success  # the scripted expert
+    assert abs(over_ros - offline) <= 0.3, (over_ros, offline)  # 10 episodes each: within binomial noise

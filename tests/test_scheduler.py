@@ -172,3 +172,39 @@ def test_bad_heartbeat_is_refused(setup):
     assert setup.sched.heartbeat("", "h", 1)[0] == "bad_heartbeat"
     assert setup.sched.heartbeat("x" * 300, "h", 1)[0] == "bad_heartbeat"
     assert not setup.sched.evaluators
+
+
+def test_held_out_evaluations_go_out_first_and_their_results_are_kept_apart(setup):
+    from amfea_ros.envs.held_out import HeldOutJob
+
+    s = setup
+    s.sched.heartbeat("e0", "h", 1)
+    run_to_end_of_generation_zero(s)
+    jobs = [HeldOutJob.of(k, ("reach-v3", "push-v3"), k, 1, (39, 4), np.zeros(160), "tanh", 2) for k in range(2)]
+    s.sched.queue_held_out(jobs)
+    assert not s.sched.idle and not s.sched.held_out_done
+    leases = s.sched.assign()
+    assert [le.held_out for le in leases] == jobs and all(le.individual_ids == [le.task] for le in leases)
+    s.clock.t += 100.0  # e0 goes silent: held-out work is reassigned like any other
+    s.sched.expire()
+    assert sorted(j.key for j in s.sched.held_out_queue) == [0, 1]
+    s.sched.heartbeat("e1", "h", 2)
+    leases = s.sched.assign()
+    before = s.engine.evaluations_total
+    for lease in leases:
+        msg = SimpleNamespace(run_id="run", lease_id=lease.lease_id, evaluator_id="e1", generation=lease.generation,
+                              individual_ids=to_field([lease.task], np.uint64), fitness=to_field([7.0], np.float64),
+                              success=to_field([0.5], np.float32), steps=to_field([1000], np.uint32), errors=[""],
+                              seconds=1.0)
+        assert s.sched.accept(msg) == ([], None)
+    assert s.sched.held_out_done and s.sched.idle
+    assert {k: (r.success, r.mean_return, r.steps) for k, r in s.sched.held_out_results.items()} == {
+        0: (0.5, 7.0, 1000), 1: (0.5, 7.0, 1000)}
+    assert s.engine.evaluations_total == before  # nothing of it reached the engine
+
+
+def run_to_end_of_generation_zero(s):
+    s.sched.refill()
+    while s.engine.population is None:
+        for lease in s.sched.assign():
+            s.sched.accept(reply(s, lease))

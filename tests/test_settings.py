@@ -192,21 +192,21 @@ def test_ros2_param_describe_and_set_on_a_running_evolver(tmp_path):
     env = ros_node_env(tmp_path, 72)
     procs = Procs(env, tmp_path / "logs")
 
-    def ros2(*args):
-        return subprocess.run(["ros2", *args], env=env, capture_output=True, text=True, timeout=60)
+    def ros2(verb, *args):  # --no-daemon: the CLI would otherwise leave a daemon process of its own behind
+        return subprocess.run(["ros2", "param", verb, "--no-daemon", *args], env=env, capture_output=True, text=True,
+                              timeout=60)
 
     try:  # no evaluator: the evolver waits for one, which is all this test needs
         procs.node("evolver", "evolver", output_dir=str(tmp_path / "run"), generations=1)
-        wait_for(lambda: "param" in ros2("param", "list", "/evolver").stdout or
-                 "pop_per_task" in ros2("param", "list", "/evolver").stdout, 60, "evolver parameters", procs)
-        described = ros2("param", "describe", "/evolver", "pop_per_task", "lease_timeout_s").stdout
+        wait_for(lambda: "pop_per_task" in ros2("list", "/evolver").stdout, 60, "evolver parameters", procs)
+        described = ros2("describe", "/evolver", "pop_per_task", "lease_timeout_s").stdout
         assert "P_k, individuals per task" in described and "Read only: true" in described.replace("True", "true")
         assert "Min value: 2" in described and "Min value: 0.1" in described
-        refused = ros2("param", "set", "/evolver", "pop_per_task", "20")
+        refused = ros2("set", "/evolver", "pop_per_task", "20")
         assert "Setting parameter failed" in refused.stdout + refused.stderr
-        assert "Set parameter successful" in ros2("param", "set", "/evolver", "lease_timeout_s", "30.0").stdout
-        assert "30.0" in ros2("param", "get", "/evolver", "lease_timeout_s").stdout
-        bad = ros2("param", "set", "/evolver", "lease_timeout_s", "0.0")
+        assert "Set parameter successful" in ros2("set", "/evolver", "lease_timeout_s", "30.0").stdout
+        assert "30.0" in ros2("get", "/evolver", "lease_timeout_s").stdout
+        bad = ros2("set", "/evolver", "lease_timeout_s", "0.0")
         assert "Setting parameter failed" in bad.stdout + bad.stderr
     finally:
         procs.stop_all()

@@ -28,6 +28,10 @@ evolver:
     episodes: 1  # E, episodes per evaluation (Table II: 300); fitness is their median return
     steps: 150  # S, steps per episode (Table II: 200)
     early_success_bonus: 0.0  # 0: the paper's plain return over S steps; > 0: an episode ends at its first success and earns this per step not run (10 is Metaworld's largest per-step reward)
+    held_out_episodes: 50  # episodes per task of the held-out evaluation at the end of a run, by Metaworld's own protocol (metaworld.evaluation: its goals, 500-step episodes ending at success); 0: none
+    held_out_every: 20  # every N generations a cheaper held-out evaluation (held_out_subset_episodes per task) goes into the run log; 0: only at the end
+    held_out_subset_episodes: 5  # episodes per task of the every-N-generations held-out evaluation
+    held_out_seed: 1  # seed of Metaworld's held-out goal sets (gym.make_vec(..., seed=...))
     lease_size: 8  # most individuals per lease (smaller as a generation's queue drains)
     leases_per_evaluator: 2  # leases in flight per evaluator
     lease_timeout_s: 120.0  # a lease not answered in this time goes back to the queue
@@ -52,3 +56,4 @@ arm_sim:
     observation_topic: ""  # empty: <namespace>/<task>/observation
     action_topic: ""  # empty: <namespace>/<task>/action
     resend_period_s: 0.5  # repeat the observation this often until a controller answers
+    end_on_success: true  # an episode ends at its first success (as in Metaworld's evaluation); false: it always runs `steps` steps

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import AMFEAConfig
-from .generation import count_transfers, make_offspring, select_survivors
+from .generation import apply_reevaluation, count_transfers, make_offspring, select_survivors
 from .population import factorial_ranks
 from .rmp import initial_rmp, valid_layers
 from .space import UnifiedSpace
@@ -60,11 +60,14 @@ class AMFEA:
         config: hyper-parameters.
         seed: seed of the one random generator.
         task_names: optional labels of the K tasks, carried into records and checkpoints.
+        reevaluate: every generation evaluates the survivors again with the offspring (for a noisy fitness, such as
+            randomized goals: selection and eq. (5) then compare like with like). Off for a deterministic fitness.
     """
 
     def __init__(self, space: UnifiedSpace, config: AMFEAConfig | None = None, *, seed: int = 0,
-                 task_names: Sequence[str] | None = None, state: EngineState | None = None) -> None:
-        self.space, self.config, self.seed = space, config or AMFEAConfig(), int(seed)
+                 task_names: Sequence[str] | None = None, reevaluate: bool = False,
+                 state: EngineState | None = None) -> None:
+        self.space, self.config, self.seed, self.reevaluate = space, config or AMFEAConfig(), int(seed), reevaluate
         k = space.num_tasks
         self.task_names = list(task_names) if task_names is not None else [f"task{i}" for i in range(k)]
         if len(self.task_names) != k:
@@ -151,25 +154,27 @@ class AMFEA:
         s = self.state
         if s.batch is None:  # lines 10-20
             s.batch = make_offspring(s.rng, s.population, s.rmp, self.valid, self.space, self.config, self.variant,
-                                     s.next_id, self._spare_genes)
+                                     s.next_id, self._spare_genes, self.reevaluate)
             self._spare_genes = None
             s.next_id += s.batch.ids.size
         return s.batch
 
     def _complete_generation(self) -> dict:
         s, batch = self.state, self.state.batch
-        counts = count_transfers(batch, self.num_tasks, self.space.shared_layers)  # line 25
         if s.population is None:  # line 7: the initial population is evaluated
-            s.population = batch.copy()  # (no crossed children, so no transfers counted)
+            counts = count_transfers(batch, None, self.num_tasks, self.space.shared_layers)  # (none: nothing crossed)
+            s.population = batch.copy()
         else:
-            select_survivors(s.population, batch, self.variant, [self.config.pop_per_task] * self.num_tasks)
+            apply_reevaluation(s.population, batch)
+            counts = count_transfers(batch, s.population, self.num_tasks, self.space.shared_layers)  # line 25
+            select_survivors(s.population, batch.children(), self.variant, [self.config.pop_per_task] * self.num_tasks)
             s.rmp = self.variant.update_rmp(s.rmp, counts[1], counts[2], self.valid, self.config)  # line 30
             s.generation += 1
         self._spare_genes = batch.genes  # the next offspring batch is written into it
         s.env_steps_total += int(batch.steps.sum())
         s.evaluations_total += int(batch.ids.size)
         s.batch = None
-        return self._record(batch, *counts)
+        return self._record(batch, batch.children(), *counts)
 
     # -- queries ------------------------------------------------------------------------------------------------------
     def _find(self, individual_id: int) -> tuple[Population, int]:
@@ -206,7 +211,8 @@ class AMFEA:
         return {"individual_id": int(pop.ids[i]), "task": task, "fitness": float(pop.fitness[i]),
                 "success": float(pop.success[i]), "params": self.space.decode_flat(pop.genes[i], task)}
 
-    def _record(self, batch: Offspring, crossovers: np.ndarray, improved: np.ndarray, worsened: np.ndarray) -> dict:
+    def _record(self, batch: Offspring, children: Population, crossovers: np.ndarray, improved: np.ndarray,
+                worsened: np.ndarray) -> dict:
         pop = self.population
         groups = [pop.members(k) for k in range(self.num_tasks)]
         ranks = factorial_ranks(pop.skill, pop.fitness, pop.ids)
@@ -218,8 +224,8 @@ class AMFEA:
             "median_fitness": [float(np.median(pop.fitness[g])) for g in groups],
             "best_success": [float(pop.success[i]) for i in best],
             "success_rate": [float(np.mean(pop.success[g] > 0)) for g in groups],
-            "offspring_success_rate": [float(np.mean(batch.success[batch.skill == k] > 0))
-                                       if np.any(batch.skill == k) else 0.0 for k in range(self.num_tasks)],
+            "offspring_success_rate": [float(np.mean(children.success[children.skill == k] > 0))
+                                       if np.any(children.skill == k) else 0.0 for k in range(self.num_tasks)],
             "rmp": self.rmp.tolist(),
             "crossovers": crossovers.tolist(),
             "improvements": improved.tolist(),
@@ -233,7 +239,7 @@ class AMFEA:
     # -- checkpoint ---------------------------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
         """Write the whole state as ``<path>.npz`` (arrays) and ``<path>.json`` (the rest), each atomically."""
-        return self.state.save(path, {"seed": self.seed, "task_names": self.task_names,
+        return self.state.save(path, {"seed": self.seed, "task_names": self.task_names, "reevaluate": self.reevaluate,
                                       "config": self.config.to_dict(), "space": self.space.describe()})
 
     @classmethod
@@ -244,7 +250,7 @@ class AMFEA:
         space = UnifiedSpace(s["architectures"], shared_layers=s["shared_layers"],
                              gene_bounds=tuple(s["gene_bounds"]), weight_bounds=tuple(s["weight_bounds"]))
         return cls(space, AMFEAConfig.from_dict(meta["config"]), seed=meta["seed"], task_names=meta["task_names"],
-                   state=state)
+                   reevaluate=meta["reevaluate"], state=state)
 
 
 def _check_results(ids: np.ndarray, fit: np.ndarray, suc: np.ndarray, stp: np.ndarray) -> None:

@@ -51,11 +51,13 @@ def pair_parents(rng: np.random.Generator, n: int) -> Pairs:
     return Pairs(a, b, base)
 
 
-def copy_parents(genes: np.ndarray, base: np.ndarray, out: np.ndarray | None) -> np.ndarray:
-    """Every child starts as a copy of its own parent, written into ``out`` (a dead batch's block) when it fits."""
-    if out is None or out.shape != genes.shape or out.dtype != genes.dtype:
-        out = np.empty_like(genes)
-    for row, parent in enumerate(base.tolist()):  # row copies: 2-3x faster than np.take/fancy indexing here
+def copy_parents(genes: np.ndarray, rows: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+    """Row i of the result is ``genes[rows[i]]`` (every child starts as a copy of its own parent), written into
+    ``out`` (a dead batch's block) when it fits."""
+    shape = (rows.size, genes.shape[1])
+    if out is None or out.shape != shape or out.dtype != genes.dtype:
+        out = np.empty(shape, dtype=genes.dtype)
+    for row, parent in enumerate(rows.tolist()):  # row copies: 2-3x faster than np.take/fancy indexing here
         out[row] = genes[parent]
     return out
 
@@ -108,7 +110,9 @@ def mutate(rng: np.random.Generator, genes: np.ndarray, rows: np.ndarray, prob: 
 def transfer_references(pop: Population, pairs: Pairs, skill: np.ndarray, mask: np.ndarray,
                         crossed: np.ndarray) -> dict[str, np.ndarray]:
     """For the C+/C- counters: each crossed child is compared with the parent whose skill factor it inherited (its
-    own parent when both share it); the other parent is the helping one. A mutation-only child has helping -1."""
+    own parent when both share it); the other parent is the helping one. A mutation-only child has helping -1.
+    The parent's fitness is read when the generation completes, so that with re-evaluation the child and the parent
+    are compared on the same goals."""
     n = pairs.base.size
     helping = np.full(n, -1, dtype=np.int64)
     ref = pairs.base.copy()
@@ -120,15 +124,19 @@ def transfer_references(pop: Population, pairs: Pairs, skill: np.ndarray, mask: 
         ref[rows] = np.where(own, pairs.base[rows], mate[rows])
         helping[rows] = pop.skill[np.where(own, mate[rows], pairs.base[rows])]
         child_mask[rows] = mask[crossed]
-    return {"ref_fitness": np.where(helping >= 0, pop.fitness[ref], np.nan), "helping": helping, "mask": child_mask}
+    return {"ref_row": np.where(helping >= 0, ref, -1), "helping": helping, "mask": child_mask,
+            "source_row": np.full(n, -1, dtype=np.int64)}
 
 
 def make_offspring(rng: np.random.Generator, pop: Population, rmp: np.ndarray, valid: np.ndarray,
                    space: UnifiedSpace, cfg: AMFEAConfig, variant: Adaptive, first_id: int,
-                   spare_genes: np.ndarray | None = None) -> Offspring:
-    """Algorithm 1 lines 10-20: Q, the offspring of one generation, ready to be evaluated."""
-    pairs = pair_parents(rng, pop.skill.size)
-    genes = copy_parents(pop.genes, pairs.base, spare_genes)
+                   spare_genes: np.ndarray | None = None, reevaluate: bool = False) -> Offspring:
+    """Algorithm 1 lines 10-20: Q, the offspring of one generation, ready to be evaluated; with ``reevaluate``
+    followed by one row per member of P, to be evaluated again with Q (see :func:`reevaluation_rows`)."""
+    n = pop.skill.size
+    pairs = pair_parents(rng, n)
+    sources = np.concatenate([pairs.base, np.arange(n)]) if reevaluate else pairs.base
+    genes = copy_parents(pop.genes, sources, spare_genes)
     ta, tb = pop.skill[pairs.a], pop.skill[pairs.b]
     mask, crossed = variant.draw_layer_masks(rng, rmp, valid, ta, tb, cfg)
     layerwise_crossover(rng, genes, pairs, mask, crossed, ta, ta == tb, space, cfg, variant.whole_genotype)
@@ -137,24 +145,42 @@ def make_offspring(rng: np.random.Generator, pop: Population, rmp: np.ndarray, v
     crossed_child[pairs.child_a[crossed]] = crossed_child[pairs.child_b[crossed]] = True
     mutants, prob = variant.mutation(crossed_child, cfg, space.dim)
     mutate(rng, genes, np.flatnonzero(mutants), prob, space, cfg)
-    return Offspring.new(genes, skill, first_id, **transfer_references(pop, pairs, skill, mask, crossed))
+    transfer = transfer_references(pop, pairs, skill, mask, crossed)
+    if reevaluate:
+        skill = np.concatenate([skill, pop.skill])
+        transfer = {"ref_row": np.concatenate([transfer["ref_row"], np.full(n, -1, dtype=np.int64)]),
+                    "helping": np.concatenate([transfer["helping"], np.full(n, -1, dtype=np.int64)]),
+                    "mask": np.concatenate([transfer["mask"], np.zeros_like(transfer["mask"])]),
+                    "source_row": np.concatenate([transfer["source_row"], np.arange(n, dtype=np.int64)])}
+    return Offspring.new(genes, skill, first_id, **transfer)
 
 
-def count_transfers(batch: Offspring, num_tasks: int, layers: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def apply_reevaluation(pop: Population, batch: Offspring) -> None:
+    """The survivors' fitness, success and steps become those measured with this generation's offspring (common
+    random numbers: with randomized goals, an old fitness was earned on other goals)."""
+    rows = np.flatnonzero(batch.source_row >= 0)
+    src = batch.source_row[rows]
+    pop.fitness[src], pop.success[src], pop.steps[src] = batch.fitness[rows], batch.success[rows], batch.steps[rows]
+
+
+def count_transfers(batch: Offspring, pop: Population | None, num_tasks: int,
+                    layers: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Line 25: crossovers, C+ (child better than its reference parent) and C- (worse) per (helped task, helping
     task, layer), over every crossed child of the batch."""
     crossovers = np.zeros((num_tasks, num_tasks, layers), dtype=np.int64)
     improved, worsened = np.zeros_like(crossovers), np.zeros_like(crossovers)
     rows = np.flatnonzero(batch.helping >= 0)
+    if rows.size == 0:
+        return crossovers, improved, worsened
     helped, helping = batch.skill[rows], batch.helping[rows]
-    diff = batch.fitness[rows] - batch.ref_fitness[rows]
+    diff = batch.fitness[rows] - pop.fitness[batch.ref_row[rows]]
     for counts, sel in ((crossovers, slice(None)), (improved, diff > 0), (worsened, diff < 0)):
         r, layer = np.nonzero(batch.mask[rows][sel])
         np.add.at(counts, (helped[sel][r], helping[sel][r], layer), 1)
     return crossovers, improved, worsened
 
 
-def select_survivors(pop: Population, batch: Offspring, variant: Adaptive, sizes: list[int]) -> None:
+def select_survivors(pop: Population, batch: Population, variant: Adaptive, sizes: list[int]) -> None:
     """Lines 28-29: P' = P u Q, keep the best P_k of every task. P is written in place: the offspring that survive
     take the rows of the parents that did not (row order carries no meaning; pairing permutes it anyway)."""
     merged = {key: np.concatenate([getattr(pop, key), getattr(batch, key)])

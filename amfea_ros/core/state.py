@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
 
 
 @dataclass
@@ -51,26 +51,36 @@ class Offspring(Population):
 
     told: np.ndarray
     """(n,) bool: its fitness has arrived."""
-    ref_fitness: np.ndarray
-    """(n,) float64 fitness of the parent a crossed child is compared with for C+/C- (eq. 5); NaN otherwise."""
+    ref_row: np.ndarray
+    """(n,) int64 population row of the parent a crossed child is compared with for C+/C- (eq. 5); -1 otherwise."""
     helping: np.ndarray
     """(n,) int64 skill factor of the other parent of a crossed child; -1 for a mutation-only child."""
     mask: np.ndarray
     """(n, phi_sh) bool: the shared layers crossed to make it (eq. 4)."""
+    source_row: np.ndarray
+    """(n,) int64: -1 for a child; else this row evaluates population member ``source_row`` again, on this
+    generation's goals (randomized goals: survivors and offspring are compared on the same goals)."""
 
     @classmethod
     def new(cls, genes: np.ndarray, skill: np.ndarray, first_id: int, *, layers: int = 0,
             **transfer: np.ndarray) -> Offspring:
         """A batch of ``genes`` with consecutive ids from ``first_id``, no fitness yet. ``transfer`` gives
-        ``ref_fitness``, ``helping`` and ``mask`` of crossed children; without it (the initial population) every
-        individual is a mutation-only one, with ``layers`` (phi_sh) columns of empty mask."""
+        ``ref_row``, ``helping``, ``mask`` and ``source_row``; without it (the initial population) every individual
+        is a new mutation-only one, with ``layers`` (phi_sh) columns of empty mask."""
         n = skill.size
         if not transfer:
-            transfer = {"ref_fitness": np.full(n, np.nan), "helping": np.full(n, -1, dtype=np.int64),
-                        "mask": np.zeros((n, layers), dtype=bool)}
+            transfer = {"ref_row": np.full(n, -1, dtype=np.int64), "helping": np.full(n, -1, dtype=np.int64),
+                        "mask": np.zeros((n, layers), dtype=bool), "source_row": np.full(n, -1, dtype=np.int64)}
         return cls(genes=genes, skill=skill.astype(np.int64), ids=np.arange(first_id, first_id + n, dtype=np.int64),
                    fitness=np.full(n, np.nan), success=np.zeros(n), steps=np.zeros(n, dtype=np.int64),
                    told=np.zeros(n, dtype=bool), **transfer)
+
+    def children(self) -> Population:
+        """The new individuals of the batch (all rows but the re-evaluations), as a population."""
+        if not np.any(self.source_row >= 0):
+            return self
+        rows = np.flatnonzero(self.source_row < 0)
+        return Population(**{f.name: getattr(self, f.name)[rows] for f in fields(Population)})
 
     def indices(self, ids: np.ndarray) -> np.ndarray:
         """Positions of ``ids`` in this batch (-1 where absent). Batch ids are consecutive."""

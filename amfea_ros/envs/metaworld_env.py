@@ -15,7 +15,8 @@ import numpy as np
 
 from ..settings import GOAL_MODES
 
-__all__ = ["GOAL_MODES", "episode_seeds", "freeze_goal", "goal_position", "goal_seed", "make_env", "seed_goal"]
+__all__ = ["GOAL_MODES", "command_goal", "commandable_goal", "episode_seeds", "freeze_goal", "goal_position",
+           "goal_seed", "goal_space", "make_env", "seed_goal", "suite_task_env"]
 
 
 def goal_seed(run_seed: int, task_name: str) -> int:
@@ -76,6 +77,47 @@ def freeze_goal(env, vector: np.ndarray) -> None:
     env._freeze_rand_vec = True
 
 
+def commandable_goal(env) -> bool:
+    """Whether the task's goal position can be set on its own: its random vector ends with the goal (reach, push,
+    pick-place, ...), rather than the goal following from an object (door, drawer, button, ...)."""
+    space, goal = env._random_reset_space, env.goal_space
+    return bool(np.allclose(space.low[-3:], goal.low) and np.allclose(space.high[-3:], goal.high)
+                and np.all(goal.high > goal.low))
+
+
+def goal_space(env) -> tuple[np.ndarray, np.ndarray]:
+    """The box (low, high) of the task's goal positions, in metres in the world frame."""
+    return np.array(env.goal_space.low), np.array(env.goal_space.high)
+
+
+def command_goal(env, position: np.ndarray) -> None:
+    """Every later reset builds the current scene with its goal at ``position`` (see :func:`commandable_goal`)."""
+    vector = np.array(env._last_rand_vec, dtype=float)
+    vector[-3:] = position
+    freeze_goal(env, vector)
+
+
 def goal_position(env) -> np.ndarray:
     """The goal position of the current episode (what the last 3 observation values show)."""
     return np.array(env._target_pos)
+
+
+_BENCHMARKS: dict[tuple[str, int], object] = {}
+
+
+def suite_task_env(suite: str, task_name: str, seed: int):
+    """Env ``task_name`` of Metaworld's own ``gym.make_vec("Meta-World/<suite>", seed=seed)`` vector env, built
+    alone: the same class, the same 50 pre-generated goals, seed and wrappers (500-step time limit, terminate on
+    success, episode statistics, random goal per reset) as the suite's vector env gives it. Metaworld builds these
+    only as a whole vector (``metaworld._init_each_env`` per env); building one lets each task run in its own
+    process. The suite's goal sets are built once per process and seed (MT10 ~5 s, MT50 ~30 s)."""
+    import metaworld
+
+    key = (suite, int(seed))
+    if key not in _BENCHMARKS:
+        _BENCHMARKS[key] = getattr(metaworld, suite)(seed=int(seed))
+    bench = _BENCHMARKS[key]
+    names = list(bench.train_classes)
+    tasks = [t for t in bench.train_tasks if t.env_name == task_name]
+    return metaworld._init_each_env(env_cls=bench.train_classes[task_name], tasks=tasks, seed=int(seed),
+                                    env_id=names.index(task_name), num_tasks=len(names))

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..settings import EvaluatorSettings
+from .held_out import HeldOutJob, HeldOutResult
 from .rollout import EvalResult, EvalSettings, TaskEvaluator
 
 
@@ -34,12 +35,14 @@ def _init_worker(settings: EvalSettings, fast: bool) -> None:
     _worker = TaskEvaluator(settings, fast=fast)
 
 
-def _evaluate(evaluator: TaskEvaluator, job: EvalJob) -> tuple[int, EvalResult]:
+def _evaluate(evaluator: TaskEvaluator, job: EvalJob | HeldOutJob) -> tuple[int, EvalResult | HeldOutResult]:
+    if isinstance(job, HeldOutJob):
+        return job.key, job.run()
     seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
     return job.key, evaluator.evaluate(job.task_name, job.architecture, job.params, seeds)
 
 
-def _run_job(job: EvalJob) -> tuple[int, EvalResult]:
+def _run_job(job: EvalJob | HeldOutJob) -> tuple[int, EvalResult | HeldOutResult]:
     return _evaluate(_worker, job)
 
 
@@ -61,8 +64,9 @@ class EvaluatorPool:
                 self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(settings, fast)
             )
 
-    def imap(self, jobs: Sequence[EvalJob]) -> Iterator[tuple[int, EvalResult]]:
-        """Results as they complete, ``(job.key, result)``, in completion order."""
+    def imap(self, jobs: Sequence[EvalJob | HeldOutJob]) -> Iterator[tuple[int, EvalResult | HeldOutResult]]:
+        """Results as they complete, ``(job.key, result)``, in completion order (training evaluations or held-out
+        ones)."""
         if self._executor is None:
             for job in jobs:
                 yield _evaluate(self._local, job)

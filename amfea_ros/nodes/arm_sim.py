@@ -2,8 +2,13 @@
 
 Publishes the observation (std_msgs/Float32MultiArray, 39 values) on ``observation_topic``, steps the scene with
 every action (4 values) received on ``action_topic``, publishes ``/amfea/arm/joint_states`` (sensor_msgs/JointState)
-and, at the end of every episode, ``/amfea/arm/episode_success`` (std_msgs/Bool, latched) and
-``/amfea/arm/episode_return`` (std_msgs/Float64, latched).
+and, at the end of every episode, ``/amfea/arm/episode_goal`` (geometry_msgs/PointStamped), then
+``/amfea/arm/episode_success`` (std_msgs/Bool) and ``/amfea/arm/episode_return`` (std_msgs/Float64), all latched.
+
+A goal commanded on ``/amfea/arm/goal`` (geometry_msgs/PointStamped, frame ``world``, metres; latched) starts a new
+episode at that goal, shown in the observation's last 3 values as Metaworld does. A goal outside the task's goal
+space, in another frame, non-finite, or for a task whose goal follows from an object, is refused with a log line and
+a ``rejected.<reason>`` counter on /diagnostics, and the arm keeps its current goal.
 """
 
 from __future__ import annotations
@@ -12,12 +17,21 @@ import time
 
 import mujoco
 import numpy as np
+from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32MultiArray, Float64
 
 from ..core.tasks import ACT_DIM, canonical_task_name
-from ..envs.metaworld_env import goal_seed, make_env, seed_goal
+from ..envs.metaworld_env import (
+    command_goal,
+    commandable_goal,
+    goal_position,
+    goal_seed,
+    goal_space,
+    make_env,
+    seed_goal,
+)
 from ..transport import qos
 from ..transport.convert import from_field, task_slug, to_field
 from .common import Health, declare_settings, run_node
@@ -42,6 +56,8 @@ class ArmSimNode(Node):
         self.pub_joints = self.create_publisher(JointState, "/amfea/arm/joint_states", qos.STREAM)
         self.pub_success = self.create_publisher(Bool, "/amfea/arm/episode_success", qos.LATCHED)
         self.pub_return = self.create_publisher(Float64, "/amfea/arm/episode_return", qos.LATCHED)
+        self.pub_goal = self.create_publisher(PointStamped, "/amfea/arm/episode_goal", qos.LATCHED)
+        self.create_subscription(PointStamped, "/amfea/arm/goal", self.on_goal, qos.LATCHED)
         self.create_subscription(Float32MultiArray, p.action_topic or f"{base}/action", self.on_action,
                                  qos.STREAM)
         self.create_timer(p.resend_period_s, self.resend)
@@ -73,6 +89,32 @@ class ArmSimNode(Node):
         if not self.finished and time.monotonic() - self.last_sent > self.p.resend_period_s:
             self.publish()
 
+    def point(self, xyz) -> PointStamped:
+        msg = PointStamped()
+        msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), "world"
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in xyz)
+        return msg
+
+    def on_goal(self, msg) -> None:
+        """A commanded goal: a new episode at it, or a refusal that keeps the current goal."""
+        xyz = np.array([msg.point.x, msg.point.y, msg.point.z])
+        low, high = goal_space(self.env)
+        keep = f"keeping the goal {np.round(goal_position(self.env), 3).tolist()}"
+        if msg.header.frame_id != "world":
+            return self.health.reject("goal_frame", f"goal in frame {msg.header.frame_id[:40]!r}, expected 'world'; "
+                                                    f"{keep}")
+        if not commandable_goal(self.env):
+            return self.health.reject("goal_not_commandable", f"the goal of {self.task} follows from its object; "
+                                                              f"{keep}")
+        if not (np.all(np.isfinite(xyz)) and np.all(xyz >= low) and np.all(xyz <= high)):
+            return self.health.reject("goal_out_of_space", f"goal {xyz.tolist()} outside {self.task}'s goal space "
+                                                           f"{low.tolist()} .. {high.tolist()}; {keep}")
+        command_goal(self.env, xyz)
+        self.health.count("goals")
+        self.get_logger().info(f"new goal {np.round(xyz, 4).tolist()}: episode {self.episode} starts there")
+        self.finished = False
+        self.reset()
+
     def on_action(self, msg) -> None:
         action = from_field(msg.data, np.float32)
         if self.finished:
@@ -84,7 +126,8 @@ class ArmSimNode(Node):
         self.t += 1
         self.ret += float(reward)
         self.success |= bool(info["success"])
-        if self.t >= self.steps:
+        if self.t >= self.steps or (self.success and self.p.end_on_success):
+            self.pub_goal.publish(self.point(goal_position(self.env)))
             self.pub_success.publish(Bool(data=self.success))
             self.pub_return.publish(Float64(data=self.ret))
             self.get_logger().info(f"episode {self.episode}: success {self.success}, return {self.ret:.1f}")

@@ -16,7 +16,7 @@ from collections import deque
 import numpy as np
 from rclpy.node import Node
 
-from ..envs import EvalSettings, TaskEvaluator
+from ..envs import FAULT_FITNESS, EvalResult, EvalSettings, HeldOutJob, TaskEvaluator
 from ..policy.mlp import param_count
 from ..scheduler import validate_lease
 from ..transport import qos
@@ -107,10 +107,14 @@ class EvaluatorNode(Node):
             msg = self.queue.popleft()
             arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
             params = from_field(msg.parameters, np.float32).reshape(len(msg.individual_ids), param_count(arch))
-            self.current = (msg, self.evaluator_for(msg), arch, params, [], time.perf_counter())
+            evaluator = None if msg.held_out_protocol else self.evaluator_for(msg)
+            self.current = (msg, evaluator, arch, params, [], time.perf_counter())
         msg, evaluator, arch, params, results, started = self.current
-        seeds = [int(s) for s in msg.episode_seeds] or None
-        result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds)
+        if msg.held_out_protocol:
+            result = held_out_result(msg, arch, params[len(results)])
+        else:
+            seeds = [int(s) for s in msg.episode_seeds] or None
+            result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds)
         if result.error:
             self.health.count("faults")
             self.get_logger().warning(f"individual {msg.individual_ids[len(results)]} on {msg.task}: "
@@ -140,6 +144,17 @@ class EvaluatorNode(Node):
         out.errors = [r.error for r in results]
         out.seconds = seconds
         self.pub_fitness.publish(out)
+
+
+def held_out_result(msg, arch: tuple[int, ...], params: np.ndarray) -> EvalResult:
+    """A held-out lease's policy judged by Metaworld's own evaluation (fitness: its mean return)."""
+    job = HeldOutJob(int(msg.task_index), msg.held_out_protocol, msg.task, int(msg.seed), arch, params,
+                     msg.activation, int(msg.episodes))
+    try:
+        r = job.run()
+    except Exception as exc:  # a fault of the env must not take the evaluator down
+        return EvalResult(FAULT_FITNESS, 0.0, 0, [], 0.0, f"{type(exc).__name__}: {exc}")
+    return EvalResult(r.mean_return, r.success, r.steps, [], r.seconds)
 
 
 def main(argv: list[str] | None = None) -> int:

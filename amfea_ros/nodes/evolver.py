@@ -15,7 +15,8 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, String
 
-from ..envs.metaworld_env import episode_seeds
+from ..envs.held_out import summarize
+from ..jobs import held_out_episodes, held_out_jobs, training_seeds
 from ..rundir import RunDirectory
 from ..scheduler import Scheduler
 from ..transport import messages, qos
@@ -46,6 +47,7 @@ class EvolverNode(Node):
         self.best_published: list[tuple[int, float] | None] = [None] * len(tasks)
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
         self.finished, self.exit_code, self.done_at = False, 0, None
+        self.waiting: dict | None = None  # a generation's record, until its held-out evaluation is back
         self.pub_tasks.publish(String(data=",".join(tasks)))
         if self.engine.population is not None:  # resumed: publish the state we continue from
             self.publish_state(None)
@@ -89,20 +91,27 @@ class EvolverNode(Node):
     def step(self) -> None:
         if self.finished:
             return
-        if self.engine.done:
-            return self.finish()
         sched = self.scheduler
+        if self.waiting is not None and sched.held_out_done:
+            self.waiting.update(summarize(self.engine.task_names, sched.held_out_results),
+                                held_out_time=time.perf_counter() - self.waiting.pop("_held_out_started"))
+            self.log_record(self.waiting)
+            self.waiting = None
+        if self.engine.done and self.waiting is None:
+            return self.finish()
         sched.expire()
-        if sched.idle:
+        if sched.idle and self.waiting is None and not self.engine.done:
             t0 = time.perf_counter()
             sched.refill()  # builds the next offspring (operators)
             self.ask_time = time.perf_counter() - t0
             self.generation_started = time.perf_counter()
-        ev = self.settings.evaluation
         for lease in sched.assign():
-            seeds = episode_seeds(self.settings.run.seed, lease.generation, ev.episodes) if ev.goals == "random" else []
+            if lease.held_out is not None:
+                self.pub_genotypes.publish(messages.held_out_batch(msg_types, lease, self.run_id))
+                continue
+            seeds = training_seeds(self.settings, lease.generation) or ()
             self.pub_genotypes.publish(messages.genotype_batch(msg_types, lease, self.engine, self.settings,
-                                                               self.run_id, seeds))
+                                                               self.run_id, list(seeds)))
 
     def complete(self, record: dict, tell_time: float) -> None:
         c, evaluators = self.scheduler.counters, len(self.scheduler.evaluators)
@@ -110,12 +119,22 @@ class EvolverNode(Node):
                       eval_time=time.perf_counter() - self.generation_started - tell_time, evaluators=evaluators,
                       reassigned=c.reassigned, rejected=self.health.rejected,
                       evaluations_by_evaluator=dict(c.by_evaluator))
+        episodes = held_out_episodes(self.settings, record["generation"], self.engine.done)
+        if episodes:  # Metaworld's evaluation of the best policies, by the evaluators, before anything else
+            self.scheduler.queue_held_out(held_out_jobs(self.engine, self.settings, episodes))
+            self.waiting = dict(record, _held_out_started=time.perf_counter())
+            return
+        self.log_record(record)
+
+    def log_record(self, record: dict) -> None:
+        evaluators = len(self.scheduler.evaluators)
         self.rundir.record(self.engine, record)
-        g = record["generation"]
+        g, c = record["generation"], self.scheduler.counters
         self.health.info.update(generation=g, evaluators=evaluators, accepted=c.accepted, reassigned=c.reassigned)
         self.publish_state(record)
+        held_out = f", held-out {record['held_out_success']:.2f}" if "held_out_success" in record else ""
         self.get_logger().info(
-            f"generation {g}: mean best success {np.mean(record['best_success']):.2f}, "
+            f"generation {g}: training success {np.mean(record['best_success']):.2f}{held_out}, "
             f"{record['env_steps'] / max(record['eval_time'], 1e-9):.0f} env steps/s, {evaluators} evaluators")
 
     def publish_state(self, record: dict | None) -> None:

@@ -53,6 +53,22 @@ def genotype_batch(msg_types, lease, engine, settings, run_id: str, episode_seed
     return msg
 
 
+def held_out_batch(msg_types, lease, run_id: str):
+    """A GenotypeBatch asking for the held-out evaluation of ``lease.held_out`` (one task's best policy)."""
+    job = lease.held_out
+    msg = msg_types.GenotypeBatch()
+    msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = run_id, lease.generation, lease.lease_id, \
+        lease.evaluator_id
+    msg.task_index, msg.task = job.key, job.task
+    msg.architecture = to_field(job.architecture, np.uint32)
+    msg.activation = job.activation
+    msg.individual_ids = to_field([job.key], np.uint64)
+    msg.parameters = to_field(job.params, np.float32)
+    msg.episodes, msg.seed, msg.held_out_protocol = job.episodes, job.seed, job.protocol
+    msg.steps, msg.goals = 1, "fixed"  # unused: Metaworld's protocol sets its own episode length and goals
+    return msg
+
+
 def rmp_array(rmp: np.ndarray):
     """The RMP tensor as a std_msgs/Float32MultiArray with labelled dims (task, mate_task, layer)."""
     from std_msgs.msg import Float32MultiArray, MultiArrayDimension

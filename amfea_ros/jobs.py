@@ -1,0 +1,48 @@
+"""What a run asks to be evaluated, for the runner and the evolver node alike: a generation's individuals (training
+goals) and, on the run's cadence, the best policy of every task on held-out goals (Metaworld's own protocol)."""
+
+from __future__ import annotations
+
+from .core import AMFEA
+from .envs.held_out import HeldOutJob
+from .envs.metaworld_env import episode_seeds
+from .envs.pool import EvalJob
+from .settings import Settings
+
+
+def training_seeds(settings: Settings, generation: int) -> tuple[int, ...] | None:
+    """The goal seeds of a generation's E episodes with randomized goals (common to every individual of it)."""
+    ev = settings.evaluation
+    return tuple(episode_seeds(settings.run.seed, generation, ev.episodes)) if ev.goals == "random" else None
+
+
+def jobs_for(engine: AMFEA, settings: Settings) -> list[EvalJob]:
+    """The engine's pending individuals as evaluation jobs (decoded parameters of their own task)."""
+    requests = engine.ask()
+    if not requests:
+        return []
+    seeds = training_seeds(settings, requests[0].generation)
+    archs = engine.space.architectures
+    return [EvalJob(r.individual_id, engine.task_names[r.task], archs[r.task], engine.decode(r.individual_id), seeds)
+            for r in requests]
+
+
+def held_out_episodes(settings: Settings, generation: int, done: bool) -> int:
+    """Episodes per task of the held-out evaluation due after ``generation`` (0: none is due)."""
+    ev = settings.evaluation
+    if done:
+        return ev.held_out_episodes
+    if ev.held_out_every and generation % ev.held_out_every == 0 and ev.held_out_episodes:
+        return min(ev.held_out_subset_episodes, ev.held_out_episodes)
+    return 0
+
+
+def held_out_jobs(engine: AMFEA, settings: Settings, episodes: int) -> list[HeldOutJob]:
+    """The best individual of every task (by fitness, Algorithm 1 line 32), to judge on held-out goals."""
+    tasks = tuple(engine.task_names)
+    jobs = []
+    for k in range(engine.num_tasks):
+        best = engine.best(k)
+        jobs.append(HeldOutJob.of(k, tasks, k, settings.evaluation.held_out_seed, engine.space.architectures[k],
+                                  best["params"], settings.space.activation, episodes))
+    return jobs

@@ -1,0 +1,100 @@
+"""Held-out success by Metaworld's own evaluation protocol: the per-task split equals Metaworld's vector-env
+evaluation, Metaworld's scripted experts score as they should through the worker pool, training goals never meet the
+held-out ones, and a run reports what a replay of its best policies measures."""
+
+import json
+
+import numpy as np
+import pytest
+
+from amfea_ros.envs import EvalSettings, EvaluatorPool
+from amfea_ros.envs.held_out import HeldOutJob, PolicyAgent, evaluate_policy, protocol, scripted_policy
+
+pytestmark = pytest.mark.slow
+
+
+def test_protocol_picks_the_suite_env_for_suites_and_custom_otherwise():
+    from amfea_ros.core import MT10, MT50
+
+    assert protocol(list(MT10)) == "MT10" and protocol(list(reversed(MT50))) == "MT50"
+    assert protocol(["reach-v3", "reach-v3"]) == "custom" and protocol(list(MT10)[:9]) == "custom"
+
+
+def test_each_task_alone_equals_metaworld_vector_evaluation_of_the_list():
+    import gymnasium as gym
+    from metaworld.evaluation import evaluation
+
+    tasks = ["reach-v3", "push-v3", "window-open-v3"]
+    alone = [evaluate_policy(scripted_policy(t), "custom", t, 5 + k, 3) for k, t in enumerate(tasks)]
+    envs = gym.make_vec("Meta-World/custom-mt-envs", vector_strategy="sync", envs_list=tasks, seed=5)
+    _, _, success, returns = evaluation(PolicyAgent([scripted_policy(t) for t in tasks]), envs, num_episodes=3)
+    for k, task in enumerate(tasks):
+        assert alone[k].success == success[task]
+        assert alone[k].mean_return == pytest.approx(np.mean(returns[task]), rel=1e-12)
+
+
+def test_scripted_experts_solve_mt10_held_out_through_the_pool_as_in_metaworld():
+    import gymnasium as gym
+    from metaworld.evaluation import evaluation
+
+    from amfea_ros.core import MT10
+
+    tasks = tuple(MT10)
+    jobs = [HeldOutJob.of(k, tasks, k, 3, (), None, "tanh", 10) for k in range(len(tasks))]
+    with EvaluatorPool(EvalSettings(), 2) as pool:
+        results = dict(pool.imap(jobs))
+    ours = {tasks[k]: r.success for k, r in results.items()}
+    assert np.mean(list(ours.values())) >= 0.9, ours  # Metaworld's experts: ~98 % on MT10
+    envs = gym.make_vec("Meta-World/MT10", vector_strategy="sync", seed=3)
+    _, _, theirs, _ = evaluation(PolicyAgent([scripted_policy(t) for t in _names(envs)]), envs, num_episodes=10)
+    assert ours == theirs
+
+
+def _names(envs):
+    from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+    by_class = {cls.__name__: name for name, cls in ALL_V3_ENVIRONMENTS.items()}
+    return [by_class[n] for n in envs.get_attr("task_name")]
+
+
+def test_training_goals_never_meet_the_held_out_goals():
+    import pickle
+
+    import metaworld
+
+    from amfea_ros.core import MT10
+    from amfea_ros.envs.metaworld_env import episode_seeds, goal_seed, make_env, seed_goal
+
+    held_out = {}
+    for task in metaworld.MT10(seed=1).train_tasks:
+        held_out.setdefault(task.env_name, []).append(pickle.loads(task.data)["rand_vec"])
+    for name in MT10:
+        env = make_env(name)
+        seeds = [goal_seed(s, name) for s in range(3)] + [s for g in range(8) for s in episode_seeds(0, g, 3)]
+        train = np.array([seed_goal(env, s) for s in seeds])
+        goals = np.array(held_out[name])
+        distance = np.abs(train[:, None, :] - goals[None, :, :]).max(axis=2)
+        assert distance.min() > 1e-6, name
+        assert len(np.unique(train, axis=0)) == len(seeds)  # the training draws differ from one another too
+
+
+def test_a_run_reports_held_out_success_that_a_replay_of_its_best_policies_measures(tmp_path):
+    from amfea_ros.runlog import read_records
+    from amfea_ros.runner import run
+    from amfea_ros.settings import Settings
+
+    tasks = "reach-v3,window-close-v3"
+    summary = run(Settings.from_flat(dict(tasks=tasks, pop_per_task=4, generations=2, steps=40, workers=2,
+                                          held_out_episodes=4, held_out_every=1, held_out_subset_episodes=2,
+                                          goals="random", episodes=2, output_dir=str(tmp_path))))
+    records = read_records(tmp_path / "run_log.jsonl")
+    assert [r["held_out_episodes"] for r in records] == [2, 2, 4]
+    assert summary["held_out_success_per_task"] == records[-1]["held_out_success_per_task"]
+    assert summary["held_out_success"] == pytest.approx(np.mean(summary["held_out_success_per_task"]))
+    assert summary["training_success"] == summary["mean_best_success"]
+    for k, path in enumerate(sorted((tmp_path / "best").glob("*.npz"))):
+        best = np.load(path)
+        replay = HeldOutJob.of(k, tasks.split(","), k, 1, best["architecture"], best["params"],
+                               str(best["activation"]), 4).run()
+        assert replay.success == summary["held_out_success_per_task"][k]
+    assert json.loads((tmp_path / "summary.json").read_text())["held_out_episodes"] == 4
