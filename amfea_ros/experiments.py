@@ -102,7 +102,11 @@ EXPERIMENTS = {
         "half the generations since each evaluates P twice), and ideas beyond the paper",
         (Run("fixed", "MT10"), Run("random", "MT10", goals="random", generations=-2, episodes=1),
          Run("random_improved", "MT10", goals="random", variant="improved", generations=-2, episodes=1),
-         Run("random_bonus", "MT10", goals="random", early_success_bonus=10.0, generations=-2, episodes=1))),
+         Run("random_bonus", "MT10", goals="random", early_success_bonus=10.0, generations=-2, episodes=1),
+         Run("random_improved_bonus", "MT10", goals="random", variant="improved", early_success_bonus=10.0,
+             generations=-2, episodes=1),
+         Run("fixed_s1", "MT10", seed=1), Run("random_improved_s1", "MT10", goals="random", variant="improved",
+                                             generations=-2, episodes=1, seed=1))),
 }
 """A negative ``generations`` of a run divides the budget's generations by its absolute value."""
 
