@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -105,8 +106,9 @@ EXPERIMENTS = {
          Run("random_bonus", "MT10", goals="random", early_success_bonus=10.0, generations=-2, episodes=1),
          Run("random_improved_bonus", "MT10", goals="random", variant="improved", early_success_bonus=10.0,
              generations=-2, episodes=1),
-         Run("fixed_s1", "MT10", seed=1), Run("random_improved_s1", "MT10", goals="random", variant="improved",
-                                             generations=-2, episodes=1, seed=1))),
+         Run("random_improved_s1", "MT10", goals="random", variant="improved", generations=-2, episodes=1, seed=1),
+         *(Run(f"fixed_s{s}", "MT10", seed=s) for s in range(1, 5)),
+         *(Run(f"random_s{s}", "MT10", goals="random", generations=-2, episodes=1, seed=s) for s in range(1, 5)))),
 }
 """A negative ``generations`` of a run divides the budget's generations by its absolute value."""
 
@@ -324,6 +326,19 @@ def markdown_tables(budget: str, docs: Path) -> str:
                        f"{f' + early-success bonus {bonus:g}' if bonus else ''} | "
                        f"{_pct(s['held_out_success'])} | {_pct(s['mean_best_success'])} | {s['generations']} | "
                        f"{s['env_steps']:,} | {s['held_out_episodes']} |")
+        out.append("")
+        groups: dict[str, list[dict]] = {}
+        for name, s in gen["runs"].items():
+            groups.setdefault(re.sub(r"_s\d+$", "", name), []).append(s)
+        out.append("Over seeds (a run without `_s<k>` is seed 0):\n")
+        out.append("| runs | seeds | held-out success mean ± std | min–max | training success mean |")
+        out.append("|---|---|---|---|---|")
+        for name, runs in groups.items():
+            held = np.array([r["held_out_success"] for r in runs])
+            spread = 100 * held.std(ddof=1) if len(runs) > 1 else 0.0
+            out.append(f"| {name} | {len(runs)} | {_pct(held.mean())} ± {spread:.0f} | "
+                       f"{_pct(held.min())}–{_pct(held.max())} | "
+                       f"{_pct(np.mean([r['mean_best_success'] for r in runs]))} |")
         out.append("")
     ladder = load("ladder")
     if ladder:

@@ -199,15 +199,19 @@ def test_ros2_param_describe_and_set_on_a_running_evolver(tmp_path):
     try:  # no evaluator: the evolver waits for one, which is all this test needs
         procs.node("evolver", "evolver", output_dir=str(tmp_path / "run"), generations=1)
         wait_for(lambda: "pop_per_task" in ros2("list", "/evolver").stdout, 60, "evolver parameters", procs)
-        described = ros2("describe", "/evolver", "pop_per_task", "lease_timeout_s").stdout
+        # each --no-daemon call discovers the graph anew, which can take a while on a loaded machine
+        described = wait_for(lambda: (lambda out: out if "P_k" in out else "")(
+            ros2("describe", "/evolver", "pop_per_task", "lease_timeout_s").stdout), 60, "ros2 param describe", procs)
         assert "P_k, individuals per task" in described and "Read only: true" in described.replace("True", "true")
         assert "Min value: 2" in described and "Min value: 0.1" in described
-        refused = ros2("set", "/evolver", "pop_per_task", "20")
-        assert "Setting parameter failed" in refused.stdout + refused.stderr
-        assert "Set parameter successful" in ros2("set", "/evolver", "lease_timeout_s", "30.0").stdout
-        assert "30.0" in ros2("get", "/evolver", "lease_timeout_s").stdout
-        bad = ros2("set", "/evolver", "lease_timeout_s", "0.0")
-        assert "Setting parameter failed" in bad.stdout + bad.stderr
+        def answer(*args):  # the CLI's answer, retried while the node is not found
+            return wait_for(lambda: (lambda r: r.stdout + r.stderr if "not found" not in r.stdout + r.stderr
+                                     and (r.stdout + r.stderr).strip() else "")(ros2(*args)), 60, " ".join(args), procs)
+
+        assert "Setting parameter failed" in answer("set", "/evolver", "pop_per_task", "20")
+        assert "Set parameter successful" in answer("set", "/evolver", "lease_timeout_s", "30.0")
+        assert "30.0" in answer("get", "/evolver", "lease_timeout_s")
+        assert "Setting parameter failed" in answer("set", "/evolver", "lease_timeout_s", "0.0")
     finally:
         procs.stop_all()
 

@@ -64,12 +64,15 @@ def held_out_env(protocol_name: str, task_name: str, seed: int):
 class PolicyAgent:
     """Metaworld's evaluation agent (``eval_action``, ``reset``) for one policy per env of a vector env."""
 
-    def __init__(self, policies: Sequence) -> None:
+    def __init__(self, policies: Sequence, tick=None) -> None:
         self.policies = list(policies)
         self.steps = 0
+        self.tick = tick
 
     def eval_action(self, observations: np.ndarray) -> np.ndarray:
         self.steps += len(observations)
+        if self.tick is not None:
+            self.tick()
         return np.stack([np.asarray(p(o), dtype=np.float64) for p, o in zip(self.policies, observations)])
 
     def reset(self, env_mask: np.ndarray) -> None:  # our policies keep no state between steps
@@ -86,15 +89,16 @@ class HeldOutResult:
     seconds: float
 
 
-def evaluate_policy(policy, protocol_name: str, task_name: str, seed: int, episodes: int) -> HeldOutResult:
+def evaluate_policy(policy, protocol_name: str, task_name: str, seed: int, episodes: int,
+                    tick=None) -> HeldOutResult:
     """Metaworld's evaluation of ``policy`` (a callable obs -> action) on one env of a protocol (see
-    :func:`held_out_env`)."""
+    :func:`held_out_env`). ``tick()`` is called every step (an evaluator node keeps its heartbeat going)."""
     from metaworld.evaluation import evaluation
 
     start = time.perf_counter()
     envs = held_out_env(protocol_name, task_name, seed)
     try:
-        agent = PolicyAgent([policy])
+        agent = PolicyAgent([policy], tick)
         success, mean_return, _, _ = evaluation(agent, envs, num_episodes=episodes)
     finally:
         envs.close()
@@ -132,10 +136,10 @@ class HeldOutJob:
         return cls(key, protocol(tasks), tasks[index], env_seed(tasks, index, seed), tuple(architecture), params,
                    activation, episodes)
 
-    def run(self) -> HeldOutResult:
+    def run(self, tick=None) -> HeldOutResult:
         policy = (scripted_policy(self.task) if self.params is None
                   else MLPPolicy(self.architecture, self.params, self.activation))
-        return evaluate_policy(policy, self.protocol, self.task, self.seed, self.episodes)
+        return evaluate_policy(policy, self.protocol, self.task, self.seed, self.episodes, tick)
 
 
 def summarize(tasks: Sequence[str], results: dict[int, HeldOutResult]) -> dict:

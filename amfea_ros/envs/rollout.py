@@ -105,8 +105,10 @@ class TaskEvaluator:
         architecture: tuple[int, ...],
         params: np.ndarray,
         episode_seeds: list[int] | None = None,
+        tick=None,
     ) -> EvalResult:
-        """Run E episodes of the decoded network on ``task_name``. Faults give FAULT_FITNESS, never an exception."""
+        """Run E episodes of the decoded network on ``task_name``. Faults give FAULT_FITNESS, never an exception.
+        ``tick()`` is called after every episode (an evaluator node keeps its heartbeat going)."""
         start = time.perf_counter()
         s = self.settings
         try:
@@ -126,6 +128,8 @@ class TaskEvaluator:
                 returns.append(ret)
                 successes.append(ok)
                 steps += n
+                if tick is not None:
+                    tick()
         except Exception as exc:  # an env fault must not take the evaluator down
             self._envs.pop(task_name, None)
             return EvalResult(FAULT_FITNESS, 0.0, steps, returns, time.perf_counter() - start,

@@ -37,6 +37,7 @@ class EvaluatorNode(Node):
         self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
         self.create_subscription(msg_types.GenotypeBatch, "/amfea/genotypes", self.on_batch, qos.WORK)
         self.create_timer(p.heartbeat_period_s, self.heartbeat)
+        self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
         self.queue: deque = deque()
         self.current = None  # (msg, evaluator, params, results, started)
         self.evaluators: dict[tuple, TaskEvaluator] = {}
@@ -53,7 +54,14 @@ class EvaluatorNode(Node):
     def busy(self) -> bool:
         return self.current is not None or bool(self.queue)
 
+    def keep_alive(self) -> None:
+        """Called from inside a long evaluation: a heartbeat when one is due (the spin loop is not running)."""
+        now = time.monotonic()
+        if now - self.last_beat >= self.heartbeat_period_s:
+            self.heartbeat()
+
     def heartbeat(self) -> None:
+        self.last_beat = time.monotonic()
         msg = msg_types.EvaluatorStatus()
         msg.evaluator_id, msg.hostname, msg.pid = self.evaluator_id, socket.gethostname(), os.getpid()
         msg.state = "busy" if self.current is not None else "idle"
@@ -111,10 +119,10 @@ class EvaluatorNode(Node):
             self.current = (msg, evaluator, arch, params, [], time.perf_counter())
         msg, evaluator, arch, params, results, started = self.current
         if msg.held_out_protocol:
-            result = held_out_result(msg, arch, params[len(results)])
+            result = held_out_result(msg, arch, params[len(results)], self.keep_alive)
         else:
             seeds = [int(s) for s in msg.episode_seeds] or None
-            result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds)
+            result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds, self.keep_alive)
         if result.error:
             self.health.count("faults")
             self.get_logger().warning(f"individual {msg.individual_ids[len(results)]} on {msg.task}: "
@@ -146,12 +154,12 @@ class EvaluatorNode(Node):
         self.pub_fitness.publish(out)
 
 
-def held_out_result(msg, arch: tuple[int, ...], params: np.ndarray) -> EvalResult:
+def held_out_result(msg, arch: tuple[int, ...], params: np.ndarray, tick) -> EvalResult:
     """A held-out lease's policy judged by Metaworld's own evaluation (fitness: its mean return)."""
     job = HeldOutJob(int(msg.task_index), msg.held_out_protocol, msg.task, int(msg.seed), arch, params,
                      msg.activation, int(msg.episodes))
     try:
-        r = job.run()
+        r = job.run(tick)
     except Exception as exc:  # a fault of the env must not take the evaluator down
         return EvalResult(FAULT_FITNESS, 0.0, 0, [], 0.0, f"{type(exc).__name__}: {exc}")
     return EvalResult(r.mean_return, r.success, r.steps, [], r.seconds)
