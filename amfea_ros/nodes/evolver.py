@@ -47,7 +47,7 @@ class EvolverNode(Node):
         self.best_published: list[tuple[int, float] | None] = [None] * len(tasks)
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
         self.finished, self.exit_code, self.done_at = False, 0, None
-        self.waiting: dict | None = None  # a generation's record, until its held-out evaluation is back
+        self.waiting: tuple[dict, float] | None = None  # a record and when its held-out evaluation was queued
         self.pub_tasks.publish(String(data=",".join(tasks)))
         if self.engine.population is not None:  # resumed: publish the state we continue from
             self.publish_state(None)
@@ -93,9 +93,10 @@ class EvolverNode(Node):
             return
         sched = self.scheduler
         if self.waiting is not None and sched.held_out_done:
-            self.waiting.update(summarize(self.engine.task_names, sched.held_out_results),
-                                held_out_time=time.perf_counter() - self.waiting.pop("_held_out_started"))
-            self.log_record(self.waiting)
+            record, started = self.waiting
+            record.update(summarize(self.engine.task_names, sched.held_out_results),
+                          held_out_time=time.perf_counter() - started)
+            self.log_record(record)
             self.waiting = None
         if self.engine.done and self.waiting is None:
             return self.finish()
@@ -122,7 +123,7 @@ class EvolverNode(Node):
         episodes = held_out_episodes(self.settings, record["generation"], self.engine.done)
         if episodes:  # Metaworld's evaluation of the best policies, by the evaluators, before anything else
             self.scheduler.queue_held_out(held_out_jobs(self.engine, self.settings, episodes))
-            self.waiting = dict(record, _held_out_started=time.perf_counter())
+            self.waiting = (record, time.perf_counter())
             return
         self.log_record(record)
 
@@ -153,6 +154,8 @@ class EvolverNode(Node):
     def close(self) -> None:
         """On a stop request: checkpoint where the run stands, mid-generation included (results already in are
         kept; a resumed run leases only what is still pending)."""
+        if self.waiting is not None:  # its held-out evaluation cut short: the record goes into the log without it
+            self.rundir.record(self.engine, self.waiting[0])
         if not self.engine.done:
             self.rundir.checkpoint(self.engine)
             self.get_logger().info(f"stopped: checkpoint at generation {self.engine.generation} "
