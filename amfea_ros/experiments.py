@@ -108,7 +108,8 @@ EXPERIMENTS = {
              generations=-2, episodes=1),
          Run("random_improved_s1", "MT10", goals="random", variant="improved", generations=-2, episodes=1, seed=1),
          *(Run(f"fixed_s{s}", "MT10", seed=s) for s in range(1, 5)),
-         *(Run(f"random_s{s}", "MT10", goals="random", generations=-2, episodes=1, seed=s) for s in range(1, 5)))),
+         *(Run(f"random_s{s}", "MT10", goals="random", generations=-2, episodes=1, seed=s) for s in range(1, 5))),
+        ("fixed", "random", "random_improved", "random_bonus", "random_improved_bonus")),
 }
 """A negative ``generations`` of a run divides the budget's generations by its absolute value."""
 

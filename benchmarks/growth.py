@@ -60,7 +60,8 @@ def memory_probe() -> int:
 def run_suite(suite: str, args, out: Path) -> list[dict]:
     cmd = [sys.executable, "-m", "amfea_ros.runner", "--tasks", suite, "--pop-per-task", str(args.pop_per_task),
            "--generations", str(args.generations), "--steps", str(args.steps), "--episodes", "1",
-           "--workers", str(args.workers), "--output-dir", str(out), "--checkpoint-every", "1000"]
+           "--workers", str(args.workers), "--output-dir", str(out), "--checkpoint-every", "1000",
+           "--held-out-episodes", "0"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return [r for r in read_records(out / "run_log.jsonl") if r["generation"] >= 1]
 

@@ -31,7 +31,8 @@ from amfea_ros.runlog import read_records  # noqa: E402
 
 def common_args(a, out: Path) -> list[str]:
     return ["--tasks", a.tasks, "--pop-per-task", str(a.pop_per_task), "--generations", str(a.generations),
-            "--steps", str(a.steps), "--seed", str(a.seed), "--output-dir", str(out), "--checkpoint-every", "1000"]
+            "--steps", str(a.steps), "--seed", str(a.seed), "--output-dir", str(out), "--checkpoint-every", "1000",
+            "--held-out-episodes", "0"]  # training throughput only
 
 
 def throughput(out: Path) -> tuple[list[float], float, list[dict]]:
