@@ -131,7 +131,14 @@ class Health:
         self.pub.publish(msg)
 
 
+class Interrupted(BaseException):
+    """Raised from inside a long evaluation when a stop was requested (a BaseException, so that no fault handler
+    takes it for an episode fault)."""
+
+
 class Stopper:
+    """SIGINT/SIGTERM set a flag; :data:`STOP` is the running process's one."""
+
     def __init__(self) -> None:
         self.requested = False
         self.signum = 0
@@ -142,11 +149,20 @@ class Stopper:
         self.requested = True
         self.signum = signum
 
+    def check(self) -> None:
+        """Raise :class:`Interrupted` when a stop was requested."""
+        if self.requested:
+            raise Interrupted
+
+
+STOP: Stopper | None = None
+
 
 def run_node(make_node, argv: list[str] | None = None, *, slice_s: float = 0.05) -> int:
     """Start rclpy, build the node, spin until it finishes or a signal arrives; returns the exit code."""
     argv = sys.argv if argv is None else argv
-    stopper = Stopper()
+    global STOP
+    stopper = STOP = Stopper()
     domain, discovery = isolation_defaults()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None

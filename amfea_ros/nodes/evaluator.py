@@ -22,7 +22,8 @@ from ..scheduler import validate_lease
 from ..transport import qos
 from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
-from .common import Health, declare_settings, run_node
+from . import common
+from .common import Health, Interrupted, declare_settings, run_node
 
 msg_types, _ = import_messages()
 
@@ -55,7 +56,10 @@ class EvaluatorNode(Node):
         return self.current is not None or bool(self.queue)
 
     def keep_alive(self) -> None:
-        """Called from inside a long evaluation: a heartbeat when one is due (the spin loop is not running)."""
+        """Called from inside a long evaluation: a heartbeat when one is due (the spin loop is not running), and
+        :class:`Interrupted` when a stop was requested, so that a stop never waits for an evaluation to end."""
+        if common.STOP is not None:
+            common.STOP.check()
         now = time.monotonic()
         if now - self.last_beat >= self.heartbeat_period_s:
             self.heartbeat()
@@ -118,11 +122,15 @@ class EvaluatorNode(Node):
             evaluator = None if msg.held_out_protocol else self.evaluator_for(msg)
             self.current = (msg, evaluator, arch, params, [], time.perf_counter())
         msg, evaluator, arch, params, results, started = self.current
-        if msg.held_out_protocol:
-            result = held_out_result(msg, arch, params[len(results)], self.keep_alive)
-        else:
-            seeds = [int(s) for s in msg.episode_seeds] or None
-            result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds, self.keep_alive)
+        try:
+            if msg.held_out_protocol:
+                result = held_out_result(msg, arch, params[len(results)], self.keep_alive)
+            else:
+                seeds = [int(s) for s in msg.episode_seeds] or None
+                result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds, self.keep_alive)
+        except Interrupted:  # stopping: the lease stays unanswered (the evolver gives it to another evaluator)
+            self.get_logger().info(f"lease {msg.lease_id} interrupted by a stop request")
+            return
         if result.error:
             self.health.count("faults")
             self.get_logger().warning(f"individual {msg.individual_ids[len(results)]} on {msg.task}: "
