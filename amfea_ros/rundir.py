@@ -89,7 +89,8 @@ class RunDirectory:
         """Write the best policies and ``summary.json`` of a finished run; returns the summary."""
         best_dir = self.write_best_policies(engine)
         bests = [engine.best(k) for k in range(engine.num_tasks)]
-        last = next(iter(reversed(self.log.records())), {})
+        records = self.log.records()
+        last = records[-1] if records else {}
         summary = {
             "generations": engine.generation,
             "tasks": engine.task_names,
@@ -101,7 +102,7 @@ class RunDirectory:
             "best_success": [b["success"] for b in bests],
             "mean_best_success": float(np.mean([b["success"] for b in bests])),
             "env_steps_total": engine.env_steps_total,
-            "held_out_env_steps_total": sum(r.get("held_out_env_steps", 0) for r in self.log.records()),
+            "held_out_env_steps_total": sum(r.get("held_out_env_steps", 0) for r in records),
             "output_dir": str(self.path),
             "run_log": str(self.log.path),
             "best_policies": str(best_dir),
