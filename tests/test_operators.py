@@ -5,7 +5,7 @@ from amfea_ros.core import AMFEA, AMFEAConfig
 from amfea_ros.core.operators import polynomial_mutation, sbx
 
 
-@pytest.mark.parametrize("variant", ["authors", "textbook"])
+@pytest.mark.parametrize("variant", ["authors", "independent", "textbook"])
 def test_sbx_children_in_bounds_and_centred(variant):
     rng = np.random.default_rng(0)
     a = rng.uniform(0, 1, (200, 50)).astype(np.float32)
@@ -22,6 +22,20 @@ def test_sbx_children_in_bounds_and_centred(variant):
         assert swapped_or_crossed.any()
     else:
         assert np.mean(ca == a) < 0.01  # every gene is blended
+
+
+def test_sbx_authors_children_are_symmetric_about_the_parents_mean():
+    """The authors' operator draws one spread per gene for both children: c1 + c2 = p1 + p2 wherever no child was
+    clipped; the independent form does not keep that."""
+    rng = np.random.default_rng(1)
+    a = rng.uniform(0.3, 0.7, (300, 40)).astype(np.float32)
+    b = rng.uniform(0.3, 0.7, (300, 40)).astype(np.float32)
+    ca, cb = sbx(rng, a, b, eta=2.0, bounds=(-10.0, 10.0), variant="authors")
+    assert np.all((ca > -10) & (ca < 10) & (cb > -10) & (cb < 10))  # nothing clipped
+    np.testing.assert_allclose(ca + cb, a + b, atol=1e-5)
+    assert np.mean(ca == a) < 0.01 and np.mean(ca == b) < 0.01  # and every gene was blended
+    ia, ib = sbx(rng, a, b, eta=2.0, bounds=(-10.0, 10.0), variant="independent")
+    assert np.max(np.abs(ia + ib - a - b)) > 0.05
 
 
 def test_polynomial_mutation_rate_and_bounds():

@@ -4,7 +4,7 @@ from helpers import drive, quadratic_fitness
 
 from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
 from amfea_ros.core.population import elitist_selection, factorial_ranks, scalar_fitness
-from amfea_ros.core.rmp import initial_rmp, update_rmp, valid_layers
+from amfea_ros.core.rmp import initial_rmp, update_rmp, update_rmp_reference, valid_layers
 
 
 def test_initial_rmp_structure():
@@ -102,3 +102,62 @@ def test_improved_selection_ranks_success_first_and_passes_over_clones():
     improved = elitist_selection(skill, fitness, ids, [3], success=success, distinct=True)
     assert improved.tolist() == [5, 0, 3]  # the successful one first, then one clone, then the next distinct
     assert elitist_selection(skill, fitness, ids, [5], distinct=True).tolist() == [0, 3, 4, 5, 1]  # clones fill up
+
+
+def _worked_case():
+    """K = 2, depths 4 and 6, rmp 0.8: one child of task 0 improved with a task-1 mate on layer 0; three children
+    of task 1 got worse with a task-0 mate on layer 0; twenty of task 0 got worse with a task-1 mate on layer 2."""
+    from amfea_ros.core.generation import Transfers
+
+    rows = [(0, 1, 0, +1.0)] + [(1, 0, 0, -1.0)] * 3 + [(0, 1, 2, -1.0)] * 20
+    mask = np.zeros((len(rows), 6), dtype=bool)
+    mask[np.arange(len(rows)), [r[2] for r in rows]] = True
+    transfers = Transfers(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), mask,
+                          np.array([r[3] for r in rows]))
+    return initial_rmp([4, 6], 6, 0.8), valid_layers([4, 6], 6), transfers
+
+
+@pytest.mark.parametrize("form, r01, r10", [
+    ("symmetric", (0.87, 0.80, 0.60, 0.80, 0, 0), (0.87, 0.80, 0.60, 0.80, 0, 0)),
+    ("reference", (0.90, 0.80, 0.60, 0.80, 0, 0), (0.77, 0.80, 0.80, 0.80, 0, 0)),
+])
+def test_rmp_update_forms_on_the_worked_case(form, r01, r10):
+    from amfea_ros.core.variants import Adaptive
+
+    rmp, valid, transfers = _worked_case()
+    new = Adaptive().update_rmp(rmp, transfers, valid, AMFEAConfig(rmp_update=form))
+    np.testing.assert_allclose(new[0, 1], r01, atol=1e-12)
+    np.testing.assert_allclose(new[1, 0], r10, atol=1e-12)
+    assert np.all(new[[0, 1], [0, 1]][:, :4] == 1.0)
+
+
+def test_reference_update_clips_after_every_child_and_counts_a_tie_as_worse():
+    valid = valid_layers([2, 2], 2)
+    rmp = initial_rmp([2, 2], 2, 0.9)
+    mask = np.array([[True, False]] * 3 + [[False, True]])
+    # up (0.9 -> 1.0 -> clipped 0.95), down (0.94), up (1.04 -> 0.95); then a tie on layer 1: 0.9 - 0.01
+    better = np.array([True, False, True, False])
+    new = update_rmp_reference(rmp, np.zeros(4, dtype=int), np.ones(4, dtype=int), mask, better, valid,
+                               alpha=0.01, beta=0.10, rmp_min=0.15, rmp_max=0.95)
+    assert new[0, 1, 0] == pytest.approx(0.95) and new[0, 1, 1] == pytest.approx(0.89)
+    np.testing.assert_array_equal(new[1, 0], rmp[1, 0])  # directional: the other entry is untouched
+    # The same counts summed before one clip (the symmetric form) end elsewhere: 0.9 + 0.2 - 0.01 -> 0.95 and a tie
+    # is ignored.
+    sym = update_rmp(rmp, np.array([[[0, 0], [2, 0]], [[0, 0], [0, 0]]]), np.array([[[0, 0], [1, 0]], [[0, 0],
+                     [0, 0]]]), valid, alpha=0.01, beta=0.10, rmp_min=0.15, rmp_max=0.95)
+    assert sym[0, 1, 1] == pytest.approx(0.9)
+
+
+@pytest.mark.parametrize("form", ["symmetric", "reference"])
+def test_rmp_update_forms_keep_the_invariants_over_a_run(form):
+    space = UnifiedSpace([(3, 4, 4, 2), (3, 4, 2), (3, 4, 4, 4, 2)], shared_layers=3)
+    rng = np.random.default_rng(0)
+    targets = [rng.uniform(-0.3, 0.3, space.task_param_count(k)) for k in range(3)]
+    eng = AMFEA(space, AMFEAConfig(pop_per_task=8, generations=6, rmp_update=form), seed=2)
+    records = drive(eng, quadratic_fitness(targets))
+    rmp = np.array(records[-1]["rmp"])
+    assert np.all(rmp[[0, 1, 2], [0, 1, 2], :2] == 1.0)
+    off = valid_layers([3, 2, 4], 3) & ~np.eye(3, dtype=bool)[:, :, None]
+    assert np.all((rmp[off] >= 0.15) & (rmp[off] <= 0.95))
+    assert np.all(rmp[~valid_layers([3, 2, 4], 3)] == 0.0)
+    assert (form == "symmetric") == np.array_equal(rmp, np.swapaxes(rmp, 0, 1))

@@ -1,6 +1,8 @@
 """The engine and the runner reproduce, bit for bit, run logs recorded before the code was reorganised
 (tests/fixtures/record_runlogs.py): every variant, a small MT10 run, a small twins run with randomized goals, and the
-engine alone on a synthetic problem."""
+engine alone on a synthetic problem. Re-recorded on deliberate changes of behaviour only: randomized goals (survivors
+re-evaluated) and the corrected SBX operator; ``engine_adaptive_independent`` and ``engine_adaptive_textbook_box``
+are still the recordings made before the reorganisation (the old operator survives under the name ``independent``)."""
 
 import json
 import sys

@@ -17,9 +17,10 @@ evolver:
     rmp_max: 0.95  # upper clip of eq. (5) (Table II)
     alpha: 0.01  # decrease of an RMP entry per worse offspring, eq. (5) (Table II)
     beta: 0.1  # increase of an RMP entry per better offspring, eq. (5) (Table II)
+    rmp_update: "symmetric"  # how eq. (5) is applied: symmetric (counts of a generation summed over both directions of a pair, one clip per generation, ties ignored) | reference (the authors' code: the directional entry rmp[helped, helping] per child, clipped after each, a tie counts as worse)
     mfea_rmp: 0.3  # the fixed random mating probability of the mfea variant
     sbx_eta: 2.0  # SBX distribution index (Table II)
-    sbx_variant: "authors"  # authors (every gene of a crossed layer blended) | textbook (per-gene 0.5, swap)
+    sbx_variant: "authors"  # authors (every gene of a crossed layer blended, one spread per gene for both children, as in the authors' code) | independent (a spread per child) | textbook (per-gene 0.5, swap)
     mutation_eta: 5.0  # polynomial mutation distribution index (Table II)
     mutation_prob: 0.0  # per-gene mutation probability; 0: 1/D with D the genotype size
     init_weight_scale: 0.1  # initial parameters uniform in +-this (genes near the box centre); 0: genes uniform over the whole box

@@ -163,19 +163,19 @@ class AMFEA:
         s, batch = self.state, self.state.batch
         children = batch.children()  # the new individuals (a copy only when the batch also re-evaluates P)
         if s.population is None:  # line 7: the initial population is evaluated
-            counts = count_transfers(batch, None, self.num_tasks, self.space.shared_layers)  # (none: nothing crossed)
+            transfers = count_transfers(batch, None)  # (none: nothing is crossed in the initial population)
             s.population = batch.copy()
         else:
             apply_reevaluation(s.population, batch)
-            counts = count_transfers(batch, s.population, self.num_tasks, self.space.shared_layers)  # line 25
+            transfers = count_transfers(batch, s.population)  # line 25
             select_survivors(s.population, children, self.variant, [self.config.pop_per_task] * self.num_tasks)
-            s.rmp = self.variant.update_rmp(s.rmp, counts[1], counts[2], self.valid, self.config)  # line 30
+            s.rmp = self.variant.update_rmp(s.rmp, transfers, self.valid, self.config)  # line 30
             s.generation += 1
         self._spare_genes = batch.genes  # the next offspring batch is written into it
         s.env_steps_total += int(batch.steps.sum())
         s.evaluations_total += int(batch.ids.size)
         s.batch = None
-        return self._record(batch, children, *counts)
+        return self._record(batch, children, *transfers.counts(self.num_tasks, self.space.shared_layers))
 
     # -- queries ------------------------------------------------------------------------------------------------------
     def _find(self, individual_id: int) -> tuple[Population, int]:

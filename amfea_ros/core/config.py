@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from .operators import SBX_VARIANTS
+from .rmp import RMP_UPDATES
 
 
 def setting(default: Any, help: str, *, choices: tuple | None = None, low: float | None = None,
@@ -53,10 +54,15 @@ class AMFEAConfig:
     rmp_max: float = setting(0.95, "upper clip of eq. (5) (Table II)", low=0.0, high=1.0)
     alpha: float = setting(0.01, "decrease of an RMP entry per worse offspring, eq. (5) (Table II)", low=0.0)
     beta: float = setting(0.10, "increase of an RMP entry per better offspring, eq. (5) (Table II)", low=0.0)
+    rmp_update: str = setting("symmetric", "how eq. (5) is applied: symmetric (counts of a generation summed over "
+                              "both directions of a pair, one clip per generation, ties ignored) | reference (the "
+                              "authors' code: the directional entry rmp[helped, helping] per child, clipped after "
+                              "each, a tie counts as worse)", choices=RMP_UPDATES)
     mfea_rmp: float = setting(0.3, "the fixed random mating probability of the mfea variant", low=0.0, high=1.0)
     sbx_eta: float = setting(2.0, "SBX distribution index (Table II)", low=0.0)
-    sbx_variant: str = setting("authors", "authors (every gene of a crossed layer blended) | textbook (per-gene 0.5, "
-                               "swap)", choices=SBX_VARIANTS)
+    sbx_variant: str = setting("authors", "authors (every gene of a crossed layer blended, one spread "
+                               "per gene for both children, as in the authors' code) | independent (a spread per "
+                               "child) | textbook (per-gene 0.5, swap)", choices=SBX_VARIANTS)
     mutation_eta: float = setting(5.0, "polynomial mutation distribution index (Table II)", low=0.0)
     mutation_prob: float = setting(0.0, "per-gene mutation probability; 0: 1/D with D the genotype size",
                                    low=0.0, high=1.0)

@@ -1,6 +1,6 @@
 """The steps of one generation of Algorithm 1, each a function named after the paper's words.
 
-``make_offspring`` (lines 10-20) and ``count_transfers`` (line 25) and ``select_survivors`` (lines 28-29) are what
+``make_offspring`` (lines 10-20), ``count_transfers`` (line 25) and ``select_survivors`` (lines 28-29) are what
 :class:`amfea_ros.core.algorithm.AMFEA` calls; the variant (:mod:`.variants`) decides masks, mutation and selection.
 Everything random comes from the ``rng`` passed in, in a fixed order, so a seed gives one run.
 """
@@ -163,21 +163,31 @@ def apply_reevaluation(pop: Population, batch: Offspring) -> None:
     pop.fitness[src], pop.success[src], pop.steps[src] = batch.fitness[rows], batch.success[rows], batch.steps[rows]
 
 
-def count_transfers(batch: Offspring, pop: Population | None, num_tasks: int,
-                    layers: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Line 25: crossovers, C+ (child better than its reference parent) and C- (worse) per (helped task, helping
-    task, layer), over every crossed child of the batch."""
-    crossovers = np.zeros((num_tasks, num_tasks, layers), dtype=np.int64)
-    improved, worsened = np.zeros_like(crossovers), np.zeros_like(crossovers)
-    rows = np.flatnonzero(batch.helping >= 0)
-    if rows.size == 0:
+@dataclass(frozen=True)
+class Transfers:
+    """Line 25: every crossed child of a batch, in child order: the task it was evaluated on (the helped task), its
+    mate's task (the helping one), the shared layers crossed, and its fitness minus its reference parent's."""
+
+    helped: np.ndarray
+    helping: np.ndarray
+    mask: np.ndarray
+    diff: np.ndarray
+
+    def counts(self, num_tasks: int, layers: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Crossovers, C+ (child better) and C- (child worse) per (helped task, helping task, layer)."""
+        crossovers = np.zeros((num_tasks, num_tasks, layers), dtype=np.int64)
+        improved, worsened = np.zeros_like(crossovers), np.zeros_like(crossovers)
+        for counts, sel in ((crossovers, slice(None)), (improved, self.diff > 0), (worsened, self.diff < 0)):
+            r, layer = np.nonzero(self.mask[sel])
+            np.add.at(counts, (self.helped[sel][r], self.helping[sel][r], layer), 1)
         return crossovers, improved, worsened
-    helped, helping = batch.skill[rows], batch.helping[rows]
-    diff = batch.fitness[rows] - pop.fitness[batch.ref_row[rows]]
-    for counts, sel in ((crossovers, slice(None)), (improved, diff > 0), (worsened, diff < 0)):
-        r, layer = np.nonzero(batch.mask[rows][sel])
-        np.add.at(counts, (helped[sel][r], helping[sel][r], layer), 1)
-    return crossovers, improved, worsened
+
+
+def count_transfers(batch: Offspring, pop: Population | None) -> Transfers:
+    """Line 25: the crossed children of the batch, each compared with its reference parent."""
+    rows = np.flatnonzero(batch.helping >= 0)
+    diff = (batch.fitness[rows] - pop.fitness[batch.ref_row[rows]]) if rows.size else np.zeros(0)
+    return Transfers(batch.skill[rows], batch.helping[rows], batch.mask[rows], diff)
 
 
 def select_survivors(pop: Population, batch: Population, variant: Adaptive, sizes: list[int]) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-SBX_VARIANTS = ("authors", "textbook")
+SBX_VARIANTS = ("authors", "independent", "textbook")
 
 
 def sbx_spread(rng: np.random.Generator, shape: tuple[int, ...], eta: float) -> np.ndarray:
@@ -39,10 +39,13 @@ def sbx(
 
     Returns ``(child_a, child_b)``: ``child_a`` stands in ``a``'s place, ``child_b`` in ``b``'s.
 
-    ``variant="authors"`` (the default, as in the paper's reference code): every gene is blended, each child with
-    its own spread factor, ``child_a = 0.5*((1+c)a + (1-c)b)`` and symmetrically for ``b``.
+    ``variant="authors"`` (the default; the operator of the authors' code and of MFEA): every gene is blended with
+    one spread factor ``c`` per gene for both children, ``child_a = 0.5*((1+c)a + (1-c)b)`` and
+    ``child_b = 0.5*((1-c)a + (1+c)b)``, so before clipping ``child_a + child_b = a + b``.
+    ``variant="independent"``: every gene is blended as above but each child draws its own spread factor (the
+    children are then not symmetric about the parents' mean).
     ``variant="textbook"``: each gene is crossed with probability 0.5 using one spread factor for both children,
-    ``0.5*((1+c)a + (1-c)b)`` and ``0.5*((1-c)a + (1+c)b)``, and the two values are swapped with probability 0.5.
+    and the two values are swapped with probability 0.5.
     Children are clipped to ``bounds``.
     """
     a = np.asarray(a, dtype=np.float32)
@@ -53,6 +56,11 @@ def sbx(
     mid *= np.float32(0.5)
     half *= np.float32(0.5)
     if variant == "authors":
+        spread = sbx_spread(rng, a.shape, eta)
+        spread *= half
+        child_a, child_b = mid + spread, mid
+        child_b -= spread
+    elif variant == "independent":
         child_a = sbx_spread(rng, a.shape, eta)
         child_a *= half
         child_a += mid

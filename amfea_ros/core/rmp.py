@@ -39,7 +39,7 @@ def update_rmp(
     rmp_min: float,
     rmp_max: float,
 ) -> np.ndarray:
-    """Eq. (5) on every off-diagonal valid entry; returns a new tensor.
+    """Eq. (5) on every off-diagonal valid entry, the ``symmetric`` form; returns a new tensor.
 
     ``improved[k, k', l]`` / ``worsened[k, k', l]`` count offspring of task k whose mate was of task k' and that came
     out better / worse than their reference parent when layer l was crossed. A pair is unordered, so entry
@@ -52,3 +52,40 @@ def update_rmp(
     k = rmp.shape[0]
     adaptive = valid & ~np.eye(k, dtype=bool)[:, :, None]
     return np.where(adaptive, updated, rmp)
+
+
+RMP_UPDATES = ("symmetric", "reference")
+
+
+def update_rmp_reference(
+    rmp: np.ndarray,
+    helped: np.ndarray,
+    helping: np.ndarray,
+    masks: np.ndarray,
+    better: np.ndarray,
+    valid: np.ndarray,
+    *,
+    alpha: float,
+    beta: float,
+    rmp_min: float,
+    rmp_max: float,
+) -> np.ndarray:
+    """Eq. (5) as the authors' code applies it (``rmp_update="reference"``); returns a new tensor.
+
+    Child by child, in order: a crossed child of task ``helped[i]`` whose mate was of task ``helping[i]`` moves the
+    directional entry ``rmp[helped, helping, l]`` of every layer l it crossed (``masks[i]``) up by ``beta`` when it
+    is better than its reference parent (``better[i]``) and down by ``alpha`` otherwise (a tie counts as a
+    failure), and the entry's valid layers are clipped to ``[rmp_min, rmp_max]`` after each child. The tensor
+    is not kept symmetric. The diagonal and the entries beyond a task's depth are never updated.
+    """
+    out = np.array(rmp, dtype=np.float64)
+    adaptive = valid & ~np.eye(rmp.shape[0], dtype=bool)[:, :, None]
+    for a, b, mask, up in zip(helped.tolist(), helping.tolist(), masks, better.tolist()):
+        if a == b:
+            continue
+        layers = mask & adaptive[a, b]
+        entry = out[a, b]
+        entry[layers] += beta if up else -alpha
+        keep = adaptive[a, b]
+        entry[keep] = np.clip(entry[keep], rmp_min, rmp_max)
+    return out

@@ -14,7 +14,7 @@ import numpy as np
 
 from .config import AMFEAConfig
 from .population import elitist_selection
-from .rmp import update_rmp
+from .rmp import update_rmp, update_rmp_reference
 
 
 class Adaptive:
@@ -45,17 +45,20 @@ class Adaptive:
         """Lines 28-29: the best P_k of every task in P u Q by scalar fitness."""
         return elitist_selection(skill, fitness, ids, sizes)
 
-    def update_rmp(self, rmp: np.ndarray, improved: np.ndarray, worsened: np.ndarray, valid: np.ndarray,
-                   cfg: AMFEAConfig) -> np.ndarray:
-        """Line 30: eq. (5)."""
-        return update_rmp(rmp, improved, worsened, valid, alpha=cfg.alpha, beta=cfg.beta, rmp_min=cfg.rmp_min,
-                          rmp_max=cfg.rmp_max)
+    def update_rmp(self, rmp: np.ndarray, transfers, valid: np.ndarray, cfg: AMFEAConfig) -> np.ndarray:
+        """Line 30: eq. (5), in the form ``cfg.rmp_update`` names (docs/algorithm.md)."""
+        bounds = {"alpha": cfg.alpha, "beta": cfg.beta, "rmp_min": cfg.rmp_min, "rmp_max": cfg.rmp_max}
+        if cfg.rmp_update == "reference":
+            return update_rmp_reference(rmp, transfers.helped, transfers.helping, transfers.mask, transfers.diff > 0,
+                                        valid, **bounds)
+        _, improved, worsened = transfers.counts(rmp.shape[0], rmp.shape[2])
+        return update_rmp(rmp, improved, worsened, valid, **bounds)
 
 
 class _FixedRMP(Adaptive):
     """The tensor keeps its initial values."""
 
-    def update_rmp(self, rmp, improved, worsened, valid, cfg):
+    def update_rmp(self, rmp, transfers, valid, cfg):
         return rmp
 
 
