@@ -65,6 +65,7 @@ class Run:
     variant: str = "adaptive"
     seed: int = 0
     early_success_bonus: float = 0.0
+    rmp_update: str = "symmetric"
     pop_per_task: int | None = None  # overrides of the budget
     generations: int | None = None
     episodes: int | None = None
@@ -83,6 +84,26 @@ def _rq4_runs(seeds=(0, 1, 2)) -> tuple[Run, ...]:
     return tuple(Run(f"{v}_s{s}", "MT10", variant=v, seed=s) for v in VARIANT_ORDER for s in seeds)
 
 
+RANDOM = {"goals": "random", "generations": -2, "episodes": 1}
+"""Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
+(docs/algorithm.md), so each generation costs twice the steps and the run has half the generations; E = 1."""
+
+
+def _rq4r_runs(seeds=range(5)) -> tuple[Run, ...]:
+    """Seed-major, so that an interrupted experiment still has every variant at the seeds it reached."""
+    runs = []
+    for s in seeds:
+        runs += [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, **RANDOM) for v in VARIANT_ORDER]
+        runs += [Run(f"{v}_reference_s{s}", "MT10", variant=v, seed=s, rmp_update="reference", **RANDOM)
+                 for v in ("adaptive", "improved")]
+    return tuple(runs)
+
+
+def _rq1r_runs(seeds=range(3)) -> tuple[Run, ...]:
+    return tuple(Run(f"twins{'_reference' if u == 'reference' else ''}_s{s}", ",".join(RQ1_TASKS), seed=s,
+                     rmp_update=u, **RANDOM) for s in seeds for u in ("symmetric", "reference"))
+
+
 EXPERIMENTS = {
     "rq1": Experiment("rq1", "RQ1: five tasks twice each (K = 10): which tasks help which, per layer",
                       (Run("twins", ",".join(RQ1_TASKS)),)),
@@ -95,6 +116,12 @@ EXPERIMENTS = {
     "rq5": Experiment("rq5", "RQ5: train_time vs eval_time per generation for one task, MT10 and MT50",
                       (Run("single", "reach-v3"), Run("mt10", "MT10"),
                        Run("mt50", "MT50", pop_per_task=4, generations=10)), ()),
+    "rq1r": Experiment("rq1r", "RQ1 on randomized goals (as the paper's Table III): five tasks twice each, both "
+                               "RMP updates, 3 seeds: do the learned RMP and the transfers favour twin pairs?",
+                       _rq1r_runs(), ("twins_s0", "twins_reference_s0")),
+    "rq4r": Experiment("rq4r", "RQ4 on randomized goals (MT-10-R, as the paper's Table VI), held-out success: "
+                               "the variants at an equal env-step budget, adaptive and improved under both RMP "
+                               "updates, 5 seeds", _rq4r_runs(), ()),
     "ladder": Experiment("ladder", "Budget ladder: MT10 fixed goals, return fitness and early-success bonus",
                          (Run("return", "MT10"), Run("bonus", "MT10", early_success_bonus=10.0))),
     "generalization": Experiment(
@@ -130,6 +157,7 @@ def run_args(run: Run, budget: Budget, out: Path, workers: int) -> list[str]:
             "--pop-per-task", str(run.pop_per_task or budget.pop_per_task),
             "--generations", str(generations(run, budget)), "--steps", str(budget.steps),
             "--episodes", str(episodes), "--early-success-bonus", str(run.early_success_bonus),
+            "--rmp-update", run.rmp_update,
             "--held-out-episodes", str(budget.held_out_episodes), "--held-out-every", str(budget.held_out_every),
             "--output-dir", str(out), "--checkpoint-every", "10", "--resume", "--workers", str(workers)]
     return args
@@ -210,24 +238,72 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
             for task, succ, fit in zip(s["tasks"], s["best_success"], s["best_fitness"]):
                 writer.writerow([run_name, task, succ, round(fit, 2), s["generations"], s["env_steps"],
                                  round(s["wall_s"], 1)])
-    if name == "rq4":
+    if name in ("rq4", "rq4r"):
         payload["table"] = rq4_table(summaries)
-        (results_dir / f"{name}_{budget_name}.json").write_text(json.dumps(payload, indent=1))
+    if name in ("rq1", "rq1r"):
+        payload["twin_separation"] = {n: twin_separation(run_dir(root, name, budget_name, r))
+                                      for r in experiment.runs for n in [r.name] if n in summaries}
+    (results_dir / f"{name}_{budget_name}.json").write_text(json.dumps(payload, indent=1))
     return payload
 
 
+def _group(run_name: str) -> str:
+    return re.sub(r"_s\d+$", "", run_name)
+
+
+def _spread(values) -> tuple[float, float]:
+    values = np.asarray(values, dtype=float)
+    return float(values.mean()), float(values.std(ddof=1)) if values.size > 1 else 0.0
+
+
 def rq4_table(summaries: dict) -> list[dict]:
+    """One row per group of runs (the run name without its ``_s<seed>``), in the order the groups first appear:
+    training success, and held-out success where the runs measured it, as mean and sample std over seeds."""
+    groups: dict[str, list[dict]] = {}
+    for run_name, summary in summaries.items():
+        if summary.get("complete", True):
+            groups.setdefault(_group(run_name), []).append(summary)
     rows = []
-    for variant in VARIANT_ORDER:
-        runs = [s for n, s in summaries.items() if n.rsplit("_s", 1)[0] == variant]
-        if not runs:
-            continue
-        values = np.array([s["mean_best_success"] for s in runs])
-        rows.append({"variant": variant, "seeds": len(runs), "mean": float(values.mean()),
-                     "std": float(values.std(ddof=1)) if len(values) > 1 else 0.0,
-                     "min": float(values.min()), "max": float(values.max()),
-                     "env_steps": int(np.mean([s["env_steps"] for s in runs]))})
+    for group, runs in groups.items():
+        train = [s["mean_best_success"] for s in runs]
+        held = [s["held_out_success"] for s in runs if s.get("held_out_success") is not None]
+        mean, std = _spread(train)
+        row = {"variant": runs[0]["config"]["algorithm"]["variant"], "group": group, "seeds": len(runs),
+               "rmp_update": runs[0]["config"]["algorithm"].get("rmp_update", "symmetric"),
+               "mean": mean, "std": std, "min": float(min(train)), "max": float(max(train)),
+               "env_steps": int(np.mean([s["env_steps"] for s in runs]))}
+        if len(held) == len(runs):
+            row["held_out_mean"], row["held_out_std"] = _spread(held)
+            row["held_out_min"], row["held_out_max"] = float(min(held)), float(max(held))
+        rows.append(row)
     return rows
+
+
+def twin_separation(out: Path) -> dict:
+    """Do the twins of RQ1 (task i and task i + K/2 are the same task) find each other? From a run's log: the final
+    RMP per layer averaged over twin pairs and over the other off-diagonal pairs, and the share of crossovers that
+    improved the child (summed over the run), for twin pairs and for the others."""
+    records = read_records(out / "run_log.jsonl")
+    k = len(records[-1]["tasks"])
+    half = k // 2
+    twin = np.zeros((k, k), dtype=bool)
+    twin[np.arange(half), np.arange(half) + half] = twin[np.arange(half) + half, np.arange(half)] = True
+    other = ~twin & ~np.eye(k, dtype=bool)
+    rmp = np.asarray(records[-1]["rmp"], dtype=float)
+    improved = sum(np.asarray(r["improvements"]) for r in records if "improvements" in r)
+    crossed = sum(np.asarray(r["crossovers"]) for r in records if "crossovers" in r)
+    rate = {name: float(improved[sel].sum() / max(1, crossed[sel].sum())) for name, sel in
+            (("twin", twin), ("other", other))}
+
+    def mean_valid(values: np.ndarray):  # entries beyond either task's depth are 0 and never updated
+        valid = values > 0
+        return float(values[valid].mean()) if valid.any() else None
+
+    return {"rmp_twin": [mean_valid(rmp[twin][:, layer]) for layer in range(rmp.shape[2])],
+            "rmp_other": [mean_valid(rmp[other][:, layer]) for layer in range(rmp.shape[2])],
+            "rmp_twin_mean": mean_valid(rmp[twin]), "rmp_other_mean": mean_valid(rmp[other]),
+            "improving_rate_twin": rate["twin"], "improving_rate_other": rate["other"],
+            "crossovers_twin": int(crossed[twin].sum()), "crossovers_other": int(crossed[other].sum())}
 
 
 PAPER_TABLE_III = {"reach-v3": (86.3, 86.6), "drawer-close-v3": (100, 100), "button-press-v3": (97.6, 99.3),
@@ -304,6 +380,12 @@ def markdown_tables(budget: str, docs: Path) -> str:
                        f"{_pct(r['min'])}–{_pct(r['max'])} | {r['env_steps']:,} | "
                        f"{'—' if paper is None else f'{paper}%'} |")
         out.append("")
+    rq4r = load("rq4r")
+    if rq4r and rq4r.get("table"):
+        out.append(rq4r_markdown(rq4r, budget))
+    rq1r = load("rq1r")
+    if rq1r and rq1r.get("twin_separation"):
+        out.append(rq1r_markdown(rq1r, budget))
     rq5 = load("rq5")
     if rq5:
         out.append(f"### RQ5: time per generation ({budget}; paper's Table VII beside)\n")
@@ -351,6 +433,67 @@ def markdown_tables(budget: str, docs: Path) -> str:
             out.append(f"| {label} | {_pct(s['mean_best_success'])} | {sum(v > 0 for v in s['best_success'])}/10 | "
                        f"{s['generations']} | {s['env_steps']:,} | {s['wall_s']:.0f} |")
         out.append("")
+    return "\n".join(out)
+
+
+def _inside_spread(a: dict, b: dict, key: str = "held_out") -> tuple[float, float]:
+    """Difference of two groups' means and its standard error (sqrt(s_a^2/n_a + s_b^2/n_b))."""
+    diff = a[f"{key}_mean"] - b[f"{key}_mean"]
+    se = float(np.sqrt(a[f"{key}_std"] ** 2 / a["seeds"] + b[f"{key}_std"] ** 2 / b["seeds"]))
+    return diff, se
+
+
+def rq4r_markdown(rq4r: dict, budget: str) -> str:
+    rows = [r for r in rq4r["table"] if "held_out_mean" in r]
+    out = [f"### RQ4 on randomized goals: held-out success of the variants ({budget}, MT-10-R, equal env steps; "
+           "paper's Table VI beside)\n",
+           "| runs | variant | RMP update | seeds | held-out success mean ± std | min–max | "
+           "training success mean ± std | env steps per run | paper (MT-10-R) |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        paper = PAPER_TABLE_VI.get(r["variant"]) if r["group"] == r["variant"] else None
+        update = r["rmp_update"] if r["variant"] in ("adaptive", "improved") else "—"
+        out.append(f"| {r['group']} | {r['variant']} | {update} | {r['seeds']} | {_pct(r['held_out_mean'])} ± "
+                   f"{100 * r['held_out_std']:.0f} | {_pct(r['held_out_min'])}–{_pct(r['held_out_max'])} | "
+                   f"{_pct(r['mean'])} ± {100 * r['std']:.0f} | {r['env_steps']:,} | "
+                   f"{'—' if paper is None else f'{paper}%'} |")
+    base = next((r for r in rows if r["group"] == "adaptive"), None)
+    if base:
+        out.append("\nEach difference from `adaptive` in held-out success, with its standard error over seeds "
+                   "(a difference under two standard errors is inside the spread):\n")
+        for r in rows:
+            if r is base:
+                continue
+            diff, se = _inside_spread(r, base)
+            verdict = "inside the spread" if abs(diff) < 2 * se or se == 0 and diff == 0 else (
+                "better than adaptive" if diff > 0 else "worse than adaptive")
+            out.append(f"- {r['group']}: {100 * diff:+.1f} points (standard error {100 * se:.1f}): {verdict}.")
+    out.append("")
+    return "\n".join(out)
+
+
+def rq1r_markdown(rq1r: dict, budget: str) -> str:
+    sep, runs = rq1r["twin_separation"], rq1r["runs"]
+    out = [f"### RQ1 on randomized goals: do twins find each other? ({budget})\n",
+           "| run | RMP update | final RMP, twin pairs | final RMP, other pairs | improving crossovers, twin pairs | "
+           "improving crossovers, other pairs | held-out success | training success |",
+           "|---|---|---|---|---|---|---|---|"]
+    for name, t in sep.items():
+        s = runs[name]
+        out.append(f"| {name} | {s['config']['algorithm'].get('rmp_update', 'symmetric')} | {t['rmp_twin_mean']:.3f} | "
+                   f"{t['rmp_other_mean']:.3f} | {100 * t['improving_rate_twin']:.1f}% of {t['crossovers_twin']:,} | "
+                   f"{100 * t['improving_rate_other']:.1f}% of {t['crossovers_other']:,} | "
+                   f"{_pct(s['held_out_success'])} | {_pct(s['mean_best_success'])} |")
+    groups: dict[str, list[dict]] = {}
+    for name, t in sep.items():
+        groups.setdefault(_group(name), []).append(t)
+    out.append("\nOver seeds, final RMP twin minus other pairs, and improving share twin minus other:\n")
+    for name, ts in groups.items():
+        rmp_mean, rmp_std = _spread([t["rmp_twin_mean"] - t["rmp_other_mean"] for t in ts])
+        rate_mean, rate_std = _spread([t["improving_rate_twin"] - t["improving_rate_other"] for t in ts])
+        out.append(f"- {name} ({len(ts)} seeds): RMP {rmp_mean:+.3f} ± {rmp_std:.3f}; improving share "
+                   f"{100 * rate_mean:+.1f} ± {100 * rate_std:.1f} points.")
+    out.append("")
     return "\n".join(out)
 
 
