@@ -2,7 +2,7 @@
 
 - ``transfer_bubbles.png`` — the transfer bubble matrix of the paper's Fig. 3: helping task (x) × helped task (y),
   one bubble per layer, its area the number of crossovers through that layer that improved the helped task's child
-  over its parent, summed over the run (own-task crossovers on the diagonal are left out);
+  over its parent, summed over the run; the diagonal holds the own-task (intra-task) crossovers, outlined in black;
 - ``rmp_final.png`` — the final RMP tensor as one K × K heatmap per layer;
 - ``rmp_generations.png`` — per layer, every task pair's rmp over generations (rows: pairs k -> k');
 - ``success.png`` — best success per task over generations, and the mean against env steps: training success and,
@@ -53,17 +53,19 @@ def transfer_bubbles(records: list[dict], path: Path, title: str = "") -> None:
     k, _, layers = improved.shape
     fig, ax = plt.subplots(figsize=(max(6.5, 2.5 + 0.75 * k), max(4.5, 1.5 + 0.6 * k)))
     colors = plt.get_cmap("viridis")(np.linspace(0.05, 0.9, layers))
-    top = max(1, int(max((improved[h, g].max() for h in range(k) for g in range(k) if h != g), default=1)))
+    top = max(1, int(improved.max(initial=1)))
     for layer in range(layers):
-        xs, ys, sizes = [], [], []
+        xs, ys, sizes, edges = [], [], [], []
         for helped in range(k):
             for helping in range(k):
                 n = improved[helped, helping, layer]
-                if helped != helping and n > 0:
+                if n > 0:
                     xs.append(helping + (layer - (layers - 1) / 2) * 0.8 / layers)
                     ys.append(helped)
                     sizes.append(400.0 * n / top)
-        ax.scatter(xs, ys, s=sizes, color=colors[layer], alpha=0.75, label=f"layer {layer + 1}", linewidths=0)
+                    edges.append(1.0 if helped == helping else 0.0)
+        ax.scatter(xs, ys, s=sizes, color=colors[layer], alpha=0.75, label=f"layer {layer + 1}", edgecolors="black",
+                   linewidths=edges)
     ax.set_xticks(range(k), tasks, rotation=60, ha="right")
     ax.set_yticks(range(k), tasks)
     ax.set_xlim(-0.6, k - 0.4)
@@ -72,8 +74,8 @@ def transfer_bubbles(records: list[dict], path: Path, title: str = "") -> None:
     ax.set_ylabel("helped task")
     ax.grid(True, alpha=0.2)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, markerscale=0.5, title="bubble area:\n"
-              f"improving transfers\n(largest = {top})", title_fontsize=8)
-    ax.set_title(title or "Successful inter-task transfers per layer")
+              f"improving crossovers\n(largest = {top});\noutlined: own task", title_fontsize=8)
+    ax.set_title(title or "Successful transfers per layer")
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -181,7 +183,7 @@ def render(run_dir: str | Path, out_dir: str | Path | None = None, title: str = 
     out = Path(out_dir) if out_dir is not None else run_dir / "figures"
     out.mkdir(parents=True, exist_ok=True)
     prefix = f"{title}: " if title else ""
-    transfer_bubbles(records, out / FIGURES[0], prefix + "successful inter-task transfers per layer")
+    transfer_bubbles(records, out / FIGURES[0], prefix + "successful transfers per layer (diagonal: own task)")
     rmp_final(records, out / FIGURES[1], prefix + f"RMP after generation {records[-1]['generation']}")
     rmp_generations(records, out / FIGURES[2], prefix + "RMP of every task pair over generations")
     success(records, out / FIGURES[3], prefix + "success per task")
