@@ -202,13 +202,14 @@ class Scheduler:
         """Queue the engine's pending individuals (builds the next offspring)."""
         self.unleased.extend(r.individual_id for r in self.engine.ask())
 
-    def assign(self) -> list[Lease]:
-        """New leases for the least busy evaluators, up to ``leases_per_evaluator`` each."""
+    def assign(self, ready: Callable[[str], bool] = lambda evaluator_id: True) -> list[Lease]:
+        """New leases for the least busy evaluators that are ``ready`` (their work topic matched), up to
+        ``leases_per_evaluator`` each."""
         out: list[Lease] = []
         busy: dict[str, int] = {}
         for lease in self.leases.values():
             busy[lease.evaluator_id] = busy.get(lease.evaluator_id, 0) + 1
-        for ev in sorted(self.evaluators, key=lambda e: busy.get(e, 0)):
+        for ev in sorted((e for e in self.evaluators if ready(e)), key=lambda e: busy.get(e, 0)):
             while (self.held_out_queue or self.unleased) and busy.get(ev, 0) < self.settings.leases_per_evaluator:
                 out.append(self._held_out_lease(ev) if self.held_out_queue else self._lease(ev))
                 busy[ev] = busy.get(ev, 0) + 1

@@ -126,6 +126,8 @@ class TransportSettings:
                                          low=0.1, read_only=False)
     linger_s: float = setting(2.0, "the evolver stays up this long after the run, serving latched topics",
                               low=0.0, read_only=False)
+    no_evaluator_warning_s: float = setting(10.0, "the evolver warns (log and /diagnostics) when work waits and no "
+                                            "evaluator has been seen for this long", low=0.1, read_only=False)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -135,7 +137,8 @@ class TransportSettings:
 class PolicyServerSettings:
     """The policy server node."""
 
-    namespace: str = setting("/amfea/policy", "prefix of the per-task observation/action topics")
+    namespace: str = setting("amfea/policy", "prefix of the per-task observation/action topics (relative: it follows "
+                             "the node's namespace)")
 
 
 @dataclass(frozen=True)

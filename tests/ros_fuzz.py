@@ -19,6 +19,7 @@ from std_msgs.msg import Float32MultiArray, String
 from amfea_ros.transport import qos
 from amfea_ros.transport.convert import to_field
 from amfea_ros.transport.messages import import_messages
+from amfea_ros.transport.names import genotypes
 
 msgs, srvs = import_messages()
 
@@ -28,7 +29,7 @@ def main(out_path: str, timeout: float) -> None:
     node = rclpy.create_node("fuzzer")
     pub_fit = node.create_publisher(msgs.FitnessBatch, "/amfea/fitness", qos.WORK)
     pub_status = node.create_publisher(msgs.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
-    pub_geno = node.create_publisher(msgs.GenotypeBatch, "/amfea/genotypes", qos.WORK)
+    pub_geno = node.create_publisher(msgs.GenotypeBatch, genotypes("e0"), qos.WORK)  # e0's own work topic
     pub_best = node.create_publisher(msgs.BestPolicy, "/amfea/best_policy", qos.LATCHED)
     pub_tasks = node.create_publisher(String, "/amfea/tasks", qos.LATCHED)
     pub_obs = node.create_publisher(Float32MultiArray, "/amfea/policy/reach_v3/observation", qos.STREAM)
@@ -53,7 +54,8 @@ def main(out_path: str, timeout: float) -> None:
         for s in m.status:
             state["diag"][s.name] = {kv.key: kv.value for kv in s.values}
 
-    node.create_subscription(msgs.GenotypeBatch, "/amfea/genotypes", on_lease, qos.WORK)
+    for evaluator_id in ("mallory", "e0"):  # the work topics of mallory (ours) and of the real evaluator e0
+        node.create_subscription(msgs.GenotypeBatch, genotypes(evaluator_id), on_lease, qos.WORK)
     node.create_subscription(msgs.FitnessBatch, "/amfea/fitness", on_fitness, qos.WORK)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos.STATUS)
 
@@ -110,6 +112,7 @@ def main(out_path: str, timeout: float) -> None:
         lease_for_e0(episodes=0)                                                         # bad_settings
         lease_for_e0(goals="sideways")                                                   # bad_settings
         lease_for_e0(parameters=to_field(np.zeros(300_000), np.float32))                 # oversized (limit in test)
+        lease_for_e0(evaluator_id="e1")                                                  # not_addressed_here
         state["sent"].append("evaluator")
 
     def attack_policy_server():
@@ -148,7 +151,7 @@ def main(out_path: str, timeout: float) -> None:
         def total(name):
             return int(diag.get(name, {}).get("rejected.total", 0))
 
-        return (total("amfea/evolver") >= 12 and total("amfea/evaluator/e0") >= 7
+        return (total("amfea/evolver") >= 12 and total("amfea/evaluator/e0") >= 8
                 and total("amfea/policy_server") >= 5 and total("amfea/arm_sim") >= 2)
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)

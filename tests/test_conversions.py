@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from amfea_ros.transport.convert import TYPECODES, from_field, task_slug, to_field
+from amfea_ros.transport.convert import TYPECODES, from_field, to_field
+from amfea_ros.transport.names import genotypes, slug, task_slug
 
 DTYPES = list(TYPECODES)
 
@@ -43,6 +44,19 @@ def test_task_slug_is_a_legal_ros_name_segment(task_index, index, duplicated):
     slug = task_slug(MT50[task_index], index, duplicated)
     assert re.fullmatch(r"[a-z][a-z0-9_]*", slug) and slug.endswith(f"_{index}") == duplicated or (
         not duplicated and slug == MT50[task_index].replace("-", "_"))
+
+
+@given(st.text(max_size=40))
+def test_any_evaluator_id_gets_a_legal_work_topic(evaluator_id):
+    import re
+
+    try:
+        token = slug(evaluator_id)
+    except ValueError:  # nothing usable in it (the evaluator refuses such an id at start)
+        assert not re.search(r"[A-Za-z0-9]", evaluator_id)
+        return
+    assert re.fullmatch(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*", token)  # ROS 2: no "__", no leading digit
+    assert genotypes(evaluator_id) == f"amfea/evaluators/{token}/genotypes"
 
 
 # -- validators: any message gives an answer, never an exception -----------------------------------------------------

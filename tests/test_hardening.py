@@ -128,7 +128,8 @@ def test_bad_input_on_every_topic_and_service_is_rejected_counted_and_changes_no
                    "wrong_length", "wrong_ids", "non_finite", "bad_success", "bad_heartbeat", "duplicate"):
         assert rejected("evolver", reason) >= 1, (reason, diag.get("amfea/evolver"))
     assert rejected("evolver", "non_finite") >= 2
-    for reason in ("unknown_task", "bad_architecture", "wrong_length", "non_finite", "bad_settings", "oversized"):
+    for reason in ("unknown_task", "bad_architecture", "wrong_length", "non_finite", "bad_settings", "oversized",
+                   "not_addressed_here"):
         assert rejected("evaluator/e0", reason) >= 1, (reason, diag.get("amfea/evaluator/e0"))
     for reason in ("bad_tasks", "unknown_task", "bad_architecture", "non_finite", "bad_parameters"):
         assert rejected("policy_server", reason) >= 1, (reason, diag.get("amfea/policy_server"))

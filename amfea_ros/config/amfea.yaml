@@ -38,6 +38,7 @@ evolver:
     lease_timeout_s: 120.0  # a lease not answered in this time goes back to the queue
     evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
     linger_s: 2.0  # the evolver stays up this long after the run, serving latched topics
+    no_evaluator_warning_s: 10.0  # the evolver warns (log and /diagnostics) when work waits and no evaluator has been seen for this long
 evaluator:
   ros__parameters:
     fast_env: true  # step Metaworld through amfea_ros.envs.fast (bit-identical results, faster); false: the stock classes
@@ -47,7 +48,7 @@ evaluator:
     max_parameters: 67108864  # evaluator node: most float32 values one lease may carry; larger leases are rejected unread
 policy_server:
   ros__parameters:
-    namespace: "/amfea/policy"  # prefix of the per-task observation/action topics
+    namespace: "amfea/policy"  # prefix of the per-task observation/action topics (relative: it follows the node's namespace)
 arm_sim:
   ros__parameters:
     task: "reach-v3"  # the Metaworld task of the scene

@@ -32,8 +32,9 @@ from ..envs.metaworld_env import (
     make_env,
     seed_goal,
 )
-from ..transport import qos
-from ..transport.convert import from_field, task_slug, to_field
+from ..transport import names, qos
+from ..transport.convert import from_field, to_field
+from ..transport.names import task_slug
 from .common import Health, declare_settings, run_node
 
 
@@ -45,7 +46,7 @@ class ArmSimNode(Node):
         self.p = p = settings.arm
         self.steps = settings.evaluation.steps
         self.task = canonical_task_name(p.task)
-        base = f"/amfea/policy/{task_slug(self.task, 0, False)}"
+        base = f"{names.POLICY}/{task_slug(self.task, 0, False)}"
         self.env = make_env(self.task, max_steps=self.steps)
         seed_goal(self.env, goal_seed(settings.run.seed, self.task), freeze=True)  # the goal the evolver used
         model = self.env.model
@@ -53,11 +54,11 @@ class ArmSimNode(Node):
         self.joint_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in self.joints]
         self.pub_obs = self.create_publisher(Float32MultiArray, p.observation_topic or f"{base}/observation",
                                              qos.STREAM)
-        self.pub_joints = self.create_publisher(JointState, "/amfea/arm/joint_states", qos.STREAM)
-        self.pub_success = self.create_publisher(Bool, "/amfea/arm/episode_success", qos.LATCHED)
-        self.pub_return = self.create_publisher(Float64, "/amfea/arm/episode_return", qos.LATCHED)
-        self.pub_goal = self.create_publisher(PointStamped, "/amfea/arm/episode_goal", qos.LATCHED)
-        self.create_subscription(PointStamped, "/amfea/arm/goal", self.on_goal, qos.LATCHED)
+        self.pub_joints = self.create_publisher(JointState, f"{names.ARM}/joint_states", qos.STREAM)
+        self.pub_success = self.create_publisher(Bool, f"{names.ARM}/episode_success", qos.LATCHED)
+        self.pub_return = self.create_publisher(Float64, f"{names.ARM}/episode_return", qos.LATCHED)
+        self.pub_goal = self.create_publisher(PointStamped, f"{names.ARM}/episode_goal", qos.LATCHED)
+        self.create_subscription(PointStamped, f"{names.ARM}/goal", self.on_goal, qos.LATCHED)
         self.create_subscription(Float32MultiArray, p.action_topic or f"{base}/action", self.on_action,
                                  qos.STREAM)
         self.create_timer(p.resend_period_s, self.resend)

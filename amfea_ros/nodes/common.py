@@ -98,6 +98,8 @@ class Health:
         self.counts: dict[str, int] = {}
         self.info: dict[str, object] = {}
         self._reported_rejections = 0
+        self.warning: str | None = None
+        """A standing condition (e.g. no evaluator): the status stays WARN with this message while it is set."""
         self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", qos.STATUS)
         node.create_timer(period_s, self.publish)
 
@@ -121,8 +123,9 @@ class Health:
         status.name, status.hardware_id = f"amfea/{self.name}", socket.gethostname()
         fresh = total - self._reported_rejections
         self._reported_rejections = total
-        status.level = DiagnosticStatus.WARN if fresh else DiagnosticStatus.OK
-        status.message = f"{fresh} inputs rejected in the last period" if fresh else "ok"
+        status.level = DiagnosticStatus.WARN if fresh or self.warning else DiagnosticStatus.OK
+        status.message = "; ".join(m for m in (self.warning, f"{fresh} inputs rejected in the last period"
+                                                                  if fresh else None) if m) or "ok"
         values = {"pid": os.getpid(), **self.info, **self.counts, "rejected.total": total}
         status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray()

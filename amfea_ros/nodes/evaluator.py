@@ -3,13 +3,16 @@
     python -m amfea_ros.nodes.evaluator --ros-args -p evaluator_id:=ws2-1
 
 Any number can run, each its own process, on any host of the DDS domain; they announce themselves by heartbeat and
-the evolver starts leasing them work. Envs are built on first use per task and kept.
+the evolver starts leasing them work on the evaluator's own topic, ``amfea/evaluators/<id>/genotypes`` (so each
+evaluator receives only its own leases). The node is named ``evaluator_<id>``, unique on the graph. Envs are built
+on first use per task and kept.
 """
 
 from __future__ import annotations
 
 import os
 import socket
+import sys
 import time
 from collections import deque
 
@@ -19,7 +22,7 @@ from rclpy.node import Node
 from ..envs import FAULT_FITNESS, EvalResult, EvalSettings, HeldOutJob, TaskEvaluator
 from ..policy.mlp import param_count
 from ..scheduler import validate_lease
-from ..transport import qos
+from ..transport import names, qos
 from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
 from . import common
@@ -30,13 +33,15 @@ msg_types, _ = import_messages()
 
 class EvaluatorNode(Node):
     def __init__(self) -> None:
-        super().__init__("evaluator")
+        evaluator_id = evaluator_id_argument() or f"{socket.gethostname()}-{os.getpid()}"
+        super().__init__(f"evaluator_{names.slug(evaluator_id)}")
         p = declare_settings(self, "evaluator").evaluator
         self.fast_env = p.fast_env
-        self.evaluator_id = p.evaluator_id or f"{socket.gethostname()}-{os.getpid()}"
-        self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, "/amfea/fitness", qos.WORK)
-        self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
-        self.create_subscription(msg_types.GenotypeBatch, "/amfea/genotypes", self.on_batch, qos.WORK)
+        self.evaluator_id = p.evaluator_id or evaluator_id
+        self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, names.FITNESS, qos.WORK)
+        self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, qos.STATUS)
+        self.create_subscription(msg_types.GenotypeBatch, names.genotypes(self.evaluator_id), self.on_batch,
+                                 qos.WORK)
         self.create_timer(p.heartbeat_period_s, self.heartbeat)
         self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
         self.queue: deque = deque()
@@ -75,8 +80,8 @@ class EvaluatorNode(Node):
         self.pub_status.publish(msg)
 
     def on_batch(self, msg) -> None:
-        if msg.evaluator_id != self.evaluator_id:
-            return  # another evaluator's lease (every evaluator hears every lease)
+        if msg.evaluator_id != self.evaluator_id:  # only on a topic shared by two ids with the same slug
+            return self.health.reject("not_addressed_here", f"lease {msg.lease_id} is for {msg.evaluator_id!r}")
         problem = self.validate(msg)
         if problem:
             return self.health.reject(problem[0], f"lease {msg.lease_id}: {problem[1]}")
@@ -171,6 +176,16 @@ def held_out_result(msg, arch: tuple[int, ...], params: np.ndarray, tick) -> Eva
     except Exception as exc:  # a fault of the env must not take the evaluator down
         return EvalResult(FAULT_FITNESS, 0.0, 0, [], 0.0, f"{type(exc).__name__}: {exc}")
     return EvalResult(r.mean_return, r.success, r.steps, [], r.seconds)
+
+
+def evaluator_id_argument(argv: list[str] | None = None) -> str:
+    """The ``evaluator_id`` given on the command line (``-p evaluator_id:=...``), read before the node exists, because
+    the node's name is made from it; a parameter file's value is read by the node itself."""
+    args = list(sys.argv if argv is None else argv)
+    for i, arg in enumerate(args[:-1]):
+        if arg in ("-p", "--param") and args[i + 1].startswith("evaluator_id:="):
+            return args[i + 1].split(":=", 1)[1].strip("'\"")
+    return ""
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,6 +8,7 @@ but the transport ones, which apply at once when set). Topics and QoS: docs/ros_
 
 from __future__ import annotations
 
+import os
 import socket
 import time
 
@@ -19,7 +20,7 @@ from ..envs.held_out import summarize
 from ..jobs import held_out_episodes, held_out_jobs, training_seeds
 from ..rundir import RunDirectory
 from ..scheduler import Scheduler
-from ..transport import messages, qos
+from ..transport import messages, names, qos
 from .common import Health, declare_settings, run_node
 
 msg_types, _ = messages.import_messages()
@@ -28,6 +29,7 @@ msg_types, _ = messages.import_messages()
 class EvolverNode(Node):
     def __init__(self) -> None:
         super().__init__("evolver")
+        refuse_second_evolver(self)
         self.settings = declare_settings(self, "evolver", on_change=self.on_settings)
         self.rundir = RunDirectory(self.settings)
         self.engine = self.rundir.open()
@@ -35,19 +37,23 @@ class EvolverNode(Node):
         self.health = Health(self, "evolver")
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log)
         tasks = self.engine.task_names
-        self.pub_genotypes = self.create_publisher(msg_types.GenotypeBatch, "/amfea/genotypes", qos.WORK)
-        self.pub_rmp = self.create_publisher(Float32MultiArray, "/amfea/rmp", qos.LATCHED)
-        self.pub_tasks = self.create_publisher(String, "/amfea/tasks", qos.LATCHED)
-        self.pub_stats = self.create_publisher(String, "/amfea/generation_stats", qos.LATCHED)
-        # One latched writer per task on the same topic: each keeps its task's latest best for late subscribers.
-        self.pub_best = [self.create_publisher(msg_types.BestPolicy, "/amfea/best_policy", qos.LATCHED)
-                         for _ in tasks]
-        self.create_subscription(msg_types.FitnessBatch, "/amfea/fitness", self.on_fitness, qos.WORK)
-        self.create_subscription(msg_types.EvaluatorStatus, "/amfea/evaluator_status", self.on_status, qos.STATUS)
+        self.pub_work: dict[str, object] = {}  # evaluator id -> the publisher of its own work topic
+        self.pub_rmp = self.create_publisher(Float32MultiArray, names.RMP, qos.LATCHED)
+        self.pub_tasks = self.create_publisher(String, names.TASKS, qos.LATCHED)
+        self.pub_stats = self.create_publisher(msg_types.GenerationStats, names.GENERATION_STATS, qos.LATCHED)
+        # One latched writer per task on the shared topic (each keeps its task's latest best for late subscribers),
+        # and one latched topic per task, which a plain `ros2 topic echo` reads without QoS flags.
+        self.pub_best = [self.create_publisher(msg_types.BestPolicy, names.BEST_POLICY, qos.LATCHED) for _ in tasks]
+        self.pub_best_task = [self.create_publisher(msg_types.BestPolicy,
+                                                    names.best_policy(t, k, tasks.count(t) > 1), qos.LATCHED)
+                              for k, t in enumerate(tasks)]
+        self.create_subscription(msg_types.FitnessBatch, names.FITNESS, self.on_fitness, qos.WORK)
+        self.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status, qos.STATUS)
         self.best_published: list[tuple[int, float] | None] = [None] * len(tasks)
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
         self.finished, self.exit_code, self.done_at = False, 0, None
         self.waiting: tuple[dict, float] | None = None  # a record and when its held-out evaluation was queued
+        self.last_evaluator_seen, self.last_warning = time.monotonic(), 0.0
         self.pub_tasks.publish(String(data=",".join(tasks)))
         if self.engine.population is not None:  # resumed: publish the state we continue from
             self.publish_state(None)
@@ -71,7 +77,39 @@ class EvolverNode(Node):
     def on_status(self, msg) -> None:
         problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid)
         if problem:
-            self.health.reject(*problem)
+            return self.health.reject(*problem)
+        if msg.evaluator_id not in self.pub_work:
+            try:
+                topic = names.genotypes(msg.evaluator_id)
+            except ValueError as exc:
+                return self.health.reject("bad_heartbeat", str(exc))
+            self.pub_work[msg.evaluator_id] = self.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK)
+
+    def ready(self, evaluator_id: str) -> bool:
+        """An evaluator gets leases once its work topic has matched its subscription (a lease sent before would be
+        lost: work topics are volatile)."""
+        pub = self.pub_work.get(evaluator_id)
+        return pub is not None and pub.get_subscription_count() > 0
+
+    def watch_evaluators(self) -> None:
+        """A warning, in the log every ``no_evaluator_warning_s`` and as a standing WARN on /diagnostics, while
+        work waits and no evaluator is there to do it."""
+        now, limit = time.monotonic(), self.settings.transport.no_evaluator_warning_s
+        if self.scheduler.evaluators or self.engine.done:
+            self.last_evaluator_seen, self.health.warning = now, None
+            return
+        silent = now - self.last_evaluator_seen
+        if silent >= limit:
+            self.health.warning = f"no evaluator for {silent:.0f} s: work is waiting"
+            if now - self.last_warning >= limit:
+                self.last_warning = now
+                self.get_logger().warning(
+                    f"no evaluator has been seen for {silent:.0f} s; work is waiting. Start one with "
+                    f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')} python -m amfea_ros.nodes.evaluator")
+
+    def forget_departed(self) -> None:
+        for evaluator_id in [e for e in self.pub_work if e not in self.scheduler.evaluators]:
+            self.destroy_publisher(self.pub_work.pop(evaluator_id))
 
     def on_fitness(self, msg) -> None:
         t0 = time.perf_counter()
@@ -101,18 +139,21 @@ class EvolverNode(Node):
         if self.engine.done and self.waiting is None:
             return self.finish()
         sched.expire()
+        self.forget_departed()
+        self.watch_evaluators()
         if sched.idle and self.waiting is None and not self.engine.done:
             t0 = time.perf_counter()
             sched.refill()  # builds the next offspring (operators)
             self.ask_time = time.perf_counter() - t0
             self.generation_started = time.perf_counter()
-        for lease in sched.assign():
+        for lease in sched.assign(self.ready):
+            pub = self.pub_work[lease.evaluator_id]
             if lease.held_out is not None:
-                self.pub_genotypes.publish(messages.held_out_batch(msg_types, lease, self.run_id))
+                pub.publish(messages.held_out_batch(msg_types, lease, self.run_id))
                 continue
             seeds = training_seeds(self.settings, lease.generation) or ()
-            self.pub_genotypes.publish(messages.genotype_batch(msg_types, lease, self.engine, self.settings,
-                                                               self.run_id, list(seeds)))
+            pub.publish(messages.genotype_batch(msg_types, lease, self.engine, self.settings, self.run_id,
+                                                list(seeds)))
 
     def complete(self, record: dict, tell_time: float) -> None:
         c, evaluators = self.scheduler.counters, len(self.scheduler.evaluators)
@@ -142,14 +183,16 @@ class EvolverNode(Node):
         engine = self.engine
         self.pub_rmp.publish(messages.rmp_array(engine.rmp))
         if record is not None:
-            self.pub_stats.publish(messages.generation_stats(record))
+            self.pub_stats.publish(messages.generation_stats(msg_types, record, self.get_clock().now().to_msg(),
+                                                             self.run_id))
         for task in range(engine.num_tasks):
             best = engine.best(task)
             key = (best["individual_id"], best["fitness"])
             if self.best_published[task] != key:
                 self.best_published[task] = key
-                self.pub_best[task].publish(messages.best_policy(msg_types, self.run_id, engine, task,
-                                                                 self.settings.space.activation, best))
+                msg = messages.best_policy(msg_types, self.run_id, engine, task, self.settings.space.activation, best)
+                self.pub_best[task].publish(msg)
+                self.pub_best_task[task].publish(msg)
 
     def close(self) -> None:
         """On a stop request: checkpoint where the run stands, mid-generation included (results already in are
@@ -171,6 +214,27 @@ class EvolverNode(Node):
                                    f"{self.rundir.path}")
         if time.monotonic() - self.done_at >= self.settings.transport.linger_s:
             self.finished = True
+
+
+PEER_CHECK_S = 1.0
+"""How long a starting evolver watches the graph for another evolver in its namespace."""
+
+
+def refuse_second_evolver(node: Node) -> None:
+    """Two evolvers in one namespace of one domain would take each other's evaluators and results: the second one
+    refuses to start (exit 2), saying how to run both."""
+    deadline = time.monotonic() + PEER_CHECK_S
+    namespace = node.get_namespace()
+    while True:
+        same = [n for n, ns in node.get_node_names_and_namespaces() if n == node.get_name() and ns == namespace]
+        if len(same) > 1:
+            raise ValueError(
+                f"another evolver is running in namespace {namespace} on ROS_DOMAIN_ID="
+                f"{os.environ.get('ROS_DOMAIN_ID', '0')}; give this run its own namespace (bringup.py --namespace "
+                f"/run2, or --ros-args -r __ns:=/run2 for every node) or its own domain (--domain-id N)")
+        if time.monotonic() >= deadline:
+            return
+        time.sleep(0.05)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,9 +14,10 @@ from std_msgs.msg import Float32MultiArray, String
 
 from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..policy.mlp import MLPPolicy
-from ..transport import qos
-from ..transport.convert import from_field, task_slug, to_field
+from ..transport import names, qos
+from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
+from ..transport.names import task_slug
 from .common import Health, declare_settings, run_node
 
 msg_types, srv_types = import_messages()
@@ -33,9 +34,9 @@ class PolicyServerNode(Node):
         self.policies: dict[int, tuple[MLPPolicy, object]] = {}
         self.tasks: list[str] = []
         self.streams: dict[int, tuple] = {}
-        self.create_subscription(msg_types.BestPolicy, "/amfea/best_policy", self.on_best, qos.LATCHED_MANY)
-        self.create_subscription(String, "/amfea/tasks", self.on_tasks, qos.LATCHED)
-        self.create_service(srv_types.GetAction, "/amfea/get_action", self.on_get_action)
+        self.create_subscription(msg_types.BestPolicy, names.BEST_POLICY, self.on_best, qos.LATCHED_MANY)
+        self.create_subscription(String, names.TASKS, self.on_tasks, qos.LATCHED)
+        self.create_service(srv_types.GetAction, names.GET_ACTION, self.on_get_action)
         self.health = Health(self, "policy_server")
 
     def on_tasks(self, msg) -> None:

@@ -22,9 +22,3 @@ def from_field(field, dtype: type) -> np.ndarray:
     if isinstance(field, array.array):
         return np.frombuffer(field, dtype=dtype) if len(field) else np.zeros(0, dtype=dtype)
     return np.asarray(field, dtype=dtype)
-
-
-def task_slug(task: str, index: int, duplicated: bool) -> str:
-    """A ROS-legal name segment for a task (``reach-v3`` -> ``reach_v3``; twins get ``_<index>``)."""
-    slug = task.replace("-", "_")
-    return f"{slug}_{index}" if duplicated else slug

@@ -6,7 +6,6 @@ Packing lives here so the nodes stay adapters: a node hands a lease or a record 
 from __future__ import annotations
 
 import importlib
-import json
 
 import numpy as np
 
@@ -14,9 +13,6 @@ from .convert import to_field
 
 PACKAGE = "amfea_msgs"
 BUILD_HINT = "python -m amfea_ros.tools.build_interfaces"
-STATS_KEYS = ("generation", "tasks", "best_fitness", "median_fitness", "best_success", "success_rate", "evaluations",
-              "env_steps", "env_steps_total", "train_time", "eval_time", "evaluators", "reassigned", "rejected")
-"""The fields of a run-log record published on /amfea/generation_stats."""
 
 
 def available() -> bool:
@@ -85,13 +81,26 @@ def rmp_array(rmp: np.ndarray):
     return msg
 
 
-def generation_stats(record: dict):
-    """A std_msgs/String of a record's statistics as JSON (plus env steps per second)."""
-    from std_msgs.msg import String
-
-    stats = {key: record[key] for key in STATS_KEYS}
-    stats["env_steps_per_s"] = record["env_steps"] / max(record["eval_time"], 1e-9)
-    return String(data=json.dumps(stats))
+def generation_stats(msg_types, record: dict, stamp, run_id: str):
+    """A GenerationStats of a run-log record, stamped ``stamp`` (builtin_interfaces/Time)."""
+    msg = msg_types.GenerationStats()
+    msg.header.stamp, msg.header.frame_id = stamp, ""
+    msg.run_id, msg.generation, msg.tasks = run_id, int(record["generation"]), list(record["tasks"])
+    msg.best_fitness = to_field(record["best_fitness"], np.float64)
+    msg.median_fitness = to_field(record["median_fitness"], np.float64)
+    msg.best_success = to_field(record["best_success"], np.float32)
+    msg.training_success = float(np.mean(record["best_success"]))
+    msg.held_out_success = float(record.get("held_out_success", np.nan))
+    msg.held_out_success_per_task = to_field(record.get("held_out_success_per_task", []), np.float32)
+    msg.held_out_episodes = int(record.get("held_out_episodes", 0))
+    msg.evaluations, msg.env_steps = int(record["evaluations"]), int(record["env_steps"])
+    msg.env_steps_total = int(record["env_steps_total"])
+    msg.env_steps_per_s = record["env_steps"] / max(record["eval_time"], 1e-9)
+    msg.train_time, msg.eval_time = float(record["train_time"]), float(record["eval_time"])
+    msg.evaluators, msg.reassigned = int(record.get("evaluators", 0)), int(record.get("reassigned", 0))
+    rejected = record.get("rejected", 0)
+    msg.rejected = int(sum(rejected.values()) if isinstance(rejected, dict) else rejected)
+    return msg
 
 
 def best_policy(msg_types, run_id: str, engine, task: int, activation: str, best: dict):

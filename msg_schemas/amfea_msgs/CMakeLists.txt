@@ -3,13 +3,16 @@ project(amfea_msgs)
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GenotypeBatch.msg"
   "msg/FitnessBatch.msg"
   "msg/EvaluatorStatus.msg"
   "msg/BestPolicy.msg"
+  "msg/GenerationStats.msg"
   "srv/GetAction.srv"
+  DEPENDENCIES std_msgs
 )
 
 # The ROS 2 PyPI wheels export *__rosidl_generator_py targets whose include directories point at the wheel

@@ -1,0 +1,47 @@
+"""The suite's topic, service and node names, in one place.
+
+Every name is relative (no leading ``/``): started without a namespace they resolve to ``/amfea/...``; started with
+``--ros-args -r __ns:=/run2`` (or ``bringup.py --namespace /run2``) the whole suite moves to ``/run2/amfea/...``,
+so two runs can share a DDS domain.
+"""
+
+from __future__ import annotations
+
+import re
+
+FITNESS = "amfea/fitness"
+EVALUATOR_STATUS = "amfea/evaluator_status"
+RMP = "amfea/rmp"
+TASKS = "amfea/tasks"
+GENERATION_STATS = "amfea/generation_stats"
+BEST_POLICY = "amfea/best_policy"
+"""Every task's best policy on one topic (one latched writer per task; subscribe with depth >= K)."""
+GET_ACTION = "amfea/get_action"
+POLICY = "amfea/policy"
+ARM = "amfea/arm"
+
+
+def slug(text: str) -> str:
+    """``text`` as one token of a ROS name: letters, digits and single underscores, not starting with a digit
+    (``reach-v3`` -> ``reach_v3``, ``ws2.lab-1234`` -> ``ws2_lab_1234``)."""
+    token = re.sub(r"_+", "_", re.sub(r"[^A-Za-z0-9_]", "_", text)).strip("_")
+    if not token:
+        raise ValueError(f"{text!r} has no character usable in a ROS name")
+    return token if not token[0].isdigit() else f"n{token}"
+
+
+def genotypes(evaluator_id: str) -> str:
+    """The work topic of one evaluator: leases go only to the evaluator that does them."""
+    return f"amfea/evaluators/{slug(evaluator_id)}/genotypes"
+
+
+def best_policy(task: str, index: int, duplicated: bool) -> str:
+    """The latched topic of one task's best policy (a plain ``ros2 topic echo`` gets it)."""
+    return f"{BEST_POLICY}/{task_slug(task, index, duplicated)}"
+
+
+def task_slug(task: str, index: int, duplicated: bool) -> str:
+    """A task's token in topic names: ``reach-v3`` -> ``reach_v3``; a task that is in the run twice (twins) gets
+    its index, ``reach_v3_<index>``."""
+    base = slug(task)
+    return f"{base}_{index}" if duplicated else base
