@@ -126,6 +126,8 @@ class TransportSettings:
                                          low=0.1, read_only=False)
     linger_s: float = setting(2.0, "the evolver stays up this long after the run, serving latched topics",
                               low=0.0, read_only=False)
+    peer_check_s: float = setting(3.0, "a starting evolver watches the graph this long for another evolver in its "
+                                  "namespace, and refuses to start if there is one (0: no check)", low=0.0)
     no_evaluator_warning_s: float = setting(10.0, "the evolver warns (log and /diagnostics) when work waits and no "
                                             "evaluator has been seen for this long", low=0.1, read_only=False)
 

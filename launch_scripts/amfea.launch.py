@@ -1,19 +1,23 @@
 """ros2 launch file: the same suite as bringup.py (evolver, N evaluators, policy server), for ``ros2 launch``.
 
     ros2 launch launch_scripts/amfea.launch.py evaluators:=4 tasks:=MT10 generations:=200
+    ros2 launch amfea_ros amfea.launch.py namespace:=/run2      # once registered (python -m amfea_ros.tools.ament)
 
-Every setting of the evolver (amfea_ros/settings.py) is a launch argument of the same name and default; the
-launch shuts down when the evolver exits.
+Every setting of the evolver (amfea_ros/settings.py) is a launch argument of the same name and default, as are
+``evaluators``, ``fast_env`` (the evaluators') and ``namespace`` (of every node). Nodes are named ``evolver``,
+``policy_server`` and ``evaluator_<i>``; the launch shuts down when the evolver exits.
 """
 
 import os
+import socket
+import sys
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.actions import DeclareLaunchArgument, EmitEvent, GroupAction, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch_ros.actions import Node, PushRosNamespace
 
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS
 
@@ -34,27 +38,33 @@ def launch_text(value) -> str:
 
 def nodes(context):
     n = int(LaunchConfiguration("evaluators").perform(context))
+    namespace = LaunchConfiguration("namespace").perform(context)
+    fast_env = typed("fast_env", LaunchConfiguration("fast_env").perform(context))
     overrides = {name: typed(name, LaunchConfiguration(name).perform(context)) for name in NODE_SETTINGS["evolver"]}
-    python_node = dict(executable="python3", output="screen")
-    evolver = Node(name="evolver", arguments=["-m", "amfea_ros.nodes.evolver"], parameters=[PACKAGE_YAML, overrides],
-                   **python_node)
-    actions = [
+    python_node = dict(executable=sys.executable, output="screen")
+    evolver = Node(name="evolver", exec_name="evolver", arguments=["-m", "amfea_ros.nodes.evolver"],
+                   parameters=[PACKAGE_YAML, overrides], **python_node)
+    tag = f"{socket.gethostname()}-{os.getpid()}"  # evaluator ids unique across launches sharing the domain
+    group = [
+        *([PushRosNamespace(namespace)] if namespace else []),
         evolver,
-        Node(name="policy_server", arguments=["-m", "amfea_ros.nodes.policy_server"], parameters=[PACKAGE_YAML],
-             **python_node),
-        RegisterEventHandler(OnProcessExit(target_action=evolver, on_exit=[EmitEvent(event=Shutdown())])),
+        Node(name="policy_server", exec_name="policy_server", arguments=["-m", "amfea_ros.nodes.policy_server"],
+             parameters=[PACKAGE_YAML], **python_node),
+        *(Node(name=f"evaluator_{i}", exec_name=f"evaluator_{i}", arguments=["-m", "amfea_ros.nodes.evaluator"],
+               parameters=[PACKAGE_YAML, {"evaluator_id": f"{tag}-{i}", "fast_env": fast_env}], **python_node)
+          for i in range(n)),
     ]
-    actions += [
-        Node(name="evaluator", arguments=["-m", "amfea_ros.nodes.evaluator"],
-             parameters=[PACKAGE_YAML, {"evaluator_id": f"evaluator_{i}"}], **python_node)
-        for i in range(n)
-    ]
-    return actions
+    return [GroupAction(group),
+            RegisterEventHandler(OnProcessExit(target_action=evolver, on_exit=[EmitEvent(event=Shutdown())]))]
 
 
 def generate_launch_description():
     arguments = [DeclareLaunchArgument("evaluators", default_value=str(os.cpu_count() or 1),
-                                       description="evaluator processes")]
+                                       description="evaluator processes"),
+                 DeclareLaunchArgument("namespace", default_value="", description="namespace of every node, e.g. "
+                                       "/run2 (topics /run2/amfea/...)"),
+                 DeclareLaunchArgument("fast_env", default_value=launch_text(SPECS["fast_env"].default),
+                                       description=SPECS["fast_env"].help)]
     arguments += [DeclareLaunchArgument(name, default_value=launch_text(SPECS[name].default),
                                         description=SPECS[name].help) for name in NODE_SETTINGS["evolver"]]
     return LaunchDescription([*arguments, OpaqueFunction(function=nodes)])

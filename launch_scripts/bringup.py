@@ -6,10 +6,16 @@
     python launch_scripts/bringup.py --arm reach-v3       # also drive a simulated arm with the best reach policy
 
 Every flag of the run is a setting of amfea_ros/settings.py (the same names as the runner's flags and the evolver's
-ROS parameters). The graph runs on ROS_DOMAIN_ID 42 with LOCALHOST discovery unless --domain-id / --discovery say
-otherwise; more evaluators can join from another shell with the same settings:
+ROS parameters). The graph runs on your ROS_DOMAIN_ID (42 when it is unset, or --domain-id) with LOCALHOST discovery
+unless --discovery says otherwise; bringup prints the line to export in another shell to watch it or to add
+evaluators:
 
-    ROS_DOMAIN_ID=42 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python -m amfea_ros.nodes.evaluator
+    export ROS_DOMAIN_ID=42 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+    python -m amfea_ros.nodes.evaluator
+
+A second run on the same domain needs its own --namespace (its topics are then /<namespace>/amfea/...); without one
+its evolver refuses to start. bringup watches every process it started: an evaluator that dies is reported with the
+end of its log, and when none is left the run stops with an error.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import argparse
 import json
 import os
 import signal
+import socket
 import sys
 import time
 from pathlib import Path
@@ -38,7 +45,10 @@ def parse_args(argv):
     p.add_argument("--evaluators", type=int, default=os.cpu_count() or 1, help="evaluator processes (default: cores)")
     p.add_argument("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy")
     p.add_argument("--no-policy-server", action="store_true")
-    p.add_argument("--domain-id", type=int, default=int(os.environ.get("AMFEA_DOMAIN_ID", 42)))
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, or 42 when it is unset)")
+    p.add_argument("--namespace", default="", help="ROS namespace of every node, e.g. /run2: a second run on the "
+                                                   "same domain (topics /run2/amfea/...)")
     p.add_argument("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"],
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE (SUBNET lets evaluators on other hosts join)")
     p.add_argument("--shm", action="store_true",
@@ -56,24 +66,67 @@ def ros_value(value) -> str:
     return repr(value)
 
 
-def node_cmd(module: str, params: dict) -> list[str]:
+def node_cmd(module: str, params: dict, namespace: str = "") -> list[str]:
     cmd = [sys.executable, "-m", f"amfea_ros.nodes.{module}", "--ros-args", "--params-file", PACKAGE_YAML]
+    if namespace:
+        cmd += ["-r", f"__ns:={namespace}"]
     for key, value in params.items():
         cmd += ["-p", f"{key}:={ros_value(value)}"]
     return cmd
 
 
-def show_progress(log_path: Path, shown: int, started: float) -> int:
+def show_progress(log_path: Path, shown: int, started: float, generations: int) -> int:
     records = read_records(log_path)
     for r in records[shown:]:
         rate = r["env_steps"] / max(r.get("eval_time", 0.0), 1e-9)
         succ = "".join("#" if s > 0 else "." for s in r["best_success"])
-        print(f"[{time.monotonic() - started:7.1f}s] gen {r['generation']:4d}  {rate:7.0f} env steps/s  "
-              f"{r['evaluations'] / max(r.get('eval_time', 0.0), 1e-9):6.1f} evals/s  "
+        elapsed = time.monotonic() - started
+        done = r["generation"] + 1
+        eta = elapsed / done * (generations + 1 - done) if done <= generations else 0.0
+        print(f"[{elapsed:7.1f}s] gen {r['generation']:4d}/{generations}  ETA {eta / 60:5.1f} min  "
+              f"{rate:7.0f} env steps/s  "
               f"training success {sum(s > 0 for s in r['best_success'])}/{len(r['best_success'])} [{succ}] "
               f"{sum(r['best_success']) / len(r['best_success']):.2f}"
               + (f"  held-out success {r['held_out_success']:.2f}" if "held_out_success" in r else ""), flush=True)
     return len(records)
+
+
+def tail(text: str, lines: int = 15) -> str:
+    return "\n".join("    " + line for line in text.rstrip().splitlines()[-lines:])
+
+
+def watch(suite: Children, evaluators: list[str], reported: set[str]) -> str | None:
+    """Report each evaluator that exited (once, with its log's tail); an error text when none is left or another
+    helper (policy server, arm) died."""
+    for name, proc in suite.procs.items():
+        if name == "evolver" or name in reported or proc.poll() is None:
+            continue
+        reported.add(name)
+        print(f"warning: {name} exited with code {proc.returncode}; the end of {suite.log_dir / (name + '.log')}:\n"
+              f"{tail(suite.log(name))}", file=sys.stderr, flush=True)
+        if name not in evaluators:
+            return f"{name} exited with code {proc.returncode}"
+    if evaluators and all(e in reported for e in evaluators):
+        return f"all {len(evaluators)} evaluators exited; nothing is left to evaluate the run"
+    return None
+
+
+READY = "evolver ready"
+"""The evolver's log line once it holds its namespace (see amfea_ros.nodes.evolver)."""
+
+
+def wait_for_evolver(suite: Children, interrupted: list, timeout_s: float = 120.0) -> str | None:
+    """Until the evolver says it is ready; an error text when it exits first (e.g. another run holds the
+    namespace) or is not ready within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    evolver = suite.procs["evolver"]
+    while time.monotonic() < deadline and not interrupted:
+        if READY in suite.log("evolver"):
+            return None
+        if evolver.poll() is not None:
+            return f"the evolver exited with code {evolver.returncode}:\n{tail(suite.log('evolver'))}"
+        time.sleep(0.1)
+    return None if interrupted else f"the evolver was not ready within {timeout_s:.0f} s"
 
 
 def main(argv=None) -> int:
@@ -87,41 +140,57 @@ def main(argv=None) -> int:
     if not available():
         print(f"amfea_msgs is not built in this environment; building it now ({BUILD_HINT}) ...", flush=True)
         build_interfaces.build()
-    env = ros_environment(a.domain_id, a.discovery, out / "ros_log", shm=a.shm)
+    domain = a.domain_id if a.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID") or 42)
+    env = ros_environment(domain, a.discovery, out / "ros_log", shm=a.shm)
     suite = Children(env, log_dir)
     interrupted = []
     signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
     signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))
 
     started = time.monotonic()
-    for i in range(a.evaluators):
-        suite.start(f"evaluator_{i}", node_cmd("evaluator", {"evaluator_id": f"evaluator_{i}",
-                                                             "fast_env": settings.evaluator.fast_env}))
-    if not a.no_policy_server:
-        suite.start("policy_server", node_cmd("policy_server", {}))
-    if a.arm:
-        suite.start("arm_sim", node_cmd("arm_sim", {"task": a.arm, "seed": settings.run.seed,
-                                                    "steps": settings.evaluation.steps}))
-    evolver = suite.start("evolver", node_cmd("evolver", {name: flat[name] for name in NODE_SETTINGS["evolver"]}))
-    (out / "pids.json").write_text(json.dumps({"bringup": os.getpid(),
-                                               **{n: p.pid for n, p in suite.procs.items()}}))
-    print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
-          f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={a.domain_id} ({a.discovery}); "
-          f"logs in {log_dir}", flush=True)
-    if a.arm:
-        print(f"command the arm's goal (frame world, metres; within the task's goal space) from a shell with "
-              f"ROS_DOMAIN_ID={a.domain_id}:\n  ros2 topic pub --once --qos-durability transient_local "
-              f"--qos-reliability reliable /amfea/arm/goal geometry_msgs/msg/PointStamped "
-              f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
-    shown = 0
-    while evolver.poll() is None and not interrupted:
+    ns = a.namespace
+    # The evolver first: it refuses to start when another run holds this namespace, before any evaluator joins it.
+    evolver = suite.start("evolver", node_cmd("evolver", {name: flat[name] for name in NODE_SETTINGS["evolver"]},
+                                              ns))
+    problem = wait_for_evolver(suite, interrupted)
+    evaluators = [f"evaluator_{i}" for i in range(a.evaluators)]
+    if problem is None:
+        tag = f"{socket.gethostname()}-{os.getpid()}"  # ids unique across runs and hosts sharing the domain
+        for i, name in enumerate(evaluators):
+            suite.start(name, node_cmd("evaluator", {"evaluator_id": f"{tag}-{i}",
+                                                     "fast_env": settings.evaluator.fast_env}, ns))
+        if not a.no_policy_server:
+            suite.start("policy_server", node_cmd("policy_server", {}, ns))
+        if a.arm:
+            suite.start("arm_sim", node_cmd("arm_sim", {"task": a.arm, "seed": settings.run.seed,
+                                                        "steps": settings.evaluation.steps}, ns))
+        (out / "pids.json").write_text(json.dumps({"bringup": os.getpid(),
+                                                   **{n: p.pid for n, p in suite.procs.items()}}))
+        print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
+              f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"
+              f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
+              f"watch it from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
+              f"{a.discovery}\n  ros2 topic echo {ns}/amfea/generation_stats", flush=True)
+        if a.arm:
+            print(f"command the arm's goal (frame world, metres; within the task's goal space) from that shell:\n"
+                  f"  ros2 topic pub --once --qos-durability transient_local --qos-reliability reliable "
+                  f"{ns}/amfea/arm/goal geometry_msgs/msg/PointStamped "
+                  f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
+    shown, reported = 0, set()
+    generations = settings.algorithm.generations
+    while problem is None and evolver.poll() is None and not interrupted:
         if not a.quiet:
-            shown = show_progress(out / "run_log.jsonl", shown, started)
+            shown = show_progress(out / "run_log.jsonl", shown, started, generations)
+        problem = watch(suite, evaluators, reported)
         time.sleep(0.5)
-    if not a.quiet:
-        show_progress(out / "run_log.jsonl", shown, started)
+    if not a.quiet and problem is None:
+        show_progress(out / "run_log.jsonl", shown, started, generations)
     stop_started = time.monotonic()
     codes = suite.stop()
+    if problem is not None:
+        print(f"error: {problem}; stopped every process (exit codes {codes}); checkpoint in {out}",
+              file=sys.stderr, flush=True)
+        return 1
     if interrupted:
         print(f"interrupted by {signal.Signals(interrupted[0]).name}; stopped {len(codes)} processes in "
               f"{time.monotonic() - stop_started:.1f} s (exit codes {codes}); checkpoint in {out}", flush=True)
@@ -129,7 +198,8 @@ def main(argv=None) -> int:
     code = codes["evolver"]
     summary_path = out / "summary.json"
     if code != 0 or not summary_path.exists():
-        print(f"the evolver failed (exit {code}); see {log_dir / 'evolver.log'}", file=sys.stderr)
+        print(f"the evolver failed (exit {code}); the end of {log_dir / 'evolver.log'}:\n"
+              f"{tail(suite.log('evolver'))}", file=sys.stderr)
         return code or 1
     summary = json.loads(summary_path.read_text())
     held = summary.get("held_out_success_per_task") or [None] * len(summary["tasks"])

@@ -38,6 +38,7 @@ evolver:
     lease_timeout_s: 120.0  # a lease not answered in this time goes back to the queue
     evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
     linger_s: 2.0  # the evolver stays up this long after the run, serving latched topics
+    peer_check_s: 3.0  # a starting evolver watches the graph this long for another evolver in its namespace, and refuses to start if there is one (0: no check)
     no_evaluator_warning_s: 10.0  # the evolver warns (log and /diagnostics) when work waits and no evaluator has been seen for this long
 evaluator:
   ros__parameters:

@@ -39,6 +39,10 @@ from .common import Health, declare_settings, run_node
 
 
 class ArmSimNode(Node):
+    def work_in_hand(self) -> bool:
+        """Nothing a stop could lose: a signal ends this node cleanly (exit 0)."""
+        return False
+
     def __init__(self) -> None:
         super().__init__("arm_sim")
         settings = declare_settings(self, "arm_sim")

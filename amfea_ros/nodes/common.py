@@ -183,8 +183,12 @@ def run_node(make_node, argv: list[str] | None = None, *, slice_s: float = 0.05)
             step = getattr(node, "step", None)
             if step is not None:
                 step()
-        # stopped by a signal: the shell convention 128 + signal (130 for SIGINT, 143 for SIGTERM)
-        code = 128 + stopper.signum if stopper.requested else int(getattr(node, "exit_code", 0))
+        # Stopped by a signal with work in hand: the shell convention 128 + signal (130 for SIGINT, 143 for SIGTERM);
+        # a node with nothing to interrupt (an idle evaluator, the policy server) stopped cleanly: 0.
+        if stopper.requested:
+            code = 128 + stopper.signum if getattr(node, "work_in_hand", lambda: True)() else 0
+        else:
+            code = int(getattr(node, "exit_code", 0))
     except KeyboardInterrupt:
         code = 130
     finally:

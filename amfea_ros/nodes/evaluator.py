@@ -60,6 +60,10 @@ class EvaluatorNode(Node):
     def busy(self) -> bool:
         return self.current is not None or bool(self.queue)
 
+    def work_in_hand(self) -> bool:
+        """Whether a stop now interrupts a lease (exit 130/143) or finds the evaluator idle (exit 0)."""
+        return self.busy
+
     def keep_alive(self) -> None:
         """Called from inside a long evaluation: a heartbeat when one is due (the spin loop is not running), and
         :class:`Interrupted` when a stop was requested, so that a stop never waits for an evaluation to end."""

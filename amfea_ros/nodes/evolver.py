@@ -29,8 +29,8 @@ msg_types, _ = messages.import_messages()
 class EvolverNode(Node):
     def __init__(self) -> None:
         super().__init__("evolver")
-        refuse_second_evolver(self)
         self.settings = declare_settings(self, "evolver", on_change=self.on_settings)
+        refuse_second_evolver(self, self.settings.transport.peer_check_s)  # before the run directory is touched
         self.rundir = RunDirectory(self.settings)
         self.engine = self.rundir.open()
         self.run_id = f"{socket.gethostname()}-{self.settings.run.seed}-{int(time.time())}"
@@ -62,6 +62,7 @@ class EvolverNode(Node):
             f"{len(tasks)} tasks, P_k={a.pop_per_task}, {a.generations} generations, genotype "
             f"{self.engine.space.dim} genes; output in {self.rundir.path}"
             + (f"; resumed at generation {self.engine.generation}" if self.settings.run.resume else ""))
+        self.get_logger().info("evolver ready")  # launch_scripts/bringup.py starts the evaluators on this line
 
     def log(self, level: str, text: str) -> None:
         if level == "warning":  # one call site per severity: rclpy refuses a second severity from one line
@@ -194,6 +195,10 @@ class EvolverNode(Node):
                 self.pub_best[task].publish(msg)
                 self.pub_best_task[task].publish(msg)
 
+    def work_in_hand(self) -> bool:
+        """A stop before the run completed interrupts it (exit 130/143); after, while lingering, it is clean."""
+        return not self.engine.done
+
     def close(self) -> None:
         """On a stop request: checkpoint where the run stands, mid-generation included (results already in are
         kept; a resumed run leases only what is still pending)."""
@@ -216,25 +221,31 @@ class EvolverNode(Node):
             self.finished = True
 
 
-PEER_CHECK_S = 1.0
-"""How long a starting evolver watches the graph for another evolver in its namespace."""
-
-
-def refuse_second_evolver(node: Node) -> None:
+def refuse_second_evolver(node: Node, watch_s: float) -> None:
     """Two evolvers in one namespace of one domain would take each other's evaluators and results: the second one
-    refuses to start (exit 2), saying how to run both."""
-    deadline = time.monotonic() + PEER_CHECK_S
+    refuses to start (exit 2), saying how to run both. Another evolver counts when the graph lists it and its
+    latched task list arrives (an evolver killed a moment ago stays listed for a while, but sends nothing).
+    Discovery of a running node takes about 2 s on a loaded host, hence the watch."""
+    import rclpy
+
+    heard: list[str] = []
+    sub = node.create_subscription(String, names.TASKS, lambda m: heard.append(m.data), qos.LATCHED)
+    deadline = time.monotonic() + watch_s
     namespace = node.get_namespace()
-    while True:
-        same = [n for n, ns in node.get_node_names_and_namespaces() if n == node.get_name() and ns == namespace]
-        if len(same) > 1:
-            raise ValueError(
-                f"another evolver is running in namespace {namespace} on ROS_DOMAIN_ID="
-                f"{os.environ.get('ROS_DOMAIN_ID', '0')}; give this run its own namespace (bringup.py --namespace "
-                f"/run2, or --ros-args -r __ns:=/run2 for every node) or its own domain (--domain-id N)")
-        if time.monotonic() >= deadline:
-            return
-        time.sleep(0.05)
+    try:
+        while True:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            listed = [n for n, ns in node.get_node_names_and_namespaces() if n == node.get_name() and ns == namespace]
+            if len(listed) > 1 and heard:
+                raise ValueError(
+                    f"another evolver is running in namespace {namespace} on ROS_DOMAIN_ID="
+                    f"{os.environ.get('ROS_DOMAIN_ID', '0')} (tasks {heard[-1][:80]}); give this run its own "
+                    f"namespace (bringup.py --namespace /run2, or --ros-args -r __ns:=/run2 for every node) or its "
+                    f"own domain (--domain-id N)")
+            if time.monotonic() >= deadline:
+                return
+    finally:
+        node.destroy_subscription(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

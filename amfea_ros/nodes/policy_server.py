@@ -28,6 +28,10 @@ MAX_WIDTH = 4096
 
 
 class PolicyServerNode(Node):
+    def work_in_hand(self) -> bool:
+        """Nothing a stop could lose: a signal ends this node cleanly (exit 0)."""
+        return False
+
     def __init__(self) -> None:
         super().__init__("policy_server")
         self.namespace = declare_settings(self, "policy_server").policy_server.namespace.rstrip("/")

@@ -3,6 +3,8 @@
     python -m amfea_ros.tools.build_interfaces          # build msg_schemas/amfea_msgs into sys.prefix
     python -m amfea_ros.tools.build_interfaces --check  # exit 0 when amfea_msgs is importable
 
+It also registers amfea_ros itself for ``ros2 run`` / ``ros2 launch`` (:mod:`amfea_ros.tools.ament`).
+
 On a native ROS 2 Jazzy install, build the package with colcon instead (``colcon build --base-paths msg_schemas``) and
 source the workspace; this module is then not needed.
 """
@@ -61,6 +63,10 @@ def main(argv: list[str] | None = None) -> int:
         print(check.stderr, file=sys.stderr)
         return 1
     print(f"{PACKAGE} built and installed into {sys.prefix}")
+    from .ament import register
+
+    register(sys.prefix)  # and amfea_ros itself in the ament index, for ros2 run / ros2 launch
+    print(f"amfea_ros registered for ros2 run / ros2 launch in {sys.prefix} (with AMENT_PREFIX_PATH={sys.prefix})")
     return 0
 
 
