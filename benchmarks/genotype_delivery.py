@@ -1,13 +1,18 @@
-"""d) Delivering one MT10 generation of genotypes to the evaluators over ROS.
+"""d) Delivering one MT10 generation of genotypes to N evaluators over ROS: bytes and seconds, flat in N.
 
 One generation at Table II's size: P_k = 60 individuals for each MT10 task, decoded to that task's Table I network
 (float32), packed eight per ``GenotypeBatch`` as the evolver's leases are, published on the evolver's QoS (reliable,
-keep-all) to N subscriber processes (the evaluators). Timed from the first message built to the last one received
-by the last subscriber (one clock: same host), including the array -> message conversion. Every evaluator
-subscribes to the one genotype topic, so each receives the whole generation. Run with the default Fast DDS
-transports and with the package's large shared-memory profile (bringup --shm), side by side.
+keep-all) to N subscriber processes (the evaluators), the leases dealt round-robin. Two designs side by side:
 
-    python benchmarks/genotype_delivery.py                  # 2 evaluators, 5 rounds each, default and SHM
+- ``per-evaluator topic`` (the suite's: amfea/evaluators/<id>/genotypes): each lease goes only to its evaluator;
+- ``one shared topic`` (the suite's former design): every evaluator receives every lease and drops the others'.
+
+Bytes are counted where they arrive (the parameters of every message each subscriber receives). Timed from the first
+message built to the last one received by the last subscriber (one clock: same host), including the array ->
+message conversion.
+
+    python benchmarks/genotype_delivery.py                     # N = 1, 2, 4; 5 rounds each; default transports
+    python benchmarks/genotype_delivery.py --shm               # also with the package's large SHM profile
 """
 
 from __future__ import annotations
@@ -50,27 +55,29 @@ def _init_ros():
     return rclpy
 
 
-def subscriber(index: int) -> int:
+def subscriber(index: int, shared: bool) -> int:
     rclpy = _init_ros()
     from std_msgs.msg import String
 
     from amfea_ros.transport import qos
     from amfea_ros.transport.messages import import_messages
+    from amfea_ros.transport.names import genotypes
 
     msgs, _ = import_messages()
     node = rclpy.create_node(f"bench_evaluator_{index}")
     ack = node.create_publisher(String, "/bench/ack", qos.WORK)
     counts: dict[int, int] = {}
-    expected: dict[int, int] = {}
+    floats: dict[int, int] = {}
 
     def on_batch(msg):
         counts[msg.generation] = counts.get(msg.generation, 0) + 1
-        expected[msg.generation] = int(msg.seed)  # the publisher puts the round's message count here
-        if counts[msg.generation] == expected[msg.generation]:
+        floats[msg.generation] = floats.get(msg.generation, 0) + len(msg.parameters)
+        if counts[msg.generation] == int(msg.seed):  # the publisher puts the count this subscriber gets here
             ack.publish(String(data=json.dumps({"index": index, "round": msg.generation, "t": time.time(),
-                                                "floats": len(msg.parameters)})))
+                                                "floats": floats[msg.generation]})))
 
-    node.create_subscription(msgs.GenotypeBatch, "/bench/genotypes", on_batch, qos.WORK)
+    topic = "/bench/genotypes" if shared else "/bench/" + genotypes(f"e{index}")
+    node.create_subscription(msgs.GenotypeBatch, topic, on_batch, qos.WORK)
     try:
         while rclpy.ok():
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -81,21 +88,28 @@ def subscriber(index: int) -> int:
     return 0
 
 
-def publisher(subscribers: int, rounds: int, pop_per_task: int, result: str) -> int:
+def publisher(subscribers: int, shared: bool, rounds: int, pop_per_task: int, result: str) -> int:
     rclpy = _init_ros()
     from std_msgs.msg import String
 
     from amfea_ros.transport import qos
     from amfea_ros.transport.convert import to_field
     from amfea_ros.transport.messages import import_messages
+    from amfea_ros.transport.names import genotypes
 
     msgs, _ = import_messages()
     node = rclpy.create_node("bench_evolver")
-    pub = node.create_publisher(msgs.GenotypeBatch, "/bench/genotypes", qos.WORK)
+    if shared:
+        pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/genotypes", qos.WORK)] * subscribers
+    else:
+        pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/" + genotypes(f"e{i}"), qos.WORK)
+                for i in range(subscribers)]
     acks: list[dict] = []
     node.create_subscription(String, "/bench/ack", lambda m: acks.append(json.loads(m.data)), qos.WORK)
     deadline = time.monotonic() + 60
-    while (pub.get_subscription_count() < subscribers or node.count_publishers("/bench/ack") < subscribers):
+    wanted = subscribers if shared else 1
+    while (any(p.get_subscription_count() < wanted for p in pubs)
+           or node.count_publishers("/bench/ack") < subscribers):
         rclpy.spin_once(node, timeout_sec=0.1)
         if time.monotonic() > deadline:
             raise SystemExit("subscribers did not match within 60 s")
@@ -104,35 +118,41 @@ def publisher(subscribers: int, rounds: int, pop_per_task: int, result: str) -> 
     params = {task: rng.uniform(-1, 1, (LEASE, param_count(arch))).astype(np.float32)
               for task, arch, _ in batches}
     total_floats = sum(n * param_count(arch) for _, arch, n in batches)
+    share = [len(range(i, len(batches), subscribers)) for i in range(subscribers)]  # leases dealt round-robin
     times = []
     for rnd in range(rounds):
         acks.clear()
         start = time.time()
         for lease, (task, arch, n) in enumerate(batches):
             msg = msgs.GenotypeBatch()
-            msg.generation, msg.lease_id, msg.task, msg.seed = rnd, lease, task, len(batches)
+            msg.generation, msg.lease_id, msg.task = rnd, lease, task
+            msg.seed = len(batches) if shared else share[lease % subscribers]
             msg.architecture = to_field(arch, np.uint32)
             msg.individual_ids = to_field(np.arange(n), np.uint64)
             msg.parameters = to_field(params[task][:n], np.float32)
-            pub.publish(msg)
+            pubs[lease % subscribers].publish(msg)
         published = time.time() - start
         deadline = time.monotonic() + 120
         while len([a for a in acks if a["round"] == rnd]) < subscribers:
             rclpy.spin_once(node, timeout_sec=0.05)
             if time.monotonic() > deadline:
                 raise SystemExit(f"round {rnd}: only {len(acks)} of {subscribers} subscribers got everything")
-        times.append({"published": published, "delivered": max(a["t"] for a in acks if a["round"] == rnd) - start})
+        mine = [a for a in acks if a["round"] == rnd]
+        times.append({"published": published, "delivered": max(a["t"] for a in mine) - start,
+                      "received_floats": sum(a["floats"] for a in mine)})
     Path(result).write_text(json.dumps({"times": times, "messages": len(batches), "floats": total_floats}))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
 
 
-def run_config(shm: bool, subscribers: int, rounds: int, pop_per_task: int, domain: int, tmp: Path) -> dict:
+def run_config(shm: bool, shared: bool, subscribers: int, rounds: int, pop_per_task: int, domain: int,
+               tmp: Path) -> dict:
     env = ros_environment(domain, "LOCALHOST", tmp / "ros_log", shm=shm)
-    kids = Children(env, tmp / ("logs_shm" if shm else "logs_default"))
-    me = [sys.executable, str(Path(__file__).resolve())]
-    result = tmp / f"result_{int(shm)}.json"
+    name = f"{'shm' if shm else 'default'}_{'shared' if shared else 'own'}_{subscribers}"
+    kids = Children(env, tmp / f"logs_{name}")
+    me = [sys.executable, str(Path(__file__).resolve())] + (["--shared"] if shared else [])
+    result = tmp / f"result_{name}.json"
     try:
         for i in range(subscribers):
             kids.start(f"subscriber_{i}", me + ["--role", "subscriber", "--index", str(i)])
@@ -152,32 +172,55 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--role", choices=["main", "publisher", "subscriber"], default="main")
     p.add_argument("--index", type=int, default=0)
     p.add_argument("--subscribers", type=int, default=2)
+    p.add_argument("--evaluators", type=int, nargs="+", default=[1, 2, 4], help="values of N to measure")
+    p.add_argument("--shared", action="store_true", help="(internal) the one-shared-topic design")
+    p.add_argument("--shm", action="store_true", help="also measure with the package's large SHM profile")
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--pop-per-task", type=int, default=60)
     p.add_argument("--result", default="")
+    p.add_argument("--json", default="", help="also write the rows to this JSON file")
     p.add_argument("--domain-id", type=int, default=88)
     a = p.parse_args(argv)
     if a.role == "subscriber":
-        return subscriber(a.index)
+        return subscriber(a.index, a.shared)
     if a.role == "publisher":
-        return publisher(a.subscribers, a.rounds, a.pop_per_task, a.result)
-    rows = []
+        return publisher(a.subscribers, a.shared, a.rounds, a.pop_per_task, a.result)
+    rows, records = [], []
     with tempfile.TemporaryDirectory(prefix="amfea_bench_") as tmp:
-        for shm in (False, True):
-            r = run_config(shm, a.subscribers, a.rounds, a.pop_per_task, a.domain_id, Path(tmp))
-            delivered = [t["delivered"] for t in r["times"]]
-            published = [t["published"] for t in r["times"]]
-            mb = r["floats"] * 4 / 1e6
-            rows.append(("SHM profile" if shm else "default transports", r["messages"], round(mb, 1),
-                         a.subscribers, median(published), median(delivered), mb * a.subscribers / median(delivered)))
-            print(f"{rows[-1][0]}: delivered in {', '.join(f'{d:.3f}' for d in delivered)} s", flush=True)
-        leaks = [f for f in os.listdir("/dev/shm") if f.startswith("fastrtps_")] if os.path.isdir("/dev/shm") else []
+        for shm in (False, True) if a.shm else (False,):
+            for shared in (False, True):
+                for n in a.evaluators:
+                    r = run_config(shm, shared, n, a.rounds, a.pop_per_task, a.domain_id, Path(tmp))
+                    delivered = [t["delivered"] for t in r["times"]]
+                    received_mb = median([t["received_floats"] for t in r["times"]]) * 4 / 1e6
+                    design = "one shared topic" if shared else "per-evaluator topic"
+                    transport = "SHM profile" if shm else "default transports"
+                    records.append({"design": design, "transport": transport, "evaluators": n,
+                                    "messages": r["messages"], "generation_mb": r["floats"] * 4 / 1e6,
+                                    "received_mb": received_mb, "delivered_s": median(delivered),
+                                    "delivered_all_s": delivered})
+                    rows.append((design, transport, n, r["messages"], round(r["floats"] * 4 / 1e6, 1),
+                                 round(received_mb, 1), median(delivered)))
+                    print(f"{design}, {transport}, N={n}: delivered in {', '.join(f'{d:.3f}' for d in delivered)} s",
+                          flush=True)
+        leaks = [f for f in os.listdir("/dev/shm") if f.startswith("fastrtps_") and "port" not in f] \
+            if os.path.isdir("/dev/shm") else []
     print()
     print(f"machine: {machine()}; MT10 generation = {len(MT10)} tasks x {a.pop_per_task} individuals; "
           f"median of {a.rounds} rounds")
-    print(table(["transport", "messages", "MB per generation", "evaluators", "publish s", "delivered s",
-                 "MB/s received (all evaluators)"], rows))
-    print(f"\ntarget: delivered <= 0.5 s; fastrtps_* files left in /dev/shm afterwards: {len(leaks)}")
+    print(table(["design", "transport", "evaluators", "messages", "MB per generation", "MB received (all)",
+                 "delivered s"], rows))
+    for design in ("per-evaluator topic", "one shared topic"):
+        mine = [r for r in records if r["design"] == design and r["transport"] == "default transports"]
+        if len(mine) > 1:
+            first, last = mine[0], mine[-1]
+            print(f"{design}: N={last['evaluators']} vs N={first['evaluators']}: bytes received "
+                  f"{last['received_mb'] / first['received_mb']:.2f}x, delivery time "
+                  f"{last['delivered_s'] / first['delivered_s']:.2f}x")
+    print(f"\nfastrtps_* segments left in /dev/shm afterwards: {len(leaks)}")
+    if a.json:
+        Path(a.json).write_text(json.dumps({"machine": machine(), "pop_per_task": a.pop_per_task,
+                                            "rounds": a.rounds, "rows": records}, indent=1))
     return 0
 
 

@@ -2,7 +2,9 @@
 
 import json
 import os
+import shutil
 import signal
+import subprocess
 import time
 
 import numpy as np
@@ -214,3 +216,32 @@ def test_isolation_defaults_keep_the_graph_on_localhost_and_a_nonzero_domain():
     spec.loader.exec_module(bringup)
     _, defaults = bringup.parse_args([])
     assert defaults.domain_id == 42 and defaults.discovery == "LOCALHOST"
+
+
+def test_bringup_reports_a_dead_evaluator_and_stops_when_none_is_left(tmp_path):
+    out = tmp_path / "run"
+    procs = Procs(ros_env(71, tmp_path), tmp_path / "logs")
+    try:
+        bringup = procs.start("bringup", [
+            "launch_scripts/bringup.py", "--tasks", "reach-v3,push-v3", "--pop-per-task", "4", "--generations", "500",
+            "--steps", "30", "--evaluators", "2", "--domain-id", "71", "--output-dir", str(out), "--quiet",
+            "--no-policy-server", "--held-out-episodes", "1",
+        ])
+        wait_for(lambda: log_generations(out / "run_log.jsonl") >= 2, 120, "generation 1", procs)
+        pids = read_json(out / "pids.json")
+        os.kill(pids["evaluator_0"], signal.SIGKILL)  # a child of our bringup: killed by its PID
+        wait_for(lambda: "evaluator_0 exited with code -9" in procs.log("bringup"), 30, "the report", procs)
+        assert bringup.poll() is None  # one evaluator is left: the run goes on
+        os.kill(pids["evaluator_1"], signal.SIGKILL)
+        code = bringup.wait(timeout=60)
+    finally:
+        procs.stop_all()
+        if shutil.which("fastdds"):  # the killed evaluators' shared-memory segments (only dead ones are removed)
+            subprocess.run(["fastdds", "shm", "clean"], capture_output=True, timeout=60)
+    log = procs.log("bringup")
+    assert code == 1, log
+    assert "error: all 2 evaluators exited; nothing is left to evaluate the run" in log
+    assert "the end of" in log and "evaluator_1.log" in log
+    for name, pid in pids.items():
+        if name != "bringup":
+            assert not os.path.exists(f"/proc/{pid}"), f"{name} (pid {pid}) still exists"
