@@ -40,6 +40,9 @@ class Lease:
     task: int = 0
     held_out: HeldOutJob | None = None
     """A held-out evaluation of one task's best policy (``individual_ids`` is then ``[job.key]``)."""
+    active_at: float = 0.0
+    """The last time this lease's evaluator said it was working on one of our leases (or ``sent_at``): the lease
+    timeout runs from here, so it follows the work however long an evaluation takes."""
 
 
 @dataclass
@@ -141,7 +144,9 @@ class Scheduler:
         self.held_out_results: dict[int, HeldOutResult] = {}
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
-    def heartbeat(self, evaluator_id: str, hostname: str, pid: int) -> Problem | None:
+    def heartbeat(self, evaluator_id: str, hostname: str, pid: int, lease_id: int = 0) -> Problem | None:
+        """An evaluator is alive; ``lease_id`` is the lease it is evaluating (0: idle). While it works on one of
+        ours, none of its leases times out (those queued behind wait their turn)."""
         if not evaluator_id or len(evaluator_id) > 256:
             return "bad_heartbeat", f"heartbeat with evaluator id {evaluator_id[:40]!r}"
         known = self.evaluator_pids.get(evaluator_id)
@@ -150,8 +155,14 @@ class Scheduler:
         elif known is not None and known != (hostname, pid):
             # the same id from a new process: whatever the old one held is gone with it
             self.withdraw(evaluator_id, f"restarted (pid {known[1]} -> {pid})")
-        self.evaluators[evaluator_id] = self.clock()
+        now = self.clock()
+        self.evaluators[evaluator_id] = now
         self.evaluator_pids[evaluator_id] = (hostname, pid)
+        current = self.leases.get(lease_id)
+        if current is not None and current.evaluator_id == evaluator_id:
+            for lease in self.leases.values():
+                if lease.evaluator_id == evaluator_id:
+                    lease.active_at = now
         return None
 
     def withdraw(self, evaluator_id: str, why: str) -> None:
@@ -180,8 +191,8 @@ class Scheduler:
         for lease in list(self.leases.values()):
             if lease.evaluator_id not in self.evaluators:
                 self._requeue(lease, f"of {lease.evaluator_id} lost: the evaluator vanished")
-            elif now - lease.sent_at > s.lease_timeout_s:
-                self._requeue(lease, f"of {lease.evaluator_id} timed out after {s.lease_timeout_s} s")
+            elif now - max(lease.sent_at, lease.active_at) > s.lease_timeout_s:
+                self._requeue(lease, f"of {lease.evaluator_id} timed out: no work on it for {s.lease_timeout_s} s")
 
     # -- work ---------------------------------------------------------------------------------------------------------
     @property

@@ -120,7 +120,8 @@ class TransportSettings:
     lease_size: int = setting(8, "most individuals per lease (smaller as a generation's queue drains)", low=1,
                               read_only=False)
     leases_per_evaluator: int = setting(2, "leases in flight per evaluator", low=1, read_only=False)
-    lease_timeout_s: float = setting(120.0, "a lease not answered in this time goes back to the queue", low=0.1,
+    lease_timeout_s: float = setting(120.0, "a lease goes back to the queue when its evaluator has not worked on "
+                                     "any of its leases for this long (the timeout follows the work)", low=0.1,
                                      read_only=False)
     evaluator_timeout_s: float = setting(5.0, "an evaluator without a heartbeat for this long is considered gone",
                                          low=0.1, read_only=False)
@@ -139,8 +140,8 @@ class TransportSettings:
 class PolicyServerSettings:
     """The policy server node."""
 
-    namespace: str = setting("amfea/policy", "prefix of the per-task observation/action topics (relative: it follows "
-                             "the node's namespace)")
+    topic_prefix: str = setting("amfea/policy", "prefix of the per-task observation/action topics (relative: it "
+                                "follows the node's namespace)")
 
 
 @dataclass(frozen=True)
@@ -149,8 +150,8 @@ class ArmSettings:
 
     task: str = setting("reach-v3", "the Metaworld task of the scene")
     max_episodes: int = setting(0, "episodes to run before the node exits; 0: forever", low=0)
-    observation_topic: str = setting("", "empty: <namespace>/<task>/observation")
-    action_topic: str = setting("", "empty: <namespace>/<task>/action")
+    observation_topic: str = setting("", "empty: amfea/policy/<task>/observation")
+    action_topic: str = setting("", "empty: amfea/policy/<task>/action")
     resend_period_s: float = setting(0.5, "repeat the observation this often until a controller answers",
                                      low=0.01)
     end_on_success: bool = setting(True, "an episode ends at its first success (as in Metaworld's evaluation); "
@@ -248,7 +249,7 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
     "evolver": tuple(s.name for s in SPECS.values()
                      if s.section in ("run", "space", "algorithm", "evaluation", "transport")),
     "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters"),
-    "policy_server": ("namespace",),
+    "policy_server": ("topic_prefix",),
     "arm_sim": ("task", "seed", "steps", "max_episodes", "observation_topic", "action_topic", "resend_period_s",
                 "end_on_success"),
 }

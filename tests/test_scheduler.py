@@ -168,6 +168,30 @@ def test_lease_timeout_requeues_and_new_settings_apply_at_once(setup):
     assert {le.individual_ids[0] for le in again} <= requeued  # requeued work goes out first
 
 
+def test_lease_timeout_follows_the_work_however_long_an_evaluation_takes(setup):
+    """An evaluator that keeps saying it works on one of our leases keeps all of its leases, for ten times the
+    timeout and more; once it goes idle without answering one, that one times out after the timeout."""
+    s = setup
+    s.sched.heartbeat("e0", "h", 1)
+    s.sched.refill()
+    working, queued = s.sched.assign()  # two leases: one being evaluated, one waiting behind it
+    for t in range(10, 700, 10):  # 690 s, the timeout is 60 s
+        s.clock.t = float(t)
+        s.sched.heartbeat("e0", "h", 1, working.lease_id)
+        s.sched.expire()
+    assert set(s.sched.leases) == {working.lease_id, queued.lease_id}
+    s.sched.accept(reply(s, working))
+    start = s.clock.t
+    s.clock.t = start + 59.0
+    s.sched.heartbeat("e0", "h", 1, 0)  # idle: it does not have the queued lease (lost, or refused)
+    s.sched.expire()
+    assert queued.lease_id in s.sched.leases
+    s.clock.t = start + 61.0
+    s.sched.heartbeat("e0", "h", 1, 0)
+    s.sched.expire()
+    assert not s.sched.leases and any("timed out" in text for _, text in s.logs)
+
+
 def test_bad_heartbeat_is_refused(setup):
     assert setup.sched.heartbeat("", "h", 1)[0] == "bad_heartbeat"
     assert setup.sched.heartbeat("x" * 300, "h", 1)[0] == "bad_heartbeat"

@@ -35,7 +35,7 @@ evolver:
     held_out_seed: 1  # seed of Metaworld's held-out goal sets (gym.make_vec(..., seed=...))
     lease_size: 8  # most individuals per lease (smaller as a generation's queue drains)
     leases_per_evaluator: 2  # leases in flight per evaluator
-    lease_timeout_s: 120.0  # a lease not answered in this time goes back to the queue
+    lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)
     evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
     linger_s: 2.0  # the evolver stays up this long after the run, serving latched topics
     peer_check_s: 3.0  # a starting evolver watches the graph this long for another evolver in its namespace, and refuses to start if there is one (0: no check)
@@ -49,14 +49,14 @@ evaluator:
     max_parameters: 67108864  # evaluator node: most float32 values one lease may carry; larger leases are rejected unread
 policy_server:
   ros__parameters:
-    namespace: "amfea/policy"  # prefix of the per-task observation/action topics (relative: it follows the node's namespace)
+    topic_prefix: "amfea/policy"  # prefix of the per-task observation/action topics (relative: it follows the node's namespace)
 arm_sim:
   ros__parameters:
     task: "reach-v3"  # the Metaworld task of the scene
     seed: 0  # seed of the run: the engine's generator, fixed goals and goal draws derive from it
     steps: 150  # S, steps per episode (Table II: 200)
     max_episodes: 0  # episodes to run before the node exits; 0: forever
-    observation_topic: ""  # empty: <namespace>/<task>/observation
-    action_topic: ""  # empty: <namespace>/<task>/action
+    observation_topic: ""  # empty: amfea/policy/<task>/observation
+    action_topic: ""  # empty: amfea/policy/<task>/action
     resend_period_s: 0.5  # repeat the observation this often until a controller answers
     end_on_success: true  # an episode ends at its first success (as in Metaworld's evaluation); false: it always runs `steps` steps

@@ -76,7 +76,7 @@ class EvolverNode(Node):
 
     # -- input --------------------------------------------------------------------------------------------------------
     def on_status(self, msg) -> None:
-        problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid)
+        problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id))
         if problem:
             return self.health.reject(*problem)
         if msg.evaluator_id not in self.pub_work:

@@ -34,7 +34,7 @@ class PolicyServerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("policy_server")
-        self.namespace = declare_settings(self, "policy_server").policy_server.namespace.rstrip("/")
+        self.prefix = declare_settings(self, "policy_server").policy_server.topic_prefix.rstrip("/")
         self.policies: dict[int, tuple[MLPPolicy, object]] = {}
         self.tasks: list[str] = []
         self.streams: dict[int, tuple] = {}
@@ -59,13 +59,13 @@ class PolicyServerNode(Node):
             if k in self.streams:
                 continue
             slug = task_slug(task, k, tasks.count(task) > 1)
-            pub = self.create_publisher(Float32MultiArray, f"{self.namespace}/{slug}/action", qos.STREAM)
+            pub = self.create_publisher(Float32MultiArray, f"{self.prefix}/{slug}/action", qos.STREAM)
             sub = self.create_subscription(
-                Float32MultiArray, f"{self.namespace}/{slug}/observation",
+                Float32MultiArray, f"{self.prefix}/{slug}/observation",
                 lambda m, k=k: self.on_observation(k, m), qos.STREAM,
             )
             self.streams[k] = (pub, sub)
-        self.get_logger().info(f"serving {len(tasks)} tasks under {self.namespace}/<task>/{{observation,action}}")
+        self.get_logger().info(f"serving {len(tasks)} tasks under {self.prefix}/<task>/{{observation,action}}")
 
     def on_best(self, msg) -> None:
         arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
