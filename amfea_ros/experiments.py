@@ -65,7 +65,8 @@ class Run:
     variant: str = "adaptive"
     seed: int = 0
     early_success_bonus: float = 0.0
-    rmp_update: str = "symmetric"
+    rmp_update: str | None = None  # None: the default's (or the preset's)
+    preset: str | None = None  # a settings preset (amfea_ros/settings.py), applied before the run's own values
     pop_per_task: int | None = None  # overrides of the budget
     generations: int | None = None
     episodes: int | None = None
@@ -104,6 +105,11 @@ def _rq1r_runs(seeds=range(3)) -> tuple[Run, ...]:
                      rmp_update=u, **RANDOM) for s in seeds for u in ("symmetric", "reference"))
 
 
+def _network_runs(seeds=range(3)) -> tuple[Run, ...]:
+    return tuple(Run(f"{name}_s{s}", "MT10", seed=s, preset=preset, **RANDOM) for s in seeds
+                 for name, preset in (("default", None), ("reference", "reference")))
+
+
 EXPERIMENTS = {
     "rq1": Experiment("rq1", "RQ1: five tasks twice each (K = 10): which tasks help which, per layer",
                       (Run("twins", ",".join(RQ1_TASKS)),)),
@@ -122,6 +128,10 @@ EXPERIMENTS = {
     "rq4r": Experiment("rq4r", "RQ4 on randomized goals (MT-10-R, as the paper's Table VI), held-out success: "
                                "the variants at an equal env-step budget, adaptive and improved under both RMP "
                                "updates, 5 seeds", _rq4r_runs(), ()),
+    "network": Experiment("network", "The default network and search (tanh, genes near the box centre, symmetric "
+                                     "RMP update) against the authors' (--preset reference: ReLU hidden, linear "
+                                     "output clipped, genes uniform over the box, directional RMP update), "
+                                     "randomized goals, held-out success, 3 seeds", _network_runs(), ()),
     "ladder": Experiment("ladder", "Budget ladder: MT10 fixed goals, return fitness and early-success bonus",
                          (Run("return", "MT10"), Run("bonus", "MT10", early_success_bonus=10.0))),
     "generalization": Experiment(
@@ -157,7 +167,8 @@ def run_args(run: Run, budget: Budget, out: Path, workers: int) -> list[str]:
             "--pop-per-task", str(run.pop_per_task or budget.pop_per_task),
             "--generations", str(generations(run, budget)), "--steps", str(budget.steps),
             "--episodes", str(episodes), "--early-success-bonus", str(run.early_success_bonus),
-            "--rmp-update", run.rmp_update,
+            *(["--rmp-update", run.rmp_update] if run.rmp_update else []),
+            *(["--preset", run.preset] if run.preset else []),
             "--held-out-episodes", str(budget.held_out_episodes), "--held-out-every", str(budget.held_out_every),
             "--output-dir", str(out), "--checkpoint-every", "10", "--resume", "--workers", str(workers)]
     return args
@@ -238,7 +249,7 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
             for task, succ, fit in zip(s["tasks"], s["best_success"], s["best_fitness"]):
                 writer.writerow([run_name, task, succ, round(fit, 2), s["generations"], s["env_steps"],
                                  round(s["wall_s"], 1)])
-    if name in ("rq4", "rq4r"):
+    if name in ("rq4", "rq4r", "network"):
         payload["table"] = rq4_table(summaries)
     if name in ("rq1", "rq1r"):
         payload["twin_separation"] = {n: twin_separation(run_dir(root, name, budget_name, r))
@@ -383,6 +394,10 @@ def markdown_tables(budget: str, docs: Path) -> str:
     rq4r = load("rq4r")
     if rq4r and rq4r.get("table"):
         out.append(rq4r_markdown(rq4r, budget))
+    network = load("network")
+    if network and network.get("table"):
+        out.append(rq4r_markdown(network, budget, f"Network and search: the defaults against the authors' "
+                                 f"(--preset reference), randomized goals ({budget})", baseline="default"))
     rq1r = load("rq1r")
     if rq1r and rq1r.get("twin_separation"):
         out.append(rq1r_markdown(rq1r, budget))
@@ -443,10 +458,11 @@ def _inside_spread(a: dict, b: dict, key: str = "held_out") -> tuple[float, floa
     return diff, se
 
 
-def rq4r_markdown(rq4r: dict, budget: str) -> str:
+def rq4r_markdown(rq4r: dict, budget: str, title: str | None = None, baseline: str = "adaptive") -> str:
     rows = [r for r in rq4r["table"] if "held_out_mean" in r]
-    out = [f"### RQ4 on randomized goals: held-out success of the variants ({budget}, MT-10-R, equal env steps; "
-           "paper's Table VI beside)\n",
+    title = title or (f"RQ4 on randomized goals: held-out success of the variants ({budget}, MT-10-R, equal env "
+                      "steps; paper's Table VI beside)")
+    out = [f"### {title}\n",
            "| runs | variant | RMP update | seeds | held-out success mean ± std | min–max | "
            "training success mean ± std | env steps per run | paper (MT-10-R) |",
            "|---|---|---|---|---|---|---|---|---|"]
@@ -457,16 +473,16 @@ def rq4r_markdown(rq4r: dict, budget: str) -> str:
                    f"{100 * r['held_out_std']:.0f} | {_pct(r['held_out_min'])}–{_pct(r['held_out_max'])} | "
                    f"{_pct(r['mean'])} ± {100 * r['std']:.0f} | {r['env_steps']:,} | "
                    f"{'—' if paper is None else f'{paper}%'} |")
-    base = next((r for r in rows if r["group"] == "adaptive"), None)
+    base = next((r for r in rows if r["group"] == baseline), None)
     if base:
-        out.append("\nEach difference from `adaptive` in held-out success, with its standard error over seeds "
+        out.append(f"\nEach difference from `{baseline}` in held-out success, with its standard error over seeds "
                    "(a difference under two standard errors is inside the spread):\n")
         for r in rows:
             if r is base:
                 continue
             diff, se = _inside_spread(r, base)
             verdict = "inside the spread" if abs(diff) < 2 * se or se == 0 and diff == 0 else (
-                "better than adaptive" if diff > 0 else "worse than adaptive")
+                f"better than {baseline}" if diff > 0 else f"worse than {baseline}")
             out.append(f"- {r['group']}: {100 * diff:+.1f} points (standard error {100 * se:.1f}): {verdict}.")
     out.append("")
     return "\n".join(out)

@@ -12,7 +12,8 @@ from amfea_ros.policy.torch_export import export_torchscript, to_torch  # noqa: 
 @pytest.mark.parametrize(
     "task,activation,dtype,spread",
     [("reach-v3", "tanh", np.float32, 0.05), ("door-open-v3", "relu", np.float32, 0.05),
-     ("door-open-v3", "tanh", np.float64, 0.3), ("push-v3", "relu", np.float64, 0.3)],
+     ("door-open-v3", "tanh", np.float64, 0.3), ("push-v3", "relu", np.float64, 0.3),
+     ("push-v3", "relu_linear", np.float64, 0.5), ("reach-v3", "relu_linear", np.float32, 0.5)],
 )
 def test_torch_matches_numpy_forward(tmp_path, task, activation, dtype, spread):
     """float32 with weights of evolved size (+-0.1), float64 with any weights: agreement to 1e-6."""
@@ -34,6 +35,19 @@ def test_torch_matches_numpy_forward(tmp_path, task, activation, dtype, spread):
     with torch.no_grad():
         np.testing.assert_allclose(loaded(torch.from_numpy(obs)).numpy(), expected, atol=1e-6)
     np.testing.assert_allclose(policy(obs[0]), expected[0], atol=1e-6)
+
+
+def test_relu_linear_is_relu_hidden_layers_and_a_linear_output_clipped_to_the_action_box():
+    arch = (39, 16, 4)
+    rng = np.random.default_rng(2)
+    params = rng.normal(size=param_count(arch))
+    w1, b1 = params[: 16 * 39].reshape(16, 39), params[16 * 39 : 16 * 40]
+    w2, b2 = params[16 * 40 : 16 * 40 + 64].reshape(4, 16), params[16 * 40 + 64 :]
+    obs = rng.normal(size=(50, 39))
+    raw = np.maximum(obs @ w1.T + b1, 0.0) @ w2.T + b2
+    got = MLPPolicy(arch, params, "relu_linear", np.float64)(obs)
+    np.testing.assert_allclose(got, np.clip(raw, -1, 1), rtol=1e-12)
+    assert np.any(np.abs(raw) > 1) and np.any((np.abs(raw) < 0.9) & (np.abs(raw) > 0.1))  # both regimes seen
 
 
 def test_policy_rejects_bad_parameters():

@@ -102,6 +102,10 @@ def test_presets_use_table_ii_values():
     assert (cfg.rmp_init, cfg.rmp_min, cfg.rmp_max, cfg.alpha, cfg.beta, cfg.sbx_eta, cfg.mutation_eta) == (
         0.8, 0.15, 0.95, 0.01, 0.1, 2.0, 5.0)
     assert paper.algorithm.pop_per_task == 60
+    reference = Settings.from_flat(PRESETS["reference"])  # the authors' code, at the demo budget
+    assert (reference.space.activation, reference.algorithm.init_weight_scale, reference.algorithm.sbx_variant,
+            reference.algorithm.rmp_update) == ("relu_linear", 0.0, "authors", "reference")
+    assert reference.algorithm.pop_per_task == AMFEAConfig().pop_per_task
 
 
 def test_every_table_ii_constant_is_a_ros_parameter_of_the_evolver():

@@ -8,7 +8,7 @@ evolver:
     checkpoint_every: 10  # checkpoint every N generations (and always at the end and on a stop)
     resume: false  # continue from the output directory's checkpoint when there is one
     shared_layers: -1  # phi_sh, leading layer positions shared by all tasks; -1: every position
-    activation: "tanh"  # hidden and output activation of the policy MLP
+    activation: "tanh"  # activations of the policy MLP: tanh (hidden and output) | relu (hidden; tanh output) | relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code)
     pop_per_task: 10  # P_k, individuals per task (Table II: 60)
     generations: 60  # maxGen, generations after the initial population (Table II: 1000; 600 in RQ1)
     variant: "adaptive"  # adaptive (A-MFEA-RL) | no_transfer | full_transfer | mfea (classic MFEA, scalar rmp) | improved (adaptive + success-first selection, clone removal, mutation of every child)

@@ -1,4 +1,6 @@
-"""The policy MLP evaluated in rollouts: dense layers, a hidden activation, tanh on the output (actions in [-1, 1])."""
+"""The policy MLP evaluated in rollouts: dense layers, a hidden activation, and an output in the action box [-1, 1]:
+tanh (``tanh``, ``relu``) or linear clipped to the box (``relu_linear``, the authors' network: ReLU hidden layers and
+a linear output, the env clipping the action)."""
 
 from __future__ import annotations
 
@@ -6,7 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-ACTIVATIONS = ("tanh", "relu")
+ACTIVATIONS = ("tanh", "relu", "relu_linear")
 
 
 def layer_shapes(architecture: Sequence[int]) -> list[tuple[int, int]]:
@@ -24,7 +26,8 @@ class MLPPolicy:
     Args:
         architecture: layer widths ``(n_in, h1, ..., n_out)``.
         params: flat parameters, ``param_count(architecture)`` values.
-        activation: hidden activation, ``tanh`` or ``relu``; the output layer always uses tanh.
+        activation: ``tanh`` (hidden and output), ``relu`` (hidden; tanh output) or ``relu_linear`` (ReLU hidden, linear
+            output clipped to [-1, 1]).
         dtype: arithmetic precision; float32 (the default) is the fast rollout path.
     """
 
@@ -66,7 +69,7 @@ class MLPPolicy:
         for i, (wt, b) in enumerate(self.layers):
             x = x @ wt + b
             if i == last:
-                x = np.tanh(x)
+                x = np.clip(x, -1.0, 1.0) if self.activation == "relu_linear" else np.tanh(x)
             elif self.activation == "tanh":
                 x = np.tanh(x)
             else:

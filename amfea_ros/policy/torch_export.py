@@ -24,7 +24,10 @@ def to_torch(architecture: Sequence[int], params: np.ndarray, activation: str = 
             linear.weight.copy_(torch.from_numpy(np.ascontiguousarray(wt.T)))
             linear.bias.copy_(torch.from_numpy(b))
         modules.append(linear)
-        modules.append(nn.Tanh() if i == last or activation == "tanh" else nn.ReLU())
+        if i == last:
+            modules.append(nn.Hardtanh(-1.0, 1.0) if activation == "relu_linear" else nn.Tanh())
+        else:
+            modules.append(nn.Tanh() if activation == "tanh" else nn.ReLU())
     return nn.Sequential(*modules).eval()
 
 
