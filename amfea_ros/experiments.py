@@ -215,8 +215,17 @@ def run_summary(out: Path) -> dict:
         "held_out_episodes": last.get("held_out_episodes", 0),
         "held_out_curve": [[r["env_steps_total"], r["held_out_success"], r["held_out_episodes"]]
                            for r in records if "held_out_success" in r],
-        "config": {k: config[k] for k in ("run", "space", "algorithm", "evaluation") if k in config},
+        "config": relabel({k: config[k] for k in ("run", "space", "algorithm", "evaluation") if k in config}),
     }
+
+
+def relabel(config: dict) -> dict:
+    """Runs made before the SBX operator was corrected (their config has no ``rmp_update``, which came with the
+    correction) ran the two-spread operator, then called ``authors`` and now ``independent``."""
+    algorithm = config.get("algorithm", {})
+    if "rmp_update" not in algorithm and algorithm.get("sbx_variant") == "authors":
+        config = {**config, "algorithm": {**algorithm, "sbx_variant": "independent", "rmp_update": "symmetric"}}
+    return config
 
 
 def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
@@ -321,14 +330,21 @@ PAPER_TABLE_III = {"reach-v3": (86.3, 86.6), "drawer-close-v3": (100, 100), "but
                    "door-open-v3": (100, 100), "window-close-v3": (100, 100)}
 """Success (%) of A-MFEA-RL in RQ1, twin #1 and #2 (the paper's Table III)."""
 PAPER_TABLE_A1 = {  # A-MFEA-RL (column C): MT-10, MT-10-R
-    "reach-v3": (100, 98), "push-v3": (100, 59), "pick-place-v3": (0, 0), "door-open-v3": (100, 100),
+    "reach-v3": (100, 91), "push-v3": (100, 59), "pick-place-v3": (0, 0), "door-open-v3": (100, 100),
     "drawer-open-v3": (100, 99), "drawer-close-v3": (100, 100), "button-press-topdown-v3": (100, 91),
     "peg-insert-side-v3": (0, 0), "window-open-v3": (100, 99), "window-close-v3": (100, 100),
 }
-"""Success (%) per MT10 task of A-MFEA-RL in the paper's Table A.1 (its reach entries are misaligned in the text;
-read as 100 / 98). Averages: 80.0 (MT-10), 73.9 (MT-10-R); MT-50: 60.0, MT-50-R: 59.7."""
+"""Success (%) per MT10 task of A-MFEA-RL in the paper's Table A.1. The text's rows are shifted around push and
+reach: reach's values (100 / 91) stand on the row labelled push-wall; 91 is the value the printed column average
+73.9 needs, and the one in the authors' results file. Averages: 80.0 (MT-10), 73.9 (MT-10-R); MT-50: 60.0,
+MT-50-R: 59.7 (tests/test_paper_constants.py checks them against the paper's text)."""
+PAPER_AVERAGES_A1 = {"MT-10": 80.0, "MT-10-R": 73.9}
 PAPER_TABLE_VI = {"no_transfer": 73.2, "full_transfer": 63.4, "mfea": 63.1, "adaptive": 73.9}
-"""Mean success (%) on MT-10-R in the paper's Table VI."""
+"""Mean success (%) on MT-10-R in the paper's Table VI, as labelled there. The authors' own results file
+(results.csv of their repository) has the two fixed-rmp columns the other way round: MT-10-R-FULL1 (rmp 1, full
+transfer) 73.2 and MT-10-R-FULL0 (rmp 0, no transfer) 63.4; MFEA 63 (63.1 in the table)."""
+AUTHORS_RESULTS_MT10R = {"full_transfer": 73.2, "no_transfer": 63.4, "mfea": 63.0, "adaptive": 73.9}
+"""The same averages as the authors' results file labels them."""
 PAPER_TABLE_VII = {"single": (0.36, 23.53), "mt10": (4.2, 216.9), "mt50": (19.5, 1036.3)}
 """train_time, eval_time (s per generation) in the paper's Table VII (56 cores, E = 300, S = 200)."""
 
@@ -337,10 +353,12 @@ def _pct(x) -> str:
     return "—" if x is None else f"{100 * x:.0f}%"
 
 
-def markdown_tables(budget: str, docs: Path) -> str:
-    """The tables of docs/results.md, from the summaries ``report`` wrote."""
+def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None) -> str:
+    """The tables of docs/results.md, from the summaries ``report`` wrote (only those of ``only`` if given)."""
     def load(name):
         path = docs / "results" / f"{name}_{budget}.json"
+        if only is not None and name not in only:
+            return None
         return json.loads(path.read_text()) if path.exists() else None
 
     out = []
@@ -464,15 +482,19 @@ def rq4r_markdown(rq4r: dict, budget: str, title: str | None = None, baseline: s
                       "steps; paper's Table VI beside)")
     out = [f"### {title}\n",
            "| runs | variant | RMP update | seeds | held-out success mean ± std | min–max | "
-           "training success mean ± std | env steps per run | paper (MT-10-R) |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "training success mean ± std | env steps per run | paper, Table VI (MT-10-R) | authors' results file |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        paper = PAPER_TABLE_VI.get(r["variant"]) if r["group"] == r["variant"] else None
+        same = r["group"] == r["variant"]
+        paper = PAPER_TABLE_VI.get(r["variant"]) if same else None
+        authors = AUTHORS_RESULTS_MT10R.get(r["variant"]) if same else None
         update = r["rmp_update"] if r["variant"] in ("adaptive", "improved") else "—"
         out.append(f"| {r['group']} | {r['variant']} | {update} | {r['seeds']} | {_pct(r['held_out_mean'])} ± "
                    f"{100 * r['held_out_std']:.0f} | {_pct(r['held_out_min'])}–{_pct(r['held_out_max'])} | "
                    f"{_pct(r['mean'])} ± {100 * r['std']:.0f} | {r['env_steps']:,} | "
-                   f"{'—' if paper is None else f'{paper}%'} |")
+                   f"{'—' if paper is None else f'{paper}%'} | {'—' if authors is None else f'{authors}%'} |")
+    out.append("\nThe paper's Table VI and the authors' results file label the two fixed-rmp columns the other way "
+               "round (no transfer 73.2 / full transfer 63.4 in the table, FULL0 63.4 / FULL1 73.2 in the file).")
     base = next((r for r in rows if r["group"] == baseline), None)
     if base:
         out.append(f"\nEach difference from `{baseline}` in held-out success, with its standard error over seeds "
@@ -513,13 +535,29 @@ def rq1r_markdown(rq1r: dict, budget: str) -> str:
     return "\n".join(out)
 
 
+BLOCK = re.compile(r"(<!-- tables:(?P<budget>\w+)(?::(?P<only>[\w,]+))? -->\n)(.*?)(<!-- /tables -->)", re.S)
+"""A generated block of docs/results.md: ``<!-- tables:<budget>[:<experiment>,...] -->`` ... ``<!-- /tables -->``."""
+
+
+def regenerate(text: str, docs: Path) -> str:
+    """``text`` with every generated block replaced by the tables of its budget (and experiments) from the
+    committed summaries: what ``tables --write`` writes and tests/test_experiments.py checks."""
+    def block(m: re.Match) -> str:
+        only = tuple(m.group("only").split(",")) if m.group("only") else None
+        return f"{m.group(1)}\n{markdown_tables(m.group('budget'), docs, only)}\n{m.group(5)}"
+
+    return BLOCK.sub(block, text)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list")
-    t = sub.add_parser("tables", help="print the markdown tables of docs/results.md for one budget")
+    t = sub.add_parser("tables", help="print the markdown tables of docs/results.md for one budget, or with --write "
+                                      "regenerate every generated block of docs/results.md")
     t.add_argument("--budget", default="smoke", choices=sorted(BUDGETS))
     t.add_argument("--docs", default="docs")
+    t.add_argument("--write", action="store_true", help="rewrite the generated blocks of <docs>/results.md")
     for command in ("run", "report"):
         c = sub.add_parser(command)
         c.add_argument("experiment", choices=sorted(EXPERIMENTS))
@@ -536,7 +574,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"budget {n}: {vars(b)}")
         return 0
     if a.command == "tables":
-        print(markdown_tables(a.budget, Path(a.docs)))
+        if a.write:
+            path = Path(a.docs) / "results.md"
+            path.write_text(regenerate(path.read_text(), Path(a.docs)))
+            print(path)
+        else:
+            print(markdown_tables(a.budget, Path(a.docs)))
         return 0
     if a.command == "run":
         execute(a.experiment, a.budget, Path(a.root), a.workers, a.only)

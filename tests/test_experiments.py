@@ -1,6 +1,7 @@
 """The experiment commands at the ``tiny`` budget (the slice of the smoke ladder the suite can afford)."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -28,3 +29,16 @@ def test_rq4_runs_every_variant_at_an_equal_budget_and_reports(tmp_path, capsys)
     main(["run", "rq4", "--budget", "tiny", "--root", str(root), "--docs", str(docs), "--workers", "0",
           "--only", "adaptive_s0"])
     assert "complete, skipped" in capsys.readouterr().out  # finished runs are not run again
+
+
+def test_results_tables_are_generated_from_the_committed_summaries():
+    """Every table of docs/results.md sits in a generated block and equals what ``python -m amfea_ros.experiments
+    tables --write`` makes from docs/results/*.json."""
+    from amfea_ros.experiments import BLOCK, regenerate
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    text = (docs / "results.md").read_text()
+    assert len(BLOCK.findall(text)) >= 3
+    assert regenerate(text, docs) == text, "run: python -m amfea_ros.experiments tables --write"
+    outside = BLOCK.sub("", text)
+    assert not [line for line in outside.splitlines() if line.startswith("|")], "a table outside a generated block"
