@@ -12,6 +12,9 @@ import time
 from pathlib import Path
 
 SHM_PROFILE = Path(__file__).resolve().parent / "transport" / "fastdds_shm.xml"
+DEFAULT_PROFILE = Path(__file__).resolve().parent / "transport" / "fastdds_default.xml"
+"""Fast DDS's built-in transports with a 100 ms writer heartbeat (see the file); used unless the environment
+names another profile."""
 STOP_GRACE_S = 5.0
 
 
@@ -23,6 +26,8 @@ def ros_environment(domain_id: int, discovery: str, log_dir: str | os.PathLike, 
     env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; the discovery range replaces it
     if shm:
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(SHM_PROFILE)
+    else:
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(DEFAULT_PROFILE))
     return env
 
 

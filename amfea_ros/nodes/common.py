@@ -29,9 +29,13 @@ DEFAULT_DISCOVERY = "LOCALHOST"
 
 
 def isolation_defaults(env=os.environ) -> tuple[str, str]:
-    """Fill in the suite's domain and discovery range where the environment leaves them unset; returns both."""
+    """Fill in the suite's domain and discovery range (and its Fast DDS profile) where the environment leaves them
+    unset; returns domain and range."""
+    from ..processes import DEFAULT_PROFILE
+
     env.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY)
+    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(DEFAULT_PROFILE))
     return env["ROS_DOMAIN_ID"], env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
 
 

@@ -1,6 +1,7 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- Optional Fast DDS profile: a large shared-memory transport for genotype batches between processes of one host
-     (UDPv4 kept for other hosts). Each participant maps a 100 MB segment in /dev/shm.
+     (UDPv4 kept for other hosts). Each participant maps a 100 MB segment in /dev/shm. Reliable writers announce
+     every 100 ms, as in fastdds_default.xml.
      Use: FASTRTPS_DEFAULT_PROFILES_FILE=<this file>, or bringup.py --shm. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -24,4 +25,9 @@
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
+  <data_writer profile_name="amfea_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>
