@@ -95,8 +95,7 @@ def _rq4r_runs(seeds=range(5)) -> tuple[Run, ...]:
     runs = []
     for s in seeds:
         runs += [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, **RANDOM) for v in VARIANT_ORDER]
-        runs += [Run(f"{v}_reference_s{s}", "MT10", variant=v, seed=s, rmp_update="reference", **RANDOM)
-                 for v in ("adaptive", "improved")]
+        runs.append(Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM))
     return tuple(runs)
 
 
@@ -126,8 +125,8 @@ EXPERIMENTS = {
                                "RMP updates, 3 seeds: do the learned RMP and the transfers favour twin pairs?",
                        _rq1r_runs(), ("twins_s0", "twins_reference_s0")),
     "rq4r": Experiment("rq4r", "RQ4 on randomized goals (MT-10-R, as the paper's Table VI), held-out success: "
-                               "the variants at an equal env-step budget, adaptive and improved under both RMP "
-                               "updates, 5 seeds", _rq4r_runs(), ()),
+                               "the variants at an equal env-step budget, adaptive under both RMP updates, "
+                               "5 seeds", _rq4r_runs(), ()),
     "network": Experiment("network", "The default network and search (tanh, genes near the box centre, symmetric "
                                      "RMP update) against the authors' (--preset reference: ReLU hidden, linear "
                                      "output clipped, genes uniform over the box, directional RMP update), "
