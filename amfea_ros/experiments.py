@@ -259,6 +259,15 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
                                  round(s["wall_s"], 1)])
     if name in ("rq4", "rq4r", "network"):
         payload["table"] = rq4_table(summaries)
+    if name == "generalization" and summaries:
+        try:
+            from .figures import held_out_curves
+
+            figures_dir.mkdir(parents=True, exist_ok=True)
+            held_out_curves({n: s["held_out_curve"] for n, s in summaries.items() if not re.search(r"_s\d+$", n)},
+                            figures_dir / "held_out_curve.png", f"{name} {budget_name}: held-out success")
+        except ImportError:
+            pass
     if name in ("rq1", "rq1r"):
         payload["twin_separation"] = {n: twin_separation(run_dir(root, name, budget_name, r))
                                       for r in experiment.runs for n in [r.name] if n in summaries}

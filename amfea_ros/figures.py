@@ -203,3 +203,31 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+PAPER_MT10R = (600 * 1001 * 300 * 200, 0.739)
+"""The paper's MT-10-R point: env steps (600 individuals x 1001 evaluated generations x E 300 x S 200) and
+A-MFEA-RL's success (Table VI)."""
+
+
+def held_out_curves(curves: dict[str, list], path: Path, title: str = "") -> None:
+    """Held-out success against training env steps (log scale) for several runs, with the paper's MT-10-R point.
+    ``curves`` maps a run name to its ``[[env_steps, held_out_success, episodes], ...]``."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    for name, points in curves.items():
+        if points:
+            xs, ys = [p[0] for p in points], [p[1] for p in points]
+            ax.plot(xs, ys, marker="o", ms=3, lw=1.2, label=name)
+    ax.scatter([PAPER_MT10R[0]], [PAPER_MT10R[1]], marker="*", s=160, color="k", zorder=5,
+               label="paper, MT-10-R (its own success measure)")
+    ax.set_xscale("log")
+    ax.set_ylim(-0.02, 1.0)
+    ax.set_xlabel("training env steps")
+    ax.set_ylabel("held-out success (Metaworld's evaluation)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(title or "Held-out success against env steps")
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)

@@ -12,6 +12,7 @@ last result); generation 0, which builds the envs, is left out. Runs alternate, 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -53,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--domain-id", type=int, default=90)
     p.add_argument("--shm", action="store_true", help="bringup with the large shared-memory profile")
+    p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     a = p.parse_args(argv)
     rates = {"bare": [], "ros": []}
     whole = {"bare": [], "ros": []}
@@ -81,6 +83,12 @@ def main(argv: list[str] | None = None) -> int:
                 rows))
     print(f"\nROS / bare: {rows[1][2] / rows[0][2]:.3f} (eval phase), {rows[1][4] / rows[0][4]:.3f} (incl. train); "
           "target >= 0.95")
+    if a.json:
+        Path(a.json).write_text(json.dumps({
+            "machine": machine(), "tasks": a.tasks, "pop_per_task": a.pop_per_task, "steps": a.steps,
+            "generations": a.generations, "evaluators": a.evaluators, "repeats": a.repeats, "shm": a.shm,
+            "rates": rates, "whole": whole, "median_rate": {n: median(rates[n]) for n in rates},
+            "ratio_eval_phase": rows[1][2] / rows[0][2], "ratio_incl_train": rows[1][4] / rows[0][4]}, indent=1))
     return 0
 
 
