@@ -370,6 +370,8 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
         return json.loads(path.read_text()) if path.exists() else None
 
     out = []
+    if only is not None and "budgets" in only:
+        out.append(budgets_markdown())
     rq1 = load("rq1")
     if rq1 and "twins" in rq1["runs"]:
         s = rq1["runs"]["twins"]
@@ -467,13 +469,35 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
     ladder = load("ladder")
     if ladder:
         out.append(f"### Budget ladder: MT10 fixed goals ({budget})\n")
-        out.append("| fitness | mean best success | tasks solved | generations | env steps | wall s |")
-        out.append("|---|---|---|---|---|---|")
+        out.append("| fitness | mean best success (training) | tasks solved | solved | generations | env steps | "
+                   "evolution s |")
+        out.append("|---|---|---|---|---|---|---|")
         for name, s in ladder["runs"].items():
             label = "median return (paper)" if name == "return" else "return + early-success bonus 10"
+            solved = ", ".join(t.removesuffix("-v3") for t, v in zip(s["tasks"], s["best_success"]) if v > 0)
             out.append(f"| {label} | {_pct(s['mean_best_success'])} | {sum(v > 0 for v in s['best_success'])}/10 | "
-                       f"{s['generations']} | {s['env_steps']:,} | {s['wall_s']:.0f} |")
+                       f"{solved} | {s['generations']} | {s['env_steps']:,} | {s['wall_s']:.0f} |")
         out.append("")
+    return "\n".join(out)
+
+
+PAPER_MT10R_STEPS = 600 * 1001 * 300 * 200
+"""The paper's MT-10-R budget: 600 individuals (P_k 60 x 10 tasks), 1001 evaluated generations, E 300 x S 200."""
+
+
+def budgets_markdown() -> str:
+    """The budgets against the paper's: env steps of one MT10 run with fixed goals (P_k x K x (generations + 1) x
+    S x E; a randomized-goal run of half the generations costs the same) and per evaluated individual."""
+    out = ["| budget | P_k | generations | S | E | env steps per MT10 run | paper's MT-10-R ÷ this | "
+           "env steps per evaluation | paper's (E 300 × S 200) ÷ this |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, b in BUDGETS.items():
+        if name == "tiny":
+            continue
+        run = 10 * b.pop_per_task * (b.generations + 1) * b.steps * b.episodes
+        per = b.steps * b.episodes
+        out.append(f"| {name} | {b.pop_per_task} | {b.generations} | {b.steps} | {b.episodes} | {run:,} | "
+                   f"{PAPER_MT10R_STEPS / run:,.0f} | {per:,} | {300 * 200 / per:,.0f} |")
+    out.append(f"\nThe paper's MT-10-R run: 600 × 1001 × 300 × 200 = {PAPER_MT10R_STEPS:.2e} env steps.\n")
     return "\n".join(out)
 
 
