@@ -372,6 +372,8 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
     out = []
     if only is not None and "budgets" in only:
         out.append(budgets_markdown())
+    if only is not None and "commands" in only:
+        out.append(commands_markdown(budget, docs))
     rq1 = load("rq1")
     if rq1 and "twins" in rq1["runs"]:
         s = rq1["runs"]["twins"]
@@ -499,6 +501,20 @@ def budgets_markdown() -> str:
                    f"{PAPER_MT10R_STEPS / run:,.0f} | {per:,} | {300 * 200 / per:,.0f} |")
     out.append(f"\nThe paper's MT-10-R run: 600 × 1001 × 300 × 200 = {PAPER_MT10R_STEPS:.2e} env steps.\n")
     return "\n".join(out)
+
+
+def commands_markdown(budget: str, docs: Path) -> str:
+    """One row per experiment with committed results at ``budget``: its command, runs and evolution time."""
+    out = ["| experiment | command | runs | evolution time here, all runs |", "|---|---|---|---|"]
+    for name, experiment in EXPERIMENTS.items():
+        path = docs / "results" / f"{name}_{budget}.json"
+        if not path.exists():
+            continue
+        runs = json.loads(path.read_text())["runs"]
+        wall = sum(s["wall_s"] for s in runs.values())
+        out.append(f"| {name} | `python -m amfea_ros.experiments run {name} --budget {budget}` | "
+                   f"{len(runs)} of {len(experiment.runs)}: {', '.join(runs)} | {wall / 60:.1f} min |")
+    return "\n".join(out) + "\n"
 
 
 def _inside_spread(a: dict, b: dict, key: str = "held_out") -> tuple[float, float]:

@@ -42,3 +42,15 @@ def test_results_tables_are_generated_from_the_committed_summaries():
     assert regenerate(text, docs) == text, "run: python -m amfea_ros.experiments tables --write"
     outside = BLOCK.sub("", text)
     assert not [line for line in outside.splitlines() if line.startswith("|")], "a table outside a generated block"
+
+
+def test_performance_tables_are_generated_from_the_committed_benchmark_results():
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("bench_report", root / "benchmarks" / "report.py")
+    report = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(report)
+    text = (root / "docs" / "performance.md").read_text()
+    assert len(report.BLOCK.findall(text)) == 3
+    assert report.regenerate(text) == text, "run: python benchmarks/report.py"
