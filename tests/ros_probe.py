@@ -6,6 +6,7 @@
     python tests/ros_probe.py goals TASK N SEED OUT.json TIMEOUT
         # drive the arm with Metaworld's scripted expert over its topics, refuse-test two bad goals, then command
         # N random goals from the task's goal space and record each episode's goal and success
+    python tests/ros_probe.py diagnostics OUT.json TIMEOUT NAME  # the first WARN status named NAME on /diagnostics
 """
 
 import json
@@ -149,6 +150,26 @@ def goals(task, n, seed, out_path, timeout):
             "goal_out_of_space", "goal_frame")}}, f)
 
 
+def diagnostics(out_path, timeout, name):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    node = rclpy.create_node("probe_diagnostics")
+    found = []
+
+    def on_diag(m):
+        for status in m.status:
+            if status.name == name and status.level == DiagnosticStatus.WARN and not found:
+                found.append({"level": "WARN", "message": status.message})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos.STATUS)
+    print("ready", flush=True)
+    deadline = time.monotonic() + timeout
+    while not found and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    with open(out_path, "w") as f:
+        json.dump(found[0] if found else {"level": None, "message": ""}, f)
+
+
 if __name__ == "__main__":
     rclpy.init()
     mode, *args = sys.argv[1:]
@@ -159,6 +180,8 @@ if __name__ == "__main__":
             serve(args[0], float(args[1]))
         elif mode == "goals":
             goals(args[0], int(args[1]), int(args[2]), args[3], float(args[4]))
+        elif mode == "diagnostics":
+            diagnostics(args[0], float(args[1]), args[2])
         else:
             arm(args[0], float(args[1]))
     finally:

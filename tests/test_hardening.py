@@ -245,3 +245,18 @@ def test_bringup_reports_a_dead_evaluator_and_stops_when_none_is_left(tmp_path):
     for name, pid in pids.items():
         if name != "bringup":
             assert not os.path.exists(f"/proc/{pid}"), f"{name} (pid {pid}) still exists"
+
+
+def test_evolver_warns_in_its_log_and_on_diagnostics_while_no_evaluator_is_there(tmp_path):
+    procs = Procs(ros_env(79, tmp_path), tmp_path / "logs")
+    try:
+        procs.start("diag", ["tests/ros_probe.py", "diagnostics", str(tmp_path / "diag.json"), "60", "amfea/evolver"])
+        wait_for(lambda: "ready" in procs.log("diag"), 60, "the probe to subscribe", procs)
+        procs.node("evolver", "evolver", output_dir=str(tmp_path / "run"), generations=1, no_evaluator_warning_s=1.0,
+                   peer_check_s=0.0)
+        wait_for(lambda: "no evaluator has been seen for" in procs.log("evolver"), 60, "the warning", procs)
+        wait_for(lambda: procs.procs["diag"].poll() is not None, 60, "a WARN status on /diagnostics", procs)
+    finally:
+        procs.stop_all()
+    status = read_json(tmp_path / "diag.json")
+    assert status["level"] == "WARN" and "no evaluator for" in status["message"], status
