@@ -111,6 +111,11 @@ def watch(suite: Children, evaluators: list[str], reported: set[str]) -> str | N
     return None
 
 
+def graph_domain(flag: int | None, env=os.environ) -> int:
+    """The graph's ROS_DOMAIN_ID: the flag, else the shell's ROS_DOMAIN_ID, else 42."""
+    return flag if flag is not None else int(env.get("ROS_DOMAIN_ID") or 42)
+
+
 READY = "evolver ready"
 """The evolver's log line once it holds its namespace (see amfea_ros.nodes.evolver)."""
 
@@ -140,7 +145,7 @@ def main(argv=None) -> int:
     if not available():
         print(f"amfea_msgs is not built in this environment; building it now ({BUILD_HINT}) ...", flush=True)
         build_interfaces.build()
-    domain = a.domain_id if a.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID") or 42)
+    domain = graph_domain(a.domain_id)
     env = ros_environment(domain, a.discovery, out / "ros_log", shm=a.shm)
     suite = Children(env, log_dir)
     interrupted = []

@@ -215,7 +215,10 @@ def test_isolation_defaults_keep_the_graph_on_localhost_and_a_nonzero_domain():
     bringup = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bringup)
     _, defaults = bringup.parse_args([])
-    assert defaults.domain_id == 42 and defaults.discovery == "LOCALHOST"
+    assert defaults.discovery == "LOCALHOST"
+    assert bringup.graph_domain(defaults.domain_id, {}) == 42  # unset: 42, not ROS's open default 0
+    assert bringup.graph_domain(defaults.domain_id, {"ROS_DOMAIN_ID": "7"}) == 7  # the user's shell is honoured
+    assert bringup.graph_domain(9, {"ROS_DOMAIN_ID": "7"}) == 9
 
 
 def test_bringup_reports_a_dead_evaluator_and_stops_when_none_is_left(tmp_path):
