@@ -91,11 +91,10 @@ RANDOM = {"goals": "random", "generations": -2, "episodes": 1}
 
 
 def _rq4r_runs(seeds=range(5)) -> tuple[Run, ...]:
-    """Seed-major, so that an interrupted experiment still has every variant at the seeds it reached."""
-    runs = []
-    for s in seeds:
-        runs += [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, **RANDOM) for v in VARIANT_ORDER]
-        runs.append(Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM))
+    """Seed-major, so that an interrupted experiment still has every variant at the seeds it reached; the
+    reference-update runs of adaptive after all of those."""
+    runs = [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, **RANDOM) for s in seeds for v in VARIANT_ORDER]
+    runs += [Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM) for s in seeds]
     return tuple(runs)
 
 
