@@ -445,15 +445,25 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
     if gen:
         out.append(f"### Generalization: held-out success by Metaworld's own evaluation ({budget})\n")
         out.append("| run | goals | variant | held-out success | training success | generations | env steps "
-                   "(training) | held-out episodes per task |")
-        out.append("|---|---|---|---|---|---|---|---|")
+                   "(training) | held-out episodes per task | evolution min |")
+        out.append("|---|---|---|---|---|---|---|---|---|")
         for name, s in gen["runs"].items():
             ev, bonus = s["config"]["evaluation"], s["config"]["evaluation"]["early_success_bonus"]
             out.append(f"| {name} | {ev['goals']} | {s['config']['algorithm']['variant']}"
                        f"{f' + early-success bonus {bonus:g}' if bonus else ''} | "
                        f"{_pct(s['held_out_success'])} | {_pct(s['mean_best_success'])} | {s['generations']} | "
-                       f"{s['env_steps']:,} | {s['held_out_episodes']} |")
+                       f"{s['env_steps']:,} | {s['held_out_episodes']} | {s['wall_s'] / 60:.0f} |")
         out.append("")
+        seed0 = {n: s for n, s in gen["runs"].items() if not re.search(r"_s\d+$", n) and
+                 s.get("held_out_success_per_task")}
+        if seed0:
+            tasks = next(iter(seed0.values()))["tasks"]
+            out.append("Held-out success per task (seed 0):\n")
+            out.append("| run | " + " | ".join(t.removesuffix("-v3") for t in tasks) + " |")
+            out.append("|---|" + "---|" * len(tasks))
+            for name, s in seed0.items():
+                out.append(f"| {name} | " + " | ".join(_pct(v) for v in s["held_out_success_per_task"]) + " |")
+            out.append("")
         groups: dict[str, list[dict]] = {}
         for name, s in gen["runs"].items():
             groups.setdefault(re.sub(r"_s\d+$", "", name), []).append(s)
