@@ -70,6 +70,7 @@ class Run:
     pop_per_task: int | None = None  # overrides of the budget
     generations: int | None = None
     episodes: int | None = None
+    held_out_every: int | None = None  # 0: the final held-out evaluation only
 
 
 @dataclass(frozen=True)
@@ -88,23 +89,27 @@ def _rq4_runs(seeds=(0, 1, 2)) -> tuple[Run, ...]:
 RANDOM = {"goals": "random", "generations": -2, "episodes": 1}
 """Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
 (docs/algorithm.md), so each generation costs twice the steps and the run has half the generations; E = 1."""
+FINAL = {"held_out_every": 0}
+"""Only the final held-out evaluation (50 episodes per task): for the many-seed comparisons, where the cheaper
+intermediate ones would cost half a smoke run."""
 
 
 def _rq4r_runs(seeds=range(5)) -> tuple[Run, ...]:
     """Seed-major, so that an interrupted experiment still has every variant at the seeds it reached; the
     reference-update runs of adaptive after all of those."""
-    runs = [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, **RANDOM) for s in seeds for v in VARIANT_ORDER]
-    runs += [Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM) for s in seeds]
+    runs = [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, **RANDOM, **FINAL) for s in seeds for v in VARIANT_ORDER]
+    runs += [Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM, **FINAL)
+             for s in seeds]
     return tuple(runs)
 
 
 def _rq1r_runs(seeds=range(3)) -> tuple[Run, ...]:
     return tuple(Run(f"twins{'_reference' if u == 'reference' else ''}_s{s}", ",".join(RQ1_TASKS), seed=s,
-                     rmp_update=u, **RANDOM) for s in seeds for u in ("symmetric", "reference"))
+                     rmp_update=u, **RANDOM, **FINAL) for s in seeds for u in ("symmetric", "reference"))
 
 
 def _network_runs(seeds=range(3)) -> tuple[Run, ...]:
-    return tuple(Run(f"{name}_s{s}", "MT10", seed=s, preset=preset, **RANDOM) for s in seeds
+    return tuple(Run(f"{name}_s{s}", "MT10", seed=s, preset=preset, **RANDOM, **FINAL) for s in seeds
                  for name, preset in (("default", None), ("reference", "reference")))
 
 
@@ -167,7 +172,8 @@ def run_args(run: Run, budget: Budget, out: Path, workers: int) -> list[str]:
             "--episodes", str(episodes), "--early-success-bonus", str(run.early_success_bonus),
             *(["--rmp-update", run.rmp_update] if run.rmp_update else []),
             *(["--preset", run.preset] if run.preset else []),
-            "--held-out-episodes", str(budget.held_out_episodes), "--held-out-every", str(budget.held_out_every),
+            "--held-out-episodes", str(budget.held_out_episodes), "--held-out-every",
+            str(budget.held_out_every if run.held_out_every is None else run.held_out_every),
             "--output-dir", str(out), "--checkpoint-every", "10", "--resume", "--workers", str(workers)]
     return args
 
