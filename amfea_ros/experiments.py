@@ -566,8 +566,12 @@ def rq4r_markdown(rq4r: dict, budget: str, title: str | None = None, baseline: s
             if r is base:
                 continue
             diff, se = _inside_spread(r, base)
-            verdict = "inside the spread" if abs(diff) < 2 * se or se == 0 and diff == 0 else (
-                f"better than {baseline}" if diff > 0 else f"worse than {baseline}")
+            if min(r["seeds"], base["seeds"]) < 2:
+                verdict = "too few seeds to compare against a spread"
+            elif abs(diff) < 2 * se:
+                verdict = "inside the spread"
+            else:
+                verdict = f"better than {baseline}" if diff > 0 else f"worse than {baseline}"
             out.append(f"- {r['group']}: {100 * diff:+.1f} points (standard error {100 * se:.1f}): {verdict}.")
     out.append("")
     return "\n".join(out)
