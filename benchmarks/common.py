@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 
 def median(values: Sequence[float]) -> float:
@@ -38,3 +40,10 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
     return "\n".join(lines)
+
+
+def write_json(path: str, payload: dict) -> None:
+    """The measurements, with the machine, for docs/performance.md's generated tables (benchmarks/report.py)."""
+    if path:
+        Path(path).write_text(json.dumps({"machine": machine(), "loadavg": os.getloadavg(), **payload}, indent=1) + "\n")
+        print(f"wrote {path}")

@@ -8,8 +8,8 @@ both see the same machine load; each cell is the median over repeats, in millise
 amortised over S). The MuJoCo floor (``mj_step`` with the env's frame skip plus one ``mj_forward``,
 which stock performs each step) is printed beside them.
 
-    python benchmarks/env_step.py                 # MT10, S=150, 5 repeats
-    python benchmarks/env_step.py --tasks MT50 --repeats 3
+    python benchmarks/env_step.py --json docs/results/bench_env_step_mt10.json                 # 5 repeats
+    python benchmarks/env_step.py --tasks MT50 --repeats 3 --json docs/results/bench_env_step_mt50.json
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, median, table, timed  # noqa: E402
+from common import machine, median, table, timed, write_json  # noqa: E402
 
 from amfea_ros.core import UnifiedSpace, architecture, resolve_tasks  # noqa: E402
 from amfea_ros.envs import EvalSettings, TaskEvaluator  # noqa: E402
@@ -63,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=150, help="S")
     p.add_argument("--episodes", type=int, default=4, help="episodes per timing")
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     args = p.parse_args(argv)
     tasks = resolve_tasks(args.tasks)
     settings = EvalSettings(steps=args.steps)
@@ -97,6 +98,10 @@ def main(argv: list[str] | None = None) -> int:
           "actions replayed (policy excluded)")
     print(table(["task", "stock ms/step", "fast ms/step", "speed-up", "MuJoCo floor ms/step"], rows))
     print(f"\n{args.tasks} mean speed-up (ratio of mean step times): {mean_stock / mean_fast:.2f}x (target >= 3x)")
+    keys = ("task", "stock_ms", "fast_ms", "speedup", "floor_ms")
+    write_json(args.json, {"suite": args.tasks, "steps": args.steps, "episodes": args.episodes,
+                           "repeats": args.repeats, "rows": [dict(zip(keys, row)) for row in rows[:-1]],
+                           "mean": dict(zip(keys[1:], rows[-1][1:]))})
     return 0
 
 

@@ -8,7 +8,7 @@ sum_k P_k * E * S * t_step(k) / cores. Two budgets are printed: the default one 
 paper's (E = 300 episodes of S = 200 steps, Table II/VII), with the paper's Table VII beside (train 4.2 s /
 eval 216.9 s for MT10 = 1.9 %, 19.5 / 1036.3 s for MT50).
 
-    python benchmarks/evolver_overhead.py            # MT10 and MT50, 4 generations each
+    python benchmarks/evolver_overhead.py --json docs/results/bench_evolver_overhead.json   # MT10, MT50
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, median, table, timed  # noqa: E402
+from common import machine, median, table, timed, write_json  # noqa: E402
 
 from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace, architecture, resolve_tasks  # noqa: E402
 from amfea_ros.envs import EvalSettings, TaskEvaluator  # noqa: E402
@@ -72,13 +72,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pop-per-task", type=int, default=60)
     p.add_argument("--generations", type=int, default=4)
     p.add_argument("--cores", type=int, default=os.cpu_count() or 1, help="evaluation cores assumed")
+    p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     args = p.parse_args(argv)
-    rows = []
+    rows, step_ms = [], {}
     for suite in args.suites.split(","):
         tasks = resolve_tasks(suite)
         times = train_times(tasks, args.pop_per_task, args.generations)
         train = median(times)
         per_step = step_times(tasks, 150, 2)
+        step_ms[suite] = float(np.mean(list(per_step.values())) * 1e3)
         print(f"{suite}: train_time per generation {', '.join(f'{t:.2f}' for t in times)} s; "
               f"mean env step {np.mean(list(per_step.values())) * 1e3:.3f} ms", flush=True)
         for label, (episodes, steps) in BUDGETS.items():
@@ -92,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
           f"train_time median of {args.generations} generations")
     print(table(["suite", "population", "budget", "train_time s", "eval_time s", "train/eval %"], rows))
     print("\ntarget: train/eval <= 1 %")
+    keys = ("suite", "population", "budget", "train_s", "eval_s", "train_eval_pct")
+    write_json(args.json, {"pop_per_task": args.pop_per_task, "generations": args.generations, "cores": args.cores,
+                           "mean_step_ms": step_ms, "rows": [dict(zip(keys, row)) for row in rows]})
     return 0
 
 

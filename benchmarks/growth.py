@@ -6,7 +6,7 @@ the envs, is left out). If cost is linear in K * P_k * S, the MT50 / MT10 ratio 
 process (rclpy and the interface types imported, as in the evaluator node) builds and runs every env of the suite;
 its resident set size is read from /proc after each suite.
 
-    python benchmarks/growth.py                      # P_k = 4, S = 100, 4 generations, 2 workers
+    python benchmarks/growth.py --json docs/results/bench_growth.json   # P_k = 4, S = 100, 4 generations, 2 workers
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
-from common import machine, median, table  # noqa: E402
+from common import machine, median, table, write_json  # noqa: E402
 
 from amfea_ros.runlog import read_records  # noqa: E402
 
@@ -73,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--generations", type=int, default=4)
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     a = p.parse_args(argv)
     if a.role == "memory":
         return memory_probe()
@@ -102,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         ("+ all 10 MT10 envs built and run", mem["MT10"]), ("+ all 50 MT50 envs (60 total)", mem["MT50"]),
     ]))
     print(f"per cached env: {(mem['MT50'] - mem['MT10']) / 50:.1f} MB")
+    keys = ("suite", "tasks", "population", "eval_s", "train_s", "eval_us_per_unit")
+    write_json(a.json, {"pop_per_task": a.pop_per_task, "steps": a.steps, "generations": a.generations,
+                        "workers": a.workers, "rows": [dict(zip(keys, row)) for row in rows], "rss_mb": mem})
     return 0
 
 

@@ -6,7 +6,7 @@ on /amfea/policy/reach_v3/observation and waits for the action on .../action bef
 sample is one full round trip through two DDS hops and the policy MLP. The same is then done through
 /amfea/get_action.
 
-    python benchmarks/policy_latency.py              # 2000 topic round trips, 500 service calls
+    python benchmarks/policy_latency.py --json docs/results/bench_policy_latency.json   # 2000 round trips, 500 calls
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
-from common import machine, table  # noqa: E402
+from common import machine, table, write_json  # noqa: E402
 
 from amfea_ros.processes import Children, ros_environment  # noqa: E402
 
@@ -105,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--calls", type=int, default=500)
     p.add_argument("--result", default="")
     p.add_argument("--domain-id", type=int, default=89)
+    p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     a = p.parse_args(argv)
     if a.role == "client":
         return client(a.samples, a.calls, a.result)
@@ -131,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: {machine()}")
     print(table(["path", "samples", "p50 ms", "p99 ms", "max ms", "lost"], rows))
     print("\ntarget: topic p99 <= 2 ms")
+    keys = ("path", "samples", "p50_ms", "p99_ms", "max_ms", "lost")
+    write_json(a.json, {"task": TASK, "rows": [dict(zip(keys, row)) for row in rows]})
     return 0
 
 

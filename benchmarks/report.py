@@ -66,14 +66,134 @@ def paper_budget(d: dict) -> str:
         f"\nMachine: {d['machine']}."])
 
 
+def _g(v: float) -> str:
+    return f"{v:.3g}"
+
+
+def _machine(d: dict, extra: str = "") -> str:
+    load = d.get("loadavg")
+    load = f"; load average at the end (1, 5, 15 min): {', '.join(f'{x:.2f}' for x in load)}" if load else ""
+    return f"\nMachine: {d['machine']}{extra}{load}."
+
+
+def _verdict(met: bool) -> str:
+    return "met" if met else "missed"
+
+
+def env_step(d: dict) -> str:
+    rows = [(r["task"], _g(r["stock_ms"]), _g(r["fast_ms"]), f"{r['speedup']:.2f}", _g(r["floor_ms"]))
+            for r in d["rows"]]
+    m = d["mean"]
+    rows.append((f"**{d['suite']} mean**", _g(m["stock_ms"]), _g(m["fast_ms"]), f"**{m['speedup']:.2f}**",
+                 _g(m["floor_ms"])))
+    gains = sorted(r["speedup"] for r in d["rows"])
+    need = m["stock_ms"] / 3
+    out = [_table(["task", "stock ms/step", "fast ms/step", "speed-up", "MuJoCo floor ms/step"], rows),
+           f"\n{d['suite']} mean speed-up (ratio of the mean step times): **{m['speedup']:.2f}×**, target ≥ 3× "
+           f"{_verdict(m['speedup'] >= 3)}"
+           + (f" by {100 * (1 - m['speedup'] / 3):.0f} % (the mean fast step would have to drop from "
+              f"{m['fast_ms']:.3f} to {need:.3f} ms)" if m["speedup"] < 3 else "")
+           + f". The mean fast step is {m['fast_ms'] / m['floor_ms']:.2f}× the MuJoCo floor "
+             f"({m['floor_ms']:.3f} ms), {1e3 * (m['fast_ms'] - m['floor_ms']):.0f} µs of Python per step above it. "
+             f"Per task the speed-up ranges from {gains[0]:.2f}× to {gains[-1]:.2f}×.",
+           _machine(d, f"; S = {d['steps']}, {d['episodes']} episodes per timing, median of {d['repeats']} "
+                       "repeats")]
+    return "\n".join(out)
+
+
+def evolver_overhead(d: dict) -> str:
+    rows = [(r["suite"], r["population"], r["budget"], _g(r["train_s"]), f"{r['eval_s']:,.3g}",
+             f"{r['train_eval_pct']:.2g}") for r in d["rows"]]
+    by = {(r["suite"], r["budget"].split(" ")[0]): r for r in d["rows"]}
+    suites = list(dict.fromkeys(r["suite"] for r in d["rows"]))
+    out = [_table(["suite", "population", "budget", "train_time s", "eval_time s", "train/eval %"], rows), ""]
+    for s in suites:
+        default, paper, table7 = by[(s, "default")], by[(s, "paper")], by[(s, "paper's")]
+        out.append(f"- {s}: the evolver is {default['train_eval_pct']:.2g} % of a generation at the default budget "
+                   f"and {paper['train_eval_pct']:.2g} % at the paper's (its Table VII: "
+                   f"{table7['train_eval_pct']:.2g} %); target ≤ 1 % {_verdict(default['train_eval_pct'] <= 1)} at "
+                   f"the default budget, {_verdict(paper['train_eval_pct'] <= 1)} at the paper's.")
+    out.append(_machine(d, f"; P_k = {d['pop_per_task']}, train_time median of {d['generations']} generations, "
+                           f"eval_time for {d['cores']} cores"))
+    return "\n".join(out)
+
+
+def policy_latency(d: dict) -> str:
+    rows = [(r["path"], r["samples"], f"{r['p50_ms']:.3g}", f"{r['p99_ms']:.3g}", f"{r['max_ms']:.3g}", r["lost"])
+            for r in d["rows"]]
+    topic = d["rows"][0]
+    return "\n".join([_table(["path", "samples", "p50 ms", "p99 ms", "max ms", "lost"], rows),
+                      f"\nTopics: p99 **{topic['p99_ms']:.3g} ms**, target ≤ 2 ms "
+                      f"{_verdict(topic['p99_ms'] <= 2)}.", _machine(d)])
+
+
+def growth(d: dict) -> str:
+    rows = [(r["suite"], r["tasks"], r["population"], _g(r["eval_s"]), _g(r["train_s"]),
+             f"{r['eval_us_per_unit']:.0f}") for r in d["rows"]]
+    small, big = d["rows"][0], d["rows"][-1]
+    work = big["population"] / small["population"]
+    mem = d["rss_mb"]
+    return "\n".join([
+        _table(["suite", "K", "population", "eval_time s/gen", "train_time s/gen", "eval µs per (K·P_k·S)"], rows),
+        f"\n{big['suite']} costs {big['eval_s'] / small['eval_s']:.2f}× {small['suite']} per generation for "
+        f"{work:.0f}× the work ({big['eval_us_per_unit'] / small['eval_us_per_unit']:.2f} per unit); train_time "
+        f"grows {big['train_s'] / small['train_s']:.1f}×.\n",
+        _table(["evaluator process", "RSS MB"], [
+            ("after Python start", f"{mem['start']:.0f}"), ("+ rclpy, interfaces, amfea_ros", f"{mem['imports']:.0f}"),
+            ("+ all 10 MT10 envs built and run", f"{mem['MT10']:,.0f}"),
+            ("+ all 50 MT50 envs (60 in all)", f"{mem['MT50']:,.0f}")]),
+        f"\nAbout {(mem['MT50'] - mem['MT10']) / 50:.0f} MB per cached env once MuJoCo and Metaworld are loaded.",
+        _machine(d, f"; P_k = {d['pop_per_task']}, S = {d['steps']}, E = 1, {d['workers']} workers, median over "
+                    f"generations 1–{d['generations'] - 1}")])
+
+
+def summary(load) -> str:
+    """The table of targets at the top of the page, from every benchmark's JSON."""
+    mt10, mt50 = load("env_step_mt10")["mean"], load("env_step_mt50")["mean"]
+    sys_ = load("system_throughput")
+    over = {(r["suite"], r["budget"].split(" ")[0]): r["train_eval_pct"] for r in load("evolver_overhead")["rows"]}
+    delivery = [r for r in load("genotype_delivery")["rows"]
+                if r["design"] == "per-evaluator topic" and r["transport"] == "default transports"]
+    flat = delivery[-1]["received_mb"] / delivery[0]["received_mb"]
+    topic = load("policy_latency")["rows"][0]
+    g = load("growth")["rows"]
+    unit = g[-1]["eval_us_per_unit"] / g[0]["eval_us_per_unit"]
+    rows = [
+        ("a) env step, fast vs stock, MT10 mean", "≥ 3×", f"**{mt10['speedup']:.2f}×** (MT50: {mt50['speedup']:.2f}×)",
+         _verdict(mt10["speedup"] >= 3)),
+        ("b) whole system vs bare multiprocess loop", "≥ 0.95", f"**{sys_['ratio_eval_phase']:.2f}** (eval phase)",
+         _verdict(sys_["ratio_eval_phase"] >= 0.95)),
+        ("c) evolver / evaluation time per generation", "≤ 1 %",
+         f"{over[('MT10', 'default')]:.2g} % (MT10) / {over[('MT50', 'default')]:.2g} % (MT50) at E = 1, S = 150; "
+         f"**{over[('MT10', 'paper')]:.2g} % / {over[('MT50', 'paper')]:.2g} %** at the paper's E = 300, S = 200",
+         "met at the paper's budget only" if over[("MT10", "default")] > 1 >= over[("MT10", "paper")]
+         else _verdict(over[("MT10", "default")] <= 1)),
+        ("d) one MT10 generation of genotypes to 1, 2, 4 evaluators", "bytes flat in N",
+         f"{flat:.2f}× the bytes at N = {delivery[-1]['evaluators']} against N = {delivery[0]['evaluators']}",
+         "flat" if abs(flat - 1) < 0.05 else "grows"),
+        ("e) policy server observation → action, p99", "≤ 2 ms",
+         f"**{topic['p99_ms']:.2f} ms** (p50 {topic['p50_ms']:.2f} ms)", _verdict(topic["p99_ms"] <= 2)),
+        ("f) cost MT10 → MT50", "≈ linear in K·P·S",
+         f"{g[-1]['eval_s'] / g[0]['eval_s']:.2f}× for {g[-1]['population'] / g[0]['population']:.0f}× the work "
+         f"({unit:.2f} per unit)", "linear" if abs(unit - 1) < 0.2 else "not linear"),
+    ]
+    return _table(["", "target", "measured", ""], rows)
+
+
 RENDER = {"genotype_delivery": genotype_delivery, "system_throughput": system_throughput,
-          "paper_budget": paper_budget}
+          "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
+          "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth}
+
+
+def load(name: str) -> dict:
+    return json.loads((RESULTS / f"bench_{name}.json").read_text())
 
 
 def regenerate(text: str) -> str:
     def block(m: re.Match) -> str:
-        data = json.loads((RESULTS / f"bench_{m.group('name')}.json").read_text())
-        return f"{m.group(1)}{RENDER[m.group('name')](data)}\n{m.group(4)}"
+        name = m.group("name")
+        body = summary(load) if name == "summary" else RENDER[name](load(name))
+        return f"{m.group(1)}{body}\n{m.group(4)}"
 
     return BLOCK.sub(block, text)
 
