@@ -96,21 +96,25 @@ intermediate ones would cost half a smoke run."""
 
 def _rq4r_runs(seeds=range(5)) -> tuple[Run, ...]:
     """Seed-major, so that an interrupted experiment still has every variant at the seeds it reached; the
-    reference-update runs of adaptive after all of those."""
-    runs = [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, **RANDOM, **FINAL) for s in seeds for v in VARIANT_ORDER]
+    reference-update runs of adaptive after all of those. The RMP update is pinned, so that the runs keep their
+    meaning whatever the default."""
+    runs = [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, rmp_update="symmetric", **RANDOM, **FINAL)
+            for s in seeds for v in VARIANT_ORDER]
     runs += [Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM, **FINAL)
              for s in seeds]
     return tuple(runs)
 
 
-def _rq1r_runs(seeds=range(3)) -> tuple[Run, ...]:
+def _rq1r_runs(seeds=range(5)) -> tuple[Run, ...]:
     return tuple(Run(f"twins{'_reference' if u == 'reference' else ''}_s{s}", ",".join(RQ1_TASKS), seed=s,
                      rmp_update=u, **RANDOM, **FINAL) for s in seeds for u in ("symmetric", "reference"))
 
 
-def _network_runs(seeds=range(3)) -> tuple[Run, ...]:
-    return tuple(Run(f"{name}_s{s}", "MT10", seed=s, preset=preset, **RANDOM, **FINAL) for s in seeds
-                 for name, preset in (("default", None), ("reference", "reference")))
+def _network_runs(seeds=range(5)) -> tuple[Run, ...]:
+    """``default``: the tanh network with genes near the box centre and the symmetric RMP update (pinned, so the
+    runs keep their meaning whatever the defaults); ``reference``: ``--preset reference``."""
+    return tuple(Run(f"{name}_s{s}", "MT10", seed=s, **kw, **RANDOM, **FINAL) for s in seeds
+                 for name, kw in (("default", {"rmp_update": "symmetric"}), ("reference", {"preset": "reference"})))
 
 
 EXPERIMENTS = {
@@ -126,15 +130,15 @@ EXPERIMENTS = {
                       (Run("single", "reach-v3"), Run("mt10", "MT10"),
                        Run("mt50", "MT50", pop_per_task=4, generations=10)), ()),
     "rq1r": Experiment("rq1r", "RQ1 on randomized goals (as the paper's Table III): five tasks twice each, both "
-                               "RMP updates, 3 seeds: do the learned RMP and the transfers favour twin pairs?",
+                               "RMP updates, 5 seeds: do the learned RMP and the transfers favour twin pairs?",
                        _rq1r_runs(), ("twins_s0", "twins_reference_s0")),
     "rq4r": Experiment("rq4r", "RQ4 on randomized goals (MT-10-R, as the paper's Table VI), held-out success: "
                                "the variants at an equal env-step budget, adaptive under both RMP updates, "
                                "5 seeds", _rq4r_runs(), ()),
-    "network": Experiment("network", "The default network and search (tanh, genes near the box centre, symmetric "
-                                     "RMP update) against the authors' (--preset reference: ReLU hidden, linear "
+    "network": Experiment("network", "The tanh network and search (genes near the box centre, symmetric RMP "
+                                     "update) against the authors' (--preset reference: ReLU hidden, linear "
                                      "output clipped, genes uniform over the box, directional RMP update), "
-                                     "randomized goals, held-out success, 3 seeds", _network_runs(), ()),
+                                     "randomized goals, held-out success, 5 seeds", _network_runs(), ()),
     "ladder": Experiment("ladder", "Budget ladder: MT10 fixed goals, return fitness and early-success bonus",
                          (Run("return", "MT10"), Run("bonus", "MT10", early_success_bonus=10.0))),
     "generalization": Experiment(
@@ -276,6 +280,15 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
     if name in ("rq1", "rq1r"):
         payload["twin_separation"] = {n: twin_separation(run_dir(root, name, budget_name, r))
                                       for r in experiment.runs for n in [r.name] if n in summaries}
+        if name == "rq1r" and payload["twin_separation"]:
+            try:
+                from .figures import twin_separation as twin_figure
+
+                figures_dir.mkdir(parents=True, exist_ok=True)
+                twin_figure(payload["twin_separation"], figures_dir / "twin_separation.png",
+                            f"{name} {budget_name}: twin pairs against the other pairs, one line per seed")
+            except ImportError:
+                pass
     (results_dir / f"{name}_{budget_name}.json").write_text(json.dumps(payload, indent=1))
     return payload
 

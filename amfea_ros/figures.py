@@ -231,3 +231,33 @@ def held_out_curves(curves: dict[str, list], path: Path, title: str = "") -> Non
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
+
+
+def twin_separation(separation: dict[str, dict], path: Path, title: str = "") -> None:
+    """RQ1 on randomized goals: per run, the final RMP and the share of improving crossovers over twin pairs
+    against the other pairs (``experiments.twin_separation`` of each run), one line per seed, runs grouped by name
+    without their ``_s<seed>``."""
+    import re
+
+    plt = _pyplot()
+    groups: dict[str, list[dict]] = {}
+    for name, t in separation.items():
+        groups.setdefault(re.sub(r"_s\d+$", "", name), []).append(t)
+    panels = (("rmp_twin_mean", "rmp_other_mean", "final RMP (mean over pairs and layers)"),
+              ("improving_rate_twin", "improving_rate_other", "share of crossovers improving the child"))
+    fig, axes = plt.subplots(1, 2, figsize=(9.0, 4.0))
+    for ax, (twin, other, label) in zip(axes, panels):
+        for g, (group, runs) in enumerate(groups.items()):
+            shift = 0.08 * (g - (len(groups) - 1) / 2)
+            for i, t in enumerate(runs):
+                ax.plot([shift, 1 + shift], [t[other], t[twin]], color=f"C{g}", marker="o", ms=4, lw=1, alpha=0.8,
+                        label=f"{group} ({len(runs)} seeds)" if i == 0 else None)
+        ax.set_xticks([0, 1], ["other pairs", "twin pairs"])
+        ax.set_xlim(-0.4, 1.4)
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title or "Twin pairs against the other pairs (one line per seed)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)

@@ -45,5 +45,6 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
 def write_json(path: str, payload: dict) -> None:
     """The measurements, with the machine, for docs/performance.md's generated tables (benchmarks/report.py)."""
     if path:
-        Path(path).write_text(json.dumps({"machine": machine(), "loadavg": os.getloadavg(), **payload}, indent=1) + "\n")
+        payload = {"machine": machine(), "loadavg": os.getloadavg(), **payload}
+        Path(path).write_text(json.dumps(payload, indent=1) + "\n")
         print(f"wrote {path}")

@@ -30,7 +30,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
-from common import machine, median, table  # noqa: E402
+from common import machine, median, table, write_json  # noqa: E402
 
 from amfea_ros.core import MT10, architecture  # noqa: E402
 from amfea_ros.policy.mlp import param_count  # noqa: E402
@@ -218,9 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{last['received_mb'] / first['received_mb']:.2f}x, delivery time "
                   f"{last['delivered_s'] / first['delivered_s']:.2f}x")
     print(f"\nfastrtps_* segments left in /dev/shm afterwards: {len(leaks)}")
-    if a.json:
-        Path(a.json).write_text(json.dumps({"machine": machine(), "pop_per_task": a.pop_per_task,
-                                            "rounds": a.rounds, "rows": records}, indent=1))
+    write_json(a.json, {"pop_per_task": a.pop_per_task, "rounds": a.rounds, "rows": records})
     return 0
 
 

@@ -12,7 +12,6 @@ last result); generation 0, which builds the envs, is left out. Runs alternate, 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -25,7 +24,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))
-from common import machine, median, table  # noqa: E402
+from common import machine, median, table, write_json  # noqa: E402
 
 from amfea_ros.runlog import read_records  # noqa: E402
 
@@ -83,12 +82,11 @@ def main(argv: list[str] | None = None) -> int:
                 rows))
     print(f"\nROS / bare: {rows[1][2] / rows[0][2]:.3f} (eval phase), {rows[1][4] / rows[0][4]:.3f} (incl. train); "
           "target >= 0.95")
-    if a.json:
-        Path(a.json).write_text(json.dumps({
-            "machine": machine(), "tasks": a.tasks, "pop_per_task": a.pop_per_task, "steps": a.steps,
-            "generations": a.generations, "evaluators": a.evaluators, "repeats": a.repeats, "shm": a.shm,
-            "rates": rates, "whole": whole, "median_rate": {n: median(rates[n]) for n in rates},
-            "ratio_eval_phase": rows[1][2] / rows[0][2], "ratio_incl_train": rows[1][4] / rows[0][4]}, indent=1))
+    write_json(a.json, {
+        "tasks": a.tasks, "pop_per_task": a.pop_per_task, "steps": a.steps, "generations": a.generations,
+        "evaluators": a.evaluators, "repeats": a.repeats, "shm": a.shm, "rates": rates, "whole": whole,
+        "median_rate": {n: median(rates[n]) for n in rates}, "ratio_eval_phase": rows[1][2] / rows[0][2],
+        "ratio_incl_train": rows[1][4] / rows[0][4]})
     return 0
 
 
