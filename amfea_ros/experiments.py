@@ -71,6 +71,7 @@ class Run:
     generations: int | None = None
     episodes: int | None = None
     held_out_every: int | None = None  # 0: the final held-out evaluation only
+    flags: tuple[str, ...] = ()  # further runner flags, after all of the above
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,9 @@ def _rq4_runs(seeds=(0, 1, 2)) -> tuple[Run, ...]:
 RANDOM = {"goals": "random", "generations": -2, "episodes": 1}
 """Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
 (docs/algorithm.md), so each generation costs twice the steps and the run has half the generations; E = 1."""
+TANH = {"flags": ("--activation", "tanh", "--init-weight-scale", "0.1")}
+"""The tanh network with genes drawn near the box centre (± 0.1), pinned in the randomized-goal comparisons whose
+runs use it, so that they keep their meaning whatever the defaults."""
 FINAL = {"held_out_every": 0}
 """Only the final held-out evaluation (50 episodes per task): for the many-seed comparisons, where the cheaper
 intermediate ones would cost half a smoke run."""
@@ -98,23 +102,24 @@ def _rq4r_runs(seeds=range(5)) -> tuple[Run, ...]:
     """Seed-major, so that an interrupted experiment still has every variant at the seeds it reached; the
     reference-update runs of adaptive after all of those. The RMP update is pinned, so that the runs keep their
     meaning whatever the default."""
-    runs = [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, rmp_update="symmetric", **RANDOM, **FINAL)
+    runs = [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, rmp_update="symmetric", **RANDOM, **FINAL, **TANH)
             for s in seeds for v in VARIANT_ORDER]
-    runs += [Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM, **FINAL)
+    runs += [Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM, **FINAL, **TANH)
              for s in seeds]
     return tuple(runs)
 
 
 def _rq1r_runs(seeds=range(5)) -> tuple[Run, ...]:
     return tuple(Run(f"twins{'_reference' if u == 'reference' else ''}_s{s}", ",".join(RQ1_TASKS), seed=s,
-                     rmp_update=u, **RANDOM, **FINAL) for s in seeds for u in ("symmetric", "reference"))
+                     rmp_update=u, **RANDOM, **FINAL, **TANH) for s in seeds for u in ("symmetric", "reference"))
 
 
 def _network_runs(seeds=range(5)) -> tuple[Run, ...]:
-    """``default``: the tanh network with genes near the box centre and the symmetric RMP update (pinned, so the
-    runs keep their meaning whatever the defaults); ``reference``: ``--preset reference``."""
+    """``default``: the tanh network with genes near the box centre and the symmetric RMP update (pinned);
+    ``reference``: ``--preset reference``."""
     return tuple(Run(f"{name}_s{s}", "MT10", seed=s, **kw, **RANDOM, **FINAL) for s in seeds
-                 for name, kw in (("default", {"rmp_update": "symmetric"}), ("reference", {"preset": "reference"})))
+                 for name, kw in (("default", {"rmp_update": "symmetric", **TANH}),
+                                  ("reference", {"preset": "reference"})))
 
 
 EXPERIMENTS = {
@@ -178,7 +183,8 @@ def run_args(run: Run, budget: Budget, out: Path, workers: int) -> list[str]:
             *(["--preset", run.preset] if run.preset else []),
             "--held-out-episodes", str(budget.held_out_episodes), "--held-out-every",
             str(budget.held_out_every if run.held_out_every is None else run.held_out_every),
-            "--output-dir", str(out), "--checkpoint-every", "10", "--resume", "--workers", str(workers)]
+            "--output-dir", str(out), "--checkpoint-every", "10", "--resume", "--workers", str(workers),
+            *run.flags]
     return args
 
 
@@ -444,8 +450,7 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
         out.append(rq4r_markdown(rq4r, budget))
     network = load("network")
     if network and network.get("table"):
-        out.append(rq4r_markdown(network, budget, f"Network and search: the defaults against the authors' "
-                                 f"(--preset reference), randomized goals ({budget})", baseline="default"))
+        out.append(network_markdown(network, rq4r, budget))
     rq1r = load("rq1r")
     if rq1r and rq1r.get("twin_separation"):
         out.append(rq1r_markdown(rq1r, budget))
@@ -575,17 +580,57 @@ def rq4r_markdown(rq4r: dict, budget: str, title: str | None = None, baseline: s
     if base:
         out.append(f"\nEach difference from `{baseline}` in held-out success, with its standard error over seeds "
                    "(a difference under two standard errors is inside the spread):\n")
-        for r in rows:
-            if r is base:
-                continue
-            diff, se = _inside_spread(r, base)
-            if min(r["seeds"], base["seeds"]) < 2:
-                verdict = "too few seeds to compare against a spread"
-            elif abs(diff) < 2 * se:
-                verdict = "inside the spread"
-            else:
-                verdict = f"better than {baseline}" if diff > 0 else f"worse than {baseline}"
-            out.append(f"- {r['group']}: {100 * diff:+.1f} points (standard error {100 * se:.1f}): {verdict}.")
+        out += [_difference(r, base) for r in rows if r is not base]
+    out.append("")
+    return "\n".join(out)
+
+
+def _difference(r: dict, base: dict, label: str | None = None) -> str:
+    """One line: a group's held-out success against a baseline group's, and whether it is inside the spread."""
+    diff, se = _inside_spread(r, base)
+    if min(r["seeds"], base["seeds"]) < 2:
+        verdict = "too few seeds to compare against a spread"
+    elif abs(diff) < 2 * se:
+        verdict = "inside the spread"
+    else:
+        verdict = f"better than {base['group']}" if diff > 0 else f"worse than {base['group']}"
+    return f"- {label or r['group']}: {100 * diff:+.1f} points (standard error {100 * se:.1f}): {verdict}."
+
+
+def _config_of(payload: dict, group: str) -> dict:
+    """The configuration of a group's first run (its runs differ only in the seed)."""
+    return next(s["config"] for n, s in payload["runs"].items() if _group(n) == group)
+
+
+def network_markdown(network: dict, rq4r: dict | None, budget: str) -> str:
+    """The network experiment: the tanh network with the symmetric update against ``--preset reference``, and the
+    preset against rq4r's ``adaptive_reference`` (same update and SBX, tanh network), which leaves the network
+    and the initial genes as the only difference."""
+    rows = [r for r in network["table"] if "held_out_mean" in r]
+    out = [f"### Network and search: the tanh network against the authors' configuration (`--preset reference`), "
+           f"randomized goals ({budget})\n",
+           "| runs | network | initial genes | RMP update | SBX | seeds | held-out success mean ± std | min–max | "
+           "training success mean ± std | env steps per run |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        c = _config_of(network, r["group"])
+        scale = c["algorithm"]["init_weight_scale"]
+        out.append(f"| {r['group']} | {c['space']['activation']} | "
+                   f"{'uniform over the box' if scale == 0 else f'box centre ± {scale:g}'} | {r['rmp_update']} | "
+                   f"{c['algorithm']['sbx_variant']} | {r['seeds']} | {_pct(r['held_out_mean'])} ± "
+                   f"{100 * r['held_out_std']:.0f} | {_pct(r['held_out_min'])}–{_pct(r['held_out_max'])} | "
+                   f"{_pct(r['mean'])} ± {100 * r['std']:.0f} | {r['env_steps']:,} |")
+    by = {r["group"]: r for r in rows}
+    out.append("\nHeld-out success, differences with their standard error over seeds (under two standard errors: "
+               "inside the spread):\n")
+    if "default" in by and "reference" in by:
+        out.append(_difference(by["reference"], by["default"], "reference against default (network, initial genes "
+                                                                "and RMP update)"))
+    alone = next((r for r in (rq4r or {}).get("table", []) if r["group"] == "adaptive_reference"), None)
+    if alone and "reference" in by and "held_out_mean" in alone:
+        scale = _config_of(rq4r, "adaptive_reference")["algorithm"]["init_weight_scale"]
+        out.append(_difference(by["reference"], alone, f"reference against rq4r's adaptive_reference (tanh network, "
+                                                       f"genes box centre ± {scale:g}, the same RMP update and SBX: "
+                                                       "network and initial genes alone)"))
     out.append("")
     return "\n".join(out)
 
