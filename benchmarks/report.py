@@ -48,8 +48,9 @@ def system_throughput(d: dict) -> str:
     return "\n".join([
         _table(["system", "generations measured", "median env steps/s (eval phase)", "min"], rows),
         f"\nROS / bare: **{d['ratio_eval_phase']:.3f}** (eval phase), {d['ratio_incl_train']:.3f} (including the "
-        f"evolver's train time). {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, {d['evaluators']} "
-        f"evaluators, generations 1–{d['generations'] - 1}, {d['repeats']} repeats; machine: {d['machine']}."])
+        f"evolver's train time); target ≥ 0.95 {_verdict(d['ratio_eval_phase'] >= 0.95)}.",
+        _machine(d, f"; {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, {d['evaluators']} evaluators, "
+                    f"generations 1–{d['generations'] - 1}, {d['repeats']} repeats")])
 
 
 def paper_budget(d: dict) -> str:
@@ -102,7 +103,8 @@ def env_step(d: dict) -> str:
 
 
 def evolver_overhead(d: dict) -> str:
-    rows = [(r["suite"], r["population"], r["budget"], _g(r["train_s"]), f"{r['eval_s']:,.3g}",
+    rows = [(r["suite"], r["population"], r["budget"], _g(r["train_s"]),
+             f"{r['eval_s']:,.0f}" if r["eval_s"] >= 100 else _g(r["eval_s"]),
              f"{r['train_eval_pct']:.2g}") for r in d["rows"]]
     by = {(r["suite"], r["budget"].split(" ")[0]): r for r in d["rows"]}
     suites = list(dict.fromkeys(r["suite"] for r in d["rows"]))

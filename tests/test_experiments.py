@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from amfea_ros.experiments import BUDGETS, EXPERIMENTS, main
@@ -52,5 +53,32 @@ def test_performance_tables_are_generated_from_the_committed_benchmark_results()
     report = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(report)
     text = (root / "docs" / "performance.md").read_text()
-    assert len(report.BLOCK.findall(text)) == 3
+    names = [m.group("name") for m in report.BLOCK.finditer(text)]
+    assert sorted(names) == sorted([*report.RENDER, "summary"]), "every benchmark has its generated block"
     assert report.regenerate(text) == text, "run: python benchmarks/report.py"
+    outside = report.BLOCK.sub("", text)
+    assert not [line for line in outside.splitlines() if line.startswith("|")], "a table outside a generated block"
+
+
+def test_twin_separation_averages_twin_pairs_against_the_others(tmp_path):
+    """K = 4 (two tasks twice): twins are (0, 2) and (1, 3) in both directions; entries beyond a task's depth (0)
+    are left out of the means; crossovers and improvements are summed over the log."""
+    from amfea_ros.experiments import twin_separation
+
+    k, layers = 4, 2
+    rmp = np.full((k, k, layers), 0.5)
+    rmp[[0, 2, 1, 3], [2, 0, 3, 1]] = 0.9
+    rmp[:, :, 1] = np.where(np.eye(k, dtype=bool), 1.0, rmp[:, :, 1])
+    rmp[1, 0, 1] = rmp[0, 1, 1] = 0.0  # a layer one of the pair lacks
+    improvements, crossovers = np.zeros((k, k, layers), int), np.full((k, k, layers), 10)
+    improvements[0, 2] = improvements[3, 1] = 4
+    improvements[0, 1] = 1
+    records = [{"generation": g, "tasks": ["a", "b", "a", "b"], "rmp": rmp.tolist(),
+                "improvements": improvements.tolist(), "crossovers": crossovers.tolist()} for g in (1, 2)]
+    (tmp_path / "run_log.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    t = twin_separation(tmp_path)
+    assert t["rmp_twin"] == [0.9, 0.9] and t["rmp_twin_mean"] == pytest.approx(0.9)
+    assert t["rmp_other"][0] == pytest.approx(0.5) and t["rmp_other_mean"] == pytest.approx(0.5)
+    assert t["crossovers_twin"] == 2 * 8 * 10 and t["crossovers_other"] == 2 * 16 * 10
+    assert t["improving_rate_twin"] == pytest.approx(2 * 2 * 2 * 4 / t["crossovers_twin"])
+    assert t["improving_rate_other"] == pytest.approx(2 * 2 * 1 / t["crossovers_other"])
