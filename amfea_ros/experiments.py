@@ -115,11 +115,23 @@ def _rq1r_runs(seeds=range(5)) -> tuple[Run, ...]:
 
 
 def _network_runs(seeds=range(5)) -> tuple[Run, ...]:
-    """``default``: the tanh network with genes near the box centre and the symmetric RMP update (pinned);
-    ``reference``: ``--preset reference``."""
-    return tuple(Run(f"{name}_s{s}", "MT10", seed=s, **kw, **RANDOM, **FINAL) for s in seeds
-                 for name, kw in (("default", {"rmp_update": "symmetric", **TANH}),
-                                  ("reference", {"preset": "reference"})))
+    """``tanh``: the tanh network with genes near the box centre and the symmetric RMP update (pinned);
+    ``reference``: ``--preset reference``, the authors' network and search; ``reference_centre``: the same with the
+    genes near the box centre (± 0.1), after those."""
+    runs = [Run(f"{name}_s{s}", "MT10", seed=s, **kw, **RANDOM, **FINAL) for s in seeds
+            for name, kw in (("tanh", {"rmp_update": "symmetric", **TANH}), ("reference", {"preset": "reference"}))]
+    runs += [Run(f"reference_centre_s{s}", "MT10", seed=s, preset="reference", flags=("--init-weight-scale", "0.1"),
+                 **RANDOM, **FINAL) for s in seeds]
+    return tuple(runs)
+
+
+def _init_runs(seeds=range(4)) -> tuple[Run, ...]:
+    """Every setting of the comparison pinned, whatever the defaults."""
+    box, centre = ("--init-weight-scale", "0"), ("--init-weight-scale", "0.1")
+    relu, tanh = ("--activation", "relu_linear"), ("--activation", "tanh")
+    return tuple(Run(f"{name}_s{s}", "reach-v3", seed=s, pop_per_task=16, generations=20, flags=flags, **FINAL)
+                 for s in seeds for name, flags in (("box", (*relu, *box)), ("centre", (*relu, *centre)),
+                                                     ("tanh_box", (*tanh, *box)), ("tanh_centre", (*tanh, *centre))))
 
 
 EXPERIMENTS = {
@@ -144,6 +156,9 @@ EXPERIMENTS = {
                                      "update) against the authors' (--preset reference: ReLU hidden, linear "
                                      "output clipped, genes uniform over the box, directional RMP update), "
                                      "randomized goals, held-out success, 5 seeds", _network_runs(), ()),
+    "init": Experiment("init", "Initial genes on one task at a small budget: reach-v3 with a fixed goal, P_k 16, 20 "
+                               "generations, genes uniform over the box (the default) against near its centre (± 0.1), "
+                               "for both networks, 4 seeds", _init_runs(), ()),
     "ladder": Experiment("ladder", "Budget ladder: MT10 fixed goals, return fitness and early-success bonus",
                          (Run("return", "MT10"), Run("bonus", "MT10", early_success_bonus=10.0))),
     "generalization": Experiment(
@@ -157,8 +172,11 @@ EXPERIMENTS = {
              generations=-2, episodes=1),
          Run("random_improved_s1", "MT10", goals="random", variant="improved", generations=-2, episodes=1, seed=1),
          *(Run(f"fixed_s{s}", "MT10", seed=s) for s in range(1, 5)),
-         *(Run(f"random_s{s}", "MT10", goals="random", generations=-2, episodes=1, seed=s) for s in range(1, 5))),
-        ("fixed", "random", "random_improved", "random_bonus", "random_improved_bonus")),
+         *(Run(f"random_s{s}", "MT10", goals="random", generations=-2, episodes=1, seed=s) for s in range(1, 5)),
+         # bringup's default demo under the authors' network and search (the defaults since the network experiment)
+         *(Run(f"fixed_reference{f'_s{s}' if s else ''}", "MT10", seed=s, preset="reference", **FINAL)
+           for s in range(5))),
+        ("fixed", "random", "random_improved", "random_bonus", "random_improved_bonus", "fixed_reference")),
 }
 """A negative ``generations`` of a run divides the budget's generations by its absolute value."""
 
@@ -272,7 +290,7 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
             for task, succ, fit in zip(s["tasks"], s["best_success"], s["best_fitness"]):
                 writer.writerow([run_name, task, succ, round(fit, 2), s["generations"], s["env_steps"],
                                  round(s["wall_s"], 1)])
-    if name in ("rq4", "rq4r", "network"):
+    if name in ("rq4", "rq4r", "network", "init"):
         payload["table"] = rq4_table(summaries)
     if name == "generalization" and summaries:
         try:
@@ -387,9 +405,9 @@ def _pct(x) -> str:
 
 def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None) -> str:
     """The tables of docs/results.md, from the summaries ``report`` wrote (only those of ``only`` if given)."""
-    def load(name):
+    def load(name, needed_by: str | None = None):  # needed_by: another experiment's table reads this one too
         path = docs / "results" / f"{name}_{budget}.json"
-        if only is not None and name not in only:
+        if only is not None and name not in only and needed_by not in only:
             return None
         return json.loads(path.read_text()) if path.exists() else None
 
@@ -450,7 +468,10 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
         out.append(rq4r_markdown(rq4r, budget))
     network = load("network")
     if network and network.get("table"):
-        out.append(network_markdown(network, rq4r, budget))
+        out.append(network_markdown(network, load("rq4r", needed_by="network"), budget))
+    init = load("init")
+    if init and init.get("table"):
+        out.append(init_markdown(init, budget))
     rq1r = load("rq1r")
     if rq1r and rq1r.get("twin_separation"):
         out.append(rq1r_markdown(rq1r, budget))
@@ -622,15 +643,41 @@ def network_markdown(network: dict, rq4r: dict | None, budget: str) -> str:
     by = {r["group"]: r for r in rows}
     out.append("\nHeld-out success, differences with their standard error over seeds (under two standard errors: "
                "inside the spread):\n")
-    if "default" in by and "reference" in by:
-        out.append(_difference(by["reference"], by["default"], "reference against default (network, initial genes "
-                                                                "and RMP update)"))
+    for a, b, what in (("reference", "tanh", "network, initial genes and RMP update"),
+                       ("reference_centre", "tanh", "network and RMP update"),
+                       ("reference_centre", "reference", "initial genes alone")):
+        if a in by and b in by:
+            out.append(_difference(by[a], by[b], f"{a} against {b} ({what})"))
     alone = next((r for r in (rq4r or {}).get("table", []) if r["group"] == "adaptive_reference"), None)
-    if alone and "reference" in by and "held_out_mean" in alone:
+    if alone and "held_out_mean" in alone:
         scale = _config_of(rq4r, "adaptive_reference")["algorithm"]["init_weight_scale"]
-        out.append(_difference(by["reference"], alone, f"reference against rq4r's adaptive_reference (tanh network, "
-                                                       f"genes box centre ± {scale:g}, the same RMP update and SBX: "
-                                                       "network and initial genes alone)"))
+        for a, what in (("reference", "network and initial genes"), ("reference_centre", "network alone")):
+            if a in by:
+                out.append(_difference(by[a], alone, f"{a} against rq4r's adaptive_reference (tanh network, genes "
+                                                     f"box centre ± {scale:g}, the same RMP update and SBX: {what})"))
+    same = [n for n, s in network["runs"].items() if _group(n) == "tanh" and rq4r and
+            rq4r["runs"].get(n.replace("tanh", "adaptive"), {}).get("held_out_success") == s["held_out_success"]]
+    if same:
+        out.append(f"\nThe tanh runs repeat rq4r's adaptive runs (same settings and seeds): {len(same)} of "
+                   f"{sum(_group(n) == 'tanh' for n in network['runs'])} give the same held-out success to the last "
+                   "episode.")
+    out.append("")
+    return "\n".join(out)
+
+
+def init_markdown(init: dict, budget: str) -> str:
+    """The init experiment: per network and initial genes, how many seeds solved the task and the success rates."""
+    out = [f"### Initial genes on one task: reach-v3, fixed goal, P_k 16, 20 generations ({budget})\n",
+           "| runs | network | initial genes | seeds | seeds solved (training) | held-out success mean ± std | "
+           "env steps per run |", "|---|---|---|---|---|---|---|"]
+    for r in init["table"]:
+        c = _config_of(init, r["group"])
+        scale = c["algorithm"]["init_weight_scale"]
+        solved = sum(s["mean_best_success"] == 1.0 for n, s in init["runs"].items() if _group(n) == r["group"])
+        held = f"{_pct(r['held_out_mean'])} ± {100 * r['held_out_std']:.0f}" if "held_out_mean" in r else "—"
+        out.append(f"| {r['group']} | {c['space']['activation']} | "
+                   f"{'uniform over the box' if scale == 0 else f'box centre ± {scale:g}'} | {r['seeds']} | "
+                   f"{solved} of {r['seeds']} | {held} | {r['env_steps']:,} |")
     out.append("")
     return "\n".join(out)
 
@@ -650,12 +697,31 @@ def rq1r_markdown(rq1r: dict, budget: str) -> str:
     groups: dict[str, list[dict]] = {}
     for name, t in sep.items():
         groups.setdefault(_group(name), []).append(t)
-    out.append("\nOver seeds, final RMP twin minus other pairs, and improving share twin minus other:\n")
+    out.append("\nOver seeds, twin pairs minus the other pairs (mean ± std; t = mean / standard error; seeds where "
+               "the twin pairs are ahead):\n")
+    separations = {}
     for name, ts in groups.items():
-        rmp_mean, rmp_std = _spread([t["rmp_twin_mean"] - t["rmp_other_mean"] for t in ts])
-        rate_mean, rate_std = _spread([t["improving_rate_twin"] - t["improving_rate_other"] for t in ts])
-        out.append(f"- {name} ({len(ts)} seeds): RMP {rmp_mean:+.3f} ± {rmp_std:.3f}; improving share "
-                   f"{100 * rate_mean:+.1f} ± {100 * rate_std:.1f} points.")
+        rmp = np.array([t["rmp_twin_mean"] - t["rmp_other_mean"] for t in ts])
+        rate = np.array([t["improving_rate_twin"] - t["improving_rate_other"] for t in ts])
+        separations[name] = (rmp, rate)
+        parts = []
+        for label, d, scale, digits, unit in (("final RMP", rmp, 1, 3, ""),
+                                              ("improving share", rate, 100, 1, " points")):
+            mean, std = _spread(d)
+            t_value = mean / (std / np.sqrt(d.size)) if d.size > 1 and std > 0 else float("nan")
+            parts.append(f"{label} {scale * mean:+.{digits}f} ± {scale * std:.{digits}f}{unit} (t = {t_value:.1f}; "
+                         f"ahead in {int((d > 0).sum())} of {d.size})")
+        out.append(f"- {name} ({len(ts)} seeds): " + "; ".join(parts) + ".")
+    if len(separations) == 2:
+        (a, (ra, sa)), (b, (rb, sb)) = separations.items()
+        out.append(f"\n{b} against {a}, the separation itself (difference of means, standard error over seeds):\n")
+        for label, x, y, scale, digits, unit in (("final RMP", rb, ra, 1, 3, ""),
+                                                 ("improving share", sb, sa, 100, 1, " points")):
+            diff = x.mean() - y.mean()
+            se = float(np.sqrt(x.var(ddof=1) / x.size + y.var(ddof=1) / y.size)) if min(x.size, y.size) > 1 else 0.0
+            verdict = "inside the spread" if abs(diff) < 2 * se else ("larger" if diff > 0 else "smaller")
+            out.append(f"- {label}: {scale * diff:+.{digits}f}{unit} (standard error {scale * se:.{digits}f}): "
+                       f"{verdict}.")
     out.append("")
     return "\n".join(out)
 

@@ -63,9 +63,9 @@ class SpaceSettings:
 
     shared_layers: int = setting(-1, "phi_sh, leading layer positions shared by all tasks; -1: every position",
                                  low=-1)
-    activation: str = setting("tanh", "activations of the policy MLP: tanh (hidden and output) | relu (hidden; tanh "
-                              "output) | relu_linear (ReLU hidden, linear output clipped to the action box, as in the "
-                              "authors' code)", choices=ACTIVATIONS)
+    activation: str = setting("relu_linear", "activations of the policy MLP: relu_linear (ReLU hidden, linear output "
+                              "clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu "
+                              "(hidden; tanh output)", choices=ACTIVATIONS)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -265,11 +265,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
     "reference": {"activation": "relu_linear", "init_weight_scale": 0.0, "sbx_variant": "authors",
                   "rmp_update": "reference"},
+    "tanh": {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"},
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores);
-``paper`` is Table II's budget (P_k 60, maxGen 1000, E 300, S 200); ``reference`` is the authors' code where it
-differs from the defaults (ReLU hidden layers, a linear output clipped to the action box, initial genes uniform
-over the whole box, their SBX and their directional RMP update), at the demo budget."""
+``paper`` is Table II's budget (P_k 60, maxGen 1000, E 300, S 200); ``reference`` pins the authors' network and
+search, which the defaults follow (ReLU hidden layers, a linear output clipped to the action box, initial genes
+uniform over the whole box, their SBX and their directional RMP update), at the demo budget; ``tanh`` is the tanh
+network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
+measured against it (docs/results.md)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = RUN_SECTIONS,

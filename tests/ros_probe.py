@@ -12,6 +12,7 @@
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -39,10 +40,10 @@ def listen(out_dir, k, timeout):
     node.create_subscription(msgs.BestPolicy, "/amfea/best_policy", on_best, qos.LATCHED_MANY)
     print("ready", flush=True)  # the test starts the graph only after this
     deadline = time.monotonic() + timeout
+    done = Path(out_dir) / "run_ended"  # written by the test once the run has exited: every final best is in
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)
-        if got["rmp"] and got["tasks"] and len(got["best"]) == k and all(
-                m.generation > 0 for m in got["best"].values()):
+        if got["rmp"] and got["tasks"] and len(got["best"]) == k and done.exists():
             break
     bests = {}
     for idx, m in got["best"].items():

@@ -88,23 +88,27 @@ def test_tell_rejects_bad_results_and_accepts_each_once():
     assert len(eng.ask()) == len(ids) - 1
 
 
-def test_learned_rmp_favours_twin_tasks_over_unrelated():
-    """Tasks 0 and 1 share an optimum; task 2 has another. Across seeds the twin entry ends up highest."""
+@pytest.mark.parametrize("rmp_update", ["reference", "symmetric"])
+def test_learned_rmp_favours_twin_tasks_over_unrelated(rmp_update):
+    """Tasks 0 and 1 share an optimum; task 2 has another. Across seeds the twin entries end up highest: in both
+    directions above each other pair (its two directions averaged; the reference tensor is directional), and on
+    average well above the other entries."""
     space = UnifiedSpace([(4, 8, 8, 2)] * 3)
     for seed in range(3):
         rng = np.random.default_rng(100 + seed)
         twin, other = rng.uniform(-0.5, 0.5, (2, space.task_param_count(0)))
-        eng = AMFEA(space, AMFEAConfig(pop_per_task=20, generations=60), seed=seed)
+        eng = AMFEA(space, AMFEAConfig(pop_per_task=20, generations=60, rmp_update=rmp_update), seed=seed)
         drive(eng, quadratic_fitness([twin, twin, other]))
-        twin_rmp = eng.rmp[0, 1].mean()
-        assert twin_rmp > eng.rmp[0, 2].mean() + 0.1, (seed, eng.rmp)
-        assert twin_rmp > eng.rmp[1, 2].mean() + 0.1, (seed, eng.rmp)
+        r = eng.rmp.mean(axis=2)
+        twins, others = [r[0, 1], r[1, 0]], [r[0, 2], r[2, 0], r[1, 2], r[2, 1]]
+        assert min(twins) > max((r[0, 2] + r[2, 0]) / 2, (r[1, 2] + r[2, 1]) / 2), (seed, eng.rmp)
+        assert np.mean(twins) > np.mean(others) + 0.1, (seed, eng.rmp)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_baselines_on_the_same_space(variant):
     space, targets = synthetic()
-    eng = AMFEA(space, AMFEAConfig(pop_per_task=8, generations=8, variant=variant), seed=0)
+    eng = AMFEA(space, AMFEAConfig(pop_per_task=8, generations=16, variant=variant), seed=0)
     records = drive(eng, quadratic_fitness(targets))
     rmp = np.array(records[-1]["rmp"])
     crossed = np.array(records[-1]["crossovers"])
@@ -117,7 +121,7 @@ def test_baselines_on_the_same_space(variant):
         assert np.all(rmp[0, 1] == 0.3)
     else:
         assert not np.all(rmp[0, 1] == 0.8)  # adapted
-    assert records[-1]["best_fitness"][0] > records[0]["best_fitness"][0]
+    assert all(last > first for first, last in zip(records[0]["best_fitness"], records[-1]["best_fitness"]))
 
 
 def test_reevaluation_compares_survivors_and_offspring_on_the_same_goals(tmp_path):

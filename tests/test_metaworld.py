@@ -78,8 +78,11 @@ def test_early_success_bonus_ends_episode():
 
 
 def reach_config(tmp_path, generations, **kw):
+    """A small reach run. Genes start near the box centre: at this budget that solves reach on most seeds, genes
+    uniform over the box (the default) on fewer (the ``init`` experiment of docs/results.md)."""
     return Settings.from_flat(dict(tasks="reach-v3", pop_per_task=16, generations=generations, steps=120, seed=0,
-                                   workers=2, output_dir=str(tmp_path), held_out_episodes=0, **kw))
+                                   workers=2, output_dir=str(tmp_path), held_out_episodes=0, init_weight_scale=0.1,
+                                   **kw))
 
 
 @pytest.mark.slow

@@ -29,6 +29,7 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
             "--held-out-episodes", "2", "--held-out-every", "2",
         ])
         assert bringup.wait(timeout=180) == 0, procs.log("bringup")
+        (tmp_path / "run_ended").touch()  # the latched final bests have reached the probe while bringup lingered
         wait_for(lambda: procs.procs["probe"].poll() is not None, 60, "the probe to finish", procs)
     finally:
         procs.stop_all()
@@ -99,7 +100,7 @@ def test_arm_succeeds_with_evolved_reach_policy_over_topics(tmp_path):
     from amfea_ros.settings import Settings
 
     run(Settings.from_flat(dict(tasks="reach-v3", pop_per_task=16, generations=20, steps=120, seed=0, workers=2,
-                                held_out_episodes=0,
+                                held_out_episodes=0, init_weight_scale=0.1,  # solves reach at this budget
                                 output_dir=str(tmp_path / "evolve"))))
     policy = next((tmp_path / "evolve" / "best").glob("*.npz"))
     assert float(np.load(policy)["success"]) == 1.0

@@ -2,7 +2,9 @@
 (tests/fixtures/record_runlogs.py): every variant, a small MT10 run, a small twins run with randomized goals, and the
 engine alone on a synthetic problem. Re-recorded on deliberate changes of behaviour only: randomized goals (survivors
 re-evaluated) and the corrected SBX operator; ``engine_adaptive_independent`` and ``engine_adaptive_textbook_box``
-are still the recordings made before the reorganisation (the old operator survives under the name ``independent``)."""
+are still the recordings made before the reorganisation (the old operator survives under the name ``independent``).
+The cases recorded with the tanh network, genes near the box centre and the symmetric RMP update pin those settings
+and still reproduce under the authors' defaults; ``mt10_defaults_*`` and ``engine_*_defaults`` record the defaults."""
 
 import json
 import sys

@@ -106,6 +106,11 @@ def test_presets_use_table_ii_values():
     assert (reference.space.activation, reference.algorithm.init_weight_scale, reference.algorithm.sbx_variant,
             reference.algorithm.rmp_update) == ("relu_linear", 0.0, "authors", "reference")
     assert reference.algorithm.pop_per_task == AMFEAConfig().pop_per_task
+    defaults = Settings().flat()  # the defaults are the authors' network and search (docs/algorithm.md)
+    assert {k: defaults[k] for k in PRESETS["reference"]} == PRESETS["reference"]
+    tanh = Settings.from_flat(PRESETS["tanh"])  # what the network experiment measured them against
+    assert (tanh.space.activation, tanh.algorithm.init_weight_scale, tanh.algorithm.rmp_update) == (
+        "tanh", 0.1, "symmetric")
 
 
 def test_every_table_ii_constant_is_a_ros_parameter_of_the_evolver():

@@ -8,7 +8,7 @@ evolver:
     checkpoint_every: 10  # checkpoint every N generations (and always at the end and on a stop)
     resume: false  # continue from the output directory's checkpoint when there is one
     shared_layers: -1  # phi_sh, leading layer positions shared by all tasks; -1: every position
-    activation: "tanh"  # activations of the policy MLP: tanh (hidden and output) | relu (hidden; tanh output) | relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code)
+    activation: "relu_linear"  # activations of the policy MLP: relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu (hidden; tanh output)
     pop_per_task: 10  # P_k, individuals per task (Table II: 60)
     generations: 60  # maxGen, generations after the initial population (Table II: 1000; 600 in RQ1)
     variant: "adaptive"  # adaptive (A-MFEA-RL) | no_transfer | full_transfer | mfea (classic MFEA, scalar rmp) | improved (adaptive + success-first selection, clone removal, mutation of every child)
@@ -17,13 +17,13 @@ evolver:
     rmp_max: 0.95  # upper clip of eq. (5) (Table II)
     alpha: 0.01  # decrease of an RMP entry per worse offspring, eq. (5) (Table II)
     beta: 0.1  # increase of an RMP entry per better offspring, eq. (5) (Table II)
-    rmp_update: "symmetric"  # how eq. (5) is applied: symmetric (counts of a generation summed over both directions of a pair, one clip per generation, ties ignored) | reference (the authors' code: the directional entry rmp[helped, helping] per child, clipped after each, a tie counts as worse)
+    rmp_update: "reference"  # how eq. (5) is applied: reference (the authors' code: the directional entry rmp[helped, helping] per child, clipped after each, a tie counts as worse) | symmetric (counts of a generation summed over both directions of a pair, one clip per generation, ties ignored)
     mfea_rmp: 0.3  # the fixed random mating probability of the mfea variant
     sbx_eta: 2.0  # SBX distribution index (Table II)
     sbx_variant: "authors"  # authors (every gene of a crossed layer blended, one spread per gene for both children, as in the authors' code) | independent (a spread per child) | textbook (per-gene 0.5, swap)
     mutation_eta: 5.0  # polynomial mutation distribution index (Table II)
     mutation_prob: 0.0  # per-gene mutation probability; 0: 1/D with D the genotype size
-    init_weight_scale: 0.1  # initial parameters uniform in +-this (genes near the box centre); 0: genes uniform over the whole box
+    init_weight_scale: 0.0  # 0: initial genes uniform over the whole box, as in the authors' code; otherwise initial parameters uniform in +-this (genes near the box centre)
     improved_mutation_genes: 4.0  # improved variant only: expected genes mutated per child (per-gene probability this / D), crossed children too
     goals: "fixed"  # fixed: one goal per task for the run (MT-10); random: new goals every generation (MT-10-R)
     episodes: 1  # E, episodes per evaluation (Table II: 300); fitness is their median return

@@ -54,10 +54,10 @@ class AMFEAConfig:
     rmp_max: float = setting(0.95, "upper clip of eq. (5) (Table II)", low=0.0, high=1.0)
     alpha: float = setting(0.01, "decrease of an RMP entry per worse offspring, eq. (5) (Table II)", low=0.0)
     beta: float = setting(0.10, "increase of an RMP entry per better offspring, eq. (5) (Table II)", low=0.0)
-    rmp_update: str = setting("symmetric", "how eq. (5) is applied: symmetric (counts of a generation summed over "
-                              "both directions of a pair, one clip per generation, ties ignored) | reference (the "
-                              "authors' code: the directional entry rmp[helped, helping] per child, clipped after "
-                              "each, a tie counts as worse)", choices=RMP_UPDATES)
+    rmp_update: str = setting("reference", "how eq. (5) is applied: reference (the authors' code: the directional "
+                              "entry rmp[helped, helping] per child, clipped after each, a tie counts as worse) | "
+                              "symmetric (counts of a generation summed over both directions of a pair, one clip per "
+                              "generation, ties ignored)", choices=RMP_UPDATES)
     mfea_rmp: float = setting(0.3, "the fixed random mating probability of the mfea variant", low=0.0, high=1.0)
     sbx_eta: float = setting(2.0, "SBX distribution index (Table II)", low=0.0)
     sbx_variant: str = setting("authors", "authors (every gene of a crossed layer blended, one spread "
@@ -66,8 +66,9 @@ class AMFEAConfig:
     mutation_eta: float = setting(5.0, "polynomial mutation distribution index (Table II)", low=0.0)
     mutation_prob: float = setting(0.0, "per-gene mutation probability; 0: 1/D with D the genotype size",
                                    low=0.0, high=1.0)
-    init_weight_scale: float = setting(0.1, "initial parameters uniform in +-this (genes near the box centre); "
-                                       "0: genes uniform over the whole box", low=0.0)
+    init_weight_scale: float = setting(0.0, "0: initial genes uniform over the whole box, as in the authors' code; "
+                                       "otherwise initial parameters uniform in +-this (genes near the box centre)",
+                                       low=0.0)
     improved_mutation_genes: float = setting(4.0, "improved variant only: expected genes mutated per child "
                                              "(per-gene probability this / D), crossed children too", low=0.0)
 

@@ -32,7 +32,7 @@ class MLPPolicy:
     """
 
     def __init__(
-        self, architecture: Sequence[int], params: np.ndarray, activation: str = "tanh", dtype: type = np.float32
+        self, architecture: Sequence[int], params: np.ndarray, activation: str = "relu_linear", dtype: type = np.float32
     ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; expected one of {ACTIVATIONS}")

@@ -10,7 +10,8 @@ import numpy as np
 from .mlp import MLPPolicy
 
 
-def to_torch(architecture: Sequence[int], params: np.ndarray, activation: str = "tanh", dtype: type = np.float32):
+def to_torch(architecture: Sequence[int], params: np.ndarray, activation: str = "relu_linear",
+             dtype: type = np.float32):
     """An ``nn.Sequential`` computing :class:`MLPPolicy` with the same parameters, in ``dtype`` (float32/float64)."""
     import torch
     from torch import nn
@@ -35,7 +36,7 @@ def export_torchscript(
     path: str | os.PathLike,
     architecture: Sequence[int],
     params: np.ndarray,
-    activation: str = "tanh",
+    activation: str = "relu_linear",
     dtype: type = np.float32,
 ) -> str:
     """Write a TorchScript file of the policy; load it with ``torch.jit.load(path)``."""

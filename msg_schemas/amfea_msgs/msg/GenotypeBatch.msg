@@ -8,7 +8,7 @@ string evaluator_id            # the addressee; other evaluators ignore the batc
 uint32 task_index
 string task                    # Metaworld name, e.g. reach-v3
 uint32[] architecture          # layer widths (n_in, h1, ..., n_out)
-string activation              # tanh | relu (output layer always tanh)
+string activation              # relu_linear (ReLU hidden, linear output clipped to [-1, 1]) | tanh | relu (tanh output)
 uint64[] individual_ids
 float32[] parameters           # len(individual_ids) x param_count(architecture), row-major
 
