@@ -515,12 +515,20 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
         out.append("Over seeds (a run without `_s<k>` is seed 0):\n")
         out.append("| runs | seeds | held-out success mean ± std | min–max | training success mean |")
         out.append("|---|---|---|---|---|")
+        spreads = {}
         for name, runs in groups.items():
             held = np.array([r["held_out_success"] for r in runs])
             spread = 100 * held.std(ddof=1) if len(runs) > 1 else 0.0
+            spreads[name] = {"group": name, "seeds": len(runs), "held_out_mean": float(held.mean()),
+                             "held_out_std": spread / 100}
             out.append(f"| {name} | {len(runs)} | {_pct(held.mean())} ± {spread:.0f} | "
                        f"{_pct(held.min())}–{_pct(held.max())} | "
                        f"{_pct(np.mean([r['mean_best_success'] for r in runs]))} |")
+        several = [g for g in spreads.values() if g["seeds"] > 1 and g["group"] != "fixed"]
+        if "fixed" in spreads and spreads["fixed"]["seeds"] > 1 and several:
+            out.append("\nHeld-out success against `fixed`, with the standard error over seeds (under two standard "
+                       "errors: inside the spread):\n")
+            out += [_difference(g, spreads["fixed"]) for g in several]
         out.append("")
     ladder = load("ladder")
     if ladder:
@@ -609,7 +617,7 @@ def rq4r_markdown(rq4r: dict, budget: str, title: str | None = None, baseline: s
 def _difference(r: dict, base: dict, label: str | None = None) -> str:
     """One line: a group's held-out success against a baseline group's, and whether it is inside the spread."""
     diff, se = _inside_spread(r, base)
-    if min(r["seeds"], base["seeds"]) < 2:
+    if min(r["seeds"], base["seeds"]) < 3:  # two seeds' standard deviation is no measure of the spread
         verdict = "too few seeds to compare against a spread"
     elif abs(diff) < 2 * se:
         verdict = "inside the spread"
