@@ -100,12 +100,14 @@ intermediate ones would cost half a smoke run."""
 
 def _rq4r_runs(seeds=range(5)) -> tuple[Run, ...]:
     """Seed-major, so that an interrupted experiment still has every variant at the seeds it reached; the
-    reference-update runs of adaptive after all of those. The RMP update is pinned, so that the runs keep their
-    meaning whatever the default."""
+    reference-update runs of adaptive, then of improved (the variants that learn the RMP), after all of those. The
+    RMP update and the network are pinned, so that the runs keep their meaning whatever the defaults."""
     runs = [Run(f"{v}_s{s}", "MT10", variant=v, seed=s, rmp_update="symmetric", **RANDOM, **FINAL, **TANH)
             for s in seeds for v in VARIANT_ORDER]
     runs += [Run(f"adaptive_reference_s{s}", "MT10", seed=s, rmp_update="reference", **RANDOM, **FINAL, **TANH)
              for s in seeds]
+    runs += [Run(f"improved_reference_s{s}", "MT10", variant="improved", seed=s, rmp_update="reference", **RANDOM,
+                 **FINAL, **TANH) for s in seeds]
     return tuple(runs)
 
 
@@ -610,6 +612,13 @@ def rq4r_markdown(rq4r: dict, budget: str, title: str | None = None, baseline: s
         out.append(f"\nEach difference from `{baseline}` in held-out success, with its standard error over seeds "
                    "(a difference under two standard errors is inside the spread):\n")
         out += [_difference(r, base) for r in rows if r is not base]
+    by = {r["group"]: r for r in rows}
+    pairs = [(by[g], by[g.removesuffix("_reference")]) for g in by
+             if g.endswith("_reference") and g.removesuffix("_reference") in by]
+    if pairs:
+        out.append("\nThe RMP update alone (the same variant under the authors' directional update against the "
+                   "symmetric one):\n")
+        out += [_difference(a, b, f"{a['group']} against {b['group']}") for a, b in pairs]
     out.append("")
     return "\n".join(out)
 
