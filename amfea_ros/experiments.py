@@ -311,7 +311,7 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
                 from .figures import twin_separation as twin_figure
 
                 figures_dir.mkdir(parents=True, exist_ok=True)
-                twin_figure(payload["twin_separation"], figures_dir / "twin_separation.png",
+                twin_figure(_by_group(payload["twin_separation"]), figures_dir / "twin_separation.png",
                             f"{name} {budget_name}: twin pairs against the other pairs, one line per seed")
             except ImportError:
                 pass
@@ -321,6 +321,14 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
 
 def _group(run_name: str) -> str:
     return re.sub(r"_s\d+$", "", run_name)
+
+
+def _by_group(by_run: dict[str, dict]) -> dict[str, list[dict]]:
+    """Per-run values gathered by group of runs (the run name without its ``_s<seed>``), in order of appearance."""
+    groups: dict[str, list[dict]] = {}
+    for name, value in by_run.items():
+        groups.setdefault(_group(name), []).append(value)
+    return groups
 
 
 def _spread(values) -> tuple[float, float]:
@@ -511,19 +519,16 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
             for name, s in seed0.items():
                 out.append(f"| {name} | " + " | ".join(_pct(v) for v in s["held_out_success_per_task"]) + " |")
             out.append("")
-        groups: dict[str, list[dict]] = {}
-        for name, s in gen["runs"].items():
-            groups.setdefault(re.sub(r"_s\d+$", "", name), []).append(s)
+        groups = _by_group(gen["runs"])
         out.append("Over seeds (a run without `_s<k>` is seed 0):\n")
         out.append("| runs | seeds | held-out success mean ± std | min–max | training success mean |")
         out.append("|---|---|---|---|---|")
         spreads = {}
         for name, runs in groups.items():
             held = np.array([r["held_out_success"] for r in runs])
-            spread = 100 * held.std(ddof=1) if len(runs) > 1 else 0.0
-            spreads[name] = {"group": name, "seeds": len(runs), "held_out_mean": float(held.mean()),
-                             "held_out_std": spread / 100}
-            out.append(f"| {name} | {len(runs)} | {_pct(held.mean())} ± {spread:.0f} | "
+            mean, std = _spread(held)
+            spreads[name] = {"group": name, "seeds": len(runs), "held_out_mean": mean, "held_out_std": std}
+            out.append(f"| {name} | {len(runs)} | {_pct(mean)} ± {100 * std:.0f} | "
                        f"{_pct(held.min())}–{_pct(held.max())} | "
                        f"{_pct(np.mean([r['mean_best_success'] for r in runs]))} |")
         several = [g for g in spreads.values() if g["seeds"] > 1 and g["group"] != "fixed"]
@@ -635,6 +640,11 @@ def _difference(r: dict, base: dict, label: str | None = None) -> str:
     return f"- {label or r['group']}: {100 * diff:+.1f} points (standard error {100 * se:.1f}): {verdict}."
 
 
+def _initial_genes(config: dict) -> str:
+    scale = config["algorithm"]["init_weight_scale"]
+    return "uniform over the box" if scale == 0 else f"box centre ± {scale:g}"
+
+
 def _config_of(payload: dict, group: str) -> dict:
     """The configuration of a group's first run (its runs differ only in the seed)."""
     return next(s["config"] for n, s in payload["runs"].items() if _group(n) == group)
@@ -651,9 +661,7 @@ def network_markdown(network: dict, rq4r: dict | None, budget: str) -> str:
            "training success mean ± std | env steps per run |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         c = _config_of(network, r["group"])
-        scale = c["algorithm"]["init_weight_scale"]
-        out.append(f"| {r['group']} | {c['space']['activation']} | "
-                   f"{'uniform over the box' if scale == 0 else f'box centre ± {scale:g}'} | {r['rmp_update']} | "
+        out.append(f"| {r['group']} | {c['space']['activation']} | {_initial_genes(c)} | {r['rmp_update']} | "
                    f"{c['algorithm']['sbx_variant']} | {r['seeds']} | {_pct(r['held_out_mean'])} ± "
                    f"{100 * r['held_out_std']:.0f} | {_pct(r['held_out_min'])}–{_pct(r['held_out_max'])} | "
                    f"{_pct(r['mean'])} ± {100 * r['std']:.0f} | {r['env_steps']:,} |")
@@ -667,11 +675,11 @@ def network_markdown(network: dict, rq4r: dict | None, budget: str) -> str:
             out.append(_difference(by[a], by[b], f"{a} against {b} ({what})"))
     alone = next((r for r in (rq4r or {}).get("table", []) if r["group"] == "adaptive_reference"), None)
     if alone and "held_out_mean" in alone:
-        scale = _config_of(rq4r, "adaptive_reference")["algorithm"]["init_weight_scale"]
+        genes = _initial_genes(_config_of(rq4r, "adaptive_reference"))
         for a, what in (("reference", "network and initial genes"), ("reference_centre", "network alone")):
             if a in by:
                 out.append(_difference(by[a], alone, f"{a} against rq4r's adaptive_reference (tanh network, genes "
-                                                     f"box centre ± {scale:g}, the same RMP update and SBX: {what})"))
+                                                     f"{genes}, the same RMP update and SBX: {what})"))
     same = [n for n, s in network["runs"].items() if _group(n) == "tanh" and rq4r and
             rq4r["runs"].get(n.replace("tanh", "adaptive"), {}).get("held_out_success") == s["held_out_success"]]
     if same:
@@ -689,14 +697,18 @@ def init_markdown(init: dict, budget: str) -> str:
            "env steps per run |", "|---|---|---|---|---|---|---|"]
     for r in init["table"]:
         c = _config_of(init, r["group"])
-        scale = c["algorithm"]["init_weight_scale"]
         solved = sum(s["mean_best_success"] == 1.0 for n, s in init["runs"].items() if _group(n) == r["group"])
         held = f"{_pct(r['held_out_mean'])} ± {100 * r['held_out_std']:.0f}" if "held_out_mean" in r else "—"
-        out.append(f"| {r['group']} | {c['space']['activation']} | "
-                   f"{'uniform over the box' if scale == 0 else f'box centre ± {scale:g}'} | {r['seeds']} | "
+        out.append(f"| {r['group']} | {c['space']['activation']} | {_initial_genes(c)} | {r['seeds']} | "
                    f"{solved} of {r['seeds']} | {held} | {r['env_steps']:,} |")
     out.append("")
     return "\n".join(out)
+
+
+def _seed_stats(values: np.ndarray) -> dict:
+    """A per-seed quantity as ``_inside_spread`` reads a group (key ``d``)."""
+    mean, std = _spread(values)
+    return {"d_mean": mean, "d_std": std, "seeds": values.size}
 
 
 def rq1r_markdown(rq1r: dict, budget: str) -> str:
@@ -711,9 +723,7 @@ def rq1r_markdown(rq1r: dict, budget: str) -> str:
                    f"{t['rmp_other_mean']:.3f} | {100 * t['improving_rate_twin']:.1f}% of {t['crossovers_twin']:,} | "
                    f"{100 * t['improving_rate_other']:.1f}% of {t['crossovers_other']:,} | "
                    f"{_pct(s['held_out_success'])} | {_pct(s['mean_best_success'])} |")
-    groups: dict[str, list[dict]] = {}
-    for name, t in sep.items():
-        groups.setdefault(_group(name), []).append(t)
+    groups = _by_group(sep)
     out.append("\nOver seeds, twin pairs minus the other pairs (mean ± std; t = mean / standard error; seeds where "
                "the twin pairs are ahead):\n")
     separations = {}
@@ -734,8 +744,7 @@ def rq1r_markdown(rq1r: dict, budget: str) -> str:
         out.append(f"\n{b} against {a}, the separation itself (difference of means, standard error over seeds):\n")
         for label, x, y, scale, digits, unit in (("final RMP", rb, ra, 1, 3, ""),
                                                  ("improving share", sb, sa, 100, 1, " points")):
-            diff = x.mean() - y.mean()
-            se = float(np.sqrt(x.var(ddof=1) / x.size + y.var(ddof=1) / y.size)) if min(x.size, y.size) > 1 else 0.0
+            diff, se = _inside_spread(_seed_stats(x), _seed_stats(y), key="d")
             verdict = "inside the spread" if abs(diff) < 2 * se else ("larger" if diff > 0 else "smaller")
             out.append(f"- {label}: {scale * diff:+.{digits}f}{unit} (standard error {scale * se:.{digits}f}): "
                        f"{verdict}.")

@@ -233,16 +233,11 @@ def held_out_curves(curves: dict[str, list], path: Path, title: str = "") -> Non
     plt.close(fig)
 
 
-def twin_separation(separation: dict[str, dict], path: Path, title: str = "") -> None:
+def twin_separation(groups: dict[str, list[dict]], path: Path, title: str = "") -> None:
     """RQ1 on randomized goals: per run, the final RMP and the share of improving crossovers over twin pairs
-    against the other pairs (``experiments.twin_separation`` of each run), one line per seed, runs grouped by name
-    without their ``_s<seed>``."""
-    import re
-
+    against the other pairs (``experiments.twin_separation`` of each run), one line per seed; ``groups`` maps a
+    group of runs (one configuration) to its runs' separations."""
     plt = _pyplot()
-    groups: dict[str, list[dict]] = {}
-    for name, t in separation.items():
-        groups.setdefault(re.sub(r"_s\d+$", "", name), []).append(t)
     panels = (("rmp_twin_mean", "rmp_other_mean", "final RMP (mean over pairs and layers)"),
               ("improving_rate_twin", "improving_rate_other", "share of crossovers improving the child"))
     fig, axes = plt.subplots(1, 2, figsize=(9.0, 4.0))

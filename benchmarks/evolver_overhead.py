@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         per_step = step_times(tasks, 150, 2)
         step_ms[suite] = float(np.mean(list(per_step.values())) * 1e3)
         print(f"{suite}: train_time per generation {', '.join(f'{t:.2f}' for t in times)} s; "
-              f"mean env step {np.mean(list(per_step.values())) * 1e3:.3f} ms", flush=True)
+              f"mean env step {step_ms[suite]:.3f} ms", flush=True)
         for label, (episodes, steps) in BUDGETS.items():
             evaluation = sum(args.pop_per_task * episodes * steps * t for t in per_step.values()) / args.cores
             rows.append((suite, len(tasks) * args.pop_per_task, label, train, evaluation, 100 * train / evaluation))
