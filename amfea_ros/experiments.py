@@ -136,6 +136,19 @@ def _init_runs(seeds=range(4)) -> tuple[Run, ...]:
                                                      ("tanh_box", (*tanh, *box)), ("tanh_centre", (*tanh, *centre))))
 
 
+def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:
+    """Sample-efficiency levers at bringup's default demo budget (MT10, fixed goals), each against the defaults on the
+    same seeds, seed-major so that an interrupted experiment has every lever at the seeds it reached. The defaults
+    the levers start from are pinned (``--preset reference``) so that the runs keep their meaning."""
+    levers = (("default", {}),
+              ("bonus", {"early_success_bonus": 10.0}),
+              ("improved", {"variant": "improved"}),
+              ("pop20", {"pop_per_task": 20, "generations": -2}),  # equal env steps: twice P_k, half the generations
+              ("pop5", {"pop_per_task": 5, "generations": 120}))
+    return tuple(Run(f"{name}_s{s}", "MT10", seed=s, preset="reference", **kw, **FINAL)
+                 for s in seeds for name, kw in levers)
+
+
 EXPERIMENTS = {
     "rq1": Experiment("rq1", "RQ1: five tasks twice each (K = 10): which tasks help which, per layer",
                       (Run("twins", ",".join(RQ1_TASKS)),)),
@@ -161,6 +174,10 @@ EXPERIMENTS = {
     "init": Experiment("init", "Initial genes on one task at a small budget: reach-v3 with a fixed goal, P_k 16, 20 "
                                "generations, genes uniform over the box (the default) against near its centre (± 0.1), "
                                "for both networks, 4 seeds", _init_runs(), ()),
+    "levers": Experiment("levers", "Sample-efficiency levers at the default demo budget (MT10, fixed goals, P_k 10, "
+                                   "60 generations, S 150), held-out success, 3 seeds: the early-success bonus, the "
+                                   "improved variant, population size against generations at equal env steps",
+                         _levers_runs(), ()),
     "ladder": Experiment("ladder", "Budget ladder: MT10 fixed goals, return fitness and early-success bonus",
                          (Run("return", "MT10"), Run("bonus", "MT10", early_success_bonus=10.0))),
     "generalization": Experiment(
@@ -292,7 +309,7 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
             for task, succ, fit in zip(s["tasks"], s["best_success"], s["best_fitness"]):
                 writer.writerow([run_name, task, succ, round(fit, 2), s["generations"], s["env_steps"],
                                  round(s["wall_s"], 1)])
-    if name in ("rq4", "rq4r", "network", "init"):
+    if name in ("rq4", "rq4r", "network", "init", "levers"):
         payload["table"] = rq4_table(summaries)
     if name == "generalization" and summaries:
         try:
