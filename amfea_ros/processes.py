@@ -39,10 +39,11 @@ class Children:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
 
-    def start(self, name: str, cmd: list[str], cwd: str | os.PathLike | None = None) -> subprocess.Popen:
+    def start(self, name: str, cmd: list[str], cwd: str | os.PathLike | None = None, *, env: dict | None = None,
+              pass_fds: tuple[int, ...] = ()) -> subprocess.Popen:
         log = open(self.log_dir / f"{name}.log", "w")
-        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                                cwd=cwd)
+        proc = subprocess.Popen(cmd, env=self.env if env is None else env, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True, cwd=cwd, pass_fds=pass_fds)
         log.close()  # the child holds its own descriptor
         self.procs[name] = proc
         return proc

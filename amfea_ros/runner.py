@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
+import sys
 import time
 
 import numpy as np
@@ -15,17 +17,37 @@ import numpy as np
 from .envs import EvalSettings, EvaluatorPool
 from .envs.held_out import summarize
 from .jobs import held_out_episodes, held_out_jobs, jobs_for
-from .rundir import RunDirectory
+from .rundir import RunDirectory, RunDirError, claim
 from .settings import RUN_SECTIONS, Settings, add_arguments, parse
 
 RUNNER_EXTRA = ("fast_env", "workers")
 """Settings of the evaluator section that the runner uses (its pool)."""
 
 
-def run(settings: Settings, *, progress=None) -> dict:
-    """Run to ``generations`` (or resume and finish). Returns the summary also written to disk."""
-    rundir = RunDirectory(settings)
-    engine = rundir.open()
+def run(settings: Settings, *, progress=None, given: frozenset[str] = frozenset()) -> dict:
+    """Run to ``generations`` (or resume and finish). Returns the summary also written to disk. The folder is
+    claimed first (:func:`amfea_ros.rundir.claim`: RunDirError, before anything is written, when it may not be
+    used); a stop (Ctrl-C, SIGTERM, an error, a full disk) checkpoints where the run stands and writes a summary
+    that says ``"complete": false`` and why, then re-raises."""
+    settings, lock = claim(settings, given)
+    rundir = RunDirectory(settings, lock)
+    try:
+        engine = rundir.open()
+        if progress is not None:
+            progress({"output_dir": str(rundir.path), "starts": rundir.start})
+        try:
+            evolve(engine, rundir, settings, progress)
+        except BaseException as exc:
+            reason = "interrupted" if isinstance(exc, KeyboardInterrupt | Terminated) else f"error: {exc!r}"
+            rundir.stop(engine, reason)
+            raise
+        return rundir.write_summary(engine)
+    finally:
+        rundir.release()
+
+
+def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> None:
+    """Generations until the engine is done, each recorded in the run directory."""
     start = time.perf_counter()
     pool = EvaluatorPool(EvalSettings.of(settings), settings.evaluator.workers, fast=settings.evaluator.fast_env)
     with pool:
@@ -55,7 +77,6 @@ def run(settings: Settings, *, progress=None) -> dict:
                 rundir.record(engine, record)
                 if progress is not None:
                     progress(record)
-    return rundir.write_summary(engine)
 
 
 def parser(description: str = "Run A-MFEA-RL on Metaworld (no ROS).") -> argparse.ArgumentParser:
@@ -63,6 +84,10 @@ def parser(description: str = "Run A-MFEA-RL on Metaworld (no ROS).") -> argpars
 
 
 def print_progress(record: dict) -> None:
+    if "generation" not in record:
+        print(f"run folder: {record['output_dir']}" + (f" (start {record['starts']})" if record["starts"] > 1
+                                                      else ""), flush=True)
+        return
     succ = " ".join(f"{s:.0f}" for s in record["best_success"])
     held_out = (f"  held-out {record['held_out_success']:.2f} ({record['held_out_episodes']} ep/task)"
                 if "held_out_success" in record else "")
@@ -70,9 +95,31 @@ def print_progress(record: dict) -> None:
           f"{held_out}  eval {record['eval_time']:.1f}s  train {record['train_time']:.2f}s", flush=True)
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the runner stands (a BaseException, so that no fault handler takes it)."""
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
-    settings, _ = parse(parser(), argv)
-    summary = run(settings, progress=print_progress)
+    settings, args = parse(parser(), argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        summary = run(settings, progress=print_progress, given=args.given)
+    except RunDirError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    except (KeyboardInterrupt, Terminated) as exc:
+        print("interrupted: the run folder above holds its checkpoint, best policies and a summary saying "
+              "complete: false; --resume --output-dir DIR continues it", file=sys.stderr, flush=True)
+        return 143 if isinstance(exc, Terminated) else 130
+    except OSError as exc:  # a write that failed mid-run (disk full, folder removed)
+        print(f"error: {exc}; the run stopped; its last checkpoint is intact", file=sys.stderr, flush=True)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print(json.dumps(summary, indent=1))
     return 0
 

@@ -42,11 +42,16 @@ class RunSettings:
     tasks: str = setting("MT10", "MT10, MT50, or a comma list of Metaworld task names (duplicates allowed)")
     seed: int = setting(0, "seed of the run: the engine's generator, fixed goals and goal draws derive from it",
                         low=0)
-    output_dir: str = setting("runs/latest", "output directory: config, run log, checkpoints, best policies, "
-                              "summary")
+    output_dir: str = setting("", "output directory: config, run log, checkpoints, best policies, summary; empty: a "
+                              "new folder runs/<time>_<tasks>_s<seed> (runs/latest points to the newest); a folder "
+                              "that holds a run is refused unless resume or overwrite is set", results=False)
     checkpoint_every: int = setting(10, "checkpoint every N generations (and always at the end and on a stop)",
-                                    low=1)
-    resume: bool = setting(False, "continue from the output directory's checkpoint when there is one")
+                                    low=1, results=False)
+    resume: bool = setting(False, "continue the run in output_dir with the settings recorded in its config.json "
+                           "(given settings must agree, but generations); a folder without a run starts one",
+                           results=False)
+    overwrite: bool = setting(False, "replace the run that output_dir holds (its files are deleted first)",
+                              results=False)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -88,9 +93,9 @@ class EvaluationSettings:
                                      "ending at success); 0: none", low=0, high=10_000)
     held_out_every: int = setting(20, "every N generations a cheaper held-out evaluation "
                                   "(held_out_subset_episodes per task) goes into the run log; 0: only at the end",
-                                  low=0)
+                                  low=0, results=False)
     held_out_subset_episodes: int = setting(5, "episodes per task of the every-N-generations held-out evaluation",
-                                            low=1, high=10_000)
+                                            low=1, high=10_000, results=False)
     held_out_seed: int = setting(1, "seed of Metaworld's held-out goal sets (gym.make_vec(..., seed=...))", low=1)
 
     def __post_init__(self) -> None:
@@ -129,8 +134,12 @@ class TransportSettings:
                                          low=0.1, read_only=False)
     linger_s: float = setting(2.0, "the evolver stays up this long after the run, serving latched topics",
                               low=0.0, read_only=False)
-    peer_check_s: float = setting(3.0, "a starting evolver watches the graph this long for another evolver in its "
-                                  "namespace, and refuses to start if there is one (0: no check)", low=0.0)
+    peer_check_s: float = setting(1.0, "a starting evolver listens this long for another evolver's claim on its "
+                                  "namespace (other hosts; on one host a lock decides at once), longer while an "
+                                  "evolver is listed whose claim has not arrived (0: no wait)", low=0.0)
+    claim_lease_s: float = setting(5.0, "an evolver's namespace claim is alive while heard within this long (DDS "
+                                   "liveliness lease, and republished every second); a killed evolver's claim "
+                                   "blocks a new run no longer than this", low=0.5)
     no_evaluator_warning_s: float = setting(10.0, "the evolver warns (log and /diagnostics) when work waits and no "
                                             "evaluator has been seen for this long", low=0.1, read_only=False)
 
@@ -199,8 +208,9 @@ class Settings:
 
     @classmethod
     def from_dict(cls, data: dict) -> Settings:
-        """From :meth:`to_dict` output (e.g. a run's config.json)."""
-        return cls.from_flat({k: v for section in data.values() for k, v in section.items()})
+        """From :meth:`to_dict` output (e.g. a run's config.json, whose other top-level keys are not settings)."""
+        sections = {f.name for f in fields(cls)}
+        return cls.from_flat({k: v for name, section in data.items() if name in sections for k, v in section.items()})
 
 
 @dataclass(frozen=True)
@@ -216,6 +226,7 @@ class Spec:
     low: float | None
     high: float | None
     read_only: bool
+    results: bool
 
     @property
     def flag(self) -> str:
@@ -241,7 +252,7 @@ def _specs() -> dict[str, Spec]:
                 raise RuntimeError(f"setting {f.name} is declared in {specs[f.name].section} and {section.name}")
             m = f.metadata
             specs[f.name] = Spec(section.name, f.name, _TYPES[f.type], f.default, m["help"], m["choices"], m["low"],
-                                 m["high"], m["read_only"])
+                                 m["high"], m["read_only"], m["results"])
     return specs
 
 
@@ -250,7 +261,7 @@ SPECS: dict[str, Spec] = _specs()
 NODE_SETTINGS: dict[str, tuple[str, ...]] = {
     "evolver": tuple(s.name for s in SPECS.values()
                      if s.section in ("run", "space", "algorithm", "evaluation", "transport")),
-    "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters"),
+    "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s"),
     "policy_server": ("topic_prefix",),
     "arm_sim": ("task", "seed", "steps", "max_episodes", "observation_topic", "action_topic", "resend_period_s",
                 "end_on_success"),
@@ -301,11 +312,28 @@ def parse(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> tup
     first, _ = parser.parse_known_args(argv)
     parser.set_defaults(**PRESETS[first.preset])
     args = parser.parse_args(argv)
+    args.given = given_settings(parser, argv)
     values = {name: value for name, value in vars(args).items() if name in SPECS}
     try:
         return Settings.from_flat(values), args
     except ValueError as exc:
         parser.error(str(exc))
+
+
+class _Unset:
+    """Stands for a flag that is not on the command line (argparse fills in defaults only where a name is absent)."""
+
+
+def given_settings(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> frozenset[str]:
+    """The settings that ``argv`` gives explicitly, a flag or its ``--preset`` (the preset's values count as given):
+    what a resumed run compares with its recording, where a default must not count."""
+    probe = argparse.Namespace(**{a.dest: _Unset for a in parser._actions if a.dest != "help"})
+    parser.parse_args(argv, namespace=probe)
+    given = {name for name, value in vars(probe).items() if name in SPECS and value is not _Unset}
+    preset = getattr(probe, "preset", _Unset)
+    if preset is not _Unset:
+        given |= set(PRESETS[preset])
+    return frozenset(given)
 
 
 def _yaml_value(value: Any) -> str:

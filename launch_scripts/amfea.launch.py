@@ -3,8 +3,9 @@
     ros2 launch launch_scripts/amfea.launch.py evaluators:=4 tasks:=MT10 generations:=200
     ros2 launch amfea_ros amfea.launch.py namespace:=/run2      # once registered (python -m amfea_ros.tools.ament)
 
-Every setting of the evolver (amfea_ros/settings.py) is a launch argument of the same name and default, as are
-``evaluators``, ``fast_env`` (the evaluators') and ``namespace`` (of every node). Nodes are named ``evolver``,
+Every setting of the evolver (amfea_ros/settings.py) is a launch argument of the same name (left empty, it is not
+given: the evolver's default, or on a resume the run's recorded value), as are ``evaluators``, ``fast_env`` (the
+evaluators') and ``namespace`` (of every node). Without ``output_dir`` a run goes into a new folder under runs/. Nodes are named ``evolver``,
 ``policy_server`` and ``evaluator_<i>``; the launch shuts down when the evolver exits.
 """
 
@@ -40,10 +41,12 @@ def nodes(context):
     n = int(LaunchConfiguration("evaluators").perform(context))
     namespace = LaunchConfiguration("namespace").perform(context)
     fast_env = typed("fast_env", LaunchConfiguration("fast_env").perform(context))
-    overrides = {name: typed(name, LaunchConfiguration(name).perform(context)) for name in NODE_SETTINGS["evolver"]}
+    # Only the arguments given (an empty text is "not given"): a resumed run takes the others from its config.json.
+    given = {name: LaunchConfiguration(name).perform(context) for name in NODE_SETTINGS["evolver"]}
+    overrides = {name: typed(name, text) for name, text in given.items() if text != ""}
     python_node = dict(executable=sys.executable, output="screen")
     evolver = Node(name="evolver", exec_name="evolver", arguments=["-m", "amfea_ros.nodes.evolver"],
-                   parameters=[PACKAGE_YAML, overrides], **python_node)
+                   parameters=[overrides], **python_node)
     tag = f"{socket.gethostname()}-{os.getpid()}"  # evaluator ids unique across launches sharing the domain
     group = [
         *([PushRosNamespace(namespace)] if namespace else []),
@@ -65,6 +68,7 @@ def generate_launch_description():
                                        "/run2 (topics /run2/amfea/...)"),
                  DeclareLaunchArgument("fast_env", default_value=launch_text(SPECS["fast_env"].default),
                                        description=SPECS["fast_env"].help)]
-    arguments += [DeclareLaunchArgument(name, default_value=launch_text(SPECS[name].default),
-                                        description=SPECS[name].help) for name in NODE_SETTINGS["evolver"]]
+    arguments += [DeclareLaunchArgument(name, default_value="", description=f"{SPECS[name].help} (default: "
+                                        f"{launch_text(SPECS[name].default)!r}; empty: not given)")
+                  for name in NODE_SETTINGS["evolver"]]
     return LaunchDescription([*arguments, OpaqueFunction(function=nodes)])

@@ -31,7 +31,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from amfea_ros.locks import Locked, child_environment, namespace_lock  # noqa: E402
 from amfea_ros.processes import Children, ros_environment  # noqa: E402
+from amfea_ros.rundir import READY, RunDirError, claim, discard_new_folder, peek_identity, write_json  # noqa: E402
 from amfea_ros.runlog import read_records  # noqa: E402
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, RUN_SECTIONS, add_arguments, parse  # noqa: E402
 from amfea_ros.tools import build_interfaces  # noqa: E402
@@ -66,8 +68,12 @@ def ros_value(value) -> str:
     return repr(value)
 
 
-def node_cmd(module: str, params: dict, namespace: str = "") -> list[str]:
-    cmd = [sys.executable, "-m", f"amfea_ros.nodes.{module}", "--ros-args", "--params-file", PACKAGE_YAML]
+def node_cmd(module: str, params: dict, namespace: str = "", *, params_file: bool = True) -> list[str]:
+    """A node's command line: the package's parameter file (unless ``params_file`` is false: the evolver gets only
+    the settings given, so that it can tell them from defaults on a resume), then ``params``."""
+    cmd = [sys.executable, "-m", f"amfea_ros.nodes.{module}", "--ros-args"]
+    if params_file:
+        cmd += ["--params-file", PACKAGE_YAML]
     if namespace:
         cmd += ["-r", f"__ns:={namespace}"]
     for key, value in params.items():
@@ -116,10 +122,6 @@ def graph_domain(flag: int | None, env=os.environ) -> int:
     return flag if flag is not None else int(env.get("ROS_DOMAIN_ID") or 42)
 
 
-READY = "evolver ready"
-"""The evolver's log line once it holds its namespace (see amfea_ros.nodes.evolver)."""
-
-
 def wait_for_evolver(suite: Children, interrupted: list, timeout_s: float = 120.0) -> str | None:
     """Until the evolver says it is ready; an error text when it exits first (e.g. another run holds the
     namespace) or is not ready within ``timeout_s``."""
@@ -136,16 +138,30 @@ def wait_for_evolver(suite: Children, interrupted: list, timeout_s: float = 120.
 
 def main(argv=None) -> int:
     settings, a = parse_args(argv)
-    out = Path(settings.run.output_dir).resolve()
-    settings = settings.updated(output_dir=str(out))
-    flat = settings.flat()
-    out.mkdir(parents=True, exist_ok=True)
+    domain = graph_domain(a.domain_id)
+    new_folder = not settings.run.output_dir
+    # Before anything is written: this host's lock of the namespace, then the run folder (a new one by default;
+    # one that holds a run only with --resume or --overwrite; never one another process runs in).
+    try:
+        ns_lock = namespace_lock(domain, a.namespace).acquire(role="bringup")
+    except Locked as exc:
+        print(f"error: {exc}: another run owns it; give this one its own --namespace (e.g. /run2) or "
+              f"--domain-id", file=sys.stderr, flush=True)
+        return 2
+    try:
+        settings, folder_lock = claim(settings, a.given)
+    except RunDirError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    out = Path(settings.run.output_dir)
+    previous = peek_identity(out) if settings.run.resume else None
     log_dir = out / "logs"
+    if previous is not None and log_dir.exists():  # the logs of the earlier start stay beside the new ones
+        log_dir.rename(out / f"logs.start{previous['starts']}")
     log_dir.mkdir(exist_ok=True)
     if not available():
         print(f"amfea_msgs is not built in this environment; building it now ({BUILD_HINT}) ...", flush=True)
         build_interfaces.build()
-    domain = graph_domain(a.domain_id)
     env = ros_environment(domain, a.discovery, out / "ros_log", shm=a.shm)
     suite = Children(env, log_dir)
     interrupted = []
@@ -154,9 +170,14 @@ def main(argv=None) -> int:
 
     started = time.monotonic()
     ns = a.namespace
-    # The evolver first: it refuses to start when another run holds this namespace, before any evaluator joins it.
-    evolver = suite.start("evolver", node_cmd("evolver", {name: flat[name] for name in NODE_SETTINGS["evolver"]},
-                                              ns))
+    print(f"run folder: {out}" + (f" (resumed: start {previous['starts'] + 1})" if previous else ""), flush=True)
+    # The evolver first, holding the locks taken above: it claims the namespace across hosts, before any evaluator
+    # joins. It gets only the settings given here (a resumed run takes the others from its config.json).
+    given = {name: value for name, value in settings.flat().items()
+             if name in NODE_SETTINGS["evolver"] and (name in a.given or name in ("output_dir", "resume"))}
+    evolver_env, fds = child_environment([ns_lock, folder_lock], env)
+    evolver = suite.start("evolver", node_cmd("evolver", given, ns, params_file=False), env=evolver_env,
+                          pass_fds=fds)
     problem = wait_for_evolver(suite, interrupted)
     evaluators = [f"evaluator_{i}" for i in range(a.evaluators)]
     if problem is None:
@@ -169,8 +190,7 @@ def main(argv=None) -> int:
         if a.arm:
             suite.start("arm_sim", node_cmd("arm_sim", {"task": a.arm, "seed": settings.run.seed,
                                                         "steps": settings.evaluation.steps}, ns))
-        (out / "pids.json").write_text(json.dumps({"bringup": os.getpid(),
-                                                   **{n: p.pid for n, p in suite.procs.items()}}))
+        write_json(out / "pids.json", {"bringup": os.getpid(), **{n: p.pid for n, p in suite.procs.items()}})
         print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
               f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"
               f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
@@ -181,6 +201,12 @@ def main(argv=None) -> int:
                   f"  ros2 topic pub --once --qos-durability transient_local --qos-reliability reliable "
                   f"{ns}/amfea/arm/goal geometry_msgs/msg/PointStamped "
                   f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
+    elif evolver.poll() == 2:  # refused (another evolver owns the namespace, settings disagree): nothing written
+        suite.stop()
+        print(f"error: the evolver refused to start:\n{tail(suite.log('evolver'), 3)}", file=sys.stderr, flush=True)
+        if new_folder:
+            discard_new_folder(out)
+        return 2
     shown, reported = 0, set()
     generations = settings.algorithm.generations
     while problem is None and evolver.poll() is None and not interrupted:
@@ -192,13 +218,13 @@ def main(argv=None) -> int:
         show_progress(out / "run_log.jsonl", shown, started, generations)
     stop_started = time.monotonic()
     codes = suite.stop()
+    kept = where_it_stands(out)
     if problem is not None:
-        print(f"error: {problem}; stopped every process (exit codes {codes}); checkpoint in {out}",
-              file=sys.stderr, flush=True)
+        print(f"error: {problem}; stopped every process (exit codes {codes}); {kept}", file=sys.stderr, flush=True)
         return 1
     if interrupted:
         print(f"interrupted by {signal.Signals(interrupted[0]).name}; stopped {len(codes)} processes in "
-              f"{time.monotonic() - stop_started:.1f} s (exit codes {codes}); checkpoint in {out}", flush=True)
+              f"{time.monotonic() - stop_started:.1f} s (exit codes {codes}); {kept}", flush=True)
         return 128 + int(interrupted[0])  # 130 for SIGINT (Ctrl-C), 143 for SIGTERM
     code = codes["evolver"]
     summary_path = out / "summary.json"
@@ -226,6 +252,18 @@ def main(argv=None) -> int:
         print("figures: matplotlib is not installed (pip install -e '.[analysis]'), none written")
     print(f"results: {out} (run_log.jsonl, checkpoint, best/, summary.json, figures/, logs/)")
     return 0
+
+
+def where_it_stands(out: Path) -> str:
+    """What a stopped run left, as the checkpoint on disk says (never a checkpoint that was not written)."""
+    ckpt = out / "checkpoint.npz"
+    if not ckpt.exists():
+        return f"no checkpoint was written in {out}"
+    try:
+        generation = json.loads((out / "checkpoint.json").read_text())["generation"]
+    except (OSError, ValueError, KeyError):
+        return f"checkpoint in {out}"
+    return f"checkpoint at generation {generation} in {out}; continue with --resume --output-dir {out}"
 
 
 if __name__ == "__main__":

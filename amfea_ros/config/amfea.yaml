@@ -4,9 +4,10 @@ evolver:
   ros__parameters:
     tasks: "MT10"  # MT10, MT50, or a comma list of Metaworld task names (duplicates allowed)
     seed: 0  # seed of the run: the engine's generator, fixed goals and goal draws derive from it
-    output_dir: "runs/latest"  # output directory: config, run log, checkpoints, best policies, summary
+    output_dir: ""  # output directory: config, run log, checkpoints, best policies, summary; empty: a new folder runs/<time>_<tasks>_s<seed> (runs/latest points to the newest); a folder that holds a run is refused unless resume or overwrite is set
     checkpoint_every: 10  # checkpoint every N generations (and always at the end and on a stop)
-    resume: false  # continue from the output directory's checkpoint when there is one
+    resume: false  # continue the run in output_dir with the settings recorded in its config.json (given settings must agree, but generations); a folder without a run starts one
+    overwrite: false  # replace the run that output_dir holds (its files are deleted first)
     shared_layers: -1  # phi_sh, leading layer positions shared by all tasks; -1: every position
     activation: "relu_linear"  # activations of the policy MLP: relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu (hidden; tanh output)
     pop_per_task: 10  # P_k, individuals per task (Table II: 60)
@@ -38,7 +39,8 @@ evolver:
     lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)
     evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
     linger_s: 2.0  # the evolver stays up this long after the run, serving latched topics
-    peer_check_s: 3.0  # a starting evolver watches the graph this long for another evolver in its namespace, and refuses to start if there is one (0: no check)
+    peer_check_s: 1.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
+    claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
     no_evaluator_warning_s: 10.0  # the evolver warns (log and /diagnostics) when work waits and no evaluator has been seen for this long
 evaluator:
   ros__parameters:
@@ -47,6 +49,7 @@ evaluator:
     heartbeat_period_s: 0.5  # evaluator node: seconds between heartbeats
     max_queue: 64  # evaluator node: most leases it queues; more are rejected
     max_parameters: 67108864  # evaluator node: most float32 values one lease may carry; larger leases are rejected unread
+    claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
 policy_server:
   ros__parameters:
     topic_prefix: "amfea/policy"  # prefix of the per-task observation/action topics (relative: it follows the node's namespace)

@@ -12,11 +12,13 @@ from .rmp import RMP_UPDATES
 
 
 def setting(default: Any, help: str, *, choices: tuple | None = None, low: float | None = None,
-            high: float | None = None, read_only: bool = True) -> Any:
+            high: float | None = None, read_only: bool = True, results: bool = True) -> Any:
     """A dataclass field with its description. ``choices``: the allowed values; ``low``/``high``: inclusive range;
-    ``read_only``: the value defines a run (a ROS parameter that cannot change once the node runs)."""
+    ``read_only``: the value defines a run (a ROS parameter that cannot change once the node runs); ``results``:
+    the value can change what a run computes (a resumed run must keep it; false for where output goes, cadences of
+    checkpoints and intermediate reports, and how work is executed)."""
     return field(default=default, metadata={"help": help, "choices": choices, "low": low, "high": high,
-                                            "read_only": read_only})
+                                            "read_only": read_only, "results": results})
 
 
 def check_fields(obj) -> None:

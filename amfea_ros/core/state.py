@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 
 CHECKPOINT_FORMAT = 2
+META_KEY = "_meta"
+"""The checkpoint's meta (JSON, as bytes) inside its .npz."""
 
 
 @dataclass
@@ -118,15 +120,21 @@ class EngineState:
             "has_population": self.population is not None, "has_batch": self.batch is not None,
             "rng_state": self.rng.bit_generator.state,
         }
-        _atomic_write(path.with_suffix(".npz"), lambda f: np.savez(f, **arrays))
-        _atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(meta, indent=1).encode()))
+        text = json.dumps(meta, indent=1)
+        # The .npz, with the meta inside, is the commit point: a kill between the two renames leaves a whole new
+        # checkpoint and a stale .json, which load() ignores (the .json is a readable copy).
+        arrays[META_KEY] = np.frombuffer(text.encode(), dtype=np.uint8)
+        atomic_write(path.with_suffix(".npz"), lambda f: np.savez(f, **arrays))
+        atomic_write(path.with_suffix(".json"), lambda f: f.write(text.encode()))
         return path
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> tuple[EngineState, dict]:
         """The state written by :meth:`save` and its ``meta``."""
         path = Path(path)
-        meta = json.loads(path.with_suffix(".json").read_text())
+        with np.load(path.with_suffix(".npz")) as data:
+            embedded = data[META_KEY].tobytes().decode() if META_KEY in data.files else None
+        meta = json.loads(embedded if embedded is not None else path.with_suffix(".json").read_text())
         if meta.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: checkpoint format {meta.get('format')}, expected {CHECKPOINT_FORMAT}")
         rng = np.random.Generator(np.random.PCG64())
@@ -134,6 +142,8 @@ class EngineState:
         with np.load(path.with_suffix(".npz")) as data:
             groups = {"pop_": {}, "batch_": {}}
             for name in data.files:
+                if name == META_KEY:
+                    continue
                 for prefix, group in groups.items():
                     if name.startswith(prefix):
                         group[name[len(prefix):]] = data[name].copy()
@@ -145,12 +155,17 @@ class EngineState:
         return state, meta
 
 
-def _atomic_write(path: Path, write) -> None:
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def atomic_write(path: Path, write) -> None:
     """Write through a temporary file in the same directory, fsync, then rename: never half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), 0o666 & ~_UMASK)  # what open() would have made, not mkstemp's 0600
             write(f)
             f.flush()
             os.fsync(f.fileno())

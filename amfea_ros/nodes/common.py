@@ -16,6 +16,7 @@ import os
 import signal
 import socket
 import sys
+import traceback
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -195,6 +196,11 @@ def run_node(make_node, argv: list[str] | None = None, *, slice_s: float = 0.05)
             code = int(getattr(node, "exit_code", 0))
     except KeyboardInterrupt:
         code = 130
+    except Exception as exc:  # a fault of the node: its close() records why (the evolver: in summary.json)
+        traceback.print_exc()
+        if node is not None and hasattr(node, "stop_reason"):
+            node.stop_reason = f"error: {exc!r}"
+        code = 1
     finally:
         if node is not None:
             close = getattr(node, "close", None)

@@ -20,12 +20,14 @@ import numpy as np
 from rclpy.node import Node
 
 from ..envs import FAULT_FITNESS, EvalResult, EvalSettings, HeldOutJob, TaskEvaluator
+from ..ownership import run_of
 from ..policy.mlp import param_count
 from ..scheduler import validate_lease
 from ..transport import names, qos
 from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
 from . import common
+from .claims import RunBinding
 from .common import Health, Interrupted, declare_settings, run_node
 
 msg_types, _ = import_messages()
@@ -35,7 +37,8 @@ class EvaluatorNode(Node):
     def __init__(self) -> None:
         evaluator_id = evaluator_id_argument() or f"{socket.gethostname()}-{os.getpid()}"
         super().__init__(f"evaluator_{names.slug(evaluator_id)}")
-        p = declare_settings(self, "evaluator").evaluator
+        settings = declare_settings(self, "evaluator")
+        p = settings.evaluator
         self.fast_env = p.fast_env
         self.evaluator_id = p.evaluator_id or evaluator_id
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, names.FITNESS, qos.WORK)
@@ -51,6 +54,7 @@ class EvaluatorNode(Node):
         self.env_steps = 0
         self.max_queue, self.max_parameters = p.max_queue, p.max_parameters
         self.run_id = ""
+        self.binding = RunBinding(self, settings.transport.claim_lease_s)
         self.health = Health(self, f"evaluator/{self.evaluator_id}")
         self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env)
         self.heartbeat()
@@ -89,6 +93,10 @@ class EvaluatorNode(Node):
         problem = self.validate(msg)
         if problem:
             return self.health.reject(problem[0], f"lease {msg.lease_id}: {problem[1]}")
+        run = self.binding.current(run_of(msg.run_id))
+        if run_of(msg.run_id) != run:
+            return self.health.reject("foreign_run", f"lease {msg.lease_id} of run {msg.run_id[:80]!r}: this "
+                                                     f"evaluator works for run {run[:80]!r}")
         if msg.run_id != self.run_id:
             if self.run_id:
                 stale = [m for m in self.queue if m.run_id != msg.run_id]

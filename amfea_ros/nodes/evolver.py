@@ -9,8 +9,10 @@ but the transport ones, which apply at once when set). Topics and QoS: docs/ros_
 from __future__ import annotations
 
 import os
+import secrets
 import socket
 import time
+from pathlib import Path
 
 import numpy as np
 from rclpy.node import Node
@@ -18,9 +20,14 @@ from std_msgs.msg import Float32MultiArray, String
 
 from ..envs.held_out import summarize
 from ..jobs import held_out_episodes, held_out_jobs, training_seeds
-from ..rundir import RunDirectory
+from ..locks import Locked, namespace_lock
+from ..ownership import Claim
+from ..rundir import READY, RunDirectory, new_run_id, peek_identity
+from ..rundir import claim as claim_folder
 from ..scheduler import Scheduler
+from ..settings import NODE_SETTINGS, SPECS
 from ..transport import messages, names, qos
+from .claims import NamespaceClaim, given_parameters, refusal
 from .common import Health, declare_settings, run_node
 
 msg_types, _ = messages.import_messages()
@@ -30,10 +37,11 @@ class EvolverNode(Node):
     def __init__(self) -> None:
         super().__init__("evolver")
         self.settings = declare_settings(self, "evolver", on_change=self.on_settings)
-        refuse_second_evolver(self, self.settings.transport.peer_check_s)  # before the run directory is touched
-        self.rundir = RunDirectory(self.settings)
-        self.engine = self.rundir.open()
-        self.run_id = f"{socket.gethostname()}-{self.settings.run.seed}-{int(time.time())}"
+        self.stop_reason: str | None = None
+        self.rundir = None
+        self.take_namespace_and_folder(given_parameters(self, "evolver"))  # before anything of the run is written
+        self.engine = self.rundir.open(run_id=self.claim.own.run_id)
+        self.run_id = self.claim.own.wire_run_id
         self.health = Health(self, "evolver")
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log)
         tasks = self.engine.task_names
@@ -58,11 +66,35 @@ class EvolverNode(Node):
         if self.engine.population is not None:  # resumed: publish the state we continue from
             self.publish_state(None)
         a = self.settings.algorithm
+        resumed = self.rundir.start > 1
         self.get_logger().info(
             f"{len(tasks)} tasks, P_k={a.pop_per_task}, {a.generations} generations, genotype "
-            f"{self.engine.space.dim} genes; output in {self.rundir.path}"
-            + (f"; resumed at generation {self.engine.generation}" if self.settings.run.resume else ""))
-        self.get_logger().info("evolver ready")  # launch_scripts/bringup.py starts the evaluators on this line
+            f"{self.engine.space.dim} genes; run {self.rundir.run_id} (start {self.rundir.start}); output in "
+            f"{self.rundir.path}" + (f"; resumed at generation {self.engine.generation}" if resumed else ""))
+        self.get_logger().info(READY)  # launch_scripts/bringup.py starts the evaluators on this line
+
+    def take_namespace_and_folder(self, given: frozenset[str]) -> None:
+        """The host's lock of this (domain, namespace), the claim across hosts, then the run folder: each refusal a
+        ValueError (exit 2) before anything of the run is written."""
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        try:
+            self.namespace_lock = namespace_lock(domain, self.get_namespace()).acquire(role="evolver")
+        except Locked as exc:
+            raise ValueError(f"{exc}: another evolver runs in this namespace; give this run its own namespace "
+                             f"(bringup.py --namespace /run2, or --ros-args -r __ns:=/run2 for every node) or its "
+                             f"own domain (--domain-id N)") from None
+        run = self.settings.run
+        t = self.settings.transport
+        previous = peek_identity(Path(run.output_dir)) if run.resume and run.output_dir else None
+        run_id = previous["run_id"] if previous else new_run_id(self.settings)
+        start = previous["starts"] + 1 if previous else 1
+        own = Claim(run_id=run_id, start=start, claimed_at=time.time(), host=socket.gethostname(),
+                    pid=os.getpid(), token=secrets.token_hex(8))
+        self.claim = NamespaceClaim(self, own, t.claim_lease_s)
+        self.claim.settle(t.peer_check_s)
+        settings, lock = claim_folder(self.settings, given)
+        self.settings = settings
+        self.rundir = RunDirectory(settings, lock)
 
     def log(self, level: str, text: str) -> None:
         if level == "warning":  # one call site per severity: rclpy refuses a second severity from one line
@@ -71,8 +103,9 @@ class EvolverNode(Node):
             self.get_logger().info(text)
 
     def on_settings(self, settings) -> None:
-        self.settings = settings
-        self.scheduler.settings = settings.transport
+        self.settings = self.settings.updated(**{n: v for n, v in settings.flat().items()
+                                                 if n in NODE_SETTINGS["evolver"] and not SPECS[n].read_only})
+        self.scheduler.settings = self.settings.transport
 
     # -- input --------------------------------------------------------------------------------------------------------
     def on_status(self, msg) -> None:
@@ -129,6 +162,12 @@ class EvolverNode(Node):
     # -- generations --------------------------------------------------------------------------------------------------
     def step(self) -> None:
         if self.finished:
+            return
+        rival = self.claim.rival()
+        if rival is not None and self.done_at is None:  # two owners after all (hosts that met late): the later stops
+            self.get_logger().error(refusal(self, rival) + "; stopping this run where it stands")
+            self.stop_reason = f"error: namespace owned by {rival.describe()}"
+            self.finished, self.exit_code = True, 2
             return
         sched = self.scheduler
         if self.waiting is not None and sched.held_out_done:
@@ -196,18 +235,25 @@ class EvolverNode(Node):
                 self.pub_best_task[task].publish(msg)
 
     def work_in_hand(self) -> bool:
-        """A stop before the run completed interrupts it (exit 130/143); after, while lingering, it is clean."""
-        return not self.engine.done
+        """A stop before the run completed (its summary written) interrupts it (exit 130/143); after, while
+        lingering, it is clean."""
+        return self.done_at is None
 
     def close(self) -> None:
-        """On a stop request: checkpoint where the run stands, mid-generation included (results already in are
-        kept; a resumed run leases only what is still pending)."""
+        """On a stop request or an error: checkpoint where the run stands, mid-generation included (results already
+        in are kept; a resumed run leases only what is still pending), and a summary saying it is not complete."""
+        if self.rundir is None or not hasattr(self, "engine"):
+            return
         if self.waiting is not None:  # its held-out evaluation cut short: the record goes into the log without it
             self.rundir.record(self.engine, self.waiting[0])
-        if not self.engine.done:
-            self.rundir.checkpoint(self.engine)
+            self.waiting = None
+        if self.done_at is None:  # stopped before the end (or during the final held-out evaluation)
+            c = self.scheduler.counters
+            self.rundir.stop(self.engine, self.stop_reason or "interrupted", rejected=self.health.rejected,
+                             evaluations_by_evaluator=c.by_evaluator, reassigned=c.reassigned)
             self.get_logger().info(f"stopped: checkpoint at generation {self.engine.generation} "
-                                   f"({len(self.engine.ask())} individuals still pending)")
+                                   f"({len(self.engine.ask())} individuals still pending); summary says complete: "
+                                   f"false; continue with --resume --output-dir {self.rundir.path}")
 
     def finish(self) -> None:
         if self.done_at is None:
@@ -219,33 +265,6 @@ class EvolverNode(Node):
                                    f"{self.rundir.path}")
         if time.monotonic() - self.done_at >= self.settings.transport.linger_s:
             self.finished = True
-
-
-def refuse_second_evolver(node: Node, watch_s: float) -> None:
-    """Two evolvers in one namespace of one domain would take each other's evaluators and results: the second one
-    refuses to start (exit 2), saying how to run both. Another evolver counts when the graph lists it and its
-    latched task list arrives (an evolver killed a moment ago stays listed for a while, but sends nothing).
-    Discovery of a running node takes about 2 s on a loaded host, hence the watch."""
-    import rclpy
-
-    heard: list[str] = []
-    sub = node.create_subscription(String, names.TASKS, lambda m: heard.append(m.data), qos.LATCHED)
-    deadline = time.monotonic() + watch_s
-    namespace = node.get_namespace()
-    try:
-        while True:
-            rclpy.spin_once(node, timeout_sec=0.05)
-            listed = [n for n, ns in node.get_node_names_and_namespaces() if n == node.get_name() and ns == namespace]
-            if len(listed) > 1 and heard:
-                raise ValueError(
-                    f"another evolver is running in namespace {namespace} on ROS_DOMAIN_ID="
-                    f"{os.environ.get('ROS_DOMAIN_ID', '0')} (tasks {heard[-1][:80]}); give this run its own "
-                    f"namespace (bringup.py --namespace /run2, or --ros-args -r __ns:=/run2 for every node) or its "
-                    f"own domain (--domain-id N)")
-            if time.monotonic() >= deadline:
-                return
-    finally:
-        node.destroy_subscription(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 # Work and results must all arrive: reliable, keep everything until acknowledged.
 WORK = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
@@ -19,3 +20,11 @@ STATUS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Relia
 # Control streams (observation -> action): reliable, shallow, lowest latency.
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
+
+
+def claim(lease_s: float) -> QoSProfile:
+    """The namespace claim: latched (a starting evolver or evaluator hears it at once), with DDS liveliness
+    (automatic, ``lease_s``), so a claim dies with its evolver's participant."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL, liveliness=LivelinessPolicy.AUTOMATIC,
+                      liveliness_lease_duration=Duration(seconds=lease_s))
