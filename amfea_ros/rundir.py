@@ -155,12 +155,14 @@ def reconcile(recorded: Settings, requested: Settings, given: frozenset[str]) ->
     return recorded.updated(**{name: new[name] for name in from_request})
 
 
-def claim(settings: Settings, given: frozenset[str] = frozenset(), *, root: Path = RUNS_ROOT) -> tuple[Settings,
-                                                                                                         FileLock]:
+def claim(settings: Settings, given: frozenset[str] | None = None, *, root: Path = RUNS_ROOT) -> tuple[
+        Settings, FileLock]:
     """Decide, before anything of the run is written, that this process runs in its folder, and lock it: the
     settings to run with (a resumed run's from its config.json) and the folder's lock (held until released or the
     process ends). RunDirError says why not: a folder that holds a run without resume or overwrite, a folder in use,
-    a folder that cannot be written, settings that disagree with a resumed run's recording."""
+    a folder that cannot be written, settings that disagree with a resumed run's recording. ``given``: the settings
+    the user gave (None: every setting, as a library caller passing a whole tree does)."""
+    given = frozenset(SPECS) if given is None else given
     if not settings.run.output_dir:
         settings = settings.updated(output_dir=str(new_run_folder(settings, root)))
     path = Path(settings.run.output_dir).resolve()

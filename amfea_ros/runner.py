@@ -24,7 +24,7 @@ RUNNER_EXTRA = ("fast_env", "workers")
 """Settings of the evaluator section that the runner uses (its pool)."""
 
 
-def run(settings: Settings, *, progress=None, given: frozenset[str] = frozenset()) -> dict:
+def run(settings: Settings, *, progress=None, given: frozenset[str] | None = None) -> dict:
     """Run to ``generations`` (or resume and finish). Returns the summary also written to disk. The folder is
     claimed first (:func:`amfea_ros.rundir.claim`: RunDirError, before anything is written, when it may not be
     used); a stop (Ctrl-C, SIGTERM, an error, a full disk) checkpoints where the run stands and writes a summary

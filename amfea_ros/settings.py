@@ -134,7 +134,7 @@ class TransportSettings:
                                          low=0.1, read_only=False)
     linger_s: float = setting(2.0, "the evolver stays up this long after the run, serving latched topics",
                               low=0.0, read_only=False)
-    peer_check_s: float = setting(1.0, "a starting evolver listens this long for another evolver's claim on its "
+    peer_check_s: float = setting(3.0, "a starting evolver listens this long for another evolver's claim on its "
                                   "namespace (other hosts; on one host a lock decides at once), longer while an "
                                   "evolver is listed whose claim has not arrived (0: no wait)", low=0.0)
     claim_lease_s: float = setting(5.0, "an evolver's namespace claim is alive while heard within this long (DDS "

@@ -31,15 +31,15 @@ class Procs(Children):
     """The library's child processes, started from the repository root with this interpreter; each is stopped by
     its own PID at the end of the test."""
 
-    def start(self, name: str, args: list[str]) -> subprocess.Popen:
-        return super().start(name, [PY, *args], cwd=ROOT)
+    def start(self, name: str, args: list[str], *, env: dict | None = None) -> subprocess.Popen:
+        return super().start(name, [PY, *args], cwd=ROOT, env=env)
 
-    def node(self, name: str, module: str, **params) -> subprocess.Popen:
+    def node(self, name: str, module: str, *, env: dict | None = None, **params) -> subprocess.Popen:
         args = ["-m", f"amfea_ros.nodes.{module}", "--ros-args"]
         for k, v in params.items():
             v = "true" if v is True else "false" if v is False else repr(v) if isinstance(v, float) else v
             args += ["-p", f"{k}:={v}"]
-        return self.start(name, args)
+        return self.start(name, args, env=env)
 
     def stop_all(self) -> None:
         self.stop(grace_s=10.0)

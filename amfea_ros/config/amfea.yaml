@@ -39,7 +39,7 @@ evolver:
     lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)
     evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
     linger_s: 2.0  # the evolver stays up this long after the run, serving latched topics
-    peer_check_s: 1.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
+    peer_check_s: 3.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
     no_evaluator_warning_s: 10.0  # the evolver warns (log and /diagnostics) when work waits and no evaluator has been seen for this long
 evaluator:
