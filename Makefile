@@ -70,8 +70,9 @@ setup: $(STAMPS)/interfaces
 demo: setup
 	$(PY) launch_scripts/bringup.py $(ARGS)
 
+# The venv's bin first on PATH, as an activated venv has it: the ros2 CLI tests find `ros2` there.
 test: setup $(STAMPS)/ros2-tools
-	$(PY) -m pytest -q $(PYTEST_ARGS)
+	PATH="$(abspath $(VENV))/bin:$$PATH" VIRTUAL_ENV="$(abspath $(VENV))" $(PY) -m pytest -q $(PYTEST_ARGS)
 
 serve: setup
 	@[ -n "$(RUN)" ] || { echo "make serve: name the run, e.g. make serve RUN=runs/latest" >&2; exit 2; }

@@ -34,6 +34,7 @@ import numpy as np
 from .core import AMFEA, UnifiedSpace, architecture
 from .core.state import atomic_write
 from .locks import FileLock, Locked
+from .policyfile import POLICY_FORMAT
 from .runlog import RunLog
 from .settings import RUN_SECTIONS, SPECS, Settings
 
@@ -46,8 +47,6 @@ RUN_FILES = ("config.json", "run_log.jsonl", "checkpoint.npz", "checkpoint.json"
              "logs", "pids.json", "ros_log")
 """What a run writes into its folder (``--overwrite`` deletes these, and nothing else)."""
 HOLDS_RUN = ("config.json", "run_log.jsonl", "checkpoint.json", "checkpoint.npz", "summary.json")
-POLICY_FORMAT = 2
-"""Version of the best-policy files (``format_version`` in the .npz; files without one are version 1)."""
 READY = "evolver ready"
 """The evolver's log line once it holds its namespace and folder (bringup starts the evaluators on it)."""
 NOT_COMPARED = frozenset({"generations"})

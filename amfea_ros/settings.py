@@ -153,6 +153,9 @@ class PolicyServerSettings:
 
     topic_prefix: str = setting("amfea/policy", "prefix of the per-task observation/action topics (relative: it "
                                 "follows the node's namespace)")
+    policies: str = setting("", "serve a finished run: its folder, its best/ folder or one best-policy .npz (every "
+                            "file checked at start; published on the best-policy topics as during a run); empty: "
+                            "serve the live run's best policies")
 
 
 @dataclass(frozen=True)
@@ -262,7 +265,7 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
     "evolver": tuple(s.name for s in SPECS.values()
                      if s.section in ("run", "space", "algorithm", "evaluation", "transport")),
     "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s"),
-    "policy_server": ("topic_prefix",),
+    "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s"),
     "arm_sim": ("task", "seed", "steps", "max_episodes", "observation_topic", "action_topic", "resend_period_s",
                 "end_on_success"),
 }

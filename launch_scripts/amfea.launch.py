@@ -2,11 +2,12 @@
 
     ros2 launch launch_scripts/amfea.launch.py evaluators:=4 tasks:=MT10 generations:=200
     ros2 launch amfea_ros amfea.launch.py namespace:=/run2      # once registered (python -m amfea_ros.tools.ament)
+    ros2 launch launch_scripts/amfea.launch.py serve:=runs/latest arm:=reach-v3   # a finished run, and the arm
 
 Every setting of the evolver (amfea_ros/settings.py) is a launch argument of the same name (left empty, it is not
 given: the evolver's default, or on a resume the run's recorded value), as are ``evaluators``, ``fast_env`` (the
-evaluators') and ``namespace`` (of every node). Without ``output_dir`` a run goes into a new folder under runs/. Nodes are named ``evolver``,
-``policy_server`` and ``evaluator_<i>``; the launch shuts down when the evolver exits.
+evaluators') and ``namespace`` (of every node). Without ``output_dir`` a run goes into a new folder under runs/.
+Nodes are named ``evolver``, ``policy_server`` and ``evaluator_<i>``; the launch shuts down when the evolver exits.
 """
 
 import os
@@ -37,9 +38,34 @@ def launch_text(value) -> str:
     return ("true" if value else "false") if isinstance(value, bool) else str(value)
 
 
+def served_nodes(context, namespace: str, run: str, arm: str):
+    """``serve:=RUN_DIR``: the policy server on a finished run (every file checked first) and, with ``arm:=TASK``,
+    the arm on that task's topics; the launch shuts down when the server exits."""
+    from amfea_ros.policyfile import load_policies
+    from amfea_ros.transport.names import POLICY, find_task, task_slug
+
+    served = load_policies(run)  # a bad file: an error naming it, before any node starts
+    python_node = dict(executable=sys.executable, output="screen")
+    server = Node(name="policy_server", exec_name="policy_server", arguments=["-m", "amfea_ros.nodes.policy_server"],
+                  parameters=[PACKAGE_YAML, {"policies": os.path.abspath(run)}], **python_node)
+    group = [*([PushRosNamespace(namespace)] if namespace else []), server]
+    if arm:
+        k = find_task(served.tasks, arm)
+        token = task_slug(served.tasks[k], k, served.tasks.count(served.tasks[k]) > 1)
+        group.append(Node(name="arm_sim", exec_name="arm_sim", arguments=["-m", "amfea_ros.nodes.arm_sim"],
+                          parameters=[PACKAGE_YAML, {"task": served.tasks[k], "steps": 500,
+                                                     "observation_topic": f"{POLICY}/{token}/observation",
+                                                     "action_topic": f"{POLICY}/{token}/action"}], **python_node))
+    return [GroupAction(group),
+            RegisterEventHandler(OnProcessExit(target_action=server, on_exit=[EmitEvent(event=Shutdown())]))]
+
+
 def nodes(context):
     n = int(LaunchConfiguration("evaluators").perform(context))
     namespace = LaunchConfiguration("namespace").perform(context)
+    serve = LaunchConfiguration("serve").perform(context)
+    if serve:
+        return served_nodes(context, namespace, serve, LaunchConfiguration("arm").perform(context))
     fast_env = typed("fast_env", LaunchConfiguration("fast_env").perform(context))
     # Only the arguments given (an empty text is "not given"): a resumed run takes the others from its config.json.
     given = {name: LaunchConfiguration(name).perform(context) for name in NODE_SETTINGS["evolver"]}
@@ -67,7 +93,11 @@ def generate_launch_description():
                  DeclareLaunchArgument("namespace", default_value="", description="namespace of every node, e.g. "
                                        "/run2 (topics /run2/amfea/...)"),
                  DeclareLaunchArgument("fast_env", default_value=launch_text(SPECS["fast_env"].default),
-                                       description=SPECS["fast_env"].help)]
+                                       description=SPECS["fast_env"].help),
+                 DeclareLaunchArgument("serve", default_value="", description="serve a finished run (its folder, "
+                                       "best/ or one .npz): the policy server without evolver or evaluators"),
+                 DeclareLaunchArgument("arm", default_value="", description="with serve: a simulated arm on this "
+                                       "task of the run (name, slug or index), 500-step episodes")]
     arguments += [DeclareLaunchArgument(name, default_value="", description=f"{SPECS[name].help} (default: "
                                         f"{launch_text(SPECS[name].default)!r}; empty: not given)")
                   for name in NODE_SETTINGS["evolver"]]

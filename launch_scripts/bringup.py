@@ -26,18 +26,21 @@ import os
 import signal
 import socket
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from amfea_ros.locks import Locked, child_environment, namespace_lock  # noqa: E402
+from amfea_ros.policyfile import PolicyFileError, load_policies  # noqa: E402
 from amfea_ros.processes import Children, ros_environment  # noqa: E402
 from amfea_ros.rundir import READY, RunDirError, claim, discard_new_folder, peek_identity, write_json  # noqa: E402
 from amfea_ros.runlog import read_records  # noqa: E402
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, RUN_SECTIONS, add_arguments, parse  # noqa: E402
 from amfea_ros.tools import build_interfaces  # noqa: E402
 from amfea_ros.transport.messages import BUILD_HINT, available  # noqa: E402
+from amfea_ros.transport.names import POLICY, find_task, task_slug  # noqa: E402
 
 
 def parse_args(argv):
@@ -45,7 +48,12 @@ def parse_args(argv):
     # The defaults are a short demo: MT10, 10 individuals per task, 60 generations of 150-step episodes (~5 min).
     add_arguments(p, (*RUN_SECTIONS, "transport"), ("fast_env",))
     p.add_argument("--evaluators", type=int, default=os.cpu_count() or 1, help="evaluator processes (default: cores)")
-    p.add_argument("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy")
+    p.add_argument("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy "
+                   "(a task of the run: its name, topic slug or index; a twin by its index)")
+    p.add_argument("--serve", metavar="RUN_DIR", default=None, help="serve a finished run (its folder, best/ or one "
+                   ".npz): the policy server (and --arm) without evolver or evaluators, until Ctrl-C")
+    p.add_argument("--arm-steps", type=int, default=None, help="steps per arm episode (default: the run's --steps; "
+                   "with --serve 500, Metaworld's evaluation length); episodes end at success")
     p.add_argument("--no-policy-server", action="store_true")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, or 42 when it is unset)")
@@ -136,9 +144,90 @@ def wait_for_evolver(suite: Children, interrupted: list, timeout_s: float = 120.
     return None if interrupted else f"the evolver was not ready within {timeout_s:.0f} s"
 
 
+def arm_params(task_list: list[str], text: str, seed: int, steps: int) -> dict:
+    """The arm's parameters for the task ``text`` names in ``task_list`` (ValueError naming the choices): its scene,
+    and the topics of that task's index (a twin's own), so it never waits on a topic nobody serves."""
+    k = find_task(task_list, text)
+    token = task_slug(task_list[k], k, task_list.count(task_list[k]) > 1)
+    return {"task": task_list[k], "seed": seed, "steps": steps, "observation_topic": f"{POLICY}/{token}/observation",
+            "action_topic": f"{POLICY}/{token}/action"}
+
+
+def serve(settings, a, domain: int) -> int:
+    """``--serve RUN_DIR``: the policy server on a finished run's policies (and the arm), until Ctrl-C."""
+    try:
+        served = load_policies(a.serve)
+        arm = arm_params(served.tasks, a.arm, settings.run.seed, a.arm_steps or 500) if a.arm else None
+    except (PolicyFileError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    try:
+        ns_lock = namespace_lock(domain, a.namespace).acquire(role="policy_server")
+    except Locked as exc:
+        print(f"error: {exc}: an evolver is live there (two writers on the best-policy topics); serve in another "
+              f"namespace (--namespace /served) or stop that run", file=sys.stderr, flush=True)
+        return 2
+    work = Path(tempfile.mkdtemp(prefix="amfea_serve_"))
+    env = ros_environment(domain, a.discovery, work / "ros_log", shm=a.shm)
+    suite = Children(env, work / "logs")
+    interrupted = []
+    signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
+    signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))
+    ns = a.namespace
+    server_env, fds = child_environment([ns_lock], env)
+    server = suite.start("policy_server", node_cmd("policy_server", {"policies": str(Path(a.serve).resolve())}, ns),
+                         env=server_env, pass_fds=fds)
+    deadline = time.monotonic() + 60
+    while "serving" not in suite.log("policy_server") and server.poll() is None and time.monotonic() < deadline \
+            and not interrupted:
+        time.sleep(0.1)
+    if server.poll() is not None:
+        suite.stop()
+        print(f"error: the policy server refused to serve:\n{tail(suite.log('policy_server'), 3)}",
+              file=sys.stderr, flush=True)
+        return 2 if server.returncode == 2 else 1
+    if arm is not None:
+        suite.start("arm_sim", node_cmd("arm_sim", arm, ns))
+    slugs = [task_slug(t, k, served.tasks.count(t) > 1) for k, t in enumerate(served.tasks)]
+    served_slugs = [slugs[p.index] for p in served.policies]
+    print(f"serving {len(served.policies)} policies of {a.serve} on ROS_DOMAIN_ID={domain} ({a.discovery})"
+          f"{' in namespace ' + ns if ns else ''}; logs in {work / 'logs'}\n"
+          f"from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE={a.discovery}\n"
+          f"  ros2 topic echo {ns}/amfea/best_policy/{served_slugs[0]}\n"
+          f"  ros2 service call {ns}/amfea/get_action amfea_msgs/srv/GetAction "
+          f"\"{{task: '{served_slugs[0]}', observation: [{', '.join(['0.0'] * 39)}]}}\"", flush=True)
+    if arm is not None:
+        print(f"the arm runs {arm['task']} ({arm['steps']}-step episodes, ending at success); command a goal:\n"
+              f"  ros2 action send_goal {ns}/amfea/arm/run_episode amfea_msgs/action/RunEpisode "
+              f"\"{{target: {{header: {{frame_id: ''}}}}}}\" --feedback      # a goal drawn from the goal space\n"
+              f"  ros2 topic pub --once {ns}/amfea/arm/goal geometry_msgs/msg/PointStamped "
+              f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
+    problem = None
+    while not interrupted and problem is None:
+        for name, proc in suite.procs.items():
+            if proc.poll() is not None:
+                problem = f"{name} exited with code {proc.returncode}:\n{tail(suite.log(name))}"
+        time.sleep(0.2)
+    codes = suite.stop()
+    if problem is not None:
+        print(f"error: {problem}; stopped every process (exit codes {codes})", file=sys.stderr, flush=True)
+        return 1
+    print(f"interrupted by {signal.Signals(interrupted[0]).name}; stopped {len(codes)} processes (exit codes "
+          f"{codes})", flush=True)
+    return 128 + int(interrupted[0])
+
+
 def main(argv=None) -> int:
     settings, a = parse_args(argv)
     domain = graph_domain(a.domain_id)
+    if a.serve:
+        return serve(settings, a, domain)
+    if a.arm:
+        try:
+            arm = arm_params(settings.run.task_list, a.arm, settings.run.seed, a.arm_steps or settings.evaluation.steps)
+        except ValueError as exc:
+            print(f"error: --arm: {exc}", file=sys.stderr, flush=True)
+            return 2
     new_folder = not settings.run.output_dir
     # Before anything is written: this host's lock of the namespace, then the run folder (a new one by default;
     # one that holds a run only with --resume or --overwrite; never one another process runs in).
@@ -188,8 +277,7 @@ def main(argv=None) -> int:
         if not a.no_policy_server:
             suite.start("policy_server", node_cmd("policy_server", {}, ns))
         if a.arm:
-            suite.start("arm_sim", node_cmd("arm_sim", {"task": a.arm, "seed": settings.run.seed,
-                                                        "steps": settings.evaluation.steps}, ns))
+            suite.start("arm_sim", node_cmd("arm_sim", arm, ns))
         write_json(out / "pids.json", {"bringup": os.getpid(), **{n: p.pid for n, p in suite.procs.items()}})
         print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
               f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"

@@ -7,6 +7,10 @@
         # drive the arm with Metaworld's scripted expert over its topics, refuse-test two bad goals, then command
         # N random goals from the task's goal space and record each episode's goal and success
     python tests/ros_probe.py diagnostics OUT.json TIMEOUT NAME  # the first WARN status named NAME on /diagnostics
+    python tests/ros_probe.py peer TASK_SLUG N OUT.json TIMEOUT
+        # an outside node with ordinary QoS: N RunEpisode actions on drawn goals (feedback, results), one goal from
+        # a default-QoS publisher, a best-effort observation publisher answered by the policy server, and every
+        # EpisodeResult seen on amfea/arm/episodes
 """
 
 import json
@@ -171,6 +175,69 @@ def diagnostics(out_path, timeout, name):
         json.dump(found[0] if found else {"level": None, "message": ""}, f)
 
 
+def peer(slug, n, out_path, timeout):
+    from geometry_msgs.msg import PointStamped
+    from rclpy.action import ActionClient
+
+    from amfea_ros.transport.messages import import_actions
+
+    actions = import_actions()
+    node = rclpy.create_node("probe_peer")
+    deadline = time.monotonic() + timeout
+    episodes, answers = [], []
+    node.create_subscription(msgs.EpisodeResult, "/amfea/arm/episodes", episodes.append, qos.LATCHED_MANY)
+    sensor = rclpy.qos.qos_profile_sensor_data  # best effort, as a camera driver's publisher
+    node.create_subscription(Float32MultiArray, f"/amfea/policy/{slug}/action", answers.append, sensor)
+    client = ActionClient(node, actions.RunEpisode, "/amfea/arm/run_episode")
+
+    def spin_until(pred):
+        while not pred() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        return pred()
+
+    out = {"results": [], "feedback_steps": [], "topic_goal": None, "best_effort_answered": False}
+    if not spin_until(lambda: client.server_is_ready()):
+        raise SystemExit("no action server")
+    for _ in range(n):
+        goal = actions.RunEpisode.Goal()  # empty frame: a goal drawn as Metaworld draws one
+        steps_seen = []
+        sent = client.send_goal_async(goal, feedback_callback=lambda f, seen=steps_seen: seen.append(f.feedback.step))
+        spin_until(sent.done)
+        handle = sent.result()
+        result = handle.get_result_async()
+        spin_until(result.done)
+        r = result.result().result
+        out["results"].append({"success": r.success, "steps": r.steps, "return": r.episode_return,
+                               "target": [r.target.point.x, r.target.point.y, r.target.point.z],
+                               "frame": r.target.header.frame_id, "status": result.result().status})
+        out["feedback_steps"].append(steps_seen)
+    # a goal from a default-QoS publisher (reliable, volatile: rclcpp::QoS(10), ros2 topic pub without flags)
+    pub = node.create_publisher(PointStamped, "/amfea/arm/goal", 10)
+    spin_until(lambda: pub.get_subscription_count() > 0)
+    target = PointStamped()
+    target.header.frame_id = "world"
+    target.point.x, target.point.y, target.point.z = 0.05, 0.85, 0.2
+    before = len(episodes)
+    pub.publish(target)
+    spin_until(lambda: any(e.commanded_by == "topic" for e in episodes[before:]))
+    topic = [e for e in episodes[before:] if e.commanded_by == "topic"]
+    if topic:
+        out["topic_goal"] = [topic[0].goal.x, topic[0].goal.y, topic[0].goal.z]
+    # a best-effort observation publisher: the policy server answers it
+    obs_pub = node.create_publisher(Float32MultiArray, f"/amfea/policy/{slug}/observation", sensor)
+    answers.clear()
+    probe = np.zeros(39, dtype=np.float32)
+    probe[:3] = (0.0, 0.6, 0.2)
+    while not answers and time.monotonic() < deadline:
+        obs_pub.publish(Float32MultiArray(data=to_field(probe, np.float32)))
+        rclpy.spin_once(node, timeout_sec=0.2)
+    out["best_effort_answered"] = bool(answers)
+    out["episodes"] = [{"episode": e.episode, "commanded_by": e.commanded_by, "success": e.success,
+                        "steps": e.steps} for e in episodes]
+    with open(out_path, "w") as f:
+        json.dump(out, f)
+
+
 if __name__ == "__main__":
     rclpy.init()
     mode, *args = sys.argv[1:]
@@ -183,6 +250,8 @@ if __name__ == "__main__":
             goals(args[0], int(args[1]), int(args[2]), args[3], float(args[4]))
         elif mode == "diagnostics":
             diagnostics(args[0], float(args[1]), args[2])
+        elif mode == "peer":
+            peer(args[0], int(args[1]), args[2], float(args[3]))
         else:
             arm(args[0], float(args[1]))
     finally:

@@ -37,8 +37,8 @@ def test_the_set_up_steps_run_in_the_readme_order(tmp_path):
     proc = make("-n", "test", f"PYTHON={sys.executable}", venv=venv)
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
-    steps = [f"{sys.executable} -m venv {venv}", "pip install -q torch==2.13.0", "pip install -q -e '.[torch,ros,test]'",
-             "-m amfea_ros.tools.build_interfaces", "-m pytest -q"]
+    steps = [f"{sys.executable} -m venv {venv}", "pip install -q torch==2.13.0",
+             "pip install -q -e '.[torch,ros,test]'", "-m amfea_ros.tools.build_interfaces", "-m pytest -q"]
     positions = [out.find(step) for step in steps]
     assert -1 not in positions and positions == sorted(positions), out
 

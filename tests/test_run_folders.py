@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from amfea_ros.core import AMFEA
-from amfea_ros.rundir import POLICY_FORMAT
+from amfea_ros.policyfile import POLICY_FORMAT, load_policies
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,9 +176,9 @@ def check_loadable(out: Path) -> int:
     if (out / "checkpoint.npz").exists():
         engine = AMFEA.load(out / "checkpoint")
         assert engine.generation <= max(len(records) - 1, 0) or engine.population is None
-    for path in (out / "best").glob("*.npz") if (out / "best").exists() else ():
-        with np.load(path) as policy:
-            assert int(policy["format_version"]) == POLICY_FORMAT and np.all(np.isfinite(policy["params"]))
+    if (out / "best").exists() and any((out / "best").glob("*.npz")):
+        served = load_policies(out)  # every policy file loads and passes the server's checks
+        assert all(p.format_version == POLICY_FORMAT for p in served.policies)
     if (out / "summary.json").exists():
         json.loads((out / "summary.json").read_text())
     return len(records)

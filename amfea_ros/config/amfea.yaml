@@ -53,6 +53,9 @@ evaluator:
 policy_server:
   ros__parameters:
     topic_prefix: "amfea/policy"  # prefix of the per-task observation/action topics (relative: it follows the node's namespace)
+    policies: ""  # serve a finished run: its folder, its best/ folder or one best-policy .npz (every file checked at start; published on the best-policy topics as during a run); empty: serve the live run's best policies
+    peer_check_s: 3.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
+    claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
 arm_sim:
   ros__parameters:
     task: "reach-v3"  # the Metaworld task of the scene

@@ -69,3 +69,4 @@ def architecture(task: str, hidden: dict[str, tuple[int, ...]] | None = None) ->
     """Layer sizes ``(OBS_DIM, h1, ..., ACT_DIM)`` of the Table I network for ``task``."""
     levels = HIDDEN_LAYERS if hidden is None else hidden
     return (OBS_DIM, *levels[COMPLEXITY[canonical_task_name(task)]], ACT_DIM)
+

@@ -47,6 +47,7 @@ def held_out_env(protocol_name: str, task_name: str, seed: int):
     """One env of Metaworld's vector env of a protocol (``MT10``, ``MT50``, ``custom``), alone, as a one-env vector
     env; ``seed`` is that env's own seed (:func:`env_seed`)."""
     import gymnasium as gym
+    import metaworld  # noqa: F401  (registers the Meta-World/* ids with gymnasium)
 
     if seed < 1:
         raise ValueError(f"held-out seed must be >= 1 (Metaworld treats seed 0 as unseeded), got {seed}")

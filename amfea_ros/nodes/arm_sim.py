@@ -1,26 +1,34 @@
-"""A simulated Sawyer arm: one Metaworld scene, driven over topics.
+"""A simulated Sawyer arm: one Metaworld scene, driven over topics or commanded as a ROS 2 action.
 
-Publishes the observation (std_msgs/Float32MultiArray, 39 values) on ``observation_topic``, steps the scene with
-every action (4 values) received on ``action_topic``, publishes ``/amfea/arm/joint_states`` (sensor_msgs/JointState)
-and, at the end of every episode, ``/amfea/arm/episode_goal`` (geometry_msgs/PointStamped), then
-``/amfea/arm/episode_success`` (std_msgs/Bool) and ``/amfea/arm/episode_return`` (std_msgs/Float64), all latched.
+Publishes the observation (std_msgs/Float32MultiArray, 39 values, labelled; docs/ros_api.md "Vectors") on
+``observation_topic``, steps the scene with every action (4 values) received on ``action_topic``, and publishes
+``amfea/arm/joint_states`` (sensor_msgs/JointState: the Sawyer's joints, then the task object's own joints, e.g.
+``doorjoint``, ``goal_slidey``; each named), ``amfea/arm/markers`` (visualization_msgs/MarkerArray in frame
+``world``: goal, hand, objects) and, at the end of every episode, ``amfea/arm/episodes`` (amfea_msgs/EpisodeResult:
+episode number, task, goal, success, return, steps), ``amfea/arm/episode_goal``, ``episode_success`` and
+``episode_return`` (latched).
 
-A goal commanded on ``/amfea/arm/goal`` (geometry_msgs/PointStamped, frame ``world``, metres; latched) starts a new
-episode at that goal, shown in the observation's last 3 values as Metaworld does. A goal outside the task's goal
-space, in another frame, non-finite, or for a task whose goal follows from an object, is refused with a log line and
-a ``rejected.<reason>`` counter on /diagnostics, and the arm keeps its current goal.
+Commanding: the action ``amfea/arm/run_episode`` (amfea_msgs/action/RunEpisode: a target or an empty frame to draw
+one, feedback every step, a result), or a goal on ``amfea/arm/goal`` (geometry_msgs/PointStamped, frame ``world``,
+metres; from a default or a latched publisher). A new goal, by either way, preempts the running episode (an action's
+ends canceled); a cancel ends it. A goal outside the task's goal space, in another frame, non-finite, or for a task
+whose goal follows from an object, is refused with a log line and a ``rejected.<reason>`` counter on /diagnostics.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import Point, PointStamped
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32MultiArray, Float64
+from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.tasks import ACT_DIM, canonical_task_name
 from ..envs.metaworld_env import (
@@ -33,9 +41,25 @@ from ..envs.metaworld_env import (
     seed_goal,
 )
 from ..transport import names, qos
-from ..transport.convert import from_field, to_field
+from ..transport.convert import from_field
+from ..transport.messages import OBSERVATION_LAYOUT, import_actions, import_messages, labelled
 from ..transport.names import task_slug
 from .common import Health, declare_settings, run_node
+
+msg_types, _ = import_messages()
+action_types = import_actions()
+SAWYER_JOINT_PREFIX = "right_j"
+"""The Sawyer's arm joints are right_j0..right_j6; the gripper's fingers r_close/l_close; the rest is the task's."""
+
+
+@dataclass
+class Episode:
+    """The episode in progress and who commanded it (an action's goal handle, and the future its result awaits)."""
+
+    commanded_by: str
+    max_steps: int
+    goal_handle: object = None
+    done: Future | None = None
 
 
 class ArmSimNode(Node):
@@ -51,7 +75,8 @@ class ArmSimNode(Node):
         self.steps = settings.evaluation.steps
         self.task = canonical_task_name(p.task)
         base = f"{names.POLICY}/{task_slug(self.task, 0, False)}"
-        self.env = make_env(self.task, max_steps=self.steps)
+        self.env = make_env(self.task, max_steps=max(self.steps, 500))
+        self.draws = np.random.default_rng(goal_seed(settings.run.seed, self.task) + 1)  # goals drawn for actions
         seed_goal(self.env, goal_seed(settings.run.seed, self.task), freeze=True)  # the goal the evolver used
         model = self.env.model
         self.joints = [j for j in range(model.njnt) if model.jnt_type[j] in (2, 3)]  # slide and hinge joints
@@ -59,28 +84,76 @@ class ArmSimNode(Node):
         self.pub_obs = self.create_publisher(Float32MultiArray, p.observation_topic or f"{base}/observation",
                                              qos.STREAM)
         self.pub_joints = self.create_publisher(JointState, f"{names.ARM}/joint_states", qos.STREAM)
+        self.pub_markers = self.create_publisher(MarkerArray, f"{names.ARM}/markers", qos.STREAM)
         self.pub_success = self.create_publisher(Bool, f"{names.ARM}/episode_success", qos.LATCHED)
         self.pub_return = self.create_publisher(Float64, f"{names.ARM}/episode_return", qos.LATCHED)
         self.pub_goal = self.create_publisher(PointStamped, f"{names.ARM}/episode_goal", qos.LATCHED)
-        self.create_subscription(PointStamped, f"{names.ARM}/goal", self.on_goal, qos.LATCHED)
-        self.create_subscription(Float32MultiArray, p.action_topic or f"{base}/action", self.on_action,
-                                 qos.STREAM)
+        self.pub_episodes = self.create_publisher(msg_types.EpisodeResult, f"{names.ARM}/episodes", qos.LATCHED_MANY)
+        # a goal from a latched publisher that published before we started, or from a default (volatile) one
+        qos.subscribe_any(self, PointStamped, f"{names.ARM}/goal", self.on_goal, (qos.LATCHED, qos.RELIABLE_VOLATILE))
+        # actions from the suite's policy server (reliable) or any best-effort controller
+        qos.subscribe_any(self, Float32MultiArray, p.action_topic or f"{base}/action", self.on_action,
+                          (qos.STREAM, qos.BEST_EFFORT_STREAM))
+        self.action_server = ActionServer(self, action_types.RunEpisode, f"{names.ARM}/run_episode",
+                                          execute_callback=self.execute, goal_callback=self.on_action_goal,
+                                          handle_accepted_callback=self.on_accepted,
+                                          cancel_callback=lambda handle: CancelResponse.ACCEPT)
         self.create_timer(p.resend_period_s, self.resend)
         self.episode = 0
         self.finished = False
+        self.current = Episode("start", self.steps)
         self.reset()
-        self.get_logger().info(f"arm on {self.task}: {self.steps}-step episodes")
+        self.get_logger().info(f"arm on {self.task}: {self.steps}-step episodes; joints {self.joint_names}")
 
+    # -- episodes -----------------------------------------------------------------------------------------------------
     def reset(self) -> None:
         self.obs, _ = self.env.reset()
         self.t, self.ret, self.success = 0, 0.0, False
+        self.distance = float(np.linalg.norm(self.obs[:3] - goal_position(self.env)))
         self.publish()
 
+    def begin(self, episode: Episode) -> None:
+        """A new episode at the env's current goal; a running one commanded by an action ends canceled."""
+        previous = self.current
+        if previous.done is not None and not previous.done.done():
+            previous.done.set_result(self.outcome("preempted by a new goal", canceled=True))
+        self.current = episode
+        self.finished = False
+        self.reset()
+
+    def outcome(self, message: str, canceled: bool = False) -> dict:
+        return {"success": self.success, "return": self.ret, "steps": self.t, "goal": goal_position(self.env),
+                "message": message, "canceled": canceled}
+
+    def end_episode(self, message: str, canceled: bool = False) -> None:
+        goal = goal_position(self.env)
+        self.pub_goal.publish(self.point(goal))
+        self.pub_success.publish(Bool(data=self.success))
+        self.pub_return.publish(Float64(data=self.ret))
+        record = msg_types.EpisodeResult()
+        record.header = self.point(goal).header
+        record.episode, record.task = self.episode, self.task
+        record.goal = Point(x=float(goal[0]), y=float(goal[1]), z=float(goal[2]))
+        record.success, record.episode_return, record.steps = self.success, self.ret, self.t
+        record.commanded_by = self.current.commanded_by
+        self.pub_episodes.publish(record)
+        self.get_logger().info(f"episode {self.episode} ({self.current.commanded_by}): success {self.success}, "
+                               f"return {self.ret:.1f}, {self.t} steps{'; ' + message if canceled else ''}")
+        if self.current.done is not None and not self.current.done.done():
+            self.current.done.set_result(self.outcome(message, canceled))
+        self.episode += 1
+        if self.p.max_episodes and self.episode >= self.p.max_episodes:
+            self.finished = True
+            return
+        self.begin(Episode("repeat", self.steps))
+
+    # -- publishing ---------------------------------------------------------------------------------------------------
     def publish(self) -> None:
         self.last_sent = time.monotonic()
-        self.pub_obs.publish(Float32MultiArray(data=to_field(self.obs, np.float32)))
+        self.pub_obs.publish(labelled(self.obs, OBSERVATION_LAYOUT))
+        stamp = self.get_clock().now().to_msg()
         js = JointState()
-        js.header.stamp = self.get_clock().now().to_msg()
+        js.header.stamp = stamp
         js.name = self.joint_names
         qpos, qvel = self.env.data.qpos, self.env.data.qvel
         adr = self.env.model.jnt_qposadr[self.joints]
@@ -88,6 +161,26 @@ class ArmSimNode(Node):
         js.position = qpos[adr].astype(float).tolist()
         js.velocity = qvel[dadr].astype(float).tolist()
         self.pub_joints.publish(js)
+        self.pub_markers.publish(self.markers(stamp))
+
+    def markers(self, stamp) -> MarkerArray:
+        """The goal (green sphere), the hand (blue sphere) and the task's objects (orange cubes) in frame world."""
+        out = MarkerArray()
+        points = [("goal", goal_position(self.env), (0.1, 0.8, 0.1), Marker.SPHERE, 0.04),
+                  ("hand", self.obs[0:3], (0.1, 0.3, 0.9), Marker.SPHERE, 0.03)]
+        for i, start in enumerate((4, 11)):
+            if np.any(self.obs[start:start + 3]):
+                points.append((f"object_{i}", self.obs[start:start + 3], (0.9, 0.5, 0.1), Marker.CUBE, 0.03))
+        for k, (ns, xyz, colour, kind, size) in enumerate(points):
+            m = Marker()
+            m.header.stamp, m.header.frame_id = stamp, "world"
+            m.ns, m.id, m.type, m.action = ns, k, kind, Marker.ADD
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in xyz)
+            m.pose.orientation.w = 1.0
+            m.scale.x = m.scale.y = m.scale.z = size
+            m.color.r, m.color.g, m.color.b, m.color.a = (*colour, 1.0)
+            out.markers.append(m)
+        return out
 
     def resend(self) -> None:
         """Until a controller answers, repeat the current observation (it may have started after us)."""
@@ -100,47 +193,100 @@ class ArmSimNode(Node):
         msg.point.x, msg.point.y, msg.point.z = (float(v) for v in xyz)
         return msg
 
-    def on_goal(self, msg) -> None:
-        """A commanded goal: a new episode at it, or a refusal that keeps the current goal."""
+    # -- goals --------------------------------------------------------------------------------------------------------
+    def goal_problem(self, msg: PointStamped) -> tuple[str, str] | None:
+        """Why a commanded goal is refused (reason, text), or None. An empty frame is a goal to draw (actions)."""
         xyz = np.array([msg.point.x, msg.point.y, msg.point.z])
         low, high = goal_space(self.env)
-        keep = f"keeping the goal {np.round(goal_position(self.env), 3).tolist()}"
         if msg.header.frame_id != "world":
-            return self.health.reject("goal_frame", f"goal in frame {msg.header.frame_id[:40]!r}, expected 'world'; "
-                                                    f"{keep}")
+            return "goal_frame", f"goal in frame {msg.header.frame_id[:40]!r}, expected 'world'"
         if not commandable_goal(self.env):
-            return self.health.reject("goal_not_commandable", f"the goal of {self.task} follows from its object; "
-                                                              f"{keep}")
+            return "goal_not_commandable", f"the goal of {self.task} follows from its object (send an empty frame "
+            "to draw one)"
         if not (np.all(np.isfinite(xyz)) and np.all(xyz >= low) and np.all(xyz <= high)):
-            return self.health.reject("goal_out_of_space", f"goal {xyz.tolist()} outside {self.task}'s goal space "
-                                                           f"{low.tolist()} .. {high.tolist()}; {keep}")
-        command_goal(self.env, xyz)
-        self.health.count("goals")
-        self.get_logger().info(f"new goal {np.round(xyz, 4).tolist()}: episode {self.episode} starts there")
-        self.finished = False
-        self.reset()
+            return "goal_out_of_space", f"goal {xyz.tolist()} outside {self.task}'s goal space {low.tolist()} .. " \
+                f"{high.tolist()}"
+        return None
 
+    def set_goal(self, msg: PointStamped) -> None:
+        """The env's next episodes at ``msg``'s goal, or a goal drawn as Metaworld draws one (empty frame)."""
+        if msg.header.frame_id == "":
+            seed_goal(self.env, int(self.draws.integers(2**31)), freeze=True)
+        else:
+            command_goal(self.env, np.array([msg.point.x, msg.point.y, msg.point.z]))
+
+    def on_goal(self, msg) -> None:
+        """A goal on the topic: a new episode at it, or a refusal that keeps the current goal."""
+        problem = self.goal_problem(msg)
+        if problem:
+            keep = f"keeping the goal {np.round(goal_position(self.env), 3).tolist()}"
+            return self.health.reject(problem[0], f"{problem[1]}; {keep}")
+        self.set_goal(msg)
+        self.health.count("goals")
+        self.begin(Episode("topic", self.steps))
+        self.get_logger().info(f"new goal {np.round(goal_position(self.env), 4).tolist()}: episode {self.episode} "
+                               f"starts there")
+
+    def on_action_goal(self, request) -> GoalResponse:
+        target = request.target
+        problem = None if target.header.frame_id == "" else self.goal_problem(target)
+        limit = self.env.max_path_length
+        if problem is None and request.max_steps > limit:
+            problem = ("max_steps", f"max_steps {request.max_steps} beyond the scene's {limit}")
+        if problem:
+            self.health.reject(problem[0], f"action goal refused: {problem[1]}")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def on_accepted(self, goal_handle) -> None:
+        request = goal_handle.request
+        self.set_goal(request.target)
+        self.health.count("action_goals")
+        episode = Episode("action" if request.target.header.frame_id else "drawn",
+                          int(request.max_steps) or self.steps, goal_handle, Future())
+        self.begin(episode)
+        self.get_logger().info(f"action goal {np.round(goal_position(self.env), 4).tolist()} ({episode.commanded_by},"
+                               f" {episode.max_steps} steps): episode {self.episode} starts there")
+        goal_handle.execute()
+
+    async def execute(self, goal_handle):
+        episode = self.current
+        outcome = await episode.done
+        if outcome["canceled"]:
+            goal_handle.canceled()
+        else:
+            goal_handle.succeed()
+        result = action_types.RunEpisode.Result()
+        result.success, result.episode_return, result.steps = outcome["success"], outcome["return"], outcome["steps"]
+        result.target = self.point(outcome["goal"])
+        result.message = outcome["message"]
+        return result
+
+    # -- stepping -----------------------------------------------------------------------------------------------------
     def on_action(self, msg) -> None:
         action = from_field(msg.data, np.float32)
         if self.finished:
             return
         if action.shape != (ACT_DIM,) or not np.all(np.isfinite(action)):
             return self.health.reject("bad_action", f"action must be {ACT_DIM} finite values, got {action[:8]}")
+        episode = self.current
+        if episode.goal_handle is not None and episode.goal_handle.is_cancel_requested:
+            return self.end_episode("canceled", canceled=True)
         self.health.count("actions")
         self.obs, reward, _, _, info = self.env.step(np.clip(action, -1.0, 1.0))
         self.t += 1
         self.ret += float(reward)
         self.success |= bool(info["success"])
-        if self.t >= self.steps or (self.success and self.p.end_on_success):
-            self.pub_goal.publish(self.point(goal_position(self.env)))
-            self.pub_success.publish(Bool(data=self.success))
-            self.pub_return.publish(Float64(data=self.ret))
-            self.get_logger().info(f"episode {self.episode}: success {self.success}, return {self.ret:.1f}")
-            self.episode += 1
-            if self.p.max_episodes and self.episode >= self.p.max_episodes:
-                self.finished = True
-                return
-            self.reset()
+        target = goal_position(self.env)
+        self.distance = float(info.get("obj_to_target", np.linalg.norm(self.obs[:3] - target)))
+        if episode.goal_handle is not None:
+            feedback = action_types.RunEpisode.Feedback()
+            feedback.step = self.t
+            feedback.hand = Point(x=float(self.obs[0]), y=float(self.obs[1]), z=float(self.obs[2]))
+            feedback.distance, feedback.episode_return = self.distance, self.ret
+            episode.goal_handle.publish_feedback(feedback)
+        if self.t >= episode.max_steps or (self.success and self.p.end_on_success):
+            self.end_episode("success" if self.success else "steps ran out")
         else:
             self.publish()
 

@@ -8,23 +8,29 @@ Per task: ``/amfea/policy/<task>/observation`` in (std_msgs/Float32MultiArray, 3
 
 from __future__ import annotations
 
+import os
+import time
+
 import numpy as np
+import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, String
 
 from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
+from ..locks import Locked, namespace_lock
 from ..policy.mlp import MLPPolicy
-from ..transport import names, qos
+from ..policyfile import MAX_WIDTH, check_policy, load_policies
+from ..transport import messages, names, qos
 from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
-from ..transport.names import task_slug
+from ..transport.names import find_task, task_slug
+from .claims import ClaimListener
 from .common import Health, declare_settings, run_node
 
 msg_types, srv_types = import_messages()
 
 MAX_TASKS = 1000
-MAX_WIDTH = 4096
-"""Bounds on what a best-policy message may ask the server to build (a forged one cannot exhaust memory)."""
+"""Bound on a task list (a forged one cannot exhaust memory; the widths' bound is policyfile.MAX_WIDTH)."""
 
 
 class PolicyServerNode(Node):
@@ -34,20 +40,67 @@ class PolicyServerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("policy_server")
-        self.prefix = declare_settings(self, "policy_server").policy_server.topic_prefix.rstrip("/")
+        settings = declare_settings(self, "policy_server")
+        self.prefix = settings.policy_server.topic_prefix.rstrip("/")
         self.policies: dict[int, tuple[MLPPolicy, object]] = {}
         self.tasks: list[str] = []
         self.streams: dict[int, tuple] = {}
-        self.create_subscription(msg_types.BestPolicy, names.BEST_POLICY, self.on_best, qos.LATCHED_MANY)
-        self.create_subscription(String, names.TASKS, self.on_tasks, qos.LATCHED)
-        self.create_service(srv_types.GetAction, names.GET_ACTION, self.on_get_action)
         self.health = Health(self, "policy_server")
+        self.serving = settings.policy_server.policies
+        if self.serving:
+            self.serve_files(self.serving, settings.transport)
+        else:
+            self.create_subscription(msg_types.BestPolicy, names.BEST_POLICY, self.on_best, qos.LATCHED_MANY)
+            self.create_subscription(String, names.TASKS, self.on_tasks, qos.LATCHED)
+        self.create_service(srv_types.GetAction, names.GET_ACTION, self.on_get_action)
+
+    def serve_files(self, path: str, transport) -> None:
+        """Serve a finished run's policies (every file checked first), as the run published them: the task list and
+        each task's best policy on the latched topics. Refused (ValueError: exit 2) where an evolver is live in the
+        namespace, which would be a second writer of those topics; the namespace's lock is then held while serving,
+        so that no evolver starts in it on this host."""
+        served = load_policies(path)
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        way_out = ("serve in another namespace (bringup.py --serve RUN --namespace /served) or stop that run")
+        try:
+            self.namespace_lock = namespace_lock(domain, self.get_namespace()).acquire(role="policy_server")
+        except Locked as exc:
+            raise ValueError(f"{exc}: an evolver is live there; {way_out}") from None
+        listener = ClaimListener(self, transport.claim_lease_s)
+        deadline = time.monotonic() + transport.peer_check_s
+        while time.monotonic() < deadline:
+            rclpy.spin_once(self, timeout_sec=0.05)
+            alive = listener.claims.alive()
+            if alive:
+                raise ValueError(f"an evolver is live in namespace {self.get_namespace()} "
+                                 f"({alive[0].describe()}); {way_out}")
+        self.destroy_subscription(listener.sub)
+        self.publish_run(served)
+        self.get_logger().info(f"serving {len(served.policies)} policies of {path}: "
+                               + ", ".join(f"{p.index}:{p.task} (generation {p.generation})" for p in served.policies))
+
+    def publish_run(self, served) -> None:
+        tasks = served.tasks
+        self.pub_tasks = self.create_publisher(String, names.TASKS, qos.LATCHED)
+        self.pub_tasks.publish(String(data=",".join(tasks)))
+        self.set_tasks(tasks)
+        self.pub_best = []
+        for p in served.policies:
+            msg = messages.best_policy_of_file(msg_types, p)
+            for topic in (names.BEST_POLICY, names.best_policy(p.task, p.index, tasks.count(p.task) > 1)):
+                pub = self.create_publisher(msg_types.BestPolicy, topic, qos.LATCHED)
+                pub.publish(msg)
+                self.pub_best.append(pub)
+            self.policies[p.index] = (p.policy(), msg)
 
     def on_tasks(self, msg) -> None:
         tasks = [t for t in msg.data.split(",") if t]
         unknown = [t for t in tasks if t not in COMPLEXITY]
         if not tasks or unknown or len(tasks) > MAX_TASKS:
             return self.health.reject("bad_tasks", f"task list {msg.data[:200]!r}: unknown {unknown[:5]} or empty")
+        self.set_tasks(tasks)
+
+    def set_tasks(self, tasks: list[str]) -> None:
         if tasks == self.tasks:
             return
         if self.tasks and tasks[: len(self.tasks)] != self.tasks:
@@ -60,10 +113,9 @@ class PolicyServerNode(Node):
                 continue
             slug = task_slug(task, k, tasks.count(task) > 1)
             pub = self.create_publisher(Float32MultiArray, f"{self.prefix}/{slug}/action", qos.STREAM)
-            sub = self.create_subscription(
-                Float32MultiArray, f"{self.prefix}/{slug}/observation",
-                lambda m, k=k: self.on_observation(k, m), qos.STREAM,
-            )
+            # observations from the suite's arm (reliable) or any best-effort (sensor-data QoS) publisher
+            sub = qos.subscribe_any(self, Float32MultiArray, f"{self.prefix}/{slug}/observation",
+                                    lambda m, k=k: self.on_observation(k, m), (qos.STREAM, qos.BEST_EFFORT_STREAM))
             self.streams[k] = (pub, sub)
         self.get_logger().info(f"serving {len(tasks)} tasks under {self.prefix}/<task>/{{observation,action}}")
 
@@ -77,10 +129,10 @@ class PolicyServerNode(Node):
         params = from_field(msg.parameters, np.float32)
         if not np.all(np.isfinite(params)):
             return self.health.reject("non_finite", f"{where}: NaN/Inf parameters")
-        try:
-            policy = MLPPolicy(arch, params, msg.activation)
-        except ValueError as exc:
-            return self.health.reject("bad_parameters", f"{where}: {exc}")
+        problem = check_policy(msg.task, arch, params, msg.activation)
+        if problem:
+            return self.health.reject("bad_parameters", f"{where}: {problem}")
+        policy = MLPPolicy(arch, params, msg.activation)
         old = self.policies.get(msg.task_index)
         if old is not None and old[1].generation > msg.generation:
             return  # an older sample arriving late
@@ -100,21 +152,19 @@ class PolicyServerNode(Node):
             return self.health.reject("bad_observation", f"task {task_index}: observation must be {OBS_DIM} "
                                                          f"finite values, got {obs.size}")
         self.health.count("actions")
-        out = Float32MultiArray()
-        out.data = to_field(self.act(task_index, obs), np.float32)
-        self.streams[task_index][0].publish(out)
-
-    def resolve(self, task: str) -> int | None:
-        if task.isdigit():
-            return int(task)
-        full = task if task.endswith("-v3") else f"{task}-v3"
-        return self.tasks.index(full) if full in self.tasks else None
+        self.streams[task_index][0].publish(messages.labelled(self.act(task_index, obs), messages.ACTION_LAYOUT))
 
     def on_get_action(self, request, response):
-        k = self.resolve(request.task)
+        """The task by its Metaworld name, its topic slug or its index (a twin by its index or slug)."""
         obs = from_field(request.observation, np.float32)
+        try:
+            k = find_task(self.tasks, request.task[:200])
+        except ValueError as exc:
+            k, problem = None, str(exc)
+        if k is not None and k not in self.policies:
+            problem = f"no policy for task {k} ({self.tasks[k]}) yet"
         if k is None or k not in self.policies:
-            response.ok, response.message = False, f"no policy for task {request.task[:80]!r} (known: {self.tasks})"
+            response.ok, response.message = False, problem
             self.health.reject("no_policy", response.message)
         elif obs.shape != (OBS_DIM,) or not np.all(np.isfinite(obs)):
             response.ok, response.message = False, f"observation must be {OBS_DIM} finite values, got {obs.size}"

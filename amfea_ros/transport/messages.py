@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 
 import numpy as np
+from std_msgs.msg import Float32MultiArray, MultiArrayDimension
 
 from .convert import to_field
 
@@ -16,11 +17,52 @@ BUILD_HINT = "python -m amfea_ros.tools.build_interfaces"
 
 
 def available() -> bool:
+    """Whether the interface package is built, with every interface this version uses (its action included)."""
     try:
-        importlib.import_module(f"{PACKAGE}.msg")
-        return True
+        msg = importlib.import_module(f"{PACKAGE}.msg")
+        importlib.import_module(f"{PACKAGE}.action")
+        return hasattr(msg, "EpisodeResult")
     except ImportError:
         return False
+
+
+def import_actions():
+    """``amfea_msgs.action`` (RunEpisode), or a clear error saying how to build it."""
+    try:
+        return importlib.import_module(f"{PACKAGE}.action")
+    except ImportError as exc:
+        raise ImportError(f"the ROS interface package {PACKAGE} is not built in this environment, or built by an "
+                          f"earlier version without its action ({exc}). Build it with: {BUILD_HINT}") from exc
+
+
+OBSERVATION_LAYOUT = (
+    ("hand_xyz", 3), ("gripper_opening", 1), ("object1_xyz", 3), ("object1_quat_wxyz", 4), ("object2_xyz", 3),
+    ("object2_quat_wxyz", 4), ("previous_frame", 18), ("goal_xyz", 3))
+"""Metaworld's 39 observation values, in order (docs/ros_api.md, "Vectors"): the end effector's position (world,
+metres), the gripper's opening (0 closed .. 1 open), the first and second object's position and orientation (zeros
+where a task has no second object), the same 18 values of the previous frame, and the goal position (zeros where the
+task hides it)."""
+ACTION_LAYOUT = (("delta_xyz", 3), ("gripper_effort", 1))
+"""The 4 action values, each in [-1, 1]: the end effector's displacement this step (x 1/100 m per unit: 1.0 moves it
+1 cm, Metaworld's action_scale), and the gripper's effort (+1 closes, -1 opens)."""
+
+
+def layout_label(layout) -> str:
+    """``hand_xyz[0:3] gripper_opening[3:4] ...``: each segment of a vector by name and index range."""
+    parts, start = [], 0
+    for name, size in layout:
+        parts.append(f"{name}[{start}:{start + size}]")
+        start += size
+    return " ".join(parts)
+
+
+def labelled(values, layout) -> Float32MultiArray:
+    """A Float32MultiArray of one dimension whose label names each segment of ``values`` (:func:`layout_label`),
+    so that ``ros2 topic echo`` shows what each index is."""
+    msg = Float32MultiArray(data=to_field(values, np.float32))
+    size = sum(n for _, n in layout)
+    msg.layout.dim = [MultiArrayDimension(label=layout_label(layout), size=size, stride=size)]
+    return msg
 
 
 def import_messages():
@@ -112,4 +154,17 @@ def best_policy(msg_types, run_id: str, engine, task: int, activation: str, best
     out.parameters = to_field(best["params"], np.float32)
     out.fitness, out.success = best["fitness"], best["success"]
     out.generation, out.individual_id = engine.generation, best["individual_id"]
+    return out
+
+
+def best_policy_of_file(msg_types, policy, run_id: str = ""):
+    """A BestPolicy of a best-policy file (amfea_ros.policyfile.PolicyFile), as the run published it."""
+    out = msg_types.BestPolicy()
+    out.run_id, out.task_index, out.task = run_id or policy.run_id, policy.index, policy.task
+    out.architecture = to_field(policy.architecture, np.uint32)
+    out.activation = policy.activation
+    out.parameters = to_field(policy.params, np.float32)
+    out.fitness = policy.fitness if np.isfinite(policy.fitness) else 0.0
+    out.success = policy.success if np.isfinite(policy.success) else 0.0
+    out.generation = max(policy.generation, 0)
     return out

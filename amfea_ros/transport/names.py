@@ -8,6 +8,7 @@ so two runs can share a DDS domain.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 
 FITNESS = "amfea/fitness"
 EVALUATOR_STATUS = "amfea/evaluator_status"
@@ -47,3 +48,28 @@ def task_slug(task: str, index: int, duplicated: bool) -> str:
     its index, ``reach_v3_<index>``."""
     base = slug(task)
     return f"{base}_{index}" if duplicated else base
+
+
+def find_task(tasks: Sequence[str], text: str) -> int:
+    """The index in ``tasks`` that ``text`` names: an index, a Metaworld name (``reach-v3``, or ``reach``), or a topic
+    slug (``reach_v3``; a twin as ``reach_v3_<index>``). ValueError naming the choices when it names none, or a twin
+    by its name (twins are told apart by their index)."""
+    text = text.strip()
+    if text.isdigit():
+        k = int(text)
+        if k < len(tasks):
+            return k
+        raise ValueError(f"task index {k} is out of range: {len(tasks)} tasks")
+    slugs = [task_slug(t, k, list(tasks).count(t) > 1) for k, t in enumerate(tasks)]
+    if text in slugs:
+        return slugs.index(text)
+    name = text.replace("_", "-")
+    name = name if name.endswith("-v3") else f"{name}-v3"
+    matches = [k for k, t in enumerate(tasks) if t == name]
+    if len(matches) == 1:
+        return matches[0]
+    if len(matches) > 1:
+        raise ValueError(f"{text!r} is a twin task (indices {matches}): name it by its index or slug "
+                         f"({', '.join(slugs[k] for k in matches)})")
+    raise ValueError(f"no task {text!r} here; the tasks are {', '.join(f'{k}:{t}' for k, t in enumerate(tasks))}")
+

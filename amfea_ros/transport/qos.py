@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 # Work and results must all arrive: reliable, keep everything until acknowledged.
@@ -28,3 +29,32 @@ def claim(lease_s: float) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL, liveliness=LivelinessPolicy.AUTOMATIC,
                       liveliness_lease_duration=Duration(seconds=lease_s))
+
+
+# Peers' QoS that a suite subscription also takes: a best-effort (sensor-data) publisher of a stream, a volatile
+# (default) publisher of a latched topic.
+BEST_EFFORT_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                durability=DurabilityPolicy.VOLATILE)
+RELIABLE_VOLATILE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE)
+
+
+def subscribe_any(node, msg_type, topic: str, callback, profiles: tuple[QoSProfile, ...]) -> list:
+    """One logical subscription that matches publishers of any of ``profiles`` (a reader of each), each sample
+    delivered once: a publisher matching several readers sends a sample to each, and the copies carry the same
+    source timestamp and publication sequence number, by which the later copies are dropped."""
+    seen: dict[tuple, None] = {}
+
+    def deliver(msg, info) -> None:
+        key = (info.get("source_timestamp"), info.get("publication_sequence_number"))
+        if key in seen:
+            return
+        seen[key] = None
+        if len(seen) > 256:
+            del seen[next(iter(seen))]
+        callback(msg)
+
+    # A publisher matches only some of the readers by design: no "incompatible QoS" warning for the others.
+    quiet = SubscriptionEventCallbacks(incompatible_qos=lambda event: None)
+    return [node.create_subscription(msg_type, topic, deliver, profile, event_callbacks=quiet)
+            for profile in profiles]

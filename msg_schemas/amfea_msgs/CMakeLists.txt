@@ -4,6 +4,8 @@ project(amfea_msgs)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GenotypeBatch.msg"
@@ -11,8 +13,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EvaluatorStatus.msg"
   "msg/BestPolicy.msg"
   "msg/GenerationStats.msg"
+  "msg/EpisodeResult.msg"
   "srv/GetAction.srv"
-  DEPENDENCIES std_msgs
+  "action/RunEpisode.action"
+  DEPENDENCIES std_msgs geometry_msgs action_msgs
 )
 
 # The ROS 2 PyPI wheels export *__rosidl_generator_py targets whose include directories point at the wheel

@@ -3,13 +3,15 @@
 <package format="3">
   <name>amfea_msgs</name>
   <version>0.1.0</version>
-  <description>Interfaces of the amfea_ros node suite: genotype and fitness batches, evaluator status, best policies, generation statistics.</description>
+  <description>Interfaces of the amfea_ros node suite: genotype and fitness batches, evaluator status, best policies, generation statistics, arm episodes (the RunEpisode action).</description>
   <maintainer email="maintainers@amfea-ros.invalid">amfea_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
   <depend>std_msgs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>action_msgs</depend>
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>
 

@@ -1,0 +1,167 @@
+"""Best-policy files (``best/<k>_<task>.npz``), read and checked: what ``evaluate``, the policy server and bringup's
+``--serve`` load.
+
+    format 2 (written since runs had run folders): format_version, task, architecture, activation, params, fitness,
+              success, generation, individual_id, run_id
+    format 1 (earlier): the same without format_version, individual_id, run_id
+
+Every check names the file and the problem (:class:`PolicyFileError`); nothing is half-loaded.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM, architecture
+from .policy.mlp import ACTIVATIONS, MLPPolicy, param_count
+
+POLICY_FORMAT = 2
+"""The version this code writes; it reads every version up to it."""
+MAX_WIDTH = 4096
+"""The widest layer a policy may ask for (a forged message or file cannot exhaust memory); the stricter of the
+bounds once kept by the scheduler and the policy server."""
+REQUIRED = ("task", "architecture", "activation", "params")
+
+
+class PolicyFileError(ValueError):
+    """A policy file that cannot be served or judged: the message names the file and the problem."""
+
+
+@dataclass(frozen=True)
+class PolicyFile:
+    path: Path
+    format_version: int
+    index: int
+    """The task's index in its run's task list (from the file name ``<k>_<task>.npz``)."""
+    task: str
+    architecture: tuple[int, ...]
+    activation: str
+    params: np.ndarray
+    fitness: float
+    success: float
+    generation: int
+    run_id: str
+
+    def policy(self) -> MLPPolicy:
+        return MLPPolicy(self.architecture, self.params, self.activation)
+
+
+def check_policy(task: str, arch: tuple[int, ...], params: np.ndarray, activation: str) -> str | None:
+    """What is wrong with a policy (None: nothing): a known task, its Table I architecture, the parameter count,
+    finite values, a known activation."""
+    if task not in COMPLEXITY:
+        return f"unknown task {task[:80]!r}"
+    if len(arch) < 2 or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or max(arch) > MAX_WIDTH:
+        return f"architecture {list(arch)[:10]} is not a {OBS_DIM}-in, {ACT_DIM}-out MLP of width <= {MAX_WIDTH}"
+    expected = tuple(architecture(task))
+    if arch != expected:
+        return f"architecture {list(arch)} is not {task}'s {list(expected)}"
+    if params.ndim != 1 or params.size != param_count(arch):
+        return f"{params.size} parameters, architecture {list(arch)} needs {param_count(arch)}"
+    if not np.all(np.isfinite(params)):
+        return "NaN or Inf parameters"
+    if activation not in ACTIVATIONS:
+        return f"unknown activation {activation!r} (known: {', '.join(ACTIVATIONS)})"
+    return None
+
+
+def load_policy(path: str | Path, index: int | None = None) -> PolicyFile:
+    """One best-policy file, checked; ``index`` defaults to the ``<k>_`` prefix of its name (0 without one)."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            fields = {name: data[name] for name in data.files}
+    except FileNotFoundError:
+        raise PolicyFileError(f"{path}: no such file") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise PolicyFileError(f"{path}: not a readable .npz policy file ({type(exc).__name__}: {exc})") from None
+    missing = [name for name in REQUIRED if name not in fields]
+    if missing:
+        raise PolicyFileError(f"{path}: not a best-policy file (no {', '.join(missing)})")
+    version = int(fields["format_version"]) if "format_version" in fields else 1
+    if version > POLICY_FORMAT:
+        raise PolicyFileError(f"{path}: format version {version} is newer than this amfea_ros reads "
+                              f"(up to {POLICY_FORMAT}); upgrade amfea_ros")
+    task = str(fields["task"])
+    arch = tuple(int(a) for a in np.asarray(fields["architecture"]).ravel())
+    params = np.asarray(fields["params"], dtype=np.float64).ravel() if fields["params"].dtype.kind == "f" else \
+        np.asarray([np.nan])
+    activation = str(fields["activation"])
+    problem = check_policy(task, arch, params, activation)
+    if problem:
+        raise PolicyFileError(f"{path}: {problem}")
+    name_index, _, name_task = path.stem.partition("_")
+    if name_task and name_index.isdigit() and name_task != task:
+        raise PolicyFileError(f"{path}: the file name says task {name_task}, the file holds {task}")
+    if index is None:
+        index = int(name_index) if name_task and name_index.isdigit() else 0
+
+    def number(name: str, default: float) -> float:
+        return float(fields[name]) if name in fields else default
+
+    return PolicyFile(path, version, index, task, arch, activation, params, number("fitness", float("nan")),
+                      number("success", float("nan")), int(number("generation", -1)),
+                      str(fields["run_id"]) if "run_id" in fields else "")
+
+
+@dataclass(frozen=True)
+class Served:
+    """What a path to serve or judge holds: its policies, the task list of their run, and the run's folder."""
+
+    policies: list[PolicyFile]
+    tasks: list[str]
+    run_dir: Path | None
+    config: dict | None
+
+
+def load_policies(path: str | Path) -> Served:
+    """A run folder, its ``best/`` folder, or one best-policy ``.npz``: every policy file, checked (the first bad one
+    raises PolicyFileError naming it), with the run's task list (from its config.json, else the files')."""
+    path = Path(path)
+    if not path.exists():
+        raise PolicyFileError(f"{path}: no such run folder or policy file")
+    if path.is_file():
+        files = [path]
+        run_dir = path.parent.parent if path.parent.name == "best" else None
+    else:
+        best = path / "best" if (path / "best").is_dir() else path
+        files = sorted(best.glob("*.npz"))
+        run_dir = best.parent if best.name == "best" else None
+        if not files:
+            raise PolicyFileError(f"{path}: no best-policy files (best/<k>_<task>.npz) in it")
+    policies = [load_policy(f) for f in files]
+    config = None
+    if run_dir is not None and (run_dir / "config.json").exists():
+        try:
+            config = json.loads((run_dir / "config.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise PolicyFileError(f"{run_dir / 'config.json'}: unreadable ({exc})") from None
+    tasks = run_tasks(config) if config is not None else None
+    if tasks is None:
+        if path.is_file():
+            tasks = [policies[0].task]
+            policies = [PolicyFile(**{**policies[0].__dict__, "index": 0})]
+        else:
+            tasks = [p.task for p in sorted(policies, key=lambda p: p.index)]
+    for p in policies:
+        if p.index >= len(tasks) or tasks[p.index] != p.task:
+            held = tasks[p.index] if p.index < len(tasks) else "absent"
+            raise PolicyFileError(f"{p.path}: task {p.index} of its run is {held}, the file holds {p.task}")
+    indices = [p.index for p in policies]
+    if len(set(indices)) != len(indices):
+        raise PolicyFileError(f"{path}: two policy files for the same task index")
+    return Served(sorted(policies, key=lambda p: p.index), tasks, run_dir, config)
+
+
+def run_tasks(config: dict) -> list[str] | None:
+    from .core.tasks import resolve_tasks
+
+    try:
+        return resolve_tasks(config["run"]["tasks"])
+    except (KeyError, ValueError):
+        return None
