@@ -83,12 +83,21 @@ def transfer_bubbles(records: list[dict], path: Path, title: str = "") -> None:
 
 def rmp_final(records: list[dict], path: Path, title: str = "") -> None:
     plt = _pyplot()
-    tasks = _labels(records[-1]["tasks"])
-    rmp = np.asarray(records[-1]["rmp"], dtype=float)
+    fig = plt.figure()
+    draw_rmp(fig, np.asarray(records[-1]["rmp"], dtype=float), records[-1]["tasks"],
+             title or f"RMP after generation {records[-1]['generation']}")
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+
+
+def draw_rmp(fig, rmp: np.ndarray, task_names: list[str], title: str) -> None:
+    """The K x K x L tensor as one heatmap tile per layer (row: task, column: mate task), magma over [0, 1]."""
+    tasks = _labels(task_names)
     k, _, layers = rmp.shape
     cols = min(layers, 3)
     rows = -(-layers // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols + 1.2, 3.0 * rows + 0.6), squeeze=False)
+    fig.set_size_inches(3.2 * cols + 1.2, 3.0 * rows + 0.6)
+    axes = fig.subplots(rows, cols, squeeze=False)
     for layer in range(rows * cols):
         ax = axes[layer // cols][layer % cols]
         if layer >= layers:
@@ -101,9 +110,21 @@ def rmp_final(records: list[dict], path: Path, title: str = "") -> None:
         ax.set_xticks(ticks, [tasks[i] for i in ticks] if last_row else [], rotation=90, fontsize=6)
         ax.set_yticks(ticks, [tasks[i] for i in ticks] if first_col else [], fontsize=6)
     fig.colorbar(image, ax=axes, shrink=0.7, label="rmp (row: task, column: mate task)")
-    fig.suptitle(title or f"RMP after generation {records[-1]['generation']}")
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    fig.suptitle(title)
+
+
+def rmp_image(rmp: np.ndarray, task_names: list[str], title: str, dpi: int = 80) -> np.ndarray:
+    """:func:`draw_rmp` as an RGB image (height x width x 3, uint8), without pyplot (safe off the main thread):
+    what the evolver publishes for rqt_image_view."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    canvas = FigureCanvasAgg(fig)
+    draw_rmp(fig, np.asarray(rmp, dtype=float), task_names, title)
+    fig.set_dpi(dpi)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
 
 
 def rmp_generations(records: list[dict], path: Path, title: str = "") -> None:

@@ -29,10 +29,25 @@ class EvalJob:
 _worker: TaskEvaluator | None = None
 
 
-def _init_worker(settings: EvalSettings, fast: bool) -> None:
+def _init_worker(settings: EvalSettings, fast: bool, parent: int | None = None) -> None:
     global _worker
+    _die_with(parent)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     _worker = TaskEvaluator(settings, fast=fast)
+
+
+def _die_with(parent: int | None) -> None:
+    """A worker ends when the process that made the pool dies, however it dies (a kill -9 of the runner must not
+    leave its workers behind): Linux's parent-death signal, and a check for a parent that died before it was set."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if parent is not None and os.getppid() != parent:
+        os._exit(1)
 
 
 def _evaluate(evaluator: TaskEvaluator, job: EvalJob | HeldOutJob) -> tuple[int, EvalResult | HeldOutResult]:
@@ -60,9 +75,8 @@ class EvaluatorPool:
         self._local = TaskEvaluator(settings, fast=fast) if self.workers == 0 else None
         self._executor = None
         if self.workers > 0:
-            self._executor = ProcessPoolExecutor(
-                self.workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(settings, fast)
-            )
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
+                                                 initializer=_init_worker, initargs=(settings, fast, os.getpid()))
 
     def imap(self, jobs: Sequence[EvalJob | HeldOutJob]) -> Iterator[tuple[int, EvalResult | HeldOutResult]]:
         """Results as they complete, ``(job.key, result)``, in completion order (training evaluations or held-out

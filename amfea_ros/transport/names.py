@@ -13,6 +13,8 @@ from collections.abc import Sequence
 FITNESS = "amfea/fitness"
 EVALUATOR_STATUS = "amfea/evaluator_status"
 RMP = "amfea/rmp"
+RMP_IMAGE = "amfea/rmp_image"
+"""The RMP as a heatmap image (sensor_msgs/Image), for rqt_image_view."""
 TASKS = "amfea/tasks"
 CLAIM = "amfea/claim"
 """The evolver's claim on its namespace (amfea_ros.ownership), JSON in a std_msgs/String."""

@@ -9,3 +9,6 @@ float64 fitness
 float32 success
 uint32 generation
 uint64 individual_id
+
+# HMAC-SHA256 with the run key over this message's CDR serialization with mac empty (amfea_ros.auth)
+uint8[] mac

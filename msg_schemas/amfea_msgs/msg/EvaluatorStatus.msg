@@ -7,3 +7,7 @@ uint64 lease_id                # lease in progress (0: none)
 uint64 evaluations             # individuals evaluated since start
 uint64 env_steps               # env steps since start
 uint32 cached_envs
+uint64 counter                 # grows by one with every heartbeat of this process (replays are refused)
+
+# HMAC-SHA256 with the run key over this message's CDR serialization with mac empty (amfea_ros.auth)
+uint8[] mac

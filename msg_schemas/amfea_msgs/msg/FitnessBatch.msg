@@ -12,3 +12,6 @@ uint32 episodes
 float64[] episode_returns      # len(individual_ids) x episodes, row-major
 string[] errors                # per individual, empty when the evaluation was clean
 float64 seconds                # wall time of the whole lease
+
+# HMAC-SHA256 with the run key over this message's CDR serialization with mac empty (amfea_ros.auth)
+uint8[] mac

@@ -1,0 +1,113 @@
+"""Only the run's own nodes change the run: a secret key per run, and an HMAC-SHA256 on every message that changes it.
+
+The key is the membership of the run: whoever holds the key file is in (the evolver, its evaluators, its policy
+server), everyone else on the DDS domain may read the run's public state but cannot put a number into its log or a
+policy into its server.
+
+- **The key**: 32 random bytes, hex, in ``<run folder>/run.key`` (mode 0600), made when a run starts and reused on
+  resume; or a file named by the ``key_file`` setting or ``AMFEA_KEY_FILE``. Never a ROS parameter (the parameter is
+  the file's path), never logged, never in a message.
+- **The MAC** of a message (GenotypeBatch, FitnessBatch, EvaluatorStatus, BestPolicy: their ``mac`` field) is
+  HMAC-SHA256 with the key over the message's CDR serialization with ``mac`` empty, so that any language with the
+  ROS serializer produces and checks it; the run id and the lease id are fields of what is signed. JSON
+  announcements (the namespace claim) carry theirs in a ``"mac"`` member over the canonical JSON of the others.
+- **Checking**: :func:`verify` compares in constant time (``hmac.compare_digest``), before anything else is read.
+
+Another consumer of ``/amfea/best_policy`` checks a policy with ``verify(msg, load_key(path))``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import os
+import secrets
+from pathlib import Path
+
+KEY_ENV = "AMFEA_KEY_FILE"
+KEY_NAME = "run.key"
+KEY_BYTES = 32
+MAC_BYTES = 32
+
+
+class KeyFileError(ValueError):
+    """A key file that is missing or unreadable; the message says which and how to give one."""
+
+
+def create_key(path: Path) -> Path:
+    """A new random key at ``path``, readable by its owner only (an existing key is kept: a resumed run's)."""
+    path = Path(path)
+    if path.exists():
+        return path
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_hex(KEY_BYTES) + "\n")
+    return path
+
+
+def load_key(path: str | os.PathLike) -> bytes:
+    """The key in ``path`` (hex, as :func:`create_key` writes it)."""
+    path = Path(path)
+    try:
+        text = path.read_text().strip()
+        key = bytes.fromhex(text)
+    except FileNotFoundError:
+        raise KeyFileError(f"no run key at {path}") from None
+    except (OSError, ValueError) as exc:
+        raise KeyFileError(f"{path} is not a run key file ({type(exc).__name__})") from None
+    if len(key) < 16:
+        raise KeyFileError(f"{path} holds a key of {len(key)} bytes; a run key has {KEY_BYTES}")
+    return key
+
+
+def key_path(setting: str, env=os.environ) -> Path | None:
+    """The key file a node was given: the ``key_file`` setting, else ``AMFEA_KEY_FILE``; None when neither."""
+    given = setting or env.get(KEY_ENV, "")
+    return Path(given) if given else None
+
+
+def canonical(msg) -> bytes:
+    """What a message's MAC covers: its CDR serialization with ``mac`` empty."""
+    from rclpy.serialization import serialize_message
+
+    mac = msg.mac
+    msg.mac = b""
+    try:
+        return serialize_message(msg)
+    finally:
+        msg.mac = mac
+
+
+def mac_of(msg, key: bytes) -> bytes:
+    return hmac.new(key, canonical(msg), hashlib.sha256).digest()
+
+
+def sign(msg, key: bytes):
+    """``msg`` with its ``mac`` set; returns it."""
+    msg.mac = mac_of(msg, key)
+    return msg
+
+
+def verify(msg, key: bytes) -> bool:
+    """Whether ``msg`` carries a valid MAC for ``key`` (constant-time comparison)."""
+    got = bytes(msg.mac)
+    if len(got) != MAC_BYTES:
+        return False
+    return hmac.compare_digest(got, mac_of(msg, key))
+
+
+def sign_json(data: dict, key: bytes) -> str:
+    """``data`` as JSON with a ``"mac"`` member over the canonical JSON (sorted keys, no spaces) of the rest."""
+    body = {k: v for k, v in data.items() if k != "mac"}
+    mac = hmac.new(key, json.dumps(body, sort_keys=True, separators=(",", ":")).encode(), hashlib.sha256)
+    return json.dumps({**body, "mac": mac.hexdigest()})
+
+
+def verify_json(data: dict, key: bytes) -> bool:
+    given = data.get("mac")
+    if not isinstance(given, str):
+        return False
+    body = {k: v for k, v in data.items() if k != "mac"}
+    mac = hmac.new(key, json.dumps(body, sort_keys=True, separators=(",", ":")).encode(), hashlib.sha256)
+    return hmac.compare_digest(given, mac.hexdigest())
