@@ -8,8 +8,9 @@ policy into its server.
   resume; or a file named by the ``key_file`` setting or ``AMFEA_KEY_FILE``. Never a ROS parameter (the parameter is
   the file's path), never logged, never in a message.
 - **The MAC** of a message (GenotypeBatch, FitnessBatch, EvaluatorStatus, BestPolicy: their ``mac`` field) is
-  HMAC-SHA256 with the key over the message's CDR serialization with ``mac`` empty, so that any language with the
-  ROS serializer produces and checks it; the run id and the lease id are fields of what is signed. JSON
+  HMAC-SHA256 with the key over a canonical encoding of every other field (:func:`canonical`: names and values in
+  declaration order, little-endian, lengths first), which a node in any language can produce; the run id and the
+  lease id are fields of what is signed. JSON
   announcements (the namespace claim) carry theirs in a ``"mac"`` member over the canonical JSON of the others.
 - **Checking**: :func:`verify` compares in constant time (``hmac.compare_digest``), before anything else is read.
 
@@ -23,7 +24,10 @@ import hmac
 import json
 import os
 import secrets
+import struct
 from pathlib import Path
+
+import numpy as np
 
 KEY_ENV = "AMFEA_KEY_FILE"
 KEY_NAME = "run.key"
@@ -35,14 +39,19 @@ class KeyFileError(ValueError):
     """A key file that is missing or unreadable; the message says which and how to give one."""
 
 
-def create_key(path: Path) -> Path:
-    """A new random key at ``path``, readable by its owner only (an existing key is kept: a resumed run's)."""
+def new_key() -> bytes:
+    return secrets.token_bytes(KEY_BYTES)
+
+
+def create_key(path: Path, key: bytes | None = None) -> Path:
+    """Write ``key`` (default: a new random one) to ``path``, readable by its owner only; an existing key file is
+    kept (a resumed run's)."""
     path = Path(path)
     if path.exists():
         return path
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(fd, "w") as f:
-        f.write(secrets.token_hex(KEY_BYTES) + "\n")
+        f.write((key or new_key()).hex() + "\n")
     return path
 
 
@@ -67,16 +76,59 @@ def key_path(setting: str, env=os.environ) -> Path | None:
     return Path(given) if given else None
 
 
-def canonical(msg) -> bytes:
-    """What a message's MAC covers: its CDR serialization with ``mac`` empty."""
-    from rclpy.serialization import serialize_message
+def given_key(setting: str) -> bytes:
+    """The key of a node that must be given one (an evaluator, a live policy server): KeyFileError saying how."""
+    path = key_path(setting)
+    if path is None:
+        raise KeyFileError("no run key: give the run's key file (-p key_file:=RUN_DIR/run.key, or "
+                           f"{KEY_ENV}=RUN_DIR/run.key); the key is the membership of the run")
+    return load_key(path)
 
-    mac = msg.mac
-    msg.mac = b""
-    try:
-        return serialize_message(msg)
-    finally:
-        msg.mac = mac
+
+_SCALARS = {"boolean": "<?", "octet": "<B", "uint8": "<B", "int8": "<b", "uint16": "<H", "int16": "<h",
+            "uint32": "<I", "int32": "<i", "uint64": "<Q", "int64": "<q", "float": "<f", "double": "<d"}
+_ARRAYS = {"uint8": "<u1", "octet": "<u1", "int8": "<i1", "uint16": "<u2", "int16": "<i2", "uint32": "<u4",
+           "int32": "<i4", "uint64": "<u8", "int64": "<i8", "float": "<f4", "double": "<f8", "boolean": "<u1"}
+
+
+def canonical(msg) -> bytes:
+    """What a message's MAC covers, the same in any language: for each field in declaration order but ``mac``, its
+    name, then its value, little-endian: a string as its UTF-8 bytes, a number in its own width, a sequence as its
+    element count then its elements; every name, string and byte run prefixed by its length (uint32). (The CDR
+    serialization itself cannot serve: its alignment padding is not zeroed.)"""
+    out = bytearray()
+    for name, kind in msg.get_fields_and_field_types().items():
+        if name == "mac":
+            continue
+        _text(out, name)
+        _value(out, kind, getattr(msg, name))
+    return bytes(out)
+
+
+def _text(out: bytearray, text: str) -> None:
+    data = text.encode()
+    out += struct.pack("<I", len(data))
+    out += data
+
+
+def _value(out: bytearray, kind: str, value) -> None:
+    if kind == "string":
+        _text(out, value)
+    elif kind in _SCALARS:
+        out += struct.pack(_SCALARS[kind], value)
+    elif kind.startswith("sequence<") or kind.endswith("]"):
+        element = kind[len("sequence<"):-1] if kind.startswith("sequence<") else kind[:kind.index("[")]
+        element = element.split(",")[0]
+        out += struct.pack("<I", len(value))
+        if element in _ARRAYS:
+            out += np.asarray(value, dtype=_ARRAYS[element]).tobytes()
+        else:
+            for item in value:
+                _value(out, element, item)
+    else:  # a nested message
+        for name, sub in value.get_fields_and_field_types().items():
+            _text(out, name)
+            _value(out, sub, getattr(value, name))
 
 
 def mac_of(msg, key: bytes) -> bytes:

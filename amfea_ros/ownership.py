@@ -28,24 +28,35 @@ class Claim:
     pid: int
     token: str
     """Random, per evolver process: tells two claims apart, and breaks a tie of equal times."""
+    tasks: tuple[str, ...] = ()
+    """The run's task list (the order of every task index), signed with the claim."""
 
     def beats(self, other: Claim) -> bool:
         """Whether this claim owns the namespace against ``other``: the earlier claim, then the smaller token (both
         evolvers compute the same answer)."""
         return (self.claimed_at, self.token) < (other.claimed_at, other.token)
 
-    def to_json(self) -> str:
-        return json.dumps(asdict(self))
+    def to_json(self, key: bytes) -> str:
+        """The claim as JSON, signed with the run key (amfea_ros.auth.sign_json)."""
+        from .auth import sign_json
+
+        return sign_json({**asdict(self), "tasks": list(self.tasks)}, key)
 
     @classmethod
-    def from_json(cls, text: str) -> Claim:
-        """A claim from its JSON; ValueError for anything else."""
+    def from_json(cls, text: str, key: bytes) -> Claim:
+        """A claim from its JSON; ValueError for anything else, :class:`BadMac` for a claim that does not verify
+        with ``key`` (another key: another run, or a wrong key file)."""
+        from .auth import verify_json
+
         try:
             data = json.loads(text)
             claim = cls(run_id=str(data["run_id"]), start=int(data["start"]), claimed_at=float(data["claimed_at"]),
-                        host=str(data["host"]), pid=int(data["pid"]), token=str(data["token"]))
-        except (ValueError, TypeError, KeyError) as exc:
+                        host=str(data["host"]), pid=int(data["pid"]), token=str(data["token"]),
+                        tasks=tuple(str(t) for t in data.get("tasks", ())))
+        except (ValueError, TypeError, KeyError, AttributeError) as exc:
             raise ValueError(f"not a claim: {text[:120]!r}") from exc
+        if not verify_json(data, key):
+            raise BadMac(claim)
         return claim
 
     @property
@@ -55,6 +66,14 @@ class Claim:
     def describe(self) -> str:
         when = time.strftime("%H:%M:%S", time.localtime(self.claimed_at))
         return f"run {self.run_id} (start {self.start}) of pid {self.pid} on {self.host}, claimed at {when}"
+
+
+class BadMac(ValueError):
+    """A claim whose MAC does not verify with this node's key; ``claim`` is what it says (unverified)."""
+
+    def __init__(self, claim: Claim) -> None:
+        super().__init__(f"a claim that does not verify with this key: {claim.describe()}")
+        self.claim = claim
 
 
 def wire_run_id(run_id: str, start: int) -> str:

@@ -44,7 +44,7 @@ RUNS_ROOT = Path("runs")
 LATEST = "latest"
 """``runs/latest``: a symlink to the newest run folder."""
 RUN_FILES = ("config.json", "run_log.jsonl", "checkpoint.npz", "checkpoint.json", "summary.json", "best", "figures",
-             "logs", "pids.json", "ros_log")
+             "logs", "pids.json", "ros_log", "run.key")
 """What a run writes into its folder (``--overwrite`` deletes these, and nothing else)."""
 HOLDS_RUN = ("config.json", "run_log.jsonl", "checkpoint.json", "checkpoint.npz", "summary.json")
 READY = "evolver ready"

@@ -111,6 +111,9 @@ class EvaluatorSettings:
     workers: int = setting(-1, "runner only: evaluator processes of its pool; -1: one per core; 0: in the runner's "
                            "own process", low=-1)
     evaluator_id: str = setting("", "evaluator node: its id in leases and heartbeats; empty: <hostname>-<pid>")
+    key_file: str = setting("", "the run's key file (the membership of the run: docs/ros_api.md, Authentication); "
+                            "empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts",
+                            results=False)
     heartbeat_period_s: float = setting(0.5, "evaluator node: seconds between heartbeats", low=0.01, high=60.0)
     max_queue: int = setting(64, "evaluator node: most leases it queues; more are rejected", low=1)
     max_parameters: int = setting(64 * 1024 * 1024, "evaluator node: most float32 values one lease may carry; "
@@ -262,10 +265,11 @@ def _specs() -> dict[str, Spec]:
 SPECS: dict[str, Spec] = _specs()
 
 NODE_SETTINGS: dict[str, tuple[str, ...]] = {
-    "evolver": tuple(s.name for s in SPECS.values()
-                     if s.section in ("run", "space", "algorithm", "evaluation", "transport")),
-    "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s"),
-    "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s"),
+    "evolver": (*(s.name for s in SPECS.values() if s.section in ("run", "space", "algorithm", "evaluation",
+                                                                    "transport")), "key_file"),
+    "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s",
+                  "key_file"),
+    "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s", "key_file"),
     "arm_sim": ("task", "seed", "steps", "max_episodes", "observation_topic", "action_topic", "resend_period_s",
                 "end_on_success"),
 }

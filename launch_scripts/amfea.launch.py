@@ -13,6 +13,7 @@ Nodes are named ``evolver``, ``policy_server`` and ``evaluator_<i>``; the launch
 import os
 import socket
 import sys
+from pathlib import Path
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, GroupAction, OpaqueFunction, RegisterEventHandler
@@ -21,7 +22,9 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
 
-from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS
+from amfea_ros import auth
+from amfea_ros.rundir import new_run_folder
+from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS, Settings
 
 
 def typed(name: str, text: str):
@@ -70,6 +73,12 @@ def nodes(context):
     # Only the arguments given (an empty text is "not given"): a resumed run takes the others from its config.json.
     given = {name: LaunchConfiguration(name).perform(context) for name in NODE_SETTINGS["evolver"]}
     overrides = {name: typed(name, text) for name, text in given.items() if text != ""}
+    # The run folder (a new one under runs/ by default) and its key, the membership every node of the run holds.
+    out = Path(overrides.get("output_dir") or new_run_folder(Settings().updated(
+        **{k: v for k, v in overrides.items() if k in ("tasks", "seed")})))
+    out.mkdir(parents=True, exist_ok=True)
+    key_file = str(overrides.get("key_file") or auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
+    overrides.update(output_dir=str(out.resolve()), key_file=key_file)
     python_node = dict(executable=sys.executable, output="screen")
     evolver = Node(name="evolver", exec_name="evolver", arguments=["-m", "amfea_ros.nodes.evolver"],
                    parameters=[overrides], **python_node)
@@ -78,9 +87,10 @@ def nodes(context):
         *([PushRosNamespace(namespace)] if namespace else []),
         evolver,
         Node(name="policy_server", exec_name="policy_server", arguments=["-m", "amfea_ros.nodes.policy_server"],
-             parameters=[PACKAGE_YAML], **python_node),
+             parameters=[PACKAGE_YAML, {"key_file": key_file}], **python_node),
         *(Node(name=f"evaluator_{i}", exec_name=f"evaluator_{i}", arguments=["-m", "amfea_ros.nodes.evaluator"],
-               parameters=[PACKAGE_YAML, {"evaluator_id": f"{tag}-{i}", "fast_env": fast_env}], **python_node)
+               parameters=[PACKAGE_YAML, {"evaluator_id": f"{tag}-{i}", "fast_env": fast_env,
+                                          "key_file": key_file}], **python_node)
           for i in range(n)),
     ]
     return [GroupAction(group),

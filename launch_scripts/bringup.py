@@ -32,6 +32,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from amfea_ros import auth  # noqa: E402
 from amfea_ros.locks import Locked, child_environment, namespace_lock  # noqa: E402
 from amfea_ros.policyfile import PolicyFileError, load_policies  # noqa: E402
 from amfea_ros.processes import Children, ros_environment  # noqa: E402
@@ -264,18 +265,20 @@ def main(argv=None) -> int:
     # joins. It gets only the settings given here (a resumed run takes the others from its config.json).
     given = {name: value for name, value in settings.flat().items()
              if name in NODE_SETTINGS["evolver"] and (name in a.given or name in ("output_dir", "resume"))}
+    # The run key (its membership): the shell's AMFEA_KEY_FILE, else the run folder's run.key (kept on resume).
+    key_file = str(auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
     evolver_env, fds = child_environment([ns_lock, folder_lock], env)
-    evolver = suite.start("evolver", node_cmd("evolver", given, ns, params_file=False), env=evolver_env,
-                          pass_fds=fds)
+    evolver = suite.start("evolver", node_cmd("evolver", {**given, "key_file": key_file}, ns, params_file=False),
+                          env=evolver_env, pass_fds=fds)
     problem = wait_for_evolver(suite, interrupted)
     evaluators = [f"evaluator_{i}" for i in range(a.evaluators)]
     if problem is None:
         tag = f"{socket.gethostname()}-{os.getpid()}"  # ids unique across runs and hosts sharing the domain
         for i, name in enumerate(evaluators):
-            suite.start(name, node_cmd("evaluator", {"evaluator_id": f"{tag}-{i}",
+            suite.start(name, node_cmd("evaluator", {"evaluator_id": f"{tag}-{i}", "key_file": key_file,
                                                      "fast_env": settings.evaluator.fast_env}, ns))
         if not a.no_policy_server:
-            suite.start("policy_server", node_cmd("policy_server", {}, ns))
+            suite.start("policy_server", node_cmd("policy_server", {"key_file": key_file}, ns))
         if a.arm:
             suite.start("arm_sim", node_cmd("arm_sim", arm, ns))
         write_json(out / "pids.json", {"bringup": os.getpid(), **{n: p.pid for n, p in suite.procs.items()}})
@@ -283,7 +286,10 @@ def main(argv=None) -> int:
               f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"
               f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
               f"watch it from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
-              f"{a.discovery}\n  ros2 topic echo {ns}/amfea/generation_stats", flush=True)
+              f"{a.discovery}\n  ros2 topic echo {ns}/amfea/generation_stats\n"
+              f"add an evaluator (the key file is the membership of the run; copy it to other hosts):\n"
+              f"  AMFEA_KEY_FILE={key_file} python -m amfea_ros.nodes.evaluator"
+              f"{' --ros-args -r __ns:=' + ns if ns else ''}", flush=True)
         if a.arm:
             print(f"command the arm's goal (frame world, metres; within the task's goal space) from that shell:\n"
                   f"  ros2 topic pub --once --qos-durability transient_local --qos-reliability reliable "

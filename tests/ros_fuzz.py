@@ -5,6 +5,8 @@ topic and service the suite subscribes to or serves, and records what the nodes 
 
 It poses as evaluator "mallory": the evolver leases it work, and it answers that lease only with invalid replies,
 then goes silent so the evolver takes the lease back. It also replays a real evaluator's reply (a duplicate).
+It holds the run key (AMFEA_KEY_FILE) and signs what it sends: a member of the run with bad input, which the
+validators behind the MAC check must stop (non-members are tests/test_auth.py's).
 """
 
 import json
@@ -16,6 +18,8 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float32MultiArray, String
 
+from amfea_ros import auth
+from amfea_ros.ownership import Claim
 from amfea_ros.transport import qos
 from amfea_ros.transport.convert import to_field
 from amfea_ros.transport.messages import import_messages
@@ -24,14 +28,28 @@ from amfea_ros.transport.names import genotypes
 msgs, srvs = import_messages()
 
 
+class Signed:
+    """A publisher whose messages carry a valid MAC (and, for heartbeats, a growing counter)."""
+
+    def __init__(self, pub, key: bytes) -> None:
+        self.pub, self.key, self.counter = pub, key, 0
+
+    def publish(self, msg) -> None:
+        if hasattr(msg, "counter"):
+            self.counter += 1
+            msg.counter = self.counter
+        self.pub.publish(auth.sign(msg, self.key))
+
+
 def main(out_path: str, timeout: float) -> None:
     rclpy.init()
     node = rclpy.create_node("fuzzer")
-    pub_fit = node.create_publisher(msgs.FitnessBatch, "/amfea/fitness", qos.WORK)
-    pub_status = node.create_publisher(msgs.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
-    pub_geno = node.create_publisher(msgs.GenotypeBatch, genotypes("e0"), qos.WORK)  # e0's own work topic
-    pub_best = node.create_publisher(msgs.BestPolicy, "/amfea/best_policy", qos.LATCHED)
-    pub_tasks = node.create_publisher(String, "/amfea/tasks", qos.LATCHED)
+    key = auth.given_key("")
+    pub_fit = Signed(node.create_publisher(msgs.FitnessBatch, "/amfea/fitness", qos.WORK), key)
+    pub_status = Signed(node.create_publisher(msgs.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS), key)
+    pub_geno = Signed(node.create_publisher(msgs.GenotypeBatch, genotypes("e0"), qos.WORK), key)  # e0's work topic
+    pub_best = Signed(node.create_publisher(msgs.BestPolicy, "/amfea/best_policy", qos.LATCHED), key)
+    pub_claim = node.create_publisher(String, "/amfea/claim", qos.claim(5.0))
     pub_obs = node.create_publisher(Float32MultiArray, "/amfea/policy/reach_v3/observation", qos.STREAM)
     pub_act = node.create_publisher(Float32MultiArray, "/amfea/policy/reach_v3/action", qos.STREAM)
     cli = node.create_client(srvs.GetAction, "/amfea/get_action")
@@ -47,7 +65,7 @@ def main(out_path: str, timeout: float) -> None:
         # a genuine reply of e0 (not one of our own forgeries, which we hear too)
         if m.evaluator_id == "e0" and m.lease_id in state["e0_leases"] and not state["replayed"]:
             state["replayed"] = True
-            pub_fit.publish(m)  # the same reply a second time
+            pub_fit.pub.publish(m)  # the same reply a second time, as it was signed
             state["sent"].append("duplicate")
 
     def on_diag(m):
@@ -116,7 +134,9 @@ def main(out_path: str, timeout: float) -> None:
         state["sent"].append("evaluator")
 
     def attack_policy_server():
-        pub_tasks.publish(String(data="not-a-task,,"))                                   # bad_tasks
+        # a claim (a late one: it owns nothing) announcing a task list that is not one    # bad_tasks
+        pub_claim.publish(String(data=Claim("fuzz-run", 1, time.time() + 10**6, "fuzz", 1, "f" * 16,
+                                            ("not-a-task",)).to_json(key)))
         b = msgs.BestPolicy()
         b.task_index, b.task, b.activation = 99, "reach-v3", "tanh"                      # unknown_task
         b.architecture = to_field([39, 8, 4], np.uint32)

@@ -23,8 +23,12 @@ def require_ros():
 
 
 def ros_env(domain_id: int, tmp_path: Path) -> dict:
-    """The test's own domain, localhost discovery, ROS logs in its temp dir."""
-    return ros_environment(domain_id, "LOCALHOST", tmp_path / "ros_log")
+    """The test's own domain, localhost discovery, ROS logs in its temp dir, and a run key every node of the test's
+    graph holds (AMFEA_KEY_FILE)."""
+    from amfea_ros import auth
+
+    key = auth.create_key(tmp_path / "test_run.key")
+    return {**ros_environment(domain_id, "LOCALHOST", tmp_path / "ros_log"), auth.KEY_ENV: str(key)}
 
 
 class Procs(Children):

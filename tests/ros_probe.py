@@ -7,6 +7,10 @@
         # drive the arm with Metaworld's scripted expert over its topics, refuse-test two bad goals, then command
         # N random goals from the task's goal space and record each episode's goal and success
     python tests/ros_probe.py diagnostics OUT.json TIMEOUT NAME  # the first WARN status named NAME on /diagnostics
+    python tests/ros_probe.py forge OUT.json TIMEOUT [KEY_FILE]
+        # a node outside the run (no key, or a wrong one): answers every lease first with fitness 99999, sends
+        # forged leases to every evaluator, heartbeats claiming their ids, a forged best policy, replays genuine
+        # results and flips a bit in one; records what it sent
     python tests/ros_probe.py peer TASK_SLUG N OUT.json TIMEOUT
         # an outside node with ordinary QoS: N RunEpisode actions on drawn goals (feedback, results), one goal from
         # a default-QoS publisher, a best-effort observation publisher answered by the policy server, and every
@@ -22,6 +26,8 @@ import numpy as np
 import rclpy
 from std_msgs.msg import Bool, Float32MultiArray, String
 
+from amfea_ros import auth
+from amfea_ros.ownership import Claim
 from amfea_ros.transport import qos
 from amfea_ros.transport.convert import from_field, to_field
 from amfea_ros.transport.messages import import_messages
@@ -70,7 +76,11 @@ def serve(policy_path, timeout):
     m.architecture = to_field(data["architecture"], np.uint32)
     m.parameters = to_field(data["params"], np.float32)
     m.fitness, m.success, m.generation = float(data["fitness"]), float(data["success"]), int(data["generation"])
-    best.publish(m)
+    key = auth.given_key("")  # a member of the run (the test's key): its claim names the task list
+    claims = node.create_publisher(String, "/amfea/claim", qos.claim(5.0))
+    claim = Claim("probe-run", 1, time.time(), "probe", 1, "p" * 16, (str(data["task"]),))
+    claims.publish(String(data=claim.to_json(key)))
+    best.publish(auth.sign(m, key))
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)
@@ -175,6 +185,92 @@ def diagnostics(out_path, timeout, name):
         json.dump(found[0] if found else {"level": None, "message": ""}, f)
 
 
+def forge(out_path, timeout, key_file=""):
+    from amfea_ros.transport.names import genotypes
+
+    node = rclpy.create_node("probe_forge")
+    key = auth.load_key(key_file) if key_file else b"not the run key, not the run key"
+    sent = {"results": 0, "leases": 0, "heartbeats": 0, "policies": 0, "replays": 0, "flipped": 0}
+    watched: set[str] = set()
+    pub_fit = node.create_publisher(msgs.FitnessBatch, "/amfea/fitness", qos.WORK)
+    pub_status = node.create_publisher(msgs.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
+    pub_best = node.create_publisher(msgs.BestPolicy, "/amfea/best_policy", qos.LATCHED)
+    work = {}
+    genuine = []
+
+    def on_lease(m):  # answer first, with the best possible numbers
+        if m.lease_id >= 10**6:  # one of our own forged leases
+            return
+        n = len(m.individual_ids)
+        r = msgs.FitnessBatch()
+        r.run_id, r.generation, r.lease_id, r.evaluator_id = m.run_id, m.generation, m.lease_id, m.evaluator_id
+        r.individual_ids = m.individual_ids
+        r.fitness = to_field(np.full(n, 99999.0), np.float64)
+        r.success = to_field(np.ones(n), np.float32)
+        r.steps = to_field(np.full(n, 1), np.uint32)
+        r.errors = [""] * n
+        pub_fit.publish(auth.sign(r, key))
+        sent["results"] += 1
+        forged = msgs.GenotypeBatch()  # and a lease of our own to the same evaluator, as if from the run
+        for field in ("run_id", "generation", "evaluator_id", "task_index", "task", "architecture", "activation",
+                      "individual_ids", "episodes", "steps", "goals", "seed", "episode_seeds", "early_success_bonus",
+                      "held_out_protocol"):
+            setattr(forged, field, getattr(m, field))
+        forged.lease_id = m.lease_id + 10**6
+        forged.parameters = m.parameters
+        work[m.evaluator_id].publish(auth.sign(forged, key))
+        sent["leases"] += 1
+
+    def on_status(m):
+        if m.evaluator_id and m.evaluator_id not in watched and not m.evaluator_id.startswith("forge"):
+            watched.add(m.evaluator_id)
+            node.create_subscription(msgs.GenotypeBatch, genotypes(m.evaluator_id), on_lease, qos.WORK)
+            work[m.evaluator_id] = node.create_publisher(msgs.GenotypeBatch, genotypes(m.evaluator_id), qos.WORK)
+        if m.evaluator_id in watched and sent["heartbeats"] < 200:  # a heartbeat claiming its id, a lease held
+            h = msgs.EvaluatorStatus()
+            h.evaluator_id, h.hostname, h.pid, h.state, h.lease_id = m.evaluator_id, m.hostname, m.pid, "busy", 1
+            h.counter = m.counter + 1000
+            pub_status.publish(auth.sign(h, key))
+            sent["heartbeats"] += 1
+
+    def on_fitness(m):
+        if m.fitness and float(m.fitness[0]) != 99999.0 and len(genuine) < 30:
+            genuine.append(m)
+
+    node.create_subscription(msgs.EvaluatorStatus, "/amfea/evaluator_status", on_status, qos.STATUS)
+    node.create_subscription(msgs.FitnessBatch, "/amfea/fitness", on_fitness, qos.WORK)
+    policy = msgs.BestPolicy()  # a network whose output is a constant +1
+    policy.run_id, policy.task_index, policy.task, policy.activation = "forged", 0, "reach-v3", "relu_linear"
+    arch = [39, 256, 128, 128, 4]
+    policy.architecture = to_field(arch, np.uint32)
+    params = np.zeros(sum(a * b + b for a, b in zip(arch[:-1], arch[1:])), np.float32)
+    params[-4:] = 1.0
+    policy.parameters = to_field(params, np.float32)
+    policy.fitness, policy.success, policy.generation = 99999.0, 1.0, 999
+    print("ready", flush=True)
+    deadline = time.monotonic() + timeout
+    last = 0.0
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if time.monotonic() - last > 1.0:
+            last = time.monotonic()
+            pub_best.publish(auth.sign(policy, key))
+            sent["policies"] += 1
+            if genuine:  # replay a genuine result as it was signed, and one with a bit of its fitness flipped
+                m = genuine.pop(0)
+                pub_fit.publish(m)
+                sent["replays"] += 1
+                bits = np.frombuffer(np.asarray(m.fitness, np.float64).tobytes(), np.uint64).copy()
+                bits[0] ^= np.uint64(1)
+                m.fitness = to_field(bits.view(np.float64), np.float64)
+                pub_fit.publish(m)
+                sent["flipped"] += 1
+            with open(out_path, "w") as f:
+                json.dump(sent, f)
+    with open(out_path, "w") as f:
+        json.dump(sent, f)
+
+
 def peer(slug, n, out_path, timeout):
     from geometry_msgs.msg import PointStamped
     from rclpy.action import ActionClient
@@ -250,6 +346,8 @@ if __name__ == "__main__":
             goals(args[0], int(args[1]), int(args[2]), args[3], float(args[4]))
         elif mode == "diagnostics":
             diagnostics(args[0], float(args[1]), args[2])
+        elif mode == "forge":
+            forge(args[0], float(args[1]), *(args[2:3]))
         elif mode == "peer":
             peer(args[0], int(args[1]), args[2], float(args[3]))
         else:

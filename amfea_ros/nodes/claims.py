@@ -9,7 +9,7 @@ import time
 import rclpy
 from std_msgs.msg import String
 
-from ..ownership import Claim, Claims
+from ..ownership import BadMac, Claim, Claims
 from ..settings import NODE_SETTINGS
 from ..transport import names, qos
 
@@ -29,19 +29,40 @@ def refusal(node, rival: Claim) -> str:
 
 
 class ClaimListener:
-    """Every claim heard on the namespace (a node's subscription to ``amfea/claim``)."""
+    """Every claim heard on the namespace (a node's subscription to ``amfea/claim``) that verifies with the run key.
+    A claim that does not verify is counted (``rejected.bad_mac``) and, the first time, logged: with a claim of
+    another run around, this node's key may be the wrong file."""
 
-    def __init__(self, node, lease_s: float) -> None:
+    def __init__(self, node, lease_s: float, key: bytes, health=None, on_claim=None) -> None:
         self.node = node
+        self.key = key
+        self.health = health
+        self.on_verified = on_claim
         self.claims = Claims(lease_s)
-        self.bad = 0
+        self.unverified = Claims(lease_s)
+        """Claims of other keys: they never bind an evaluator, but still own a namespace (a foreign claim can make a
+        new run refuse to start, never join it)."""
+        self.foreign: list[Claim] = []
         self.sub = node.create_subscription(String, names.CLAIM, self.on_claim, qos.claim(lease_s))
 
     def on_claim(self, msg) -> None:
         try:
-            self.claims.hear(Claim.from_json(msg.data))
+            claim = Claim.from_json(msg.data, self.key)
+            self.claims.hear(claim)
+            if self.on_verified is not None:
+                self.on_verified(claim)
+        except BadMac as exc:
+            self.unverified.hear(exc.claim)
+            if not any(c.token == exc.claim.token for c in self.foreign):
+                self.foreign.append(exc.claim)
+                self.node.get_logger().warning(
+                    f"the claim of {exc.claim.describe()} on namespace {self.node.get_namespace()} does not verify "
+                    f"with this node's run key: if that is the run to join, this node has the wrong key file")
+            if self.health is not None:
+                self.health.reject("bad_mac", f"claim of run {exc.claim.run_id[:80]}")
         except ValueError:
-            self.bad += 1
+            if self.health is not None:
+                self.health.reject("bad_claim", msg.data[:120])
 
 
 class NamespaceClaim(ClaimListener):
@@ -49,19 +70,20 @@ class NamespaceClaim(ClaimListener):
     every evolver the graph lists in the namespace has been heard (or its lease ran out) and refuses when one owns
     the namespace; :meth:`rival` tells a running evolver that an earlier claim turned up."""
 
-    def __init__(self, node, own: Claim, lease_s: float) -> None:
-        super().__init__(node, lease_s)
+    def __init__(self, node, own: Claim, lease_s: float, key: bytes) -> None:
+        super().__init__(node, lease_s, key)
         self.own = own
+        self.text = own.to_json(key)
         self.pub = node.create_publisher(String, names.CLAIM, qos.claim(lease_s))
         self.claims.hear(own)
         self.publish()
         node.create_timer(1.0, self.publish)
 
     def publish(self) -> None:
-        self.pub.publish(String(data=self.own.to_json()))
+        self.pub.publish(String(data=self.text))
 
     def rival(self) -> Claim | None:
-        rivals = self.claims.rivals(self.own)
+        rivals = self.claims.rivals(self.own) + self.unverified.rivals(self.own)
         return rivals[0] if rivals else None
 
     def settle(self, watch_s: float) -> None:
@@ -79,7 +101,7 @@ class NamespaceClaim(ClaimListener):
                 continue
             listed = sum(1 for n, ns in node.get_node_names_and_namespaces()
                          if n == node.get_name() and ns == node.get_namespace()) - 1
-            heard = sum(1 for c in self.claims.alive() if c.token != self.own.token)
+            heard = sum(1 for c in self.claims.alive() + self.unverified.alive() if c.token != self.own.token)
             if listed > heard and waited < watch_s + self.claims.lease_s:
                 continue
             return
@@ -89,8 +111,8 @@ class RunBinding(ClaimListener):
     """An evaluator's run: the run whose claim owns the namespace. It follows a new start of its run, and another
     run only once its own run's claim is gone (its evolver ended) and the other's owns the namespace."""
 
-    def __init__(self, node, lease_s: float) -> None:
-        super().__init__(node, lease_s)
+    def __init__(self, node, lease_s: float, key: bytes, health) -> None:
+        super().__init__(node, lease_s, key, health)
         self.run: str | None = None
 
     def current(self, lease_run: str) -> str:

@@ -19,6 +19,7 @@ from collections import deque
 import numpy as np
 from rclpy.node import Node
 
+from .. import auth
 from ..envs import FAULT_FITNESS, EvalResult, EvalSettings, HeldOutJob, TaskEvaluator
 from ..ownership import run_of
 from ..policy.mlp import param_count
@@ -39,6 +40,7 @@ class EvaluatorNode(Node):
         super().__init__(f"evaluator_{names.slug(evaluator_id)}")
         settings = declare_settings(self, "evaluator")
         p = settings.evaluator
+        self.key = auth.given_key(p.key_file)  # KeyFileError (a ValueError): exit 2, saying how to give it
         self.fast_env = p.fast_env
         self.evaluator_id = p.evaluator_id or evaluator_id
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, names.FITNESS, qos.WORK)
@@ -54,9 +56,11 @@ class EvaluatorNode(Node):
         self.env_steps = 0
         self.max_queue, self.max_parameters = p.max_queue, p.max_parameters
         self.run_id = ""
-        self.binding = RunBinding(self, settings.transport.claim_lease_s)
+        self.done_leases: set[tuple[str, int]] = set()  # (run#start, lease id): single use
+        self.counter = 0
         self.health = Health(self, f"evaluator/{self.evaluator_id}")
         self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env)
+        self.binding = RunBinding(self, settings.transport.claim_lease_s, self.key, self.health)
         self.heartbeat()
         self.get_logger().info(f"evaluator {self.evaluator_id} ready")
 
@@ -85,9 +89,15 @@ class EvaluatorNode(Node):
         msg.lease_id = self.current[0].lease_id if self.current is not None else 0
         msg.evaluations, msg.env_steps = self.evaluations, self.env_steps
         msg.cached_envs = sum(e.cached_envs for e in self.evaluators.values())
-        self.pub_status.publish(msg)
+        self.counter += 1
+        msg.counter = self.counter
+        self.pub_status.publish(auth.sign(msg, self.key))
 
     def on_batch(self, msg) -> None:
+        if not auth.verify(msg, self.key):
+            return self.health.reject("bad_mac", f"lease {msg.lease_id} claiming run {msg.run_id[:80]!r}")
+        if (msg.run_id, msg.lease_id) in self.done_leases:
+            return self.health.reject("replayed", f"lease {msg.lease_id} of run {msg.run_id[:80]!r} was done")
         if msg.evaluator_id != self.evaluator_id:  # only on a topic shared by two ids with the same slug
             return self.health.reject("not_addressed_here", f"lease {msg.lease_id} is for {msg.evaluator_id!r}")
         problem = self.validate(msg)
@@ -176,7 +186,8 @@ class EvaluatorNode(Node):
         out.episode_returns = to_field(np.asarray(padded, dtype=np.float64).ravel(), np.float64)
         out.errors = [r.error for r in results]
         out.seconds = seconds
-        self.pub_fitness.publish(out)
+        self.done_leases.add((msg.run_id, msg.lease_id))
+        self.pub_fitness.publish(auth.sign(out, self.key))
 
 
 def held_out_result(msg, arch: tuple[int, ...], params: np.ndarray, tick) -> EvalResult:

@@ -18,11 +18,12 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, String
 
+from .. import auth
 from ..envs.held_out import summarize
 from ..jobs import held_out_episodes, held_out_jobs, training_seeds
 from ..locks import Locked, namespace_lock
 from ..ownership import Claim
-from ..rundir import READY, RunDirectory, new_run_id, peek_identity
+from ..rundir import READY, RunDirectory, new_run_id, peek_identity, recorded_settings
 from ..rundir import claim as claim_folder
 from ..scheduler import Scheduler
 from ..settings import NODE_SETTINGS, SPECS
@@ -58,6 +59,7 @@ class EvolverNode(Node):
         self.create_subscription(msg_types.FitnessBatch, names.FITNESS, self.on_fitness, qos.WORK)
         self.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status, qos.STATUS)
         self.best_published: list[tuple[int, float] | None] = [None] * len(tasks)
+        self.heartbeat_counters: dict[tuple[str, int], int] = {}  # (evaluator id, pid) -> the last counter
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
         self.finished, self.exit_code, self.done_at = False, 0, None
         self.waiting: tuple[dict, float] | None = None  # a record and when its held-out evaluation was queued
@@ -85,16 +87,31 @@ class EvolverNode(Node):
                              f"own domain (--domain-id N)") from None
         run = self.settings.run
         t = self.settings.transport
-        previous = peek_identity(Path(run.output_dir)) if run.resume and run.output_dir else None
+        out = Path(run.output_dir) if run.output_dir else None
+        previous = peek_identity(out) if run.resume and out is not None else None
         run_id = previous["run_id"] if previous else new_run_id(self.settings)
         start = previous["starts"] + 1 if previous else 1
+        tasks = (recorded_settings(out) if previous else self.settings).run.task_list
+        self.key = self.run_key(out if previous else None)
         own = Claim(run_id=run_id, start=start, claimed_at=time.time(), host=socket.gethostname(),
-                    pid=os.getpid(), token=secrets.token_hex(8))
-        self.claim = NamespaceClaim(self, own, t.claim_lease_s)
+                    pid=os.getpid(), token=secrets.token_hex(8), tasks=tuple(tasks))
+        self.claim = NamespaceClaim(self, own, t.claim_lease_s, self.key)
         self.claim.settle(t.peer_check_s)
         settings, lock = claim_folder(self.settings, given)
         self.settings = settings
         self.rundir = RunDirectory(settings, lock)
+        if auth.key_path(self.settings.evaluator.key_file) is None:  # the run's own key, in its folder (0600)
+            auth.create_key(self.rundir.path / auth.KEY_NAME, self.key)
+
+    def run_key(self, resumed: Path | None) -> bytes:
+        """The key given (``key_file``, ``AMFEA_KEY_FILE``), else a resumed run's ``run.key``, else a new one (written
+        into the run folder once it is claimed)."""
+        given = auth.key_path(self.settings.evaluator.key_file)
+        if given is not None:
+            return auth.load_key(given)
+        if resumed is not None and (resumed / auth.KEY_NAME).exists():
+            return auth.load_key(resumed / auth.KEY_NAME)
+        return auth.new_key()
 
     def log(self, level: str, text: str) -> None:
         if level == "warning":  # one call site per severity: rclpy refuses a second severity from one line
@@ -109,6 +126,14 @@ class EvolverNode(Node):
 
     # -- input --------------------------------------------------------------------------------------------------------
     def on_status(self, msg) -> None:
+        if not auth.verify(msg, self.key):
+            return self.health.reject("bad_mac", f"heartbeat claiming evaluator {msg.evaluator_id[:80]!r} "
+                                                 f"(pid {msg.pid} on {msg.hostname[:80]!r})")
+        last = self.heartbeat_counters.get((msg.evaluator_id, msg.pid))
+        if last is not None and msg.counter <= last:
+            return self.health.reject("replayed", f"heartbeat {msg.counter} of {msg.evaluator_id[:80]!r} after "
+                                                  f"{last}")
+        self.heartbeat_counters[(msg.evaluator_id, msg.pid)] = msg.counter
         problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id))
         if problem:
             return self.health.reject(*problem)
@@ -146,6 +171,9 @@ class EvolverNode(Node):
             self.destroy_publisher(self.pub_work.pop(evaluator_id))
 
     def on_fitness(self, msg) -> None:
+        if not auth.verify(msg, self.key):
+            return self.health.reject("bad_mac", f"result for lease {msg.lease_id} claiming evaluator "
+                                                 f"{msg.evaluator_id[:80]!r}, run {msg.run_id[:80]!r}")
         t0 = time.perf_counter()
         records, problem = self.scheduler.accept(msg)  # selection and RMP update when a generation completes
         if problem:
@@ -189,11 +217,11 @@ class EvolverNode(Node):
         for lease in sched.assign(self.ready):
             pub = self.pub_work[lease.evaluator_id]
             if lease.held_out is not None:
-                pub.publish(messages.held_out_batch(msg_types, lease, self.run_id))
+                pub.publish(auth.sign(messages.held_out_batch(msg_types, lease, self.run_id), self.key))
                 continue
             seeds = training_seeds(self.settings, lease.generation) or ()
-            pub.publish(messages.genotype_batch(msg_types, lease, self.engine, self.settings, self.run_id,
-                                                list(seeds)))
+            pub.publish(auth.sign(messages.genotype_batch(msg_types, lease, self.engine, self.settings, self.run_id,
+                                                          list(seeds)), self.key))
 
     def complete(self, record: dict, tell_time: float) -> None:
         c, evaluators = self.scheduler.counters, len(self.scheduler.evaluators)
@@ -230,7 +258,8 @@ class EvolverNode(Node):
             key = (best["individual_id"], best["fitness"])
             if self.best_published[task] != key:
                 self.best_published[task] = key
-                msg = messages.best_policy(msg_types, self.run_id, engine, task, self.settings.space.activation, best)
+                msg = auth.sign(messages.best_policy(msg_types, self.run_id, engine, task,
+                                                     self.settings.space.activation, best), self.key)
                 self.pub_best[task].publish(msg)
                 self.pub_best_task[task].publish(msg)
 

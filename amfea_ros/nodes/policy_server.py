@@ -16,6 +16,7 @@ import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, String
 
+from .. import auth
 from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..locks import Locked, namespace_lock
 from ..policy.mlp import MLPPolicy
@@ -48,13 +49,20 @@ class PolicyServerNode(Node):
         self.health = Health(self, "policy_server")
         self.serving = settings.policy_server.policies
         if self.serving:
-            self.serve_files(self.serving, settings.transport)
+            self.serve_files(self.serving, settings.transport, settings.evaluator.key_file)
         else:
+            # The live run's policies only: signed best policies, and the task list of the run's signed claim.
+            self.key = auth.given_key(settings.evaluator.key_file)
             self.create_subscription(msg_types.BestPolicy, names.BEST_POLICY, self.on_best, qos.LATCHED_MANY)
-            self.create_subscription(String, names.TASKS, self.on_tasks, qos.LATCHED)
+            self.run_claims = ClaimListener(self, settings.transport.claim_lease_s, self.key, self.health,
+                                            on_claim=self.on_claim)
         self.create_service(srv_types.GetAction, names.GET_ACTION, self.on_get_action)
 
-    def serve_files(self, path: str, transport) -> None:
+    def on_claim(self, claim) -> None:
+        if claim.tasks:
+            self.on_tasks(String(data=",".join(claim.tasks)))
+
+    def serve_files(self, path: str, transport, key_file: str) -> None:
         """Serve a finished run's policies (every file checked first), as the run published them: the task list and
         each task's best policy on the latched topics. Refused (ValueError: exit 2) where an evolver is live in the
         namespace, which would be a second writer of those topics; the namespace's lock is then held while serving,
@@ -66,11 +74,15 @@ class PolicyServerNode(Node):
             self.namespace_lock = namespace_lock(domain, self.get_namespace()).acquire(role="policy_server")
         except Locked as exc:
             raise ValueError(f"{exc}: an evolver is live there; {way_out}") from None
-        listener = ClaimListener(self, transport.claim_lease_s)
+        # Signed with the run's key where there is one (consumers can check what they get), else a key of its own.
+        given = auth.key_path(key_file)
+        own = served.run_dir / auth.KEY_NAME if served.run_dir is not None else None
+        self.key = auth.load_key(given) if given else auth.load_key(own) if own and own.exists() else auth.new_key()
+        listener = ClaimListener(self, transport.claim_lease_s, self.key)
         deadline = time.monotonic() + transport.peer_check_s
         while time.monotonic() < deadline:
             rclpy.spin_once(self, timeout_sec=0.05)
-            alive = listener.claims.alive()
+            alive = listener.claims.alive() + listener.unverified.alive()
             if alive:
                 raise ValueError(f"an evolver is live in namespace {self.get_namespace()} "
                                  f"({alive[0].describe()}); {way_out}")
@@ -86,7 +98,7 @@ class PolicyServerNode(Node):
         self.set_tasks(tasks)
         self.pub_best = []
         for p in served.policies:
-            msg = messages.best_policy_of_file(msg_types, p)
+            msg = auth.sign(messages.best_policy_of_file(msg_types, p), self.key)
             for topic in (names.BEST_POLICY, names.best_policy(p.task, p.index, tasks.count(p.task) > 1)):
                 pub = self.create_publisher(msg_types.BestPolicy, topic, qos.LATCHED)
                 pub.publish(msg)
@@ -120,8 +132,10 @@ class PolicyServerNode(Node):
         self.get_logger().info(f"serving {len(tasks)} tasks under {self.prefix}/<task>/{{observation,action}}")
 
     def on_best(self, msg) -> None:
-        arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
         where = f"best policy for task {msg.task_index} ({msg.task[:80]!r})"
+        if not auth.verify(msg, self.key):
+            return self.health.reject("bad_mac", f"{where} claiming run {msg.run_id[:80]!r}")
+        arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
         if self.tasks and (msg.task_index >= len(self.tasks) or self.tasks[msg.task_index] != msg.task):
             return self.health.reject("unknown_task", f"{where}: not in the task list {self.tasks}")
         if len(arch) < 2 or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or max(arch) > MAX_WIDTH:
@@ -134,8 +148,9 @@ class PolicyServerNode(Node):
             return self.health.reject("bad_parameters", f"{where}: {problem}")
         policy = MLPPolicy(arch, params, msg.activation)
         old = self.policies.get(msg.task_index)
-        if old is not None and old[1].generation > msg.generation:
-            return  # an older sample arriving late
+        if old is not None and old[1].generation > msg.generation:  # replayed, or an older one arriving late
+            return self.health.reject("replayed", f"{where}: generation {msg.generation}, older than the held "
+                                                  f"{old[1].generation}")
         self.policies[msg.task_index] = (policy, msg)
         self.get_logger().info(f"task {msg.task_index} ({msg.task}): policy of generation {msg.generation}, "
                                f"fitness {msg.fitness:.1f}, success {msg.success:.2f}")

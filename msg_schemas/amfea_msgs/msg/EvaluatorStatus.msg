@@ -9,5 +9,5 @@ uint64 env_steps               # env steps since start
 uint32 cached_envs
 uint64 counter                 # grows by one with every heartbeat of this process (replays are refused)
 
-# HMAC-SHA256 with the run key over this message's CDR serialization with mac empty (amfea_ros.auth)
+# HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.auth.canonical)
 uint8[] mac

@@ -24,5 +24,5 @@ float64 early_success_bonus    # 0: off; > 0: end on success, add this per step 
 string held_out_protocol       # "" for training; MT10 | MT50 (the suite's env) | custom (custom-mt-envs)
                                # episodes = episodes per policy; seed = the env's seed; one policy per individual
 
-# HMAC-SHA256 with the run key over this message's CDR serialization with mac empty (amfea_ros.auth)
+# HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.auth.canonical)
 uint8[] mac
