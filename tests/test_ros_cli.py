@@ -86,9 +86,9 @@ def test_documented_commands_names_and_a_second_run_on_the_same_domain(tmp_path)
 
         # a second default run on the same domain is refused before it touches anything
         second = bringup(procs, "second", tmp_path / "second")
-        assert second.wait(timeout=120) != 0
-        assert "another evolver is running in namespace /" in procs.log("second")
-        assert not (tmp_path / "second" / "run_log.jsonl").exists()
+        assert second.wait(timeout=120) == 2
+        assert "namespace / on ROS_DOMAIN_ID" in procs.log("second") and "--namespace" in procs.log("second")
+        assert not (tmp_path / "second").exists()
         # with its own namespace it runs beside the first, on the same domain, and completes
         third = bringup(procs, "third", tmp_path / "third", "--namespace", "/run2", generations=2)
         assert third.wait(timeout=180) == 0, procs.log("third")

@@ -137,8 +137,8 @@ class ArmSimNode(Node):
         record.success, record.episode_return, record.steps = self.success, self.ret, self.t
         record.commanded_by = self.current.commanded_by
         self.pub_episodes.publish(record)
-        self.get_logger().info(f"episode {self.episode} ({self.current.commanded_by}): success {self.success}, "
-                               f"return {self.ret:.1f}, {self.t} steps{'; ' + message if canceled else ''}")
+        self.get_logger().info(f"episode {self.episode}: success {self.success}, return {self.ret:.1f}, {self.t} "
+                               f"steps ({self.current.commanded_by}{'; ' + message if canceled else ''})")
         if self.current.done is not None and not self.current.done.done():
             self.current.done.set_result(self.outcome(message, canceled))
         self.episode += 1
