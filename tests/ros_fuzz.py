@@ -34,6 +34,9 @@ class Signed:
     def __init__(self, pub, key: bytes) -> None:
         self.pub, self.key, self.counter = pub, key, 0
 
+    def get_subscription_count(self) -> int:
+        return self.pub.get_subscription_count()
+
     def publish(self, msg) -> None:
         if hasattr(msg, "counter"):
             self.counter += 1

@@ -27,6 +27,7 @@ def ros_env(domain_id: int, tmp_path: Path) -> dict:
     graph holds (AMFEA_KEY_FILE)."""
     from amfea_ros import auth
 
+    tmp_path.mkdir(parents=True, exist_ok=True)
     key = auth.create_key(tmp_path / "test_run.key")
     return {**ros_environment(domain_id, "LOCALHOST", tmp_path / "ros_log"), auth.KEY_ENV: str(key)}
 
