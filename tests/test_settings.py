@@ -127,7 +127,9 @@ def test_defaults_and_declarations_live_only_in_the_tree():
         rel = path.relative_to(ROOT).as_posix()
         if rel != "amfea_ros/nodes/common.py" and "declare_parameter(" in text:
             offenders.append(f"{rel}: declare_parameter")
-        if rel != "amfea_ros/settings.py":
+        # evaluate's --episodes and --seed are the held-out evaluation's (held_out_episodes, held_out_seed), named
+        # as its users type them, and --workers its own processes: not the training settings of those names
+        if rel not in ("amfea_ros/settings.py", "amfea_ros/evaluate.py"):
             for node in ast.walk(ast.parse(text)):
                 if isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "add_argument":
                     names = {a.value for a in node.args if isinstance(a, ast.Constant)}
@@ -143,10 +145,14 @@ def test_launch_file_declares_every_evolver_setting():
     description = launch.generate_launch_description()
     from launch.actions import DeclareLaunchArgument
 
-    declared = {a.name: a.default_value[0].text for a in description.entities if isinstance(a, DeclareLaunchArgument)}
+    arguments = {a.name: a for a in description.entities if isinstance(a, DeclareLaunchArgument)}
     for name in NODE_SETTINGS["evolver"]:
-        assert declared[name] == launch.launch_text(SPECS[name].default), name
-        assert launch.typed(name, declared[name]) == SPECS[name].default
+        # empty: not given (the evolver's default, or a resumed run's recorded value); the default is described
+        assert arguments[name].default_value[0].text == "", name
+        assert f"(default: {launch.launch_text(SPECS[name].default)!r}" in arguments[name].description, name
+        text = launch.launch_text(SPECS[name].default)
+        if text:
+            assert launch.typed(name, text) == SPECS[name].default
 
 
 # -- ROS parameters -------------------------------------------------------------------------------------------------
