@@ -97,42 +97,60 @@ def canonical(msg) -> bytes:
     element count then its elements; every name, string and byte run prefixed by its length (uint32). (The CDR
     serialization itself cannot serve: its alignment padding is not zeroed.)"""
     out = bytearray()
-    for name, kind in msg.get_fields_and_field_types().items():
-        if name == "mac":
-            continue
-        _text(out, name)
-        _value(out, kind, getattr(msg, name))
+    feed(out.extend, msg)
     return bytes(out)
 
 
-def _text(out: bytearray, text: str) -> None:
+def feed(update, msg) -> None:
+    """:func:`canonical`'s bytes, handed piece by piece to ``update`` (an HMAC's): large arrays go as views of the
+    message's own buffers, uncopied."""
+    for name, kind in msg.get_fields_and_field_types().items():
+        if name == "mac":
+            continue
+        _text(update, name)
+        _value(update, kind, getattr(msg, name))
+
+
+def _text(update, text: str) -> None:
     data = text.encode()
-    out += struct.pack("<I", len(data))
-    out += data
+    update(struct.pack("<I", len(data)))
+    update(data)
 
 
-def _value(out: bytearray, kind: str, value) -> None:
+def _value(update, kind: str, value) -> None:
     if kind == "string":
-        _text(out, value)
+        _text(update, value)
     elif kind in _SCALARS:
-        out += struct.pack(_SCALARS[kind], value)
+        update(struct.pack(_SCALARS[kind], value))
     elif kind.startswith("sequence<") or kind.endswith("]"):
         element = kind[len("sequence<"):-1] if kind.startswith("sequence<") else kind[:kind.index("[")]
         element = element.split(",")[0]
-        out += struct.pack("<I", len(value))
+        update(struct.pack("<I", len(value)))
         if element in _ARRAYS:
-            out += np.asarray(value, dtype=_ARRAYS[element]).tobytes()
+            update(_little_endian(value, _ARRAYS[element]))
         else:
             for item in value:
-                _value(out, element, item)
+                _value(update, element, item)
     else:  # a nested message
         for name, sub in value.get_fields_and_field_types().items():
-            _text(out, name)
-            _value(out, sub, getattr(value, name))
+            _text(update, name)
+            _value(update, sub, getattr(value, name))
+
+
+def _little_endian(value, dtype: str):
+    """The elements' bytes, little-endian: a view of the message's array where it already is that (no copy)."""
+    if isinstance(value, (bytes, bytearray)):
+        return value
+    array = np.asarray(value)
+    if array.dtype != np.dtype(dtype) or not array.flags.c_contiguous:
+        array = np.ascontiguousarray(array, dtype=dtype)
+    return memoryview(array).cast("B")
 
 
 def mac_of(msg, key: bytes) -> bytes:
-    return hmac.new(key, canonical(msg), hashlib.sha256).digest()
+    h = hmac.new(key, digestmod=hashlib.sha256)
+    feed(h.update, msg)
+    return h.digest()
 
 
 def sign(msg, key: bytes):

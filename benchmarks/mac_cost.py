@@ -3,8 +3,9 @@ and the cost of rejecting a forged message (what a flood costs the run).
 
 One generation: 600 individuals in leases of 8 (the default lease_size), each lease signed by the evolver and
 checked by its evaluator, each reply signed by the evaluator and checked by the evolver, and the heartbeats of 2
-evaluators (2 a second) over the generation. Its evaluation time is measured here too: the same 600 individuals'
-episodes (S steps, E = 1) on the fast env, divided over 2 workers.
+evaluators (2 a second) over the generation. Its evaluation is measured here too: the same 600 individuals'
+episodes (S steps, E = 1) on the fast env. Both as CPU seconds (the MACs run in the evolver and the evaluators,
+beside the episodes); at Table II's E = 300, S = 200 the evaluation is 400 times that of E = 1, S = 150.
 
     python benchmarks/mac_cost.py --json docs/results/bench_mac_cost.json
 """
@@ -73,8 +74,8 @@ def timed_each(fn, items) -> list[float]:
     return out
 
 
-def evaluation_seconds(steps: int, individuals: int, workers: int, sample: int) -> float:
-    """The generation's evaluation time: ``sample`` individuals' episodes measured on one core, scaled."""
+def evaluation_seconds(steps: int, individuals: int, sample: int) -> float:
+    """The generation's evaluation, CPU seconds: ``sample`` individuals' episodes measured on one core, scaled."""
     from amfea_ros.envs import EvalSettings, TaskEvaluator
 
     ev = TaskEvaluator(EvalSettings(steps=steps, seed=0, activation="relu_linear"), fast=True)
@@ -88,7 +89,7 @@ def evaluation_seconds(steps: int, individuals: int, workers: int, sample: int) 
         t = time.perf_counter()
         ev.evaluate(task, arch, params)
         per.append(time.perf_counter() - t)
-    return float(np.mean(per)) * individuals / workers
+    return float(np.mean(per)) * individuals
 
 
 def main(argv=None) -> int:
@@ -110,8 +111,9 @@ def main(argv=None) -> int:
     check_lease = timed_each(lambda m: auth.verify(m, key), leases)
     sign_reply = timed_each(lambda r: auth.sign(r, key), replies)
     check_reply = timed_each(lambda r: auth.verify(r, key), replies)
-    eval_s = evaluation_seconds(a.steps, individuals, a.workers, a.sample)
-    beats = [auth.sign(heartbeat(i), key) for i in range(int(2 * 2 * eval_s) + 1)]
+    eval_s = evaluation_seconds(a.steps, individuals, a.sample)
+    wall_s = eval_s / a.workers
+    beats = [auth.sign(heartbeat(i), key) for i in range(int(2 * 2 * wall_s) + 1)]
     beat_s = sum(timed_each(lambda h: auth.verify(h, key), beats)) * 2  # sign and check, about the same
     mac_s = sum(sign_lease) + sum(check_lease) + sum(sign_reply) + sum(check_reply) + beat_s
     # rejecting forgeries: a forged reply and heartbeat (the MAC of another key), checked and refused
@@ -130,15 +132,18 @@ def main(argv=None) -> int:
     ]
     print(table(["step", "median ms", "per generation", "seconds per generation"], rows))
     ratio = mac_s / eval_s
-    print(f"\nMT10, P_k {a.pop_per_task}, lease size {a.lease_size}, S {a.steps}: MACs {mac_s * 1e3:.1f} ms per "
-          f"generation, evaluation {eval_s:.1f} s ({a.workers} workers): {100 * ratio:.3f} % of it")
+    paper = mac_s / (eval_s * 300 * 200 / a.steps)
+    print(f"\nMT10, P_k {a.pop_per_task}, lease size {a.lease_size}, S {a.steps}, E 1: MACs {mac_s * 1e3:.1f} ms CPU "
+          f"per generation, evaluation {eval_s:.1f} s CPU ({wall_s:.1f} s on {a.workers} workers): "
+          f"{100 * ratio:.2f} % of it; at Table II's E 300, S 200: {100 * paper:.4f} %")
     print(f"rejecting a forged reply {median(reject_reply) * 1e3:.3f} ms, a forged heartbeat "
           f"{median(reject_beat) * 1e3:.3f} ms (median), a forged lease of {len(leases[0].parameters) * 4 / 1e6:.1f} "
           f"MB {median(reject_lease) * 1e3:.2f} ms")
     write_json(a.json, {
         "settings": vars(a), "individuals": individuals, "leases": len(leases),
         "rows": [{"step": r[0], "median_ms": r[1], "count": r[2], "seconds": r[3]} for r in rows],
-        "mac_seconds_per_generation": mac_s, "evaluation_seconds_per_generation": eval_s, "ratio": ratio,
+        "mac_cpu_seconds_per_generation": mac_s, "evaluation_cpu_seconds_per_generation": eval_s, "ratio": ratio,
+        "ratio_table_ii": paper,
         "reject_forged_reply_ms": median(reject_reply) * 1e3, "reject_forged_heartbeat_ms": median(reject_beat) * 1e3,
         "reject_forged_lease_ms": median(reject_lease) * 1e3,
         "lease_megabytes": len(leases[0].parameters) * 4 / 1e6,

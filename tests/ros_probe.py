@@ -285,6 +285,10 @@ def peer(slug, n, out_path, timeout):
     sensor = rclpy.qos.qos_profile_sensor_data  # best effort, as a camera driver's publisher
     node.create_subscription(Float32MultiArray, f"/amfea/policy/{slug}/action", answers.append, sensor)
     client = ActionClient(node, actions.RunEpisode, "/amfea/arm/run_episode")
+    from sensor_msgs.msg import Image
+
+    images = []
+    node.create_subscription(Image, "/amfea/rmp_image", images.append, qos.LATCHED)
 
     def spin_until(pred):
         while not pred() and time.monotonic() < deadline:
@@ -328,6 +332,8 @@ def peer(slug, n, out_path, timeout):
         obs_pub.publish(Float32MultiArray(data=to_field(probe, np.float32)))
         rclpy.spin_once(node, timeout_sec=0.2)
     out["best_effort_answered"] = bool(answers)
+    spin_until(lambda: images)
+    out["rmp_image"] = [images[0].width, images[0].height, images[0].encoding, len(images[0].data)] if images else None
     out["episodes"] = [{"episode": e.episode, "commanded_by": e.commanded_by, "success": e.success,
                         "steps": e.steps} for e in episodes]
     with open(out_path, "w") as f:

@@ -137,6 +137,8 @@ def test_served_run_drives_the_arm_as_an_action_from_an_outside_node(finished_ru
     assert len({tuple(r["target"]) for r in out["results"]}) == 3, "drawn goals must differ"
     assert out["topic_goal"] == pytest.approx([0.05, 0.85, 0.2], abs=1e-6)
     assert out["best_effort_answered"], "a best-effort observation publisher got no action"
+    width, height, encoding, size = out["rmp_image"]  # the run's final RMP as a picture, for rqt_image_view
+    assert encoding == "rgb8" and size == width * height * 3 and width > 200 and height > 200
     drawn = [e for e in out["episodes"] if e["commanded_by"] == "drawn"]
     assert len(drawn) == 3 and [e["episode"] for e in drawn] == sorted(e["episode"] for e in drawn)
 

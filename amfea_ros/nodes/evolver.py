@@ -30,6 +30,7 @@ from ..settings import NODE_SETTINGS, SPECS
 from ..transport import messages, names, qos
 from .claims import NamespaceClaim, given_parameters, refusal
 from .common import Health, declare_settings, run_node
+from .rmp_image import RmpImage
 
 msg_types, _ = messages.import_messages()
 
@@ -48,6 +49,7 @@ class EvolverNode(Node):
         tasks = self.engine.task_names
         self.pub_work: dict[str, object] = {}  # evaluator id -> the publisher of its own work topic
         self.pub_rmp = self.create_publisher(Float32MultiArray, names.RMP, qos.LATCHED)
+        self.rmp_image = RmpImage(self, tasks, self.settings.transport.rmp_image_period_s)
         self.pub_tasks = self.create_publisher(String, names.TASKS, qos.LATCHED)
         self.pub_stats = self.create_publisher(msg_types.GenerationStats, names.GENERATION_STATS, qos.LATCHED)
         # One latched writer per task on the shared topic (each keeps its task's latest best for late subscribers),
@@ -207,6 +209,7 @@ class EvolverNode(Node):
         if self.engine.done and self.waiting is None:
             return self.finish()
         sched.expire()
+        self.rmp_image.poll()
         self.forget_departed()
         self.watch_evaluators()
         if sched.idle and self.waiting is None and not self.engine.done:
@@ -250,6 +253,7 @@ class EvolverNode(Node):
     def publish_state(self, record: dict | None) -> None:
         engine = self.engine
         self.pub_rmp.publish(messages.rmp_array(engine.rmp))
+        self.rmp_image.offer(engine.rmp, engine.generation)
         if record is not None:
             self.pub_stats.publish(messages.generation_stats(msg_types, record, self.get_clock().now().to_msg(),
                                                              self.run_id))
@@ -273,6 +277,8 @@ class EvolverNode(Node):
         in are kept; a resumed run leases only what is still pending), and a summary saying it is not complete."""
         if self.rundir is None or not hasattr(self, "engine"):
             return
+        if hasattr(self, "rmp_image"):
+            self.rmp_image.close()
         if self.waiting is not None:  # its held-out evaluation cut short: the record goes into the log without it
             self.rundir.record(self.engine, self.waiting[0])
             self.waiting = None
@@ -290,6 +296,7 @@ class EvolverNode(Node):
             c = self.scheduler.counters
             self.rundir.write_summary(self.engine, rejected=self.health.rejected,
                                       evaluations_by_evaluator=c.by_evaluator, reassigned=c.reassigned)
+            self.rmp_image.final(self.engine.rmp, self.engine.generation)
             self.get_logger().info(f"run complete after {self.engine.generation} generations; results in "
                                    f"{self.rundir.path}")
         if time.monotonic() - self.done_at >= self.settings.transport.linger_s:

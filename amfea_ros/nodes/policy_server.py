@@ -21,12 +21,14 @@ from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..locks import Locked, namespace_lock
 from ..policy.mlp import MLPPolicy
 from ..policyfile import MAX_WIDTH, check_policy, load_policies
+from ..runlog import read_records
 from ..transport import messages, names, qos
 from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
 from ..transport.names import find_task, task_slug
 from .claims import ClaimListener
 from .common import Health, declare_settings, run_node
+from .rmp_image import RmpImage
 
 msg_types, srv_types = import_messages()
 
@@ -88,8 +90,21 @@ class PolicyServerNode(Node):
                                  f"({alive[0].describe()}); {way_out}")
         self.destroy_subscription(listener.sub)
         self.publish_run(served)
+        self.publish_final_rmp(served)
         self.get_logger().info(f"serving {len(served.policies)} policies of {path}: "
                                + ", ".join(f"{p.index}:{p.task} (generation {p.generation})" for p in served.policies))
+
+    def publish_final_rmp(self, served) -> None:
+        """A served run's last RMP, as during the run: the tensor on amfea/rmp and its picture on amfea/rmp_image."""
+        log = served.run_dir / "run_log.jsonl" if served.run_dir is not None else None
+        records = read_records(log) if log is not None and log.exists() else []
+        if not records:
+            return
+        rmp = np.asarray(records[-1]["rmp"], dtype=np.float32)
+        self.pub_rmp = self.create_publisher(Float32MultiArray, names.RMP, qos.LATCHED)
+        self.pub_rmp.publish(messages.rmp_array(rmp))
+        self.rmp_image = RmpImage(self, served.tasks, 0.0)
+        self.rmp_image.final(rmp, records[-1]["generation"])
 
     def publish_run(self, served) -> None:
         tasks = served.tasks
