@@ -496,6 +496,9 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
     network = load("network")
     if network and network.get("table"):
         out.append(network_markdown(network, load("rq4r", needed_by="network"), budget))
+    levers = load("levers")
+    if levers and levers.get("table"):
+        out.append(levers_markdown(levers, budget))
     init = load("init")
     if init and init.get("table"):
         out.append(init_markdown(init, budget))
@@ -665,6 +668,33 @@ def _initial_genes(config: dict) -> str:
 def _config_of(payload: dict, group: str) -> dict:
     """The configuration of a group's first run (its runs differ only in the seed)."""
     return next(s["config"] for n, s in payload["runs"].items() if _group(n) == group)
+
+
+LEVERS = {"default": "the defaults (`--preset reference`)",
+          "bonus": "episodes end at the first success, +10 per step not run (`--early-success-bonus 10`)",
+          "improved": "the improved variant (`--variant improved`)",
+          "pop20": "P_k 20, 30 generations (equal env steps)",
+          "pop5": "P_k 5, 120 generations (equal env steps)"}
+"""What each group of the levers experiment changes against the defaults."""
+
+
+def levers_markdown(levers: dict, budget: str) -> str:
+    """The levers experiment: held-out success of each lever against the defaults on the same seeds, by the
+    project's spread rule. (No wall-clock column: these runs shared the machine with other work.)"""
+    rows = [r for r in levers["table"] if "held_out_mean" in r]
+    out = [f"### Sample-efficiency levers at the default demo budget (MT10, fixed goals; {budget})\n",
+           "| lever | what it changes | seeds | held-out success mean ± std | min–max | training success mean ± std | "
+           "env steps per run |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['group']} | {LEVERS.get(r['group'], '')} | {r['seeds']} | {_pct(r['held_out_mean'])} ± "
+                   f"{100 * r['held_out_std']:.0f} | {_pct(r['held_out_min'])}–{_pct(r['held_out_max'])} | "
+                   f"{_pct(r['mean'])} ± {100 * r['std']:.0f} | {r['env_steps']:,} |")
+    by = {r["group"]: r for r in rows}
+    if "default" in by:
+        out.append("\nHeld-out success against the defaults, with the standard error over seeds (under two standard "
+                   "errors: inside the spread, not kept):\n")
+        out += [_difference(r, by["default"]) for g, r in by.items() if g != "default"]
+    return "\n".join(out) + "\n"
 
 
 def network_markdown(network: dict, rq4r: dict | None, budget: str) -> str:

@@ -182,7 +182,23 @@ def summary(load) -> str:
     return _table(["", "target", "measured", ""], rows)
 
 
-RENDER = {"genotype_delivery": genotype_delivery, "system_throughput": system_throughput,
+def mac_cost(d: dict) -> str:
+    rows = [(r["step"], f"{r['median_ms']:.3g}", r["count"], f"{r['seconds'] * 1e3:.1f}") for r in d["rows"]]
+    s = d["settings"]
+    return "\n".join([
+        _table(["step", "median ms", "per generation", "ms per generation"], rows),
+        f"\nMT10, P_k {s['pop_per_task']}, lease size {s['lease_size']}, S {s['steps']}, E 1: the MACs cost "
+        f"{d['mac_cpu_seconds_per_generation'] * 1e3:.0f} ms of CPU per generation against "
+        f"{d['evaluation_cpu_seconds_per_generation']:.1f} s of CPU for its episodes: **{100 * d['ratio']:.2f} %** "
+        f"(target < 1 % {_verdict(d['ratio'] < 0.01)}); at Table II's E 300, S 200 "
+        f"**{100 * d['ratio_table_ii']:.4f} %** {_verdict(d['ratio_table_ii'] < 0.01)}. Rejecting a forged reply "
+        f"costs {d['reject_forged_reply_ms']:.3f} ms, a forged heartbeat {d['reject_forged_heartbeat_ms']:.3f} ms "
+        f"(target < 0.1 ms {_verdict(max(d['reject_forged_reply_ms'], d['reject_forged_heartbeat_ms']) < 0.1)}), a "
+        f"forged {d['lease_megabytes']:.1f} MB lease {d['reject_forged_lease_ms']:.2f} ms (hashing it).",
+        _machine(d)])
+
+
+RENDER = {"mac_cost": mac_cost, "genotype_delivery": genotype_delivery, "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth}
 

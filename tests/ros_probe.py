@@ -311,6 +311,22 @@ def peer(slug, n, out_path, timeout):
                                "target": [r.target.point.x, r.target.point.y, r.target.point.z],
                                "frame": r.target.header.frame_id, "status": result.result().status})
         out["feedback_steps"].append(steps_seen)
+    # preemption: a second goal while the first runs ends the first canceled; then a cancel ends the second
+    steps_a = []
+    first = client.send_goal_async(actions.RunEpisode.Goal(), feedback_callback=lambda f: steps_a.append(1))
+    spin_until(first.done)
+    spin_until(lambda: len(steps_a) >= 5)
+    second = client.send_goal_async(actions.RunEpisode.Goal())
+    spin_until(second.done)
+    first_result = first.result().get_result_async()
+    spin_until(first_result.done)
+    cancel = second.result().cancel_goal_async()
+    spin_until(cancel.done)
+    second_result = second.result().get_result_async()
+    spin_until(second_result.done)
+    out["preempted"] = {"status": first_result.result().status, "message": first_result.result().result.message}
+    out["canceled"] = {"status": second_result.result().status, "message": second_result.result().result.message,
+                       "steps": second_result.result().result.steps}
     # a goal from a default-QoS publisher (reliable, volatile: rclcpp::QoS(10), ros2 topic pub without flags)
     pub = node.create_publisher(PointStamped, "/amfea/arm/goal", 10)
     spin_until(lambda: pub.get_subscription_count() > 0)

@@ -135,12 +135,15 @@ def test_served_run_drives_the_arm_as_an_action_from_an_outside_node(finished_ru
         assert feedback == sorted(feedback) and feedback[-1] <= r["steps"] and len(feedback) >= r["steps"] // 2
         assert r["status"] == 4  # STATUS_SUCCEEDED: the episode ran to its end
     assert len({tuple(r["target"]) for r in out["results"]}) == 3, "drawn goals must differ"
+    assert out["preempted"]["status"] == 5 and "preempted" in out["preempted"]["message"], out  # STATUS_CANCELED
+    assert out["canceled"]["status"] == 5 and out["canceled"]["message"] == "canceled", out
     assert out["topic_goal"] == pytest.approx([0.05, 0.85, 0.2], abs=1e-6)
     assert out["best_effort_answered"], "a best-effort observation publisher got no action"
     width, height, encoding, size = out["rmp_image"]  # the run's final RMP as a picture, for rqt_image_view
     assert encoding == "rgb8" and size == width * height * 3 and width > 200 and height > 200
     drawn = [e for e in out["episodes"] if e["commanded_by"] == "drawn"]
-    assert len(drawn) == 3 and [e["episode"] for e in drawn] == sorted(e["episode"] for e in drawn)
+    # the 3 episodes, the preempted one and the canceled one, each published once, numbered in order
+    assert len(drawn) == 5 and [e["episode"] for e in drawn] == sorted({e["episode"] for e in drawn})
 
 
 def test_serve_is_refused_where_an_evolver_is_live(finished_run, tmp_path):

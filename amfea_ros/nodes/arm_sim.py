@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import GoalEvent
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -113,9 +114,12 @@ class ArmSimNode(Node):
         self.publish()
 
     def begin(self, episode: Episode) -> None:
-        """A new episode at the env's current goal; a running one commanded by an action ends canceled."""
+        """A new episode at the env's current goal; a running one ends (an action's canceled), and is published."""
         previous = self.current
-        if previous.done is not None and not previous.done.done():
+        pending = previous.done is not None and not previous.done.done()
+        if pending or (self.t > 0 and not self.finished):
+            self.publish_episode("preempted by a new goal", ended=False)
+        if pending:
             previous.done.set_result(self.outcome("preempted by a new goal", canceled=True))
         self.current = episode
         self.finished = False
@@ -126,10 +130,23 @@ class ArmSimNode(Node):
                 "message": message, "canceled": canceled}
 
     def end_episode(self, message: str, canceled: bool = False) -> None:
+        self.publish_episode(message if canceled else "")
+        if self.current.done is not None and not self.current.done.done():
+            self.current.done.set_result(self.outcome(message, canceled))
+        if self.p.max_episodes and self.episode >= self.p.max_episodes:
+            self.finished = True
+            return
+        self.t = 0  # nothing of it is left to preempt
+        self.begin(Episode("repeat", self.steps))
+
+    def publish_episode(self, note: str, ended: bool = True) -> None:
+        """A finished episode as an EpisodeResult, and, when it ran to its end (not preempted), on the latched
+        outcome topics; counts it."""
         goal = goal_position(self.env)
-        self.pub_goal.publish(self.point(goal))
-        self.pub_success.publish(Bool(data=self.success))
-        self.pub_return.publish(Float64(data=self.ret))
+        if ended:
+            self.pub_goal.publish(self.point(goal))
+            self.pub_success.publish(Bool(data=self.success))
+            self.pub_return.publish(Float64(data=self.ret))
         record = msg_types.EpisodeResult()
         record.header = self.point(goal).header
         record.episode, record.task = self.episode, self.task
@@ -138,14 +155,8 @@ class ArmSimNode(Node):
         record.commanded_by = self.current.commanded_by
         self.pub_episodes.publish(record)
         self.get_logger().info(f"episode {self.episode}: success {self.success}, return {self.ret:.1f}, {self.t} "
-                               f"steps ({self.current.commanded_by}{'; ' + message if canceled else ''})")
-        if self.current.done is not None and not self.current.done.done():
-            self.current.done.set_result(self.outcome(message, canceled))
+                               f"steps ({self.current.commanded_by}{'; ' + note if note else ''})")
         self.episode += 1
-        if self.p.max_episodes and self.episode >= self.p.max_episodes:
-            self.finished = True
-            return
-        self.begin(Episode("repeat", self.steps))
 
     # -- publishing ---------------------------------------------------------------------------------------------------
     def publish(self) -> None:
@@ -253,6 +264,8 @@ class ArmSimNode(Node):
         episode = self.current
         outcome = await episode.done
         if outcome["canceled"]:
+            if not goal_handle.is_cancel_requested:  # preempted: the server itself moves the goal to CANCELING
+                goal_handle._update_state(GoalEvent.CANCEL_GOAL)  # rclpy has no public call for this transition
             goal_handle.canceled()
         else:
             goal_handle.succeed()
