@@ -185,7 +185,7 @@ def check_loadable(out: Path) -> int:
 
 
 def test_kill_9_at_random_moments_then_resume_gives_the_uninterrupted_run(tmp_path):
-    settings = [*TINY, "--generations", "60", "--seed", "2", "--checkpoint-every", "1"]
+    settings = [*TINY, "--generations", "200", "--seed", "2", "--checkpoint-every", "1"]
     whole = tmp_path / "whole"
     runner(*settings, "--output-dir", str(whole), cwd=tmp_path, check=True)
     out = tmp_path / "killed"
@@ -201,7 +201,7 @@ def test_kill_9_at_random_moments_then_resume_gives_the_uninterrupted_run(tmp_pa
         proc = subprocess.Popen([sys.executable, "-m", "amfea_ros.runner", *args], cwd=tmp_path,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                 env={**os.environ, "PYTHONPATH": str(ROOT)})
-        time.sleep(rng.uniform(0.5, 4.0))  # start-up, evaluations, checkpoint and policy writes alike
+        time.sleep(rng.uniform(0.5, 3.0))  # start-up, evaluations, checkpoint and policy writes alike
         if proc.poll() is None:
             proc.kill()
             kills += 1
