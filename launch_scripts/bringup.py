@@ -154,6 +154,15 @@ def arm_params(task_list: list[str], text: str, seed: int, steps: int) -> dict:
             "action_topic": f"{POLICY}/{token}/action"}
 
 
+def hold_namespace(domain: int, namespace: str, role: str, why: str):
+    """This host's lock of (domain, namespace), or None after printing the one-line refusal (``why``: what to do)."""
+    try:
+        return namespace_lock(domain, namespace).acquire(role=role)
+    except Locked as exc:
+        print(f"error: {exc}: {why}", file=sys.stderr, flush=True)
+        return None
+
+
 def serve(settings, a, domain: int) -> int:
     """``--serve RUN_DIR``: the policy server on a finished run's policies (and the arm), until Ctrl-C."""
     try:
@@ -162,11 +171,9 @@ def serve(settings, a, domain: int) -> int:
     except (PolicyFileError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return 2
-    try:
-        ns_lock = namespace_lock(domain, a.namespace).acquire(role="policy_server")
-    except Locked as exc:
-        print(f"error: {exc}: an evolver is live there (two writers on the best-policy topics); serve in another "
-              f"namespace (--namespace /served) or stop that run", file=sys.stderr, flush=True)
+    ns_lock = hold_namespace(domain, a.namespace, "policy_server", "an evolver is live there (two writers on the "
+                             "best-policy topics); serve in another namespace (--namespace /served) or stop that run")
+    if ns_lock is None:
         return 2
     work = Path(tempfile.mkdtemp(prefix="amfea_serve_"))
     env = ros_environment(domain, a.discovery, work / "ros_log", shm=a.shm)
@@ -232,11 +239,9 @@ def main(argv=None) -> int:
     new_folder = not settings.run.output_dir
     # Before anything is written: this host's lock of the namespace, then the run folder (a new one by default;
     # one that holds a run only with --resume or --overwrite; never one another process runs in).
-    try:
-        ns_lock = namespace_lock(domain, a.namespace).acquire(role="bringup")
-    except Locked as exc:
-        print(f"error: {exc}: another run owns it; give this one its own --namespace (e.g. /run2) or "
-              f"--domain-id", file=sys.stderr, flush=True)
+    ns_lock = hold_namespace(domain, a.namespace, "bringup", "another run owns it; give this one its own "
+                             "--namespace (e.g. /run2) or --domain-id")
+    if ns_lock is None:
         return 2
     try:
         settings, folder_lock = claim(settings, a.given)
