@@ -114,8 +114,30 @@ def start_serving(procs: Procs, finished_run: Path, domain: int, *extra: str) ->
     return proc
 
 
+def direct_episodes(finished_run: Path, task: str, n: int, steps: int) -> list[tuple[bool, int, float]]:
+    """The arm's first ``n`` drawn goals (its seed 0) run without ROS: the policy on each float32 observation, its
+    float32 action, as the served loop sends them."""
+    from amfea_ros.envs.metaworld_env import goal_seed, make_env, seed_goal
+
+    policy = next(p for p in load_policies(finished_run).policies if p.task == task).policy()
+    env = make_env(task, max_steps=500)
+    seed_goal(env, goal_seed(0, task), freeze=True)
+    draws = np.random.default_rng(goal_seed(0, task) + 1)
+    out = []
+    for _ in range(n):
+        seed_goal(env, int(draws.integers(2**31)), freeze=True)
+        obs, _ = env.reset()
+        success, ret, t = False, 0.0, 0
+        while t < steps and not success:
+            obs, reward, _, _, info = env.step(np.clip(policy(obs.astype(np.float32)), -1, 1).astype(np.float32))
+            t, ret, success = t + 1, ret + float(reward), bool(info["success"])
+        out.append((success, t, ret))
+    return out
+
+
 def test_served_run_drives_the_arm_as_an_action_from_an_outside_node(finished_run, tmp_path):
     require_ros()
+    direct = direct_episodes(finished_run, "reach-v3", 3, 120)
     procs = Procs(ros_env(92, tmp_path), tmp_path / "logs")
     try:
         serve = start_serving(procs, finished_run, 92, "--arm", "reach-v3", "--arm-steps", "120")
@@ -135,6 +157,9 @@ def test_served_run_drives_the_arm_as_an_action_from_an_outside_node(finished_ru
         assert feedback == sorted(feedback) and feedback[-1] <= r["steps"] and len(feedback) >= r["steps"] // 2
         assert r["status"] == 4  # STATUS_SUCCEEDED: the episode ran to its end
     assert len({tuple(r["target"]) for r in out["results"]}) == 3, "drawn goals must differ"
+    # exactly the episodes a direct loop gives on the same drawn goals (no stale action from the episode before)
+    assert [(r["success"], r["steps"]) for r in out["results"]] == [(s, n) for s, n, _ in direct], (out, direct)
+    assert [r["return"] for r in out["results"]] == pytest.approx([ret for _, _, ret in direct], rel=1e-9)
     assert out["preempted"]["status"] == 5 and "preempted" in out["preempted"]["message"], out  # STATUS_CANCELED
     assert out["canceled"]["status"] == 5 and out["canceled"]["message"] == "canceled", out
     assert out["topic_goal"] == pytest.approx([0.05, 0.85, 0.2], abs=1e-6)

@@ -100,6 +100,8 @@ class ArmSimNode(Node):
                                           handle_accepted_callback=self.on_accepted,
                                           cancel_callback=lambda handle: CancelResponse.ACCEPT)
         self.create_timer(p.resend_period_s, self.resend)
+        self.awaiting = False  # an observation was sent and not yet acted on
+        self.stale = 0
         self.episode = 0
         self.finished = False
         self.current = Episode("start", self.steps)
@@ -110,6 +112,9 @@ class ArmSimNode(Node):
     def reset(self) -> None:
         self.obs, _ = self.env.reset()
         self.t, self.ret, self.success = 0, 0.0, False
+        # The answer to the last observation of the scene replaced now may still be in flight: it is not for this
+        # scene, and stepping with it would put a second, stale controller loop beside the first.
+        self.stale = 1 if self.awaiting else 0
         self.distance = float(np.linalg.norm(self.obs[:3] - goal_position(self.env)))
         self.publish()
 
@@ -161,6 +166,7 @@ class ArmSimNode(Node):
     # -- publishing ---------------------------------------------------------------------------------------------------
     def publish(self) -> None:
         self.last_sent = time.monotonic()
+        self.awaiting = True
         self.pub_obs.publish(labelled(self.obs, OBSERVATION_LAYOUT))
         stamp = self.get_clock().now().to_msg()
         js = JointState()
@@ -282,6 +288,10 @@ class ArmSimNode(Node):
             return
         if action.shape != (ACT_DIM,) or not np.all(np.isfinite(action)):
             return self.health.reject("bad_action", f"action must be {ACT_DIM} finite values, got {action[:8]}")
+        if self.stale:
+            self.stale -= 1
+            return self.health.count("stale_actions")
+        self.awaiting = False
         episode = self.current
         if episode.goal_handle is not None and episode.goal_handle.is_cancel_requested:
             return self.end_episode("canceled", canceled=True)
