@@ -21,11 +21,14 @@ def given_parameters(node, role: str) -> frozenset[str]:
     return frozenset(name for name in overrides if name in NODE_SETTINGS[role])
 
 
+WAY_OUT = ("give this run its own namespace (bringup.py --namespace /run2, or --ros-args -r __ns:=/run2 for every "
+           "node) or its own domain (--domain-id N)")
+"""What a refused second evolver is told to do, whichever mechanism refused it."""
+
+
 def refusal(node, rival: Claim) -> str:
     return (f"another evolver holds namespace {node.get_namespace()} on ROS_DOMAIN_ID="
-            f"{os.environ.get('ROS_DOMAIN_ID', '0')}: {rival.describe()}; give this run its own namespace "
-            f"(bringup.py --namespace /run2, or --ros-args -r __ns:=/run2 for every node) or its own domain "
-            f"(--domain-id N)")
+            f"{os.environ.get('ROS_DOMAIN_ID', '0')}: {rival.describe()}; {WAY_OUT}")
 
 
 class ClaimListener:

@@ -28,7 +28,7 @@ from ..rundir import claim as claim_folder
 from ..scheduler import Scheduler
 from ..settings import NODE_SETTINGS, SPECS
 from ..transport import messages, names, qos
-from .claims import NamespaceClaim, given_parameters, refusal
+from .claims import WAY_OUT, NamespaceClaim, given_parameters, refusal
 from .common import Health, declare_settings, run_node
 from .rmp_image import RmpImage
 
@@ -84,9 +84,7 @@ class EvolverNode(Node):
         try:
             self.namespace_lock = namespace_lock(domain, self.get_namespace()).acquire(role="evolver")
         except Locked as exc:
-            raise ValueError(f"{exc}: another evolver runs in this namespace; give this run its own namespace "
-                             f"(bringup.py --namespace /run2, or --ros-args -r __ns:=/run2 for every node) or its "
-                             f"own domain (--domain-id N)") from None
+            raise ValueError(f"{exc}: another evolver runs in this namespace; {WAY_OUT}") from None
         run = self.settings.run
         t = self.settings.transport
         out = Path(run.output_dir) if run.output_dir else None
