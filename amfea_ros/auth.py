@@ -49,9 +49,21 @@ def create_key(path: Path, key: bytes | None = None) -> Path:
     path = Path(path)
     if path.exists():
         return path
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.write((key or new_key()).hex() + "\n")
+    # Whole or absent, whatever kills the process: written beside it, then linked into place (which, unlike a
+    # rename, never replaces a key another process linked first).
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write((key or new_key()).hex() + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            pass
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
