@@ -144,7 +144,9 @@ def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:
               ("bonus", {"early_success_bonus": 10.0}),
               ("improved", {"variant": "improved"}),
               ("pop20", {"pop_per_task": 20, "generations": -2}),  # equal env steps: twice P_k, half the generations
-              ("pop5", {"pop_per_task": 5, "generations": 120}))
+              ("pop5", {"pop_per_task": 5, "generations": 120}),
+              ("random", {"goals": "random", "generations": -2, "episodes": 1}),  # survivors re-evaluated: half
+              ("mutation100", {"flags": ("--mutation-prob", "0.001")}))
     return tuple(Run(f"{name}_s{s}", "MT10", seed=s, preset="reference", **kw, **FINAL)
                  for s in seeds for name, kw in levers)
 
@@ -674,7 +676,11 @@ LEVERS = {"default": "the defaults (`--preset reference`)",
           "bonus": "episodes end at the first success, +10 per step not run (`--early-success-bonus 10`)",
           "improved": "the improved variant (`--variant improved`)",
           "pop20": "P_k 20, 30 generations (equal env steps)",
-          "pop5": "P_k 5, 120 generations (equal env steps)"}
+          "pop5": "P_k 5, 120 generations (equal env steps)",
+          "random": "randomized goals, a new goal per generation, survivors re-evaluated (30 generations: equal env "
+                    "steps)",
+          "mutation100": "per-gene mutation probability 0.001: about 93 of MT10's 93,188 genes per child instead of "
+                         "one (1/D)"}
 """What each group of the levers experiment changes against the defaults."""
 
 
