@@ -4,6 +4,7 @@
     python -m amfea_ros.evaluate runs/latest/best/00_reach-v3.npz --episodes 20 --seed 3
     python -m amfea_ros.evaluate runs/latest --json               # one JSON line
     python -m amfea_ros.evaluate runs/latest --plot judged.png    # per-task success, and the hand's path to its goal
+    python -m amfea_ros.evaluate runs/latest --stock              # on Metaworld's own task classes (same numbers)
 
 A run folder (or its ``best/``) is judged as its run judged it: each task as env k of Metaworld's vector env of the
 run's task list (``Meta-World/MT10``, ``MT50`` or ``custom-mt-envs``), seeded with the run's ``held_out_seed``,
@@ -26,17 +27,18 @@ from .policyfile import PolicyFileError, Served, load_policies
 from .settings import SPECS
 
 
-def jobs(served: Served, seed: int, episodes: int) -> list[HeldOutJob]:
-    return [HeldOutJob.of(p.index, served.tasks, p.index, seed, p.architecture, p.params, p.activation, episodes)
+def jobs(served: Served, seed: int, episodes: int, fast: bool = True) -> list[HeldOutJob]:
+    return [HeldOutJob.of(p.index, served.tasks, p.index, seed, p.architecture, p.params, p.activation, episodes,
+                          fast=fast)
             for p in served.policies]
 
 
-def judge(served: Served, *, seed: int, episodes: int, workers: int = -1, progress=None) -> dict:
+def judge(served: Served, *, seed: int, episodes: int, workers: int = -1, progress=None, fast: bool = True) -> dict:
     """Metaworld's evaluation of every served policy, in parallel: the summary's held-out fields, per task in the
     order of the policies."""
     results = {}
     with EvaluatorPool(EvalSettings(), workers) as pool:
-        for key, result in pool.imap(jobs(served, seed, episodes)):
+        for key, result in pool.imap(jobs(served, seed, episodes, fast)):
             results[key] = result
             if progress is not None:
                 progress(len(results), len(served.policies), served.tasks[key], result)
@@ -129,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
                         "held_out_seed, 1 without a run)")
     parser.add_argument("--workers", type=int, default=-1, help="processes (-1: one per core)")
     parser.add_argument("--json", action="store_true", help="print one JSON line instead of the table")
+    parser.add_argument("--stock", action="store_true", help="step Metaworld's own task classes instead of the fast "
+                        "path (the same numbers, slower)")
     parser.add_argument("--plot", metavar="FILE.png", help="draw per-task success and hand paths into this file")
     a = parser.parse_args(argv)
     try:
@@ -149,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[{time.perf_counter() - started:6.1f}s] {done}/{total} {task}: success {r.success:.2f}",
                   flush=True)
 
-    result = judge(served, seed=seed, episodes=episodes, workers=a.workers, progress=progress)
+    result = judge(served, seed=seed, episodes=episodes, workers=a.workers, progress=progress, fast=not a.stock)
     result["path"] = str(a.path)
     if a.plot:
         result["plot"] = str(plot(result, hand_paths(served, seed), Path(a.plot)))

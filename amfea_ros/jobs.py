@@ -44,5 +44,6 @@ def held_out_jobs(engine: AMFEA, settings: Settings, episodes: int) -> list[Held
     for k in range(engine.num_tasks):
         best = engine.best(k)
         jobs.append(HeldOutJob.of(k, tasks, k, settings.evaluation.held_out_seed, engine.space.architectures[k],
-                                  best["params"], settings.space.activation, episodes))
+                                  best["params"], settings.space.activation, episodes,
+                                  fast=settings.evaluator.fast_env))
     return jobs

@@ -3,12 +3,17 @@ evaluation, Metaworld's scripted experts score as they should through the worker
 held-out ones, and a run reports what a replay of its best policies measures."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from amfea_ros.envs import EvalSettings, EvaluatorPool
-from amfea_ros.envs.held_out import HeldOutJob, PolicyAgent, evaluate_policy, protocol, scripted_policy
+from amfea_ros.envs.held_out import (HeldOutJob, PolicyAgent, evaluate_policy, held_out_env, protocol,
+                                     scripted_policy)
+
+RUN = Path(__file__).resolve().parents[1] / "docs" / "results" / "levers_demo" / "default_s0"
+"""A committed run (the default demo, seed 0)."""
 
 pytestmark = pytest.mark.slow
 
@@ -57,6 +62,58 @@ def _names(envs):
     return [by_class[n] for n in envs.get_attr("task_name")]
 
 
+def _lockstep(protocol_name: str, task: str, seed: int, policy, episodes: int) -> int:
+    """Step the fast and the stock held-out env of ``task`` side by side under ``policy``; every observation,
+    reward, end flag and success equal, bit for bit. Returns the steps compared."""
+    fast, stock = held_out_env(protocol_name, task, seed, fast=True), held_out_env(protocol_name, task, seed, fast=False)
+    try:
+        assert type(fast.envs[0].unwrapped).__name__ == f"Fast{type(stock.envs[0].unwrapped).__name__}"
+        (obs_f, _), (obs_s, _) = fast.reset(seed=seed), stock.reset(seed=seed)
+        steps, ended = 0, 0
+        while ended < episodes:
+            assert np.array_equal(obs_f, obs_s), (task, steps)
+            action = np.asarray(policy(obs_s[0]), dtype=np.float64)[None]
+            out_f, out_s = fast.step(action), stock.step(action)
+            obs_f, obs_s = out_f[0], out_s[0]
+            for a, b in zip(out_f[1:4], out_s[1:4]):  # reward, terminated, truncated
+                assert np.array_equal(a, b), (task, steps)
+            _assert_same_info(out_f[4], out_s[4], (task, steps))
+            steps += 1
+            ended += int(out_s[2][0] or out_s[3][0])
+        return steps
+    finally:
+        fast.close()
+        stock.close()
+
+
+def _assert_same_info(a: dict, b: dict, where) -> None:
+    assert a.keys() == b.keys(), where
+    for key in a:
+        if key in ("t", "_t"):
+            continue  # the episode statistics' wall-clock time
+        if isinstance(a[key], dict):
+            _assert_same_info(a[key], b[key], where)
+        elif key == "success" or np.asarray(a[key]).dtype.kind in "fbiu":
+            assert np.array_equal(np.asarray(a[key]), np.asarray(b[key])), (where, key)
+
+
+def test_held_out_on_the_fast_path_is_bit_identical_to_metaworlds_own_classes():
+    """A committed run's trained policies (some succeed on some goals, most do not) and Metaworld's experts (which
+    end episodes at success), on MT10's suite envs and on a custom list: the fast held-out env gives the stock one's
+    every observation, reward, end and success."""
+    from amfea_ros.core import MT10
+    from amfea_ros.policyfile import load_policies
+
+    served = load_policies(RUN / "best")
+    steps = 0
+    for p in served.policies:
+        steps += _lockstep("MT10", p.task, 1, p.policy(), 2)
+        steps += _lockstep("MT10", p.task, 1, scripted_policy(p.task), 2)
+    assert [p.task for p in served.policies] == list(MT10)
+    steps += _lockstep("custom", "reach-v3", 4, served.policies[0].policy(), 2)
+    assert steps > 10 * 1000  # the trained policies' episodes mostly run the full 500 steps
+
+
 def test_training_goals_never_meet_the_held_out_goals():
     import pickle
 
@@ -95,6 +152,6 @@ def test_a_run_reports_held_out_success_that_a_replay_of_its_best_policies_measu
     for k, path in enumerate(sorted((tmp_path / "best").glob("*.npz"))):
         best = np.load(path)
         replay = HeldOutJob.of(k, tasks.split(","), k, 1, best["architecture"], best["params"],
-                               str(best["activation"]), 4).run()
+                               str(best["activation"]), 4, fast=False).run()  # the run judged on the fast path
         assert replay.success == summary["held_out_success_per_task"][k]
     assert json.loads((tmp_path / "summary.json").read_text())["held_out_episodes"] == 4

@@ -187,6 +187,16 @@ class FastSawyerMixin:
     """Overrides of ``SawyerXYZEnv`` methods; mixed in before a stock task class (see :func:`fast_class`)."""
 
     _fast_ready = False
+    _stock_name = ""
+
+    @property
+    def task_name(self) -> str:
+        """The stock class's name, as stock sets it: Metaworld's evaluation maps it back to the task."""
+        return self._stock_name
+
+    @task_name.setter
+    def task_name(self, value: str) -> None:  # stock's __init__ writes its class's name: ours stays the stock one
+        pass
 
     def _fast_init(self) -> None:
         model = self.model
@@ -388,7 +398,8 @@ def fast_class(stock: type) -> type:
     """The fast subclass of a stock Metaworld task class (cached)."""
     fast = _FAST_CLASSES.get(stock)
     if fast is None:
-        namespace: dict[str, Any] = {"__module__": __name__, "__doc__": f"{stock.__name__} with fast stepping."}
+        namespace: dict[str, Any] = {"__module__": __name__, "__doc__": f"{stock.__name__} with fast stepping.",
+                                     "_stock_name": stock.__name__}
         replacements = _namespaces()
         seen: set[str] = set()
         for klass in stock.__mro__:

@@ -43,22 +43,24 @@ def env_seed(tasks: Sequence[str], index: int, seed: int) -> int:
     return seed if protocol(tasks) != "custom" else seed + index
 
 
-def held_out_env(protocol_name: str, task_name: str, seed: int):
+def held_out_env(protocol_name: str, task_name: str, seed: int, *, fast: bool = True):
     """One env of Metaworld's vector env of a protocol (``MT10``, ``MT50``, ``custom``), alone, as a one-env vector
-    env; ``seed`` is that env's own seed (:func:`env_seed`)."""
+    env; ``seed`` is that env's own seed (:func:`env_seed`). ``fast``: the task class with fast stepping
+    (:mod:`.fast`, bit-identical results: ``tests/test_held_out.py``); false: exactly Metaworld's own classes."""
     import gymnasium as gym
     import metaworld  # noqa: F401  (registers the Meta-World/* ids with gymnasium)
+
+    from .metaworld_env import custom_task_env, suite_task_env
 
     if seed < 1:
         raise ValueError(f"held-out seed must be >= 1 (Metaworld treats seed 0 as unseeded), got {seed}")
     if protocol_name == "custom":
         # custom-mt-envs seeds env k with seed + k: a one-task list with that seed builds exactly that env.
-        return gym.make_vec("Meta-World/custom-mt-envs", vector_strategy="sync", envs_list=[task_name], seed=seed)
-    if protocol_name not in SUITES:
+        env = custom_task_env(task_name, seed, fast=fast)
+    elif protocol_name in SUITES:
+        env = suite_task_env(protocol_name, task_name, seed, fast=fast)
+    else:
         raise ValueError(f"unknown held-out protocol {protocol_name!r}; expected MT10, MT50 or custom")
-    from .metaworld_env import suite_task_env
-
-    env = suite_task_env(protocol_name, task_name, seed)
     return gym.vector.SyncVectorEnv([lambda: env], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
 
 
@@ -91,13 +93,13 @@ class HeldOutResult:
 
 
 def evaluate_policy(policy, protocol_name: str, task_name: str, seed: int, episodes: int,
-                    tick=None) -> HeldOutResult:
+                    tick=None, *, fast: bool = True) -> HeldOutResult:
     """Metaworld's evaluation of ``policy`` (a callable obs -> action) on one env of a protocol (see
     :func:`held_out_env`). ``tick()`` is called every step (an evaluator node keeps its heartbeat going)."""
     from metaworld.evaluation import evaluation
 
     start = time.perf_counter()
-    envs = held_out_env(protocol_name, task_name, seed)
+    envs = held_out_env(protocol_name, task_name, seed, fast=fast)
     try:
         agent = PolicyAgent([policy], tick)
         success, mean_return, _, _ = evaluation(agent, envs, num_episodes=episodes)
@@ -129,18 +131,20 @@ class HeldOutJob:
     params: np.ndarray | None
     activation: str
     episodes: int
+    fast: bool = True
+    """Step the env through :mod:`.fast` (bit-identical results); false: Metaworld's own classes."""
 
     @classmethod
     def of(cls, key: int, tasks: Sequence[str], index: int, seed: int, architecture, params, activation: str,
-           episodes: int) -> HeldOutJob:
+           episodes: int, *, fast: bool = True) -> HeldOutJob:
         """Task ``index`` of the list ``tasks`` judged as env ``index`` of Metaworld's vector env of the list."""
         return cls(key, protocol(tasks), tasks[index], env_seed(tasks, index, seed), tuple(architecture), params,
-                   activation, episodes)
+                   activation, episodes, fast)
 
     def run(self, tick=None) -> HeldOutResult:
         policy = (scripted_policy(self.task) if self.params is None
                   else MLPPolicy(self.architecture, self.params, self.activation))
-        return evaluate_policy(policy, self.protocol, self.task, self.seed, self.episodes, tick)
+        return evaluate_policy(policy, self.protocol, self.task, self.seed, self.episodes, tick, fast=self.fast)
 
 
 def summarize(tasks: Sequence[str], results: dict[int, HeldOutResult]) -> dict:

@@ -105,12 +105,13 @@ def goal_position(env) -> np.ndarray:
 _BENCHMARKS: dict[tuple[str, int], object] = {}
 
 
-def suite_task_env(suite: str, task_name: str, seed: int):
+def suite_task_env(suite: str, task_name: str, seed: int, *, fast: bool = False):
     """Env ``task_name`` of Metaworld's own ``gym.make_vec("Meta-World/<suite>", seed=seed)`` vector env, built
     alone: the same class, the same 50 pre-generated goals, seed and wrappers (500-step time limit, terminate on
     success, episode statistics, random goal per reset) as the suite's vector env gives it. Metaworld builds these
     only as a whole vector (``metaworld._init_each_env`` per env); building one lets each task run in its own
-    process. The suite's goal sets are built once per process and seed (MT10 ~5 s, MT50 ~30 s)."""
+    process. The suite's goal sets are built once per process and seed (MT10 ~5 s, MT50 ~30 s). ``fast``: the task
+    class with fast stepping (:mod:`.fast`, bit-identical results), the rest as the suite builds it."""
     import metaworld
 
     key = (suite, int(seed))
@@ -119,5 +120,24 @@ def suite_task_env(suite: str, task_name: str, seed: int):
     bench = _BENCHMARKS[key]
     names = list(bench.train_classes)
     tasks = [t for t in bench.train_tasks if t.env_name == task_name]
-    return metaworld._init_each_env(env_cls=bench.train_classes[task_name], tasks=tasks, seed=int(seed),
-                                    env_id=names.index(task_name), num_tasks=len(names))
+    return metaworld._init_each_env(env_cls=_task_class(bench.train_classes[task_name], fast), tasks=tasks,
+                                    seed=int(seed), env_id=names.index(task_name), num_tasks=len(names))
+
+
+def custom_task_env(task_name: str, seed: int, *, fast: bool = False):
+    """The env that ``gym.make_vec("Meta-World/custom-mt-envs", envs_list=[task_name], seed=seed)`` holds, built as
+    Metaworld's ``make_mt_envs`` builds it (``MT1(task_name, seed)``'s 50 goals, its wrappers); ``fast`` as in
+    :func:`suite_task_env`."""
+    import metaworld
+
+    bench = metaworld.MT1(task_name, seed=int(seed))
+    return metaworld._init_each_env(env_cls=_task_class(bench.train_classes[task_name], fast),
+                                    tasks=list(bench.train_tasks), seed=int(seed), num_tasks=1, env_id=0)
+
+
+def _task_class(stock: type, fast: bool) -> type:
+    if not fast:
+        return stock
+    from .fast import fast_class
+
+    return fast_class(stock)

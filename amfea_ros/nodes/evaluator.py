@@ -151,7 +151,7 @@ class EvaluatorNode(Node):
         msg, evaluator, arch, params, results, started = self.current
         try:
             if msg.held_out_protocol:
-                result = held_out_result(msg, arch, params[len(results)], self.keep_alive)
+                result = held_out_result(msg, arch, params[len(results)], self.keep_alive, self.fast_env)
             else:
                 seeds = [int(s) for s in msg.episode_seeds] or None
                 result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds, self.keep_alive)
@@ -190,10 +190,10 @@ class EvaluatorNode(Node):
         self.pub_fitness.publish(auth.sign(out, self.key))
 
 
-def held_out_result(msg, arch: tuple[int, ...], params: np.ndarray, tick) -> EvalResult:
+def held_out_result(msg, arch: tuple[int, ...], params: np.ndarray, tick, fast: bool) -> EvalResult:
     """A held-out lease's policy judged by Metaworld's own evaluation (fitness: its mean return)."""
     job = HeldOutJob(int(msg.task_index), msg.held_out_protocol, msg.task, int(msg.seed), arch, params,
-                     msg.activation, int(msg.episodes))
+                     msg.activation, int(msg.episodes), fast)
     try:
         r = job.run(tick)
     except Exception as exc:  # a fault of the env must not take the evaluator down
