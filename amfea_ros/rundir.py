@@ -59,11 +59,12 @@ class RunDirError(ValueError):
 
 def new_engine(settings: Settings) -> AMFEA:
     """The engine of a fresh run of ``settings``. With randomized goals the survivors are evaluated again with every
-    generation's offspring, on the same goals (common random numbers; docs/algorithm.md)."""
+    generation's offspring, on the same goals (common random numbers; docs/algorithm.md), unless
+    ``reevaluate_survivors`` is off."""
     tasks = settings.run.task_list
     space = UnifiedSpace([architecture(t) for t in tasks], shared_layers=settings.space.shared_layers)
     return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks,
-                 reevaluate=settings.evaluation.goals == "random")
+                 reevaluate=settings.evaluation.goals == "random" and settings.evaluation.reevaluate_survivors)
 
 
 # -- where a run goes ------------------------------------------------------------------------------------------------

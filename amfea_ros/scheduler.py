@@ -23,7 +23,7 @@ from .core import AMFEA, TellError
 from .core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from .envs.held_out import SUITES, HeldOutJob, HeldOutResult
 from .policy.mlp import ACTIVATIONS, param_count
-from .settings import GOAL_MODES, SPECS, TransportSettings
+from .settings import BONUS_FORMS, GOAL_MODES, SPECS, TransportSettings
 from .transport.convert import from_field
 
 Problem = tuple[str, str]
@@ -115,6 +115,8 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
         return "bad_settings", f"{len(msg.episode_seeds)} episode seeds for {msg.episodes} episodes"
     if not (math.isfinite(msg.early_success_bonus) and msg.early_success_bonus >= 0):
         return "bad_settings", f"early-success bonus {msg.early_success_bonus} (must be finite and >= 0)"
+    if msg.early_success_bonus_form not in BONUS_FORMS:
+        return "bad_settings", f"early-success bonus form {msg.early_success_bonus_form[:20]!r}"
     return None
 
 

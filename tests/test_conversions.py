@@ -74,6 +74,7 @@ lease_fields = st.fixed_dictionaries({
     "goals": st.sampled_from(["fixed", "random", "other"]),
     "episode_seeds": st.lists(st.integers(0, 2**64 - 1), max_size=3),
     "early_success_bonus": st.floats(),
+    "early_success_bonus_form": st.sampled_from(["per_step", "authors", "", "median"]),
     "held_out_protocol": st.sampled_from(["", "", "", "MT10", "custom", "bogus"]),
     "seed": st.integers(-2, 5),
 })
@@ -104,6 +105,7 @@ def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(fie
             assert fields["held_out_protocol"] in ("MT10", "custom") and fields["seed"] >= 1
         else:
             assert math.isfinite(fields["early_success_bonus"]) and fields["early_success_bonus"] >= 0
+            assert fields["early_success_bonus_form"] in ("per_step", "authors")
             assert 1 <= fields["steps"] and fields["goals"] in ("fixed", "random")
     else:
         reason, text = problem

@@ -77,6 +77,33 @@ def test_early_success_bonus_ends_episode():
     assert ret > 10.0 * (150 - steps)
 
 
+def test_the_authors_bonus_form_pays_target_reward_per_step_left_where_the_env_has_one():
+    """``authors``: bonus x target_reward x (S - t) at the first success, step t (0-based), as the authors'
+    ``MujocoEnv.test``; an env without ``target_reward`` (reach) still ends at success, with no bonus."""
+    from metaworld.policies import ENV_POLICY_MAP
+
+    from amfea_ros.envs.rollout import run_episode
+
+    for task in ("drawer-close-v3", "reach-v3"):
+        env = make_env(task)
+        seed_goal(env, goal_seed(0, task), freeze=True)
+        expert = ENV_POLICY_MAP[task]()
+        plain, ok, full = run_episode(env, expert.get_action, 150)
+        ret, ok2, ran = run_episode(env, expert.get_action, 150, 0.75, "authors")
+        _, _, ran_per_step = run_episode(env, expert.get_action, 150, 10.0, "per_step")
+        assert ok and ok2 and full == 150 and ran == ran_per_step < 150
+        obs, _ = env.reset()  # the same episode by hand: rewards up to the first success, at step t
+        rewards = []
+        for t in range(150):
+            obs, reward, _, _, info = env.step(expert.get_action(obs))
+            rewards.append(reward)
+            if info["success"]:
+                break
+        target = getattr(env, "target_reward", 0.0)
+        assert (target > 1000) == (task == "drawer-close-v3") and t == ran - 1
+        assert ret == pytest.approx(sum(rewards) + 0.75 * target * (150 - t), rel=1e-12)
+
+
 def reach_config(tmp_path, generations, **kw):
     """A small reach run. Genes start near the box centre: at this budget that solves reach on most seeds, genes
     uniform over the box (the default) on fewer (the ``init`` experiment of docs/results.md)."""
@@ -119,3 +146,17 @@ def test_same_seed_same_log_and_resume_equals_uninterrupted(tmp_path):
         f.write('{"generation": 3, "half')  # a record cut off by a crash
     run(cfg(tmp_path / "c", 5, resume=True))
     assert strip_timing(read_records(tmp_path / "c" / "run_log.jsonl")) == a
+
+
+def test_randomized_goals_reevaluate_the_survivors_unless_told_not_to(tmp_path):
+    """Each generation evaluates the offspring and, by default, the survivors again on the same goals (2 P
+    evaluations); ``reevaluate_survivors`` false evaluates the offspring alone (P), as the authors' code does."""
+    steps = {}
+    for again in (True, False):
+        out = tmp_path / str(again)
+        run(Settings.from_flat(dict(tasks="reach-v3", pop_per_task=4, generations=2, steps=20, goals="random",
+                                    episodes=1, workers=0, held_out_episodes=0, reevaluate_survivors=again,
+                                    output_dir=str(out))))
+        records = read_records(out / "run_log.jsonl")
+        steps[again] = [b["env_steps_total"] - a["env_steps_total"] for a, b in zip(records, records[1:])]
+    assert steps[True] == [2 * 4 * 20] * 2 and steps[False] == [4 * 20] * 2

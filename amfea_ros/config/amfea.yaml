@@ -29,7 +29,9 @@ evolver:
     goals: "fixed"  # fixed: one goal per task for the run (MT-10); random: new goals every generation (MT-10-R)
     episodes: 1  # E, episodes per evaluation (Table II: 300); fitness is their median return
     steps: 150  # S, steps per episode (Table II: 200)
+    reevaluate_survivors: true  # randomized goals: the survivors are evaluated again with every generation's offspring, on the same goals, so that selection compares like with like (each generation costs 2 P evaluations); false: survivors keep the fitness they earned (the authors' code; P evaluations)
     early_success_bonus: 0.0  # 0: the paper's plain return over S steps; > 0: an episode ends at its first success and earns this per step not run (10 is Metaworld's largest per-step reward)
+    early_success_bonus_form: "per_step"  # per_step: early_success_bonus for every step not run; authors: the authors' code, early_success_bonus x the env's target_reward x (S - t) for success at step t (0-based), no bonus where the env has no target_reward (0.75 is theirs)
     held_out_episodes: 50  # episodes per task of the held-out evaluation at the end of a run, by Metaworld's own protocol (metaworld.evaluation: its goals, 500-step episodes ending at success); 0: none
     held_out_every: 20  # every N generations a cheaper held-out evaluation (held_out_subset_episodes per task) goes into the run log; 0: only at the end
     held_out_subset_episodes: 5  # episodes per task of the every-N-generations held-out evaluation

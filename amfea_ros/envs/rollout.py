@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from ..policy.mlp import MLPPolicy
-from ..settings import GOAL_MODES, EvaluationSettings, EvaluatorSettings, RunSettings, SpaceSettings
+from ..settings import BONUS_FORMS, GOAL_MODES, EvaluationSettings, EvaluatorSettings, RunSettings, SpaceSettings
 from .faults import FaultPlan
 from .metaworld_env import freeze_goal, goal_seed, make_env, seed_goal
 
@@ -44,13 +44,16 @@ class EvalSettings:
     activation: str = SpaceSettings.activation
     early_success_bonus: float = EvaluationSettings.early_success_bonus
     """0: plain return over S steps (the paper). > 0: end on success, add it per step not run."""
+    early_success_bonus_form: str = EvaluationSettings.early_success_bonus_form
+    """``per_step``: the bonus per step not run; ``authors``: bonus x the env's ``target_reward`` x (S - t)."""
 
     @classmethod
     def of(cls, settings) -> EvalSettings:
         """From a :class:`amfea_ros.settings.Settings` tree."""
         ev = settings.evaluation
         return cls(episodes=ev.episodes, steps=ev.steps, goals=ev.goals, seed=settings.run.seed,
-                   activation=settings.space.activation, early_success_bonus=ev.early_success_bonus)
+                   activation=settings.space.activation, early_success_bonus=ev.early_success_bonus,
+                   early_success_bonus_form=ev.early_success_bonus_form)
 
     def __post_init__(self) -> None:
         if self.goals not in GOAL_MODES:
@@ -59,6 +62,9 @@ class EvalSettings:
             raise ValueError(f"episodes and steps must be >= 1, got {self.episodes}, {self.steps}")
         if not (math.isfinite(self.early_success_bonus) and self.early_success_bonus >= 0):
             raise ValueError(f"early_success_bonus must be finite and >= 0, got {self.early_success_bonus}")
+        if self.early_success_bonus_form not in BONUS_FORMS:
+            raise ValueError(f"early_success_bonus_form must be one of {BONUS_FORMS}, got "
+                             f"{self.early_success_bonus_form!r}")
 
 
 @dataclass
@@ -124,7 +130,7 @@ class TaskEvaluator:
                     if episode_seeds is None or len(episode_seeds) != s.episodes:
                         raise ValueError(f"randomized goals need {s.episodes} episode seeds, got {episode_seeds}")
                     self._set_goal(real, task_name, int(episode_seeds[e]))  # on the env itself, not a wrapper
-                ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus)
+                ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus, s.early_success_bonus_form)
                 returns.append(ret)
                 successes.append(ok)
                 steps += n
@@ -162,9 +168,14 @@ def _instability(env) -> int:
 
 
 def run_episode(
-    env, policy: MLPPolicy, steps: int, early_success_bonus: float = 0.0
+    env, policy: MLPPolicy, steps: int, early_success_bonus: float = 0.0, bonus_form: str = "per_step"
 ) -> tuple[float, bool, int]:
     """One episode from a reset: ``(return, success at any step, steps run)``.
+
+    With ``early_success_bonus`` > 0 the episode ends at its first success, at step ``t`` (0-based), and earns
+    ``early_success_bonus * (steps - t - 1)`` (``per_step``) or, as the authors' ``MujocoEnv.test`` does,
+    ``early_success_bonus * target_reward * (steps - t)`` with the env's ``target_reward``, 0 where it has none
+    (``authors``; in Metaworld v3 only drawer, window, door and handle tasks define one).
 
     Raises EpisodeFault for a non-finite observation or reward, or when MuJoCo reported the simulation unstable
     during the episode (it then resets the state itself, so the numbers would look normal but mean nothing).
@@ -180,7 +191,10 @@ def run_episode(
         if info["success"]:
             success = True
             if early_success_bonus > 0:
-                total += early_success_bonus * (steps - t - 1)
+                if bonus_form == "authors":
+                    total += early_success_bonus * float(getattr(env.unwrapped, "target_reward", 0.0)) * (steps - t)
+                else:
+                    total += early_success_bonus * (steps - t - 1)
                 ran = t + 1
                 break
         if truncated:

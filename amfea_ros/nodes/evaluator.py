@@ -131,7 +131,7 @@ class EvaluatorNode(Node):
     def evaluator_for(self, msg) -> TaskEvaluator:
         settings = EvalSettings(
             episodes=msg.episodes, steps=msg.steps, goals=msg.goals, seed=msg.seed, activation=msg.activation,
-            early_success_bonus=msg.early_success_bonus,
+            early_success_bonus=msg.early_success_bonus, early_success_bonus_form=msg.early_success_bonus_form,
         )
         key = tuple(sorted(vars(settings).items()))
         if key not in self.evaluators:

@@ -88,6 +88,7 @@ def genotype_batch(msg_types, lease, engine, settings, run_id: str, episode_seed
     msg.episodes, msg.steps, msg.goals, msg.seed = ev.episodes, ev.steps, ev.goals, settings.run.seed
     msg.episode_seeds = to_field(episode_seeds, np.uint64)
     msg.early_success_bonus = float(ev.early_success_bonus)
+    msg.early_success_bonus_form = ev.early_success_bonus_form
     return msg
 
 
