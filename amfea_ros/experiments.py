@@ -146,7 +146,9 @@ def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:
               ("pop20", {"pop_per_task": 20, "generations": -2}),  # equal env steps: twice P_k, half the generations
               ("pop5", {"pop_per_task": 5, "generations": 120}),
               ("random", {"goals": "random", "generations": -2, "episodes": 1}),  # survivors re-evaluated: half
-              ("mutation100", {"flags": ("--mutation-prob", "0.001")}))
+              ("mutation100", {"flags": ("--mutation-prob", "0.001")}),
+              ("random_keep", {"goals": "random", "episodes": 1, "flags": ("--no-reevaluate-survivors",)}),
+              ("authors_bonus", {"early_success_bonus": 0.75, "flags": ("--early-success-bonus-form", "authors")}))
     return tuple(Run(f"{name}_s{s}", "MT10", seed=s, preset="reference", **kw, **FINAL)
                  for s in seeds for name, kw in levers)
 
@@ -680,7 +682,11 @@ LEVERS = {"default": "the defaults (`--preset reference`)",
           "random": "randomized goals, a new goal per generation, survivors re-evaluated (30 generations: equal env "
                     "steps)",
           "mutation100": "per-gene mutation probability 0.001: about 93 of MT10's 93,188 genes per child instead of "
-                         "one (1/D)"}
+                         "one (1/D)",
+          "random_keep": "randomized goals, a new goal per generation, survivors keep their fitness (the authors' "
+                         "code; 60 generations)",
+          "authors_bonus": "the authors' early-success bonus: episodes end at the first success, + 0.75 x the env's "
+                           "target_reward per step left (drawer, window and door tasks; none elsewhere)"}
 """What each group of the levers experiment changes against the defaults."""
 
 
