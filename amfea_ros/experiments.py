@@ -14,7 +14,7 @@ Budgets (P_k individuals per task, generations, S steps, E episodes):
 - ``tiny`` — seconds: what the test suite runs of the ladder;
 - ``smoke`` — minutes on 2 cores: P_k 10, 30 generations, S 150, E 1 (3 with random goals);
 - ``laptop`` — the ≤ 2-hour run: P_k 30, 300 generations, S 200, E 1 (about 30 min per run on 2 cores);
-- ``paper`` — Table II: P_k 60, 1000 generations (600 for RQ1), S 200, E 300 — for a cluster.
+- ``paper`` — Table II: P_k 60, 1000 generations (600 for RQ1), E 300; S 200 from the authors' code — for a cluster.
 """
 
 from __future__ import annotations
@@ -580,6 +580,10 @@ PAPER_MT10R_STEPS = 600 * 1001 * 300 * 200
 """The paper's MT-10-R budget: 600 individuals (P_k 60 x 10 tasks), 1001 evaluated generations, E 300 x S 200."""
 
 
+PAPER_STATED_SAMPLES = 6e6
+"""The processed samples the paper states below Table II (6 x 10^6; 15 x 10^6 for its RL baselines)."""
+
+
 def budgets_markdown() -> str:
     """The budgets against the paper's: env steps of one MT10 run with fixed goals (P_k x K x (generations + 1) x
     S x E; a randomized-goal run of half the generations costs the same) and per evaluated individual."""
@@ -592,7 +596,10 @@ def budgets_markdown() -> str:
         per = b.steps * b.episodes
         out.append(f"| {name} | {b.pop_per_task} | {b.generations} | {b.steps} | {b.episodes} | {run:,} | "
                    f"{PAPER_MT10R_STEPS / run:,.0f} | {per:,} | {300 * 200 / per:,.0f} |")
-    out.append(f"\nThe paper's MT-10-R run: 600 × 1001 × 300 × 200 = {PAPER_MT10R_STEPS:.2e} env steps.\n")
+    out.append(f"\nThe paper's budget, two ways: the text below Table II states {PAPER_STATED_SAMPLES:.0e} processed "
+               f"samples; Table II's settings imply 600 × 1001 × 300 × 200 = {PAPER_MT10R_STEPS:.2e} env steps for an "
+               "MT-10-R run. The authors' episodes end at the first success, so the second is an upper bound; the "
+               "paper does not say how the first was counted. The ratios above use the second.\n")
     return "\n".join(out)
 
 

@@ -85,7 +85,7 @@ class EvaluationSettings:
                          "generation (MT-10-R)", choices=GOAL_MODES)
     episodes: int = setting(1, "E, episodes per evaluation (Table II: 300); fitness is their median return",
                             low=1, high=10_000)
-    steps: int = setting(150, "S, steps per episode (Table II: 200)", low=1, high=100_000)
+    steps: int = setting(150, "S, steps per episode (200 in the authors' code; Table II gives none)", low=1, high=100_000)
     reevaluate_survivors: bool = setting(True, "randomized goals: the survivors are evaluated again with every "
                                          "generation's offspring, on the same goals, so that selection compares "
                                          "like with like (each generation costs 2 P evaluations); false: survivors "
@@ -291,19 +291,28 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
 RUN_SECTIONS = ("run", "space", "algorithm", "evaluation")
 """What defines a run: the flags of the runner and bringup, the evolver's read-only parameters, config.json."""
 
+_AUTHORS_NETWORK = {"activation": "relu_linear", "init_weight_scale": 0.0, "sbx_variant": "authors",
+                    "rmp_update": "reference"}
+"""The authors' network and search: ReLU hidden layers, a linear output clipped to the action box, initial genes
+uniform over this project's gene box, their SBX and their directional RMP update."""
+
 PRESETS: dict[str, dict[str, Any]] = {
     "demo": {},
     "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
-    "reference": {"activation": "relu_linear", "init_weight_scale": 0.0, "sbx_variant": "authors",
-                  "rmp_update": "reference"},
+    "reference": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.0,
+                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True},
+    "authors": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.75,
+                "early_success_bonus_form": "authors", "reevaluate_survivors": False},
     "tanh": {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"},
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores);
-``paper`` is Table II's budget (P_k 60, maxGen 1000, E 300, S 200); ``reference`` pins the authors' network and
-search, which the defaults follow (ReLU hidden layers, a linear output clipped to the action box, initial genes
-uniform over the whole box, their SBX and their directional RMP update), at the demo budget; ``tanh`` is the tanh
-network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
-measured against it (docs/results.md)."""
+``paper`` is Table II's budget (P_k 60, maxGen 1000, E 300; S 200 from the authors' code); ``reference`` is the
+paper's algorithm with the authors' network and search, which the defaults follow, at the demo budget: every setting
+it depends on pinned, so that it runs the same whatever the defaults; ``authors`` is ``reference`` with the authors'
+code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the
+env's target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists
+the differences it cannot reproduce); ``tanh`` is the tanh network with genes near the box centre (± 0.1) and the
+symmetric RMP update, which the ``network`` experiment measured against ``reference`` (docs/results.md)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = RUN_SECTIONS,

@@ -20,15 +20,15 @@ evolver:
     beta: 0.1  # increase of an RMP entry per better offspring, eq. (5) (Table II)
     rmp_update: "reference"  # how eq. (5) is applied: reference (the authors' code: the directional entry rmp[helped, helping] per child, clipped after each, a tie counts as worse) | symmetric (counts of a generation summed over both directions of a pair, one clip per generation, ties ignored)
     mfea_rmp: 0.3  # the fixed random mating probability of the mfea variant
-    sbx_eta: 2.0  # SBX distribution index (Table II)
+    sbx_eta: 2.0  # SBX distribution index (the authors' code; Table II gives none)
     sbx_variant: "authors"  # authors (every gene of a crossed layer blended, one spread per gene for both children, as in the authors' code) | independent (a spread per child) | textbook (per-gene 0.5, swap)
-    mutation_eta: 5.0  # polynomial mutation distribution index (Table II)
+    mutation_eta: 5.0  # polynomial mutation distribution index (the authors' code; Table II gives none)
     mutation_prob: 0.0  # per-gene mutation probability; 0: 1/D with D the genotype size
     init_weight_scale: 0.0  # 0: initial genes uniform over the whole box, as in the authors' code; otherwise initial parameters uniform in +-this (genes near the box centre)
     improved_mutation_genes: 4.0  # improved variant only: expected genes mutated per child (per-gene probability this / D), crossed children too
     goals: "fixed"  # fixed: one goal per task for the run (MT-10); random: new goals every generation (MT-10-R)
     episodes: 1  # E, episodes per evaluation (Table II: 300); fitness is their median return
-    steps: 150  # S, steps per episode (Table II: 200)
+    steps: 150  # S, steps per episode (200 in the authors' code; Table II gives none)
     reevaluate_survivors: true  # randomized goals: the survivors are evaluated again with every generation's offspring, on the same goals, so that selection compares like with like (each generation costs 2 P evaluations); false: survivors keep the fitness they earned (the authors' code; P evaluations)
     early_success_bonus: 0.0  # 0: the paper's plain return over S steps; > 0: an episode ends at its first success and earns this per step not run (10 is Metaworld's largest per-step reward)
     early_success_bonus_form: "per_step"  # per_step: early_success_bonus for every step not run; authors: the authors' code, early_success_bonus x the env's target_reward x (S - t) for success at step t (0-based), no bonus where the env has no target_reward (0.75 is theirs)
@@ -66,7 +66,7 @@ arm_sim:
   ros__parameters:
     task: "reach-v3"  # the Metaworld task of the scene
     seed: 0  # seed of the run: the engine's generator, fixed goals and goal draws derive from it
-    steps: 150  # S, steps per episode (Table II: 200)
+    steps: 150  # S, steps per episode (200 in the authors' code; Table II gives none)
     max_episodes: 0  # episodes to run before the node exits; 0: forever
     observation_topic: ""  # empty: amfea/policy/<task>/observation
     action_topic: ""  # empty: amfea/policy/<task>/action

@@ -61,11 +61,11 @@ class AMFEAConfig:
                               "symmetric (counts of a generation summed over both directions of a pair, one clip per "
                               "generation, ties ignored)", choices=RMP_UPDATES)
     mfea_rmp: float = setting(0.3, "the fixed random mating probability of the mfea variant", low=0.0, high=1.0)
-    sbx_eta: float = setting(2.0, "SBX distribution index (Table II)", low=0.0)
+    sbx_eta: float = setting(2.0, "SBX distribution index (the authors' code; Table II gives none)", low=0.0)
     sbx_variant: str = setting("authors", "authors (every gene of a crossed layer blended, one spread "
                                "per gene for both children, as in the authors' code) | independent (a spread per "
                                "child) | textbook (per-gene 0.5, swap)", choices=SBX_VARIANTS)
-    mutation_eta: float = setting(5.0, "polynomial mutation distribution index (Table II)", low=0.0)
+    mutation_eta: float = setting(5.0, "polynomial mutation distribution index (the authors' code; Table II gives none)", low=0.0)
     mutation_prob: float = setting(0.0, "per-gene mutation probability; 0: 1/D with D the genotype size",
                                    low=0.0, high=1.0)
     init_weight_scale: float = setting(0.0, "0: initial genes uniform over the whole box, as in the authors' code; "
