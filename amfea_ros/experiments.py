@@ -234,7 +234,9 @@ def complete(out: Path, run: Run, budget: Budget) -> bool:
     return bool(records) and records[-1]["generation"] >= generations(run, budget)
 
 
-def execute(name: str, budget_name: str, root: Path, workers: int, only: list[str] | None = None) -> None:
+def execute(name: str, budget_name: str, root: Path, workers: int, only: list[str] | None = None) -> int:
+    """Run the experiment's runs that are not complete, in order; a run that does not end well (interrupted,
+    refused, failed) ends the experiment: its exit status is returned (0: every run complete)."""
     from .runner import main as runner_main
 
     experiment, budget = EXPERIMENTS[name], BUDGETS[budget_name]
@@ -247,8 +249,13 @@ def execute(name: str, budget_name: str, root: Path, workers: int, only: list[st
             continue
         start = time.perf_counter()
         print(f"{name}/{budget_name}/{run.name}: running", flush=True)
-        runner_main(run_args(run, budget, out, workers))
+        code = runner_main(run_args(run, budget, out, workers))
         print(f"{name}/{budget_name}/{run.name}: {time.perf_counter() - start:.0f} s", flush=True)
+        if code:
+            print(f"{name}/{budget_name}/{run.name}: exit {code}; the experiment stops here (run it again to go on)",
+                  flush=True)
+            return code
+    return 0
 
 
 def run_summary(out: Path) -> dict:
@@ -865,7 +872,9 @@ def main(argv: list[str] | None = None) -> int:
             print(markdown_tables(a.budget, Path(a.docs)))
         return 0
     if a.command == "run":
-        execute(a.experiment, a.budget, Path(a.root), a.workers, a.only)
+        code = execute(a.experiment, a.budget, Path(a.root), a.workers, a.only)
+        if code:
+            return code
     payload = report(a.experiment, a.budget, Path(a.root), Path(a.docs))
     print(json.dumps({n: round(s["mean_best_success"], 3) for n, s in payload["runs"].items()}))
     return 0

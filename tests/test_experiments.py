@@ -32,6 +32,18 @@ def test_rq4_runs_every_variant_at_an_equal_budget_and_reports(tmp_path, capsys)
     assert "complete, skipped" in capsys.readouterr().out  # finished runs are not run again
 
 
+def test_a_run_that_does_not_end_well_ends_the_experiment(tmp_path, capsys):
+    """The first run's folder is a file: the runner refuses it (exit 2), and the experiment stops there with that
+    status instead of going on to the next run and reporting."""
+    root, docs = tmp_path / "runs", tmp_path / "docs"
+    first, second = EXPERIMENTS["rq2"].runs[:2]
+    (root / "rq2" / "tiny").mkdir(parents=True)
+    (root / "rq2" / "tiny" / first.name).write_text("not a folder")
+    assert main(["run", "rq2", "--budget", "tiny", "--root", str(root), "--docs", str(docs), "--workers", "0"]) == 2
+    assert f"rq2/tiny/{first.name}: exit 2; the experiment stops here" in capsys.readouterr().out
+    assert not (root / "rq2" / "tiny" / second.name).exists() and not docs.exists()
+
+
 def test_results_tables_are_generated_from_the_committed_summaries():
     """Every table of docs/results.md sits in a generated block and equals what ``python -m amfea_ros.experiments
     tables --write`` makes from docs/results/*.json."""
