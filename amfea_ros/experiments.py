@@ -198,7 +198,9 @@ EXPERIMENTS = {
          *(Run(f"random_s{s}", "MT10", goals="random", generations=-2, episodes=1, seed=s) for s in range(1, 5)),
          # bringup's default demo under the authors' network and search (the defaults since the network experiment)
          *(Run(f"fixed_reference{f'_s{s}' if s else ''}", "MT10", seed=s, preset="reference", **FINAL)
-           for s in range(5))),
+           for s in range(5)),
+         # the faithful algorithm (--preset reference) on MT-10-R: the laptop budget's run beside the efficient ones
+         Run("reference_s0", "MT10", goals="random", generations=-2, episodes=1, preset="reference")),
         ("fixed", "random", "random_improved", "random_bonus", "random_improved_bonus", "fixed_reference")),
 }
 """A negative ``generations`` of a run divides the budget's generations by its absolute value."""
@@ -291,14 +293,19 @@ def relabel(config: dict) -> dict:
 
 
 def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
-    """Summaries of every finished run of the experiment into docs/results, figures into docs/figures."""
+    """Summaries of every finished run of the experiment into docs/results, figures into docs/figures. A run whose
+    folder is not under ``root`` keeps the summary already committed for it."""
     experiment, budget = EXPERIMENTS[name], BUDGETS[budget_name]
     results_dir, figures_dir = docs / "results", docs / "figures" / f"{name}_{budget_name}"
     results_dir.mkdir(parents=True, exist_ok=True)
+    committed_path = results_dir / f"{name}_{budget_name}.json"
+    committed = json.loads(committed_path.read_text())["runs"] if committed_path.exists() else {}
     summaries = {}
     for run in experiment.runs:
         out = run_dir(root, name, budget_name, run)
         if not (out / "run_log.jsonl").exists():
+            if run.name in committed:  # its folder is gone (another machine, an earlier clone): its summary stays
+                summaries[run.name] = committed[run.name]
             continue
         summaries[run.name] = run_summary(out)
         summaries[run.name]["complete"] = complete(out, run, budget)

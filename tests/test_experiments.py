@@ -44,6 +44,20 @@ def test_a_run_that_does_not_end_well_ends_the_experiment(tmp_path, capsys):
     assert not (root / "rq2" / "tiny" / second.name).exists() and not docs.exists()
 
 
+def test_report_keeps_the_committed_summary_of_a_run_whose_folder_is_gone(tmp_path):
+    import shutil
+
+    root, docs = tmp_path / "runs", tmp_path / "docs"
+    first, second = EXPERIMENTS["rq2"].runs[:2]
+    args = ["--budget", "tiny", "--root", str(root), "--docs", str(docs), "--workers", "0"]
+    assert main(["run", "rq2", *args]) == 0
+    before = json.loads((docs / "results" / "rq2_tiny.json").read_text())["runs"]
+    shutil.rmtree(root / "rq2" / "tiny" / first.name)
+    assert main(["report", "rq2", *args]) == 0
+    after = json.loads((docs / "results" / "rq2_tiny.json").read_text())["runs"]
+    assert after == before and sorted(after) == sorted([first.name, second.name])
+
+
 def test_results_tables_are_generated_from_the_committed_summaries():
     """Every table of docs/results.md sits in a generated block and equals what ``python -m amfea_ros.experiments
     tables --write`` makes from docs/results/*.json."""
