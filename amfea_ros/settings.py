@@ -303,6 +303,8 @@ PRESETS: dict[str, dict[str, Any]] = {
                   "early_success_bonus_form": "per_step", "reevaluate_survivors": True},
     "authors": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.75,
                 "early_success_bonus_form": "authors", "reevaluate_survivors": False},
+    "efficient": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 10.0,
+                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True},
     "tanh": {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"},
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores);
@@ -311,7 +313,9 @@ paper's algorithm with the authors' network and search, which the defaults follo
 it depends on pinned, so that it runs the same whatever the defaults; ``authors`` is ``reference`` with the authors'
 code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the
 env's target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists
-the differences it cannot reproduce); ``tanh`` is the tanh network with genes near the box centre (± 0.1) and the
+the differences it cannot reproduce); ``efficient`` is the best configuration the ``levers`` experiment measured
+at the demo budget: ``reference`` with episodes that end at the first success and earn 10 per step not run (the
+levers' table in docs/results.md says by how much, and which levers lost); ``tanh`` is the tanh network with genes near the box centre (± 0.1) and the
 symmetric RMP update, which the ``network`` experiment measured against ``reference`` (docs/results.md)."""
 
 

@@ -51,7 +51,8 @@ def main(out_path: str, timeout: float) -> None:
     pub_fit = Signed(node.create_publisher(msgs.FitnessBatch, "/amfea/fitness", qos.WORK), key)
     pub_status = Signed(node.create_publisher(msgs.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS), key)
     pub_geno = Signed(node.create_publisher(msgs.GenotypeBatch, genotypes("e0"), qos.WORK), key)  # e0's work topic
-    pub_best = Signed(node.create_publisher(msgs.BestPolicy, "/amfea/best_policy", qos.LATCHED), key)
+    # several messages in a burst: a depth-1 writer may replace one not yet delivered
+    pub_best = Signed(node.create_publisher(msgs.BestPolicy, "/amfea/best_policy", qos.LATCHED_MANY), key)
     pub_claim = node.create_publisher(String, "/amfea/claim", qos.claim(5.0))
     pub_obs = node.create_publisher(Float32MultiArray, "/amfea/policy/reach_v3/observation", qos.STREAM)
     pub_act = node.create_publisher(Float32MultiArray, "/amfea/policy/reach_v3/action", qos.STREAM)

@@ -124,7 +124,7 @@ def test_resume_takes_the_recorded_settings_and_refuses_a_disagreement_before_wr
 
 def test_a_folder_in_use_is_refused(tmp_path):
     out = tmp_path / "run"
-    first = subprocess.Popen([sys.executable, "-m", "amfea_ros.runner", *TINY, "--generations", "500",
+    first = subprocess.Popen([sys.executable, "-m", "amfea_ros.runner", *TINY, "--generations", "1000000",
                               "--output-dir", str(out)], cwd=tmp_path, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:

@@ -237,3 +237,18 @@ def test_docs_parameter_tables_are_the_generated_ones():
     text = (ROOT / "docs" / "ros_api.md").read_text()
     block = text.split("<!-- settings:begin -->\n", 1)[1].split("<!-- settings:end -->", 1)[0]
     assert block == markdown_table(), "run: python -m amfea_ros.settings markdown, into docs/ros_api.md"
+
+
+def test_presets_pin_what_they_say():
+    """``reference`` pins the defaults it was measured with (the fixtures hold its runs bit for bit); ``authors``
+    and ``efficient`` are ``reference`` with only their documented changes; every preset parses to valid settings."""
+    from amfea_ros.settings import PRESETS, SPECS, Settings
+
+    for name, values in PRESETS.items():
+        Settings.from_flat(dict(values))
+    assert all(SPECS[k].default == v for k, v in PRESETS["reference"].items())
+    changed = {name: {k for k, v in PRESETS[name].items() if PRESETS["reference"].get(k) != v}
+               for name in ("authors", "efficient")}
+    assert changed == {"authors": {"early_success_bonus", "early_success_bonus_form", "reevaluate_survivors"},
+                       "efficient": {"early_success_bonus"}}
+    assert set(PRESETS["authors"]) == set(PRESETS["efficient"]) == set(PRESETS["reference"])
