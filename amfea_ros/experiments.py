@@ -148,9 +148,14 @@ def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:
               ("random", {"goals": "random", "generations": -2, "episodes": 1}),  # survivors re-evaluated: half
               ("mutation100", {"flags": ("--mutation-prob", "0.001")}),
               ("random_keep", {"goals": "random", "episodes": 1, "flags": ("--no-reevaluate-survivors",)}),
-              ("authors_bonus", {"early_success_bonus": 0.75, "flags": ("--early-success-bonus-form", "authors")}))
-    return tuple(Run(f"{name}_s{s}", "MT10", seed=s, preset="reference", **kw, **FINAL)
-                 for s in seeds for name, kw in levers)
+              ("authors_bonus", {"early_success_bonus": 0.75, "flags": ("--early-success-bonus-form", "authors")}),
+              ("obs_norm", {"flags": ("--obs-norm", "rollout")}))
+    runs = [Run(f"{name}_s{s}", "MT10", seed=s, preset="reference", **kw, **FINAL)
+            for s in seeds for name, kw in levers]
+    # the kept lever against the defaults on two more seeds: the five-seed confirmation of --preset efficient
+    runs += [Run(f"{name}_s{s}", "MT10", seed=s, preset="reference", **kw, **FINAL)
+             for s in (3, 4) for name, kw in levers if name in ("default", "bonus")]
+    return tuple(runs)
 
 
 EXPERIMENTS = {
@@ -709,7 +714,9 @@ LEVERS = {"default": "the defaults (`--preset reference`)",
           "random_keep": "randomized goals, a new goal per generation, survivors keep their fitness (the authors' "
                          "code; 60 generations)",
           "authors_bonus": "the authors' early-success bonus: episodes end at the first success, + 0.75 x the env's "
-                           "target_reward per step left (drawer, window and door tasks; none elsewhere)"}
+                           "target_reward per step left (drawer, window and door tasks; none elsewhere)",
+          "obs_norm": "inputs centred and scaled by the ranges of random-walk rollouts on 10 goals per task "
+                      "(`--obs-norm rollout`)"}
 """What each group of the levers experiment changes against the defaults."""
 
 

@@ -62,7 +62,13 @@ def new_engine(settings: Settings) -> AMFEA:
     generation's offspring, on the same goals (common random numbers; docs/algorithm.md), unless
     ``reevaluate_survivors`` is off."""
     tasks = settings.run.task_list
-    space = UnifiedSpace([architecture(t) for t in tasks], shared_layers=settings.space.shared_layers)
+    normalisers = None
+    if settings.space.obs_norm == "rollout":
+        from .envs.normaliser import rollout_normaliser
+
+        normalisers = [rollout_normaliser(t, settings.evaluation.steps, settings.run.seed) for t in tasks]
+    space = UnifiedSpace([architecture(t) for t in tasks], shared_layers=settings.space.shared_layers,
+                         input_normalisers=normalisers)
     return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks,
                  reevaluate=settings.evaluation.goals == "random" and settings.evaluation.reevaluate_survivors)
 

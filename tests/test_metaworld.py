@@ -1,5 +1,7 @@
 """Real Metaworld scenes: goals, evaluation, faults, and evolution of a reach policy to success."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -160,3 +162,29 @@ def test_randomized_goals_reevaluate_the_survivors_unless_told_not_to(tmp_path):
         records = read_records(out / "run_log.jsonl")
         steps[again] = [b["env_steps_total"] - a["env_steps_total"] for a, b in zip(records, records[1:])]
     assert steps[True] == [2 * 4 * 20] * 2 and steps[False] == [4 * 20] * 2
+
+
+def test_rollout_normaliser_is_reproducible_and_covers_what_its_rollouts_saw(tmp_path):
+    """The ranges come from the task alone (its goals, the run seed): the same call twice gives the same vectors,
+    every observed value lies in shift ± scale, and a run with ``obs_norm rollout`` keeps them in its checkpoint
+    and judges its best policies as the engine decodes them."""
+    from amfea_ros.core import AMFEA
+    from amfea_ros.envs.normaliser import MIN_SCALE, observed_ranges, rollout_normaliser
+
+    shift, scale = rollout_normaliser("window-open-v3", 60, 4)
+    again = rollout_normaliser("window-open-v3", 60, 4)
+    np.testing.assert_array_equal(shift, again[0])
+    np.testing.assert_array_equal(scale, again[1])
+    low, high = observed_ranges("window-open-v3", 60, 4)
+    assert np.all(low >= shift - scale - 1e-12) and np.all(high <= shift + scale + 1e-12)
+    assert scale.min() == MIN_SCALE and scale[:3].min() > 0.1  # the hand moves across the workspace
+    assert not np.array_equal(rollout_normaliser("window-open-v3", 60, 5)[0], shift)
+    run(Settings.from_flat(dict(tasks="window-open-v3", pop_per_task=4, generations=1, steps=60, seed=4, workers=0,
+                                held_out_episodes=0, obs_norm="rollout", output_dir=str(tmp_path))))
+    engine = AMFEA.load(tmp_path / "checkpoint")
+    (saved_shift, saved_scale), = engine.space.input_normalisers
+    np.testing.assert_array_equal(saved_shift, shift)
+    np.testing.assert_array_equal(saved_scale, scale)
+    best = np.load(next((tmp_path / "best").glob("*.npz")))
+    np.testing.assert_array_equal(best["params"], engine.best(0)["params"])
+    assert json.loads((tmp_path / "config.json").read_text())["space"]["obs_norm"] == "rollout"

@@ -83,3 +83,34 @@ def test_bad_inputs_are_rejected(hetero_space):
         hetero_space.split_flat(np.zeros(3), 0)
     with pytest.raises(ValueError, match="layers"):
         hetero_space.encode([], 0)
+
+
+def test_an_input_normaliser_is_folded_into_the_first_layer_and_survives_a_checkpoint(tmp_path):
+    """With ``(shift, scale)`` for a task, the decoded network on a raw observation acts as the plain decoded
+    network on the normalised one; encode takes the fold out again; the engine's checkpoint keeps the normalisers."""
+    from amfea_ros.core import AMFEA, AMFEAConfig
+    from amfea_ros.policy.mlp import MLPPolicy
+
+    archs = [(5, 7, 3), (5, 4, 4, 2)]
+    rng = np.random.default_rng(3)
+    norm = (rng.normal(size=5), rng.uniform(0.05, 2.0, size=5))
+    plain = UnifiedSpace(archs)
+    folded = UnifiedSpace(archs, input_normalisers=[norm, None])
+    genes = rng.uniform(0.0, 1.0, plain.dim)
+    x = rng.normal(size=(6, 5))
+    for task in (0, 1):
+        raw = MLPPolicy(archs[task], folded.decode_flat(genes, task, np.float64), dtype=np.float64)
+        ref = MLPPolicy(archs[task], plain.decode_flat(genes, task, np.float64), dtype=np.float64)
+        seen = (x - norm[0]) / norm[1] if task == 0 else x
+        np.testing.assert_allclose(raw(x), ref(seen), rtol=1e-9, atol=1e-9)
+        again = folded.encode(folded.decode(genes, task, np.float64), task, genes)
+        np.testing.assert_allclose(again, genes, rtol=0, atol=1e-12)
+    assert not np.allclose(folded.decode_flat(genes, 0), plain.decode_flat(genes, 0))
+    with pytest.raises(ValueError, match="positive scales"):
+        UnifiedSpace(archs, input_normalisers=[(norm[0], -norm[1]), None])
+    with pytest.raises(ValueError, match="two vectors of 5"):
+        UnifiedSpace(archs, input_normalisers=[(norm[0][:4], norm[1][:4]), None])
+    engine = AMFEA(folded, AMFEAConfig(pop_per_task=4, generations=1), seed=0)
+    loaded = AMFEA.load(engine.save(tmp_path / "ckpt"))
+    assert "input_normalisers" in folded.describe() and "input_normalisers" not in plain.describe()
+    np.testing.assert_array_equal(loaded.space.decode_flat(genes, 0), folded.decode_flat(genes, 0))

@@ -249,7 +249,8 @@ class AMFEA:
         state, meta = EngineState.load(path)
         s = meta["space"]
         space = UnifiedSpace(s["architectures"], shared_layers=s["shared_layers"],
-                             gene_bounds=tuple(s["gene_bounds"]), weight_bounds=tuple(s["weight_bounds"]))
+                             gene_bounds=tuple(s["gene_bounds"]), weight_bounds=tuple(s["weight_bounds"]),
+                             input_normalisers=s.get("input_normalisers"))
         return cls(space, AMFEAConfig.from_dict(meta["config"]), seed=meta["seed"], task_names=meta["task_names"],
                    reevaluate=meta["reevaluate"], state=state)
 

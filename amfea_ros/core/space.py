@@ -49,6 +49,11 @@ class UnifiedSpace:
             its depth.
         gene_bounds: the box of every gene, ``(low, high)``.
         weight_bounds: the parameter range the gene box maps to linearly, ``(low, high)``.
+        input_normalisers: per task, ``None`` or ``(shift, scale)`` of its inputs: the genes then encode the network
+            of the normalised input ``(x - shift) / scale``, and decoding folds the normalisation into the first
+            layer (``W1 / scale``, ``b1 - (W1 / scale) @ shift``), so the decoded network reads raw observations
+            and every consumer of decoded parameters (evaluators, policy files, the policy server) needs nothing
+            more. ``None``: no task normalises.
     """
 
     def __init__(
@@ -58,6 +63,7 @@ class UnifiedSpace:
         shared_layers: int = -1,
         gene_bounds: tuple[float, float] = (0.0, 1.0),
         weight_bounds: tuple[float, float] = (-1.0, 1.0),
+        input_normalisers: Sequence[tuple[Sequence[float], Sequence[float]] | None] | None = None,
     ) -> None:
         if not architectures:
             raise ValueError("at least one task architecture is required")
@@ -94,6 +100,22 @@ class UnifiedSpace:
             self.task_slots.append(slots)
         self.dim = offset
         self._gather = [self._task_gene_indices(k) for k in range(self.num_tasks)]
+        self.input_normalisers = None if input_normalisers is None else [
+            self._check_normaliser(k, n) for k, n in enumerate(input_normalisers)]
+        if self.input_normalisers is not None and len(self.input_normalisers) != self.num_tasks:
+            raise ValueError(f"{len(self.input_normalisers)} input normalisers for {self.num_tasks} tasks")
+
+    def _check_normaliser(self, task: int, normaliser) -> tuple[np.ndarray, np.ndarray] | None:
+        if normaliser is None:
+            return None
+        n_in = self.architectures[task][0] if task < self.num_tasks else -1
+        shift, scale = (np.asarray(v, dtype=np.float64) for v in normaliser)
+        if shift.shape != (n_in,) or scale.shape != (n_in,):
+            raise ValueError(f"input normaliser of task {task} must be two vectors of {n_in}, got {shift.shape}, "
+                             f"{scale.shape}")
+        if not (np.all(np.isfinite(shift)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
+            raise ValueError(f"input normaliser of task {task} must be finite with positive scales")
+        return shift, scale
 
     # -- layout ---------------------------------------------------------------------------------------------------
     @property
@@ -138,7 +160,26 @@ class UnifiedSpace:
 
     def decode_flat(self, genotype: np.ndarray, task: int, dtype: type = np.float32) -> np.ndarray:
         """The flat parameter vector (W1, b1, W2, b2, ...) of ``task``'s network decoded from ``genotype``."""
-        return self.genes_to_params(genotype[self._gather[task]]).astype(dtype, copy=False)
+        params = self.genes_to_params(genotype[self._gather[task]])
+        normaliser = self.input_normalisers[task] if self.input_normalisers is not None else None
+        if normaliser is not None:
+            params = self._fold(params, task, *normaliser, inverse=False)
+        return params.astype(dtype, copy=False)
+
+    def _fold(self, params: np.ndarray, task: int, shift: np.ndarray, scale: np.ndarray, *,
+              inverse: bool) -> np.ndarray:
+        """The first layer with the input normalisation folded in (``inverse``: taken out again)."""
+        rows, cols = self.layer_shapes(task)[0]
+        out = np.array(params, dtype=np.float64)
+        w = out[: rows * cols].reshape(rows, cols)
+        b = out[rows * cols : rows * cols + rows]
+        if inverse:
+            b += w @ shift
+            w *= scale
+        else:
+            w /= scale
+            b -= w @ shift
+        return out
 
     def decode(self, genotype: np.ndarray, task: int, dtype: type = np.float32) -> list[Layer]:
         """The mapping functions lambda_{k,w}, lambda_{k,b} of IV-A: ``task``'s layers ``[(W, b), ...]``."""
@@ -173,7 +214,11 @@ class UnifiedSpace:
         out = (
             np.full(self.dim, 0.5 * sum(self.gene_bounds)) if genotype is None else np.array(genotype, dtype=float)
         )
-        out[self._gather[task]] = self.params_to_genes(np.concatenate(flat))
+        params = np.concatenate(flat)
+        normaliser = self.input_normalisers[task] if self.input_normalisers is not None else None
+        if normaliser is not None:
+            params = self._fold(params, task, *normaliser, inverse=True)
+        out[self._gather[task]] = self.params_to_genes(params)
         return out
 
     def describe(self) -> dict:
@@ -185,4 +230,6 @@ class UnifiedSpace:
             "weight_bounds": list(self.weight_bounds),
             "dim": self.dim,
             "shared_dim": self.shared_dim,
+            **({} if self.input_normalisers is None else {"input_normalisers": [
+                None if n is None else [n[0].tolist(), n[1].tolist()] for n in self.input_normalisers]}),
         }
