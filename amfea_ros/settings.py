@@ -90,7 +90,8 @@ class EvaluationSettings:
                          "generation (MT-10-R)", choices=GOAL_MODES)
     episodes: int = setting(1, "E, episodes per evaluation (Table II: 300); fitness is their median return",
                             low=1, high=10_000)
-    steps: int = setting(150, "S, steps per episode (200 in the authors' code; Table II gives none)", low=1, high=100_000)
+    steps: int = setting(150, "S, steps per episode (200 in the authors' code; Table II gives none)", low=1,
+                         high=100_000)
     reevaluate_survivors: bool = setting(True, "randomized goals: the survivors are evaluated again with every "
                                          "generation's offspring, on the same goals, so that selection compares "
                                          "like with like (each generation costs 2 P evaluations); false: survivors "
@@ -305,23 +306,24 @@ PRESETS: dict[str, dict[str, Any]] = {
     "demo": {},
     "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
     "reference": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.0,
-                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True},
+                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True, "obs_norm": "none"},
     "authors": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.75,
-                "early_success_bonus_form": "authors", "reevaluate_survivors": False},
+                "early_success_bonus_form": "authors", "reevaluate_survivors": False, "obs_norm": "none"},
     "efficient": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 10.0,
-                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True},
+                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True, "obs_norm": "none"},
     "tanh": {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"},
 }
-"""Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores);
-``paper`` is Table II's budget (P_k 60, maxGen 1000, E 300; S 200 from the authors' code); ``reference`` is the
-paper's algorithm with the authors' network and search, which the defaults follow, at the demo budget: every setting
-it depends on pinned, so that it runs the same whatever the defaults; ``authors`` is ``reference`` with the authors'
-code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the
-env's target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists
-the differences it cannot reproduce); ``efficient`` is the best configuration the ``levers`` experiment measured
-at the demo budget: ``reference`` with episodes that end at the first success and earn 10 per step not run (the
-levers' table in docs/results.md says by how much, and which levers lost); ``tanh`` is the tanh network with genes near the box centre (± 0.1) and the
-symmetric RMP update, which the ``network`` experiment measured against ``reference`` (docs/results.md)."""
+"""Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
+is Table II's budget (P_k 60, maxGen 1000, E 300; S 200 from the authors' code); ``reference`` is the paper's
+algorithm with the authors' network and search, which the defaults follow, at the demo budget: every setting it
+depends on pinned, so that it runs the same whatever the defaults; ``authors`` is ``reference`` with the authors'
+code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the env's
+target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists the
+differences it cannot reproduce); ``efficient`` is the best configuration the ``levers`` experiment measured at the
+demo budget: ``reference`` with episodes that end at the first success and earn 10 per step not run (the levers'
+table in docs/results.md says by how much, and which levers lost); ``tanh`` is the tanh network with genes near the
+box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment measured against ``reference``
+(docs/results.md)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = RUN_SECTIONS,

@@ -41,7 +41,7 @@ from amfea_ros.runlog import read_records  # noqa: E402
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, RUN_SECTIONS, add_arguments, parse  # noqa: E402
 from amfea_ros.tools import build_interfaces  # noqa: E402
 from amfea_ros.transport.messages import BUILD_HINT, available  # noqa: E402
-from amfea_ros.transport.names import POLICY, find_task, task_slug  # noqa: E402
+from amfea_ros.transport.names import DEFAULT_DOMAIN_ID, POLICY, find_task, task_slug  # noqa: E402
 
 
 def parse_args(argv):
@@ -57,7 +57,8 @@ def parse_args(argv):
                    "with --serve 500, Metaworld's evaluation length); episodes end at success")
     p.add_argument("--no-policy-server", action="store_true")
     p.add_argument("--domain-id", type=int, default=None,
-                   help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, or 42 when it is unset)")
+                   help=f"ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, or {DEFAULT_DOMAIN_ID} when it is "
+                        "unset)")
     p.add_argument("--namespace", default="", help="ROS namespace of every node, e.g. /run2: a second run on the "
                                                    "same domain (topics /run2/amfea/...)")
     p.add_argument("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"],
@@ -127,8 +128,8 @@ def watch(suite: Children, evaluators: list[str], reported: set[str]) -> str | N
 
 
 def graph_domain(flag: int | None, env=os.environ) -> int:
-    """The graph's ROS_DOMAIN_ID: the flag, else the shell's ROS_DOMAIN_ID, else 42."""
-    return flag if flag is not None else int(env.get("ROS_DOMAIN_ID") or 42)
+    """The graph's ROS_DOMAIN_ID: the flag, else the shell's ROS_DOMAIN_ID, else DEFAULT_DOMAIN_ID."""
+    return flag if flag is not None else int(env.get("ROS_DOMAIN_ID") or DEFAULT_DOMAIN_ID)
 
 
 def wait_for_evolver(suite: Children, interrupted: list, timeout_s: float = 120.0) -> str | None:

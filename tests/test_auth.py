@@ -14,6 +14,7 @@ import pytest
 from ros_helpers import PY, ROOT, Procs, read_json, require_ros, ros_env, wait_for
 
 from amfea_ros import auth
+from amfea_ros.rundir import READY
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 pytestmark = pytest.mark.slow
@@ -98,7 +99,7 @@ def test_an_evaluator_with_a_wrong_key_gets_no_work_and_says_so(tmp_path):
     try:
         procs.node("evolver", "evolver", output_dir=str(tmp_path / "run"), tasks="reach-v3", generations=100,
                    pop_per_task=4, steps=30)
-        wait_for(lambda: "evolver ready" in procs.log("evolver"), 60, "the evolver", procs)
+        wait_for(lambda: READY in procs.log("evolver"), 60, "the evolver", procs)
         procs.node("outsider", "evaluator", evaluator_id="outsider", key_file=str(wrong))
         wait_for(lambda: "does not verify with this node's run key" in procs.log("outsider"), 60,
                  "the evaluator to say its key is wrong", procs)
@@ -118,14 +119,14 @@ def test_a_run_keeps_its_key_across_a_resume(tmp_path):
     try:
         first = procs.node("first", "evolver", output_dir=str(out), tasks="reach-v3", generations=100,
                            pop_per_task=4, steps=30)
-        wait_for(lambda: "evolver ready" in procs.log("first"), 60, "the evolver", procs)
+        wait_for(lambda: READY in procs.log("first"), 60, "the evolver", procs)
         key = (out / "run.key").read_bytes()
         assert stat.S_IMODE(os.stat(out / "run.key").st_mode) == 0o600
         assert key.decode().strip() not in procs.log("first")
         first.send_signal(signal.SIGINT)
         first.wait(timeout=30)
         procs.node("second", "evolver", output_dir=str(out), resume=True)
-        wait_for(lambda: "evolver ready" in procs.log("second"), 60, "the resumed evolver", procs)
+        wait_for(lambda: READY in procs.log("second"), 60, "the resumed evolver", procs)
         procs.node("e0", "evaluator", evaluator_id="e0", key_file=str(out / "run.key"))
         wait_for(lambda: "lease" in procs.log("e0").split("ready", 1)[-1], 60, "work for the run's key", procs)
     finally:

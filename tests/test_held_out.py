@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from amfea_ros.envs import EvalSettings, EvaluatorPool
-from amfea_ros.envs.held_out import (HeldOutJob, PolicyAgent, evaluate_policy, held_out_env, protocol,
-                                     scripted_policy)
+from amfea_ros.envs.held_out import HeldOutJob, PolicyAgent, evaluate_policy, held_out_env, protocol, scripted_policy
 
 RUN = Path(__file__).resolve().parents[1] / "docs" / "results" / "levers_demo" / "default_s0"
 """A committed run (the default demo, seed 0)."""
@@ -65,7 +64,8 @@ def _names(envs):
 def _lockstep(protocol_name: str, task: str, seed: int, policy, episodes: int) -> int:
     """Step the fast and the stock held-out env of ``task`` side by side under ``policy``; every observation,
     reward, end flag and success equal, bit for bit. Returns the steps compared."""
-    fast, stock = held_out_env(protocol_name, task, seed, fast=True), held_out_env(protocol_name, task, seed, fast=False)
+    fast = held_out_env(protocol_name, task, seed, fast=True)
+    stock = held_out_env(protocol_name, task, seed, fast=False)
     try:
         assert type(fast.envs[0].unwrapped).__name__ == f"Fast{type(stock.envs[0].unwrapped).__name__}"
         (obs_f, _), (obs_s, _) = fast.reset(seed=seed), stock.reset(seed=seed)

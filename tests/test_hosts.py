@@ -13,6 +13,7 @@ from ros_helpers import PY, ROOT, read_json, require_ros, wait_for
 
 from amfea_ros import auth
 from amfea_ros.processes import Children, ros_environment
+from amfea_ros.rundir import READY
 from amfea_ros.runlog import read_records
 
 pytestmark = pytest.mark.slow
@@ -72,7 +73,7 @@ def test_a_keyed_evaluator_on_another_host_does_the_work_and_others_cannot_chang
     try:
         evolver = node("evolver", host_a, env_a, "evolver", output_dir=str(out), tasks="reach-v3,window-close-v3",
                        pop_per_task=4, generations=30, steps=30, held_out_episodes=0, key_file=str(key))
-        wait_for(lambda: "evolver ready" in suite.log("evolver"), 90, "the evolver on host A")
+        wait_for(lambda: READY in suite.log("evolver"), 90, "the evolver on host A")
         node("outsider", host_b, env_b, "evaluator", evaluator_id="outsider", key_file=str(wrong))
         wait_for(lambda: "rejected (bad_mac" in suite.log("evolver"), 90, "the outsider's heartbeats refused")
         node("member", host_b, env_b, "evaluator", evaluator_id="member", key_file=str(copy))

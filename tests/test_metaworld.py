@@ -96,7 +96,7 @@ def test_the_authors_bonus_form_pays_target_reward_per_step_left_where_the_env_h
         assert ok and ok2 and full == 150 and ran == ran_per_step < 150
         obs, _ = env.reset()  # the same episode by hand: rewards up to the first success, at step t
         rewards = []
-        for t in range(150):
+        for t in range(150):  # noqa: B007  (t, the success step, is read below)
             obs, reward, _, _, info = env.step(expert.get_action(obs))
             rewards.append(reward)
             if info["success"]:

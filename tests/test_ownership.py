@@ -17,6 +17,7 @@ import pytest
 from ros_helpers import PY, ROOT, Procs, log_generations, read_json, require_ros, ros_env, wait_for
 
 from amfea_ros.locks import LOCK_DIR_ENV
+from amfea_ros.rundir import READY
 from amfea_ros.runlog import read_records
 
 pytestmark = pytest.mark.slow
@@ -80,7 +81,7 @@ def test_a_second_evolver_on_another_host_is_refused_by_the_claim(tmp_path):
     try:
         procs.node("evolver_a", "evolver", env=host_a, output_dir=str(tmp_path / "a"), tasks="reach-v3",
                    generations=1000, pop_per_task=4, steps=30)
-        wait_for(lambda: "evolver ready" in procs.log("evolver_a"), 60, "the first evolver", procs)
+        wait_for(lambda: READY in procs.log("evolver_a"), 60, "the first evolver", procs)
         second = procs.node("evolver_b", "evolver", env=host_b, output_dir=str(tmp_path / "b"), tasks="reach-v3",
                             generations=1000, pop_per_task=4, steps=30, peer_check_s=5.0)
         assert second.wait(timeout=60) == 2, procs.log("evolver_b")
@@ -104,7 +105,7 @@ def test_two_evolvers_starting_together_leave_exactly_one(tmp_path):
         winner = next(n for n in procs.procs if n != loser)
         assert procs.procs[loser].returncode == 2, procs.log(loser)
         assert "another evolver holds namespace" in procs.log(loser)
-        wait_for(lambda: "evolver ready" in procs.log(winner), 60, "the other evolver to own the namespace", procs)
+        wait_for(lambda: READY in procs.log(winner), 60, "the other evolver to own the namespace", procs)
         assert procs.procs[winner].poll() is None, procs.log(winner)
     finally:
         procs.stop_all()
@@ -117,13 +118,13 @@ def test_a_killed_evolvers_claim_blocks_a_new_run_no_longer_than_its_lease(tmp_p
     try:
         first = procs.node("first", "evolver", output_dir=str(tmp_path / "a"), tasks="reach-v3", generations=1000,
                            pop_per_task=4, steps=30, claim_lease_s=lease)
-        wait_for(lambda: "evolver ready" in procs.log("first"), 60, "the first evolver", procs)
+        wait_for(lambda: READY in procs.log("first"), 60, "the first evolver", procs)
         first.kill()
         first.wait()
         started = time.monotonic()
         procs.node("second", "evolver", output_dir=str(tmp_path / "b"), tasks="reach-v3", generations=1000,
                    pop_per_task=4, steps=30, claim_lease_s=lease)
-        wait_for(lambda: "evolver ready" in procs.log("second"), 60, "the second evolver", procs)
+        wait_for(lambda: READY in procs.log("second"), 60, "the second evolver", procs)
         waited = time.monotonic() - started
     finally:
         procs.stop_all()

@@ -18,6 +18,7 @@ import pytest
 from ros_helpers import PY, ROOT, Procs, read_json, require_ros, ros_env, wait_for
 
 from amfea_ros.policyfile import PolicyFileError, load_policies, load_policy
+from amfea_ros.rundir import READY
 
 pytestmark = pytest.mark.slow
 TASKS = "reach-v3,window-close-v3"
@@ -177,7 +178,7 @@ def test_serve_is_refused_where_an_evolver_is_live(finished_run, tmp_path):
     try:
         procs.node("evolver", "evolver", output_dir=str(tmp_path / "live"), tasks="reach-v3", generations=1000,
                    pop_per_task=4, steps=30)
-        wait_for(lambda: "evolver ready" in procs.log("evolver"), 60, "the evolver", procs)
+        wait_for(lambda: READY in procs.log("evolver"), 60, "the evolver", procs)
         proc = subprocess.run([PY, "launch_scripts/bringup.py", "--serve", str(finished_run), "--domain-id", "93"],
                               cwd=ROOT, capture_output=True, text=True, timeout=120, env=procs.env)
     finally:

@@ -244,7 +244,7 @@ def test_presets_pin_what_they_say():
     and ``efficient`` are ``reference`` with only their documented changes; every preset parses to valid settings."""
     from amfea_ros.settings import PRESETS, SPECS, Settings
 
-    for name, values in PRESETS.items():
+    for values in PRESETS.values():
         Settings.from_flat(dict(values))
     assert all(SPECS[k].default == v for k, v in PRESETS["reference"].items())
     changed = {name: {k for k, v in PRESETS[name].items() if PRESETS["reference"].get(k) != v}

@@ -65,7 +65,8 @@ class AMFEAConfig:
     sbx_variant: str = setting("authors", "authors (every gene of a crossed layer blended, one spread "
                                "per gene for both children, as in the authors' code) | independent (a spread per "
                                "child) | textbook (per-gene 0.5, swap)", choices=SBX_VARIANTS)
-    mutation_eta: float = setting(5.0, "polynomial mutation distribution index (the authors' code; Table II gives none)", low=0.0)
+    mutation_eta: float = setting(5.0, "polynomial mutation distribution index (the authors' code; Table II gives "
+                                  "none)", low=0.0)
     mutation_prob: float = setting(0.0, "per-gene mutation probability; 0: 1/D with D the genotype size",
                                    low=0.0, high=1.0)
     init_weight_scale: float = setting(0.0, "0: initial genes uniform over the whole box, as in the authors' code; "

@@ -24,9 +24,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.signals import SignalHandlerOptions
 
 from ..settings import NODE_SETTINGS, SPECS, Settings
-
-DEFAULT_DOMAIN_ID = 42
-DEFAULT_DISCOVERY = "LOCALHOST"
+from ..transport.names import DEFAULT_DISCOVERY, DEFAULT_DOMAIN_ID
 
 
 def isolation_defaults(env=os.environ) -> tuple[str, str]:

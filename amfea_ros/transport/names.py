@@ -10,6 +10,11 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
+DEFAULT_DOMAIN_ID = 42
+"""The ROS_DOMAIN_ID of a node or bringup started without one (and without ``--domain-id``)."""
+DEFAULT_DISCOVERY = "LOCALHOST"
+"""The ROS_AUTOMATIC_DISCOVERY_RANGE of a node started without one."""
+
 FITNESS = "amfea/fitness"
 EVALUATOR_STATUS = "amfea/evaluator_status"
 RMP = "amfea/rmp"
