@@ -106,6 +106,9 @@ def _terminate(signum, frame) -> None:
 def main(argv: list[str] | None = None) -> int:
     settings, args = parse(parser(), argv)
     previous = signal.signal(signal.SIGTERM, _terminate)
+    # Ctrl-C / SIGINT stops the run even where it was started ignoring SIGINT (a background job of a shell without
+    # job control: Python then installs no KeyboardInterrupt handler)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         summary = run(settings, progress=print_progress, given=args.given)
     except RunDirError as exc:
@@ -120,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
     print(json.dumps(summary, indent=1))
     return 0
 
