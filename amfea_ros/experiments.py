@@ -731,12 +731,28 @@ def levers_markdown(levers: dict, budget: str) -> str:
         out.append(f"| {r['group']} | {LEVERS.get(r['group'], '')} | {r['seeds']} | {_pct(r['held_out_mean'])} ± "
                    f"{100 * r['held_out_std']:.0f} | {_pct(r['held_out_min'])}–{_pct(r['held_out_max'])} | "
                    f"{_pct(r['mean'])} ± {100 * r['std']:.0f} | {r['env_steps']:,} |")
-    by = {r["group"]: r for r in rows}
-    if "default" in by:
-        out.append("\nHeld-out success against the defaults, with the standard error over seeds (under two standard "
-                   "errors: inside the spread, not kept):\n")
-        out += [_difference(r, by["default"]) for g, r in by.items() if g != "default"]
+    if any(r["group"] == "default" for r in rows):
+        out.append("\nHeld-out success against the defaults on the same seeds, with the standard error over seeds "
+                   "(under two standard errors: inside the spread, not kept):\n")
+        out += [_difference(r, _default_on_seeds_of(levers["runs"], r["group"]), f"{r['group']} (seeds "
+                            f"{_seed_list(levers['runs'], r['group'])})") for r in rows if r["group"] != "default"]
     return "\n".join(out) + "\n"
+
+
+def _seeds_of(runs: dict, group: str) -> list[int]:
+    return sorted(int(n.rsplit("_s", 1)[1]) for n, s in runs.items() if _group(n) == group and s.get("complete", True))
+
+
+def _seed_list(runs: dict, group: str) -> str:
+    seeds = _seeds_of(runs, group)
+    return f"{seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ", ".join(map(str, seeds))
+
+
+def _default_on_seeds_of(runs: dict, group: str) -> dict:
+    """The levers' ``default`` row over the seeds that ``group`` ran."""
+    seeds = set(_seeds_of(runs, group))
+    same = {n: s for n, s in runs.items() if _group(n) == "default" and int(n.rsplit("_s", 1)[1]) in seeds}
+    return rq4_table(same)[0]
 
 
 def network_markdown(network: dict, rq4r: dict | None, budget: str) -> str:
