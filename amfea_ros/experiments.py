@@ -284,8 +284,10 @@ def run_summary(out: Path) -> dict:
         "held_out_success": last.get("held_out_success"),
         "held_out_success_per_task": last.get("held_out_success_per_task"),
         "held_out_episodes": last.get("held_out_episodes", 0),
-        "held_out_curve": [[r["env_steps_total"], r["held_out_success"], r["held_out_episodes"]]
-                           for r in records if "held_out_success" in r],
+        "held_out_curve": [[r["env_steps_total"], r["held_out_success"], r["held_out_episodes"], float(seconds)]
+                           for r, seconds in zip(records, np.cumsum([r["eval_time"] + r["train_time"]
+                                                                     for r in records]))
+                           if "held_out_success" in r],
         "config": relabel({k: config[k] for k in ("run", "space", "algorithm", "evaluation") if k in config}),
     }
 
@@ -341,7 +343,7 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
             from .figures import held_out_curves
 
             figures_dir.mkdir(parents=True, exist_ok=True)
-            held_out_curves({n: s["held_out_curve"] for n, s in summaries.items() if not re.search(r"_s\d+$", n)},
+            held_out_curves({n: s["held_out_curve"] for n, s in summaries.items() if _seed0(n)},
                             figures_dir / "held_out_curve.png", f"{name} {budget_name}: held-out success")
         except ImportError:
             pass
@@ -359,6 +361,11 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
                 pass
     (results_dir / f"{name}_{budget_name}.json").write_text(json.dumps(payload, indent=1))
     return payload
+
+
+def _seed0(run_name: str) -> bool:
+    """A run of seed 0: no ``_s<k>`` suffix, or ``_s0``."""
+    return not re.search(r"_s[1-9]\d*$", run_name)
 
 
 def _group(run_name: str) -> str:
@@ -545,17 +552,19 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
     if gen:
         out.append(f"### Generalization: held-out success by Metaworld's own evaluation ({budget})\n")
         out.append("| run | goals | variant | held-out success | training success | generations | env steps "
-                   "(training) | held-out episodes per task | evolution min |")
-        out.append("|---|---|---|---|---|---|---|---|---|")
+                   "(training) | held-out episodes per task | evolution min | held-out success per 10⁶ env steps | "
+                   "held-out success per evolution hour |")
+        out.append("|---|---|---|---|---|---|---|---|---|---|---|")
         for name, s in gen["runs"].items():
             ev, bonus = s["config"]["evaluation"], s["config"]["evaluation"]["early_success_bonus"]
             out.append(f"| {name} | {ev['goals']} | {s['config']['algorithm']['variant']}"
                        f"{f' + early-success bonus {bonus:g}' if bonus else ''} | "
                        f"{_pct(s['held_out_success'])} | {_pct(s['mean_best_success'])} | {s['generations']} | "
-                       f"{s['env_steps']:,} | {s['held_out_episodes']} | {s['wall_s'] / 60:.0f} |")
+                       f"{s['env_steps']:,} | {s['held_out_episodes']} | {s['wall_s'] / 60:.0f} | "
+                       f"{s['held_out_success'] / (s['env_steps'] / 1e6):.3f} | "
+                       f"{s['held_out_success'] / (s['wall_s'] / 3600):.2f} |")
         out.append("")
-        seed0 = {n: s for n, s in gen["runs"].items() if not re.search(r"_s\d+$", n) and
-                 s.get("held_out_success_per_task")}
+        seed0 = {n: s for n, s in gen["runs"].items() if _seed0(n) and s.get("held_out_success_per_task")}
         if seed0:
             tasks = next(iter(seed0.values()))["tasks"]
             out.append("Held-out success per task (seed 0):\n")

@@ -232,23 +232,35 @@ A-MFEA-RL's success (Table VI)."""
 
 
 def held_out_curves(curves: dict[str, list], path: Path, title: str = "") -> None:
-    """Held-out success against training env steps (log scale) for several runs, with the paper's MT-10-R point.
-    ``curves`` maps a run name to its ``[[env_steps, held_out_success, episodes], ...]``."""
+    """Held-out success against training env steps (log scale), with the paper's MT-10-R point, and against
+    evolution time where the points carry it. ``curves`` maps a run name to its ``[[env_steps, held_out_success,
+    episodes(, evolution seconds)], ...]``."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    timed = any(len(p) > 3 for points in curves.values() for p in points)
+    fig, axes = plt.subplots(1, 2 if timed else 1, figsize=(12.5 if timed else 7.5, 4.5), squeeze=False)
+    ax = axes[0, 0]
     for name, points in curves.items():
         if points:
-            xs, ys = [p[0] for p in points], [p[1] for p in points]
-            ax.plot(xs, ys, marker="o", ms=3, lw=1.2, label=name)
+            ax.plot([p[0] for p in points], [p[1] for p in points], marker="o", ms=3, lw=1.2, label=name)
     ax.scatter([PAPER_MT10R[0]], [PAPER_MT10R[1]], marker="*", s=160, color="k", zorder=5,
                label="paper, MT-10-R (its own success measure)")
     ax.set_xscale("log")
-    ax.set_ylim(-0.02, 1.0)
     ax.set_xlabel("training env steps")
-    ax.set_ylabel("held-out success (Metaworld's evaluation)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
     ax.set_title(title or "Held-out success against env steps")
+    if timed:
+        wall = axes[0, 1]
+        for name, points in curves.items():
+            timed_points = [p for p in points if len(p) > 3]
+            if timed_points:
+                wall.plot([p[3] / 60 for p in timed_points], [p[1] for p in timed_points], marker="o", ms=3, lw=1.2,
+                          label=name)
+        wall.set_xlabel("evolution time (min, 2 cores)")
+        wall.set_title("against evolution time (the paper reports none)")
+    for a in axes[0]:
+        a.set_ylim(-0.02, 1.0)
+        a.set_ylabel("held-out success (Metaworld's evaluation)")
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)

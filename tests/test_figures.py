@@ -47,3 +47,17 @@ def test_render_handles_a_single_task_run(tmp_path):
     main(["--tasks", "reach-v3", "--pop-per-task", "4", "--generations", "2", "--steps", "30", "--workers", "0",
           "--output-dir", str(tmp_path / "one"), "--held-out-episodes", "0"])
     assert all(p.exists() for p in render(tmp_path / "one"))
+
+
+def test_held_out_curves_draw_env_steps_and_evolution_time(tmp_path):
+    """Points without evolution time give the env-step panel alone; with it, a second panel against time."""
+    from amfea_ros.figures import held_out_curves
+
+    old = {"fixed": [[1e5, 0.1, 5], [9e5, 0.2, 50]]}
+    new = {"efficient_s0": [[1e6, 0.2, 5, 120.0], [1.8e7, 0.5, 50, 1800.0]], **old}
+    for name, curves in (("one.png", old), ("two.png", new)):
+        held_out_curves(curves, tmp_path / name, "t")
+    from PIL import Image
+
+    one, two = (Image.open(tmp_path / n).size for n in ("one.png", "two.png"))
+    assert two[0] > 1.5 * one[0] and two[1] == one[1]
