@@ -250,8 +250,7 @@ class Scheduler:
             i = self.unleased.popleft()
             (ids if engine.skill_factor(i) == task else rest).append(i)
         self.unleased.extendleft(reversed(rest))
-        gen = engine.generation + (1 if engine.population is not None else 0)
-        lease = Lease(self.next_lease, evaluator_id, ids, self.clock(), gen, task)
+        lease = Lease(self.next_lease, evaluator_id, ids, self.clock(), engine.next_generation, task)
         self.leases[lease.lease_id] = lease
         self.next_lease += 1
         return lease

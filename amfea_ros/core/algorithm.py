@@ -106,6 +106,11 @@ class AMFEA:
     mutation_prob = property(lambda self: self.config.mutation_prob or 1.0 / self.space.dim)
 
     @property
+    def next_generation(self) -> int:
+        """The generation of the batch being evaluated (or asked for next): 0 for the initial population."""
+        return self.generation if self.population is None else self.generation + 1
+
+    @property
     def done(self) -> bool:
         return self.population is not None and self.generation >= self.config.generations
 
@@ -115,8 +120,8 @@ class AMFEA:
         if self.done:
             return []
         batch = self._ensure_batch()
-        gen = self.generation if self.population is None else self.generation + 1
         waiting = ~batch.told
+        gen = self.next_generation
         return [EvalRequest(int(i), int(t), gen) for i, t in zip(batch.ids[waiting], batch.skill[waiting])]
 
     def pending(self, individual_id: int) -> bool:

@@ -23,11 +23,6 @@ def initial_rmp(depths: Sequence[int], shared_layers: int, off_diagonal: float) 
     return rmp
 
 
-def draw_mask(rng: np.random.Generator, rmp: np.ndarray, task_a: int, task_b: int) -> np.ndarray:
-    """Eq. (4): ``m^l = 1`` where ``rand < rmp[task_a, task_b, l]``, independently per layer."""
-    return rng.random(rmp.shape[2]) < rmp[task_a, task_b]
-
-
 def update_rmp(
     rmp: np.ndarray,
     improved: np.ndarray,
