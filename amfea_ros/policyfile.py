@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM, architecture
+from .core.tasks import COMPLEXITY, architecture, mlp_shape_problem
 from .policy.mlp import ACTIVATIONS, MLPPolicy, param_count
 
 POLICY_FORMAT = 2
 """The version this code writes; it reads every version up to it."""
-MAX_WIDTH = 4096
 """The widest layer a policy may ask for (a forged message or file cannot exhaust memory); the stricter of the
 bounds once kept by the scheduler and the policy server."""
 REQUIRED = ("task", "architecture", "activation", "params")
@@ -56,8 +55,9 @@ def check_policy(task: str, arch: tuple[int, ...], params: np.ndarray, activatio
     finite values, a known activation."""
     if task not in COMPLEXITY:
         return f"unknown task {task[:80]!r}"
-    if len(arch) < 2 or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or max(arch) > MAX_WIDTH:
-        return f"architecture {list(arch)[:10]} is not a {OBS_DIM}-in, {ACT_DIM}-out MLP of width <= {MAX_WIDTH}"
+    shape = mlp_shape_problem(arch)
+    if shape:
+        return shape
     expected = tuple(architecture(task))
     if arch != expected:
         return f"architecture {list(arch)} is not {task}'s {list(expected)}"

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .core import AMFEA, TellError
-from .core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
+from .core.tasks import COMPLEXITY, mlp_shape_problem
 from .envs.held_out import SUITES, HeldOutJob, HeldOutResult
 from .policy.mlp import ACTIVATIONS, param_count
 from .settings import BONUS_FORMS, GOAL_MODES, SPECS, TransportSettings
@@ -92,7 +92,7 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
     episodes, steps = SPECS["episodes"], SPECS["steps"]
     if msg.task not in COMPLEXITY:
         return "unknown_task", f"unknown task {msg.task[:80]!r}"
-    if not (2 <= arch.size <= 16) or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or arch.max() > 4096 or n == 0:
+    if mlp_shape_problem(arch) or n == 0:
         return "bad_architecture", f"architecture {arch.tolist()[:10]} or no individuals"
     if len(msg.parameters) > max_parameters:
         return "oversized", f"{len(msg.parameters)} parameters (limit {max_parameters})"

@@ -11,6 +11,20 @@ OBS_DIM = 39
 """Metaworld v3 observation size with the goal visible (MT benchmarks)."""
 ACT_DIM = 4
 """Metaworld action size: end-effector xyz delta and gripper."""
+MAX_WIDTH = 4096
+"""Widest layer a received or loaded network may have (a forged one cannot exhaust memory)."""
+MAX_DEPTH = 16
+"""Most layer widths a received or loaded architecture may list."""
+
+
+def mlp_shape_problem(arch) -> str | None:
+    """What makes ``arch`` no Metaworld policy MLP (None: nothing): 2 to MAX_DEPTH widths, OBS_DIM in, ACT_DIM
+    out, none wider than MAX_WIDTH. The one check behind the evaluators', the policy server's and policy files'."""
+    widths = [int(a) for a in arch]
+    if not (2 <= len(widths) <= MAX_DEPTH) or widths[0] != OBS_DIM or widths[-1] != ACT_DIM or max(widths) > MAX_WIDTH:
+        return (f"architecture {widths[:10]} is not a {OBS_DIM}-in, {ACT_DIM}-out MLP of 2 to {MAX_DEPTH} widths "
+                f"<= {MAX_WIDTH}")
+    return None
 
 # Table I: hidden layers per complexity level. The output layer (-> ACT_DIM) is appended.
 HIDDEN_LAYERS: dict[str, tuple[int, ...]] = {

@@ -17,10 +17,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, String
 
 from .. import auth
-from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
+from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM, mlp_shape_problem
 from ..locks import Locked, namespace_lock
 from ..policy.mlp import MLPPolicy
-from ..policyfile import MAX_WIDTH, check_policy, load_policies
+from ..policyfile import check_policy, load_policies
 from ..runlog import read_records
 from ..transport import messages, names, qos
 from ..transport.convert import from_field, to_field
@@ -33,7 +33,7 @@ from .rmp_image import RmpImage
 msg_types, srv_types = import_messages()
 
 MAX_TASKS = 1000
-"""Bound on a task list (a forged one cannot exhaust memory; the widths' bound is policyfile.MAX_WIDTH)."""
+"""Bound on a task list (a forged one cannot exhaust memory; the architecture's: core.tasks.mlp_shape_problem)."""
 
 
 class PolicyServerNode(Node):
@@ -153,7 +153,7 @@ class PolicyServerNode(Node):
         arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
         if self.tasks and (msg.task_index >= len(self.tasks) or self.tasks[msg.task_index] != msg.task):
             return self.health.reject("unknown_task", f"{where}: not in the task list {self.tasks}")
-        if len(arch) < 2 or arch[0] != OBS_DIM or arch[-1] != ACT_DIM or max(arch) > MAX_WIDTH:
+        if mlp_shape_problem(arch):
             return self.health.reject("bad_architecture", f"{where}: architecture {list(arch)[:10]}")
         params = from_field(msg.parameters, np.float32)
         if not np.all(np.isfinite(params)):
