@@ -376,7 +376,9 @@ def given_settings(parser: argparse.ArgumentParser, argv: list[str] | None = Non
     return frozenset(given)
 
 
-def _yaml_value(value: Any) -> str:
+def yaml_value(value: Any) -> str:
+    """A setting's value as YAML text: the parameter file, ``-p name:=value`` on a node's command line, the docs
+    (booleans lower case, strings quoted, numbers as Python writes them)."""
     return json.dumps(value) if not isinstance(value, bool) else ("true" if value else "false")
 
 
@@ -388,7 +390,7 @@ def yaml_text() -> str:
         lines += [f"{node}:", "  ros__parameters:"]
         for name in names:
             spec = SPECS[name]
-            lines.append(f"    {name}: {_yaml_value(spec.default)}  # {spec.help}")
+            lines.append(f"    {name}: {yaml_value(spec.default)}  # {spec.help}")
     return "\n".join(lines) + "\n"
 
 
@@ -403,7 +405,7 @@ def markdown_table() -> str:
             s = SPECS[name]
             allowed = ", ".join(f"`{c}`" for c in s.choices) if s.choices else (
                 f"≥ {s.low}" if s.high is None else f"[{s.low}, {s.high}]") if s.low is not None else ""
-            out.append(f"| `{name}` | {type_names[s.type]} | `{_yaml_value(s.default)}` | {allowed} | "
+            out.append(f"| `{name}` | {type_names[s.type]} | `{yaml_value(s.default)}` | {allowed} | "
                        f"{'yes' if s.read_only else 'no'} | {s.help.replace('|', '/')} |")
         out.append("")
     return "\n".join(out)

@@ -24,7 +24,7 @@ from launch_ros.actions import Node, PushRosNamespace
 
 from amfea_ros import auth
 from amfea_ros.rundir import new_run_folder
-from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS, Settings
+from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS, Settings, yaml_value
 
 
 def typed(name: str, text: str):
@@ -38,7 +38,8 @@ def typed(name: str, text: str):
 
 
 def launch_text(value) -> str:
-    return ("true" if value else "false") if isinstance(value, bool) else str(value)
+    """A setting's value as a launch argument's text: YAML's, but a string unquoted (``typed`` reads it back)."""
+    return value if isinstance(value, str) else yaml_value(value)
 
 
 def served_nodes(context, namespace: str, run: str, arm: str):

@@ -38,7 +38,14 @@ from amfea_ros.policyfile import PolicyFileError, load_policies  # noqa: E402
 from amfea_ros.processes import Children, ros_environment  # noqa: E402
 from amfea_ros.rundir import READY, RunDirError, claim, discard_new_folder, peek_identity, write_json  # noqa: E402
 from amfea_ros.runlog import read_records  # noqa: E402
-from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, RUN_SECTIONS, add_arguments, parse  # noqa: E402
+from amfea_ros.settings import (  # noqa: E402
+    NODE_SETTINGS,
+    PACKAGE_YAML,
+    RUN_SECTIONS,
+    add_arguments,
+    parse,
+    yaml_value,
+)
 from amfea_ros.tools import build_interfaces  # noqa: E402
 from amfea_ros.transport.messages import BUILD_HINT, available  # noqa: E402
 from amfea_ros.transport.names import DEFAULT_DOMAIN_ID, POLICY, find_task, task_slug  # noqa: E402
@@ -69,15 +76,6 @@ def parse_args(argv):
     return parse(p, argv)
 
 
-def ros_value(value) -> str:
-    """A parameter value as ``-p name:=value`` expects it (YAML): booleans lower case, strings quoted."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    return repr(value)
-
-
 def node_cmd(module: str, params: dict, namespace: str = "", *, params_file: bool = True) -> list[str]:
     """A node's command line: the package's parameter file (unless ``params_file`` is false: the evolver gets only
     the settings given, so that it can tell them from defaults on a resume), then ``params``."""
@@ -87,7 +85,7 @@ def node_cmd(module: str, params: dict, namespace: str = "", *, params_file: boo
     if namespace:
         cmd += ["-r", f"__ns:={namespace}"]
     for key, value in params.items():
-        cmd += ["-p", f"{key}:={ros_value(value)}"]
+        cmd += ["-p", f"{key}:={yaml_value(value)}"]
     return cmd
 
 
