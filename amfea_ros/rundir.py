@@ -352,7 +352,6 @@ class RunDirectory:
             "training_success": training,
             "best_fitness": [b["fitness"] for b in bests],
             "best_success": [b["success"] for b in bests],
-            "mean_best_success": training,
             "env_steps_total": engine.env_steps_total,
             "held_out_env_steps_total": sum(r.get("held_out_env_steps", 0) for r in records),
             "output_dir": str(self.path),

@@ -148,7 +148,8 @@ def test_a_run_reports_held_out_success_that_a_replay_of_its_best_policies_measu
     assert [r["held_out_episodes"] for r in records] == [2, 2, 4]
     assert summary["held_out_success_per_task"] == records[-1]["held_out_success_per_task"]
     assert summary["held_out_success"] == pytest.approx(np.mean(summary["held_out_success_per_task"]))
-    assert summary["training_success"] == summary["mean_best_success"]
+    assert summary["training_success"] == pytest.approx(np.mean(summary["best_success"]))
+    assert "mean_best_success" not in summary  # one key for one value
     for k, path in enumerate(sorted((tmp_path / "best").glob("*.npz"))):
         best = np.load(path)
         replay = HeldOutJob.of(k, tasks.split(","), k, 1, best["architecture"], best["params"],
