@@ -15,6 +15,7 @@ import socket
 import sys
 import time
 from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 from rclpy.node import Node
@@ -34,6 +35,28 @@ from .common import Health, Interrupted, declare_settings, run_node
 msg_types, _ = import_messages()
 
 
+@dataclass
+class LeaseInProgress:
+    """The lease being evaluated: one individual per :meth:`EvaluatorNode.step`, its results so far."""
+
+    msg: object
+    """The GenotypeBatch."""
+    evaluator: TaskEvaluator | None
+    """Its run's training evaluator (None for a held-out lease)."""
+    architecture: tuple[int, ...]
+    params: np.ndarray
+    """One row of decoded parameters per individual."""
+    started: float
+    results: list[EvalResult] = field(default_factory=list)
+
+    @property
+    def done(self) -> bool:
+        return len(self.results) == len(self.msg.individual_ids)
+
+    def next_params(self) -> np.ndarray:
+        return self.params[len(self.results)]
+
+
 class EvaluatorNode(Node):
     def __init__(self) -> None:
         evaluator_id = evaluator_id_argument() or f"{socket.gethostname()}-{os.getpid()}"
@@ -50,7 +73,7 @@ class EvaluatorNode(Node):
         self.create_timer(p.heartbeat_period_s, self.heartbeat)
         self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
         self.queue: deque = deque()
-        self.current = None  # (msg, evaluator, params, results, started)
+        self.current: LeaseInProgress | None = None
         self.evaluators: dict[tuple, TaskEvaluator] = {}
         self.evaluations = 0
         self.env_steps = 0
@@ -86,7 +109,7 @@ class EvaluatorNode(Node):
         msg = msg_types.EvaluatorStatus()
         msg.evaluator_id, msg.hostname, msg.pid = self.evaluator_id, socket.gethostname(), os.getpid()
         msg.state = "busy" if self.current is not None else "idle"
-        msg.lease_id = self.current[0].lease_id if self.current is not None else 0
+        msg.lease_id = self.current.msg.lease_id if self.current is not None else 0
         msg.evaluations, msg.env_steps = self.evaluations, self.env_steps
         msg.cached_envs = sum(e.cached_envs for e in self.evaluators.values())
         self.counter += 1
@@ -117,8 +140,8 @@ class EvaluatorNode(Node):
                                               f"run {self.run_id}")
             self.run_id = msg.run_id
         if any(m.lease_id == msg.lease_id and m.run_id == msg.run_id for m in self.queue) or (
-                self.current is not None and self.current[0].lease_id == msg.lease_id
-                and self.current[0].run_id == msg.run_id):
+                self.current is not None and self.current.msg.lease_id == msg.lease_id
+                and self.current.msg.run_id == msg.run_id):
             return self.health.reject("duplicate_lease", f"lease {msg.lease_id} is already queued")
         if len(self.queue) >= self.max_queue:
             return self.health.reject("queue_full", f"lease {msg.lease_id}: {len(self.queue)} leases queued")
@@ -147,14 +170,16 @@ class EvaluatorNode(Node):
             arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
             params = from_field(msg.parameters, np.float32).reshape(len(msg.individual_ids), param_count(arch))
             evaluator = None if msg.held_out_protocol else self.evaluator_for(msg)
-            self.current = (msg, evaluator, arch, params, [], time.perf_counter())
-        msg, evaluator, arch, params, results, started = self.current
+            self.current = LeaseInProgress(msg, evaluator, arch, params, time.perf_counter())
+        lease = self.current
+        msg, results = lease.msg, lease.results
         try:
             if msg.held_out_protocol:
-                result = held_out_result(msg, arch, params[len(results)], self.keep_alive, self.fast_env)
+                result = held_out_result(msg, lease.architecture, lease.next_params(), self.keep_alive, self.fast_env)
             else:
                 seeds = [int(s) for s in msg.episode_seeds] or None
-                result = evaluator.evaluate(msg.task, arch, params[len(results)], seeds, self.keep_alive)
+                result = lease.evaluator.evaluate(msg.task, lease.architecture, lease.next_params(), seeds,
+                                                  self.keep_alive)
         except Interrupted:  # stopping: the lease stays unanswered (the evolver gives it to another evaluator)
             self.get_logger().info(f"lease {msg.lease_id} interrupted by a stop request")
             return
@@ -166,8 +191,8 @@ class EvaluatorNode(Node):
         self.evaluations += 1
         self.env_steps += result.steps
         self.health.info.update(evaluations=self.evaluations, env_steps=self.env_steps)
-        if len(results) == len(msg.individual_ids):
-            seconds = time.perf_counter() - started
+        if lease.done:
+            seconds = time.perf_counter() - lease.started
             self.reply(msg, results, seconds)
             self.current = None
             self.get_logger().info(f"lease {msg.lease_id} (generation {msg.generation}, {msg.task}): "
