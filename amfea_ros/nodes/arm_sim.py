@@ -25,7 +25,6 @@ import numpy as np
 from geometry_msgs.msg import Point, PointStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import GoalEvent
-from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32MultiArray, Float64
@@ -45,7 +44,7 @@ from ..transport import names, qos
 from ..transport.convert import from_field
 from ..transport.messages import OBSERVATION_LAYOUT, import_actions, import_messages, labelled
 from ..transport.names import task_slug
-from .common import Health, declare_settings, run_node
+from .common import Health, SuiteNode, declare_settings, run_node
 
 msg_types, _ = import_messages()
 action_types = import_actions()
@@ -63,7 +62,7 @@ class Episode:
     done: Future | None = None
 
 
-class ArmSimNode(Node):
+class ArmSimNode(SuiteNode):
     def work_in_hand(self) -> bool:
         """Nothing a stop could lose: a signal ends this node cleanly (exit 0)."""
         return False

@@ -17,10 +17,12 @@ import signal
 import socket
 import sys
 import traceback
+from collections.abc import Callable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ..settings import NODE_SETTINGS, SPECS, Settings
@@ -164,7 +166,32 @@ class Stopper:
 STOP: Stopper | None = None
 
 
-def run_node(make_node, argv: list[str] | None = None, *, slice_s: float = 0.05) -> int:
+class SuiteNode(Node):
+    """A node of the suite: what :func:`run_node` relies on, with the defaults a node keeps unless it says more."""
+
+    finished: bool = False
+    """True ends the spin loop; the process then exits with :attr:`exit_code`."""
+    exit_code: int = 0
+    stop_reason: str | None = None
+    """Why the node stopped, when it stopped on a fault (set by :func:`run_node`; :meth:`close` may record it)."""
+
+    @property
+    def busy(self) -> bool:
+        """Work in hand: the loop polls for events instead of waiting a slice for them."""
+        return False
+
+    def step(self) -> None:
+        """Called after every spin slice: a slice of the node's own work (an evaluation, a generation's upkeep)."""
+
+    def work_in_hand(self) -> bool:
+        """Whether a stop signal interrupts work (exit 128 + signal) or finds nothing to interrupt (exit 0)."""
+        return True
+
+    def close(self) -> None:
+        """Called once before the node is destroyed, however the loop ended (checkpoints, summaries)."""
+
+
+def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None, *, slice_s: float = 0.05) -> int:
     """Start rclpy, build the node, spin until it finishes or a signal arrives; returns the exit code."""
     argv = sys.argv if argv is None else argv
     global STOP
@@ -180,30 +207,26 @@ def run_node(make_node, argv: list[str] | None = None, *, slice_s: float = 0.05)
             print(f"error: {exc}", file=sys.stderr, flush=True)
             return 2
         node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")
-        while rclpy.ok() and not stopper.requested and not getattr(node, "finished", False):
+        while rclpy.ok() and not stopper.requested and not node.finished:
             # A node with work in hand only polls; an idle one waits up to one slice for events.
-            rclpy.spin_once(node, timeout_sec=0.0 if getattr(node, "busy", False) else slice_s)
-            step = getattr(node, "step", None)
-            if step is not None:
-                step()
+            rclpy.spin_once(node, timeout_sec=0.0 if node.busy else slice_s)
+            node.step()
         # Stopped by a signal with work in hand: the shell convention 128 + signal (130 for SIGINT, 143 for SIGTERM);
         # a node with nothing to interrupt (an idle evaluator, the policy server) stopped cleanly: 0.
         if stopper.requested:
-            code = 128 + stopper.signum if getattr(node, "work_in_hand", lambda: True)() else 0
+            code = 128 + stopper.signum if node.work_in_hand() else 0
         else:
-            code = int(getattr(node, "exit_code", 0))
+            code = int(node.exit_code)
     except KeyboardInterrupt:
         code = 130
     except Exception as exc:  # a fault of the node: its close() records why (the evolver: in summary.json)
         traceback.print_exc()
-        if node is not None and hasattr(node, "stop_reason"):
+        if node is not None:
             node.stop_reason = f"error: {exc!r}"
         code = 1
     finally:
         if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
+            node.close()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

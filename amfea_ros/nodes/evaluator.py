@@ -18,7 +18,6 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from rclpy.node import Node
 
 from .. import auth
 from ..envs import FAULT_FITNESS, EvalResult, EvalSettings, HeldOutJob, TaskEvaluator
@@ -30,7 +29,7 @@ from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
 from . import common
 from .claims import RunBinding
-from .common import Health, Interrupted, declare_settings, run_node
+from .common import Health, Interrupted, SuiteNode, declare_settings, run_node
 
 msg_types, _ = import_messages()
 
@@ -57,7 +56,7 @@ class LeaseInProgress:
         return self.params[len(self.results)]
 
 
-class EvaluatorNode(Node):
+class EvaluatorNode(SuiteNode):
     def __init__(self) -> None:
         evaluator_id = evaluator_id_argument() or f"{socket.gethostname()}-{os.getpid()}"
         super().__init__(f"evaluator_{names.slug(evaluator_id)}")

@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, String
 
 from .. import auth
@@ -29,13 +28,13 @@ from ..scheduler import Scheduler
 from ..settings import NODE_SETTINGS, SPECS
 from ..transport import messages, names, qos
 from .claims import WAY_OUT, NamespaceClaim, given_parameters, refusal
-from .common import Health, declare_settings, run_node
+from .common import Health, SuiteNode, declare_settings, run_node
 from .rmp_image import RmpImage
 
 msg_types, _ = messages.import_messages()
 
 
-class EvolverNode(Node):
+class EvolverNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__("evolver")
         self.settings = declare_settings(self, "evolver", on_change=self.on_settings)

@@ -13,7 +13,6 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, String
 
 from .. import auth
@@ -27,7 +26,7 @@ from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
 from ..transport.names import find_task, task_slug
 from .claims import ClaimListener
-from .common import Health, declare_settings, run_node
+from .common import Health, SuiteNode, declare_settings, run_node
 from .rmp_image import RmpImage
 
 msg_types, srv_types = import_messages()
@@ -36,7 +35,7 @@ MAX_TASKS = 1000
 """Bound on a task list (a forged one cannot exhaust memory; the architecture's: core.tasks.mlp_shape_problem)."""
 
 
-class PolicyServerNode(Node):
+class PolicyServerNode(SuiteNode):
     def work_in_hand(self) -> bool:
         """Nothing a stop could lose: a signal ends this node cleanly (exit 0)."""
         return False
