@@ -1,10 +1,15 @@
 """What a run asks to be evaluated, for the runner and the evolver node alike: a generation's individuals (training
-goals) and, on the run's cadence, the best policy of every task on held-out goals (Metaworld's own protocol)."""
+goals) and, on the run's cadence, the best policy of every task on held-out goals (Metaworld's own protocol).
+
+After a generation completes, both follow one sequence: :func:`held_out_due` gives the held-out jobs due (none,
+mostly); whoever evaluates them (the runner's pool at once, the evolver's evaluators over leases) hands the results
+to :func:`add_held_out`, which puts them into the generation's record; then the record goes into the run
+directory (:meth:`amfea_ros.rundir.RunDirectory.record`)."""
 
 from __future__ import annotations
 
 from .core import AMFEA
-from .envs.held_out import HeldOutJob
+from .envs.held_out import HeldOutJob, HeldOutResult, summarize
 from .envs.metaworld_env import episode_seeds
 from .envs.pool import EvalJob
 from .settings import Settings
@@ -35,6 +40,18 @@ def held_out_episodes(settings: Settings, generation: int, done: bool) -> int:
     if ev.held_out_every and generation % ev.held_out_every == 0 and ev.held_out_episodes:
         return min(ev.held_out_subset_episodes, ev.held_out_episodes)
     return 0
+
+
+def held_out_due(engine: AMFEA, settings: Settings, record: dict) -> list[HeldOutJob]:
+    """The held-out jobs due after the generation of ``record`` (empty when none is due)."""
+    episodes = held_out_episodes(settings, record["generation"], engine.done)
+    return held_out_jobs(engine, settings, episodes) if episodes else []
+
+
+def add_held_out(record: dict, engine: AMFEA, results: dict[int, HeldOutResult], seconds: float) -> None:
+    """A held-out evaluation's results (by task index) and its duration, into the generation's record."""
+    record.update(summarize(engine.task_names, results))
+    record["held_out_time"] = seconds
 
 
 def held_out_jobs(engine: AMFEA, settings: Settings, episodes: int) -> list[HeldOutJob]:

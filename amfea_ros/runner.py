@@ -15,8 +15,7 @@ import time
 import numpy as np
 
 from .envs import EvalSettings, EvaluatorPool
-from .envs.held_out import summarize
-from .jobs import held_out_episodes, held_out_jobs, jobs_for
+from .jobs import add_held_out, held_out_due, jobs_for
 from .rundir import RunDirectory, RunDirError, claim
 from .settings import RUN_SECTIONS, Settings, add_arguments, parse
 
@@ -67,12 +66,11 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
             t3 = time.perf_counter()
             for record in records:
                 record.update(train_time=(t1 - t0) + (t3 - t2), eval_time=t2 - t1, faults=faults)
-                held_out = held_out_episodes(settings, record["generation"], engine.done)
+                held_out = held_out_due(engine, settings, record)
                 if held_out:
                     t4 = time.perf_counter()
-                    record.update(summarize(engine.task_names, dict(pool.imap(held_out_jobs(engine, settings,
-                                                                                          held_out)))))
-                    record["held_out_time"] = time.perf_counter() - t4
+                    results = dict(pool.imap(held_out))
+                    add_held_out(record, engine, results, time.perf_counter() - t4)
                 record["wall_time"] = time.perf_counter() - start
                 rundir.record(engine, record)
                 if progress is not None:

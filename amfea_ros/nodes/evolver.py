@@ -18,8 +18,7 @@ import numpy as np
 from std_msgs.msg import Float32MultiArray, String
 
 from .. import auth
-from ..envs.held_out import summarize
-from ..jobs import held_out_episodes, held_out_jobs, training_seeds
+from ..jobs import add_held_out, held_out_due, training_seeds
 from ..locks import Locked, namespace_lock
 from ..ownership import Claim
 from ..rundir import READY, RunDirectory, new_run_id, peek_identity, recorded_settings
@@ -199,8 +198,7 @@ class EvolverNode(SuiteNode):
         sched = self.scheduler
         if self.waiting is not None and sched.held_out_done:
             record, started = self.waiting
-            record.update(summarize(self.engine.task_names, sched.held_out_results),
-                          held_out_time=time.perf_counter() - started)
+            add_held_out(record, self.engine, sched.held_out_results, time.perf_counter() - started)
             self.log_record(record)
             self.waiting = None
         if self.engine.done and self.waiting is None:
@@ -229,9 +227,9 @@ class EvolverNode(SuiteNode):
                       eval_time=time.perf_counter() - self.generation_started - tell_time, evaluators=evaluators,
                       reassigned=c.reassigned, rejected=self.health.rejected,
                       evaluations_by_evaluator=dict(c.by_evaluator))
-        episodes = held_out_episodes(self.settings, record["generation"], self.engine.done)
-        if episodes:  # Metaworld's evaluation of the best policies, by the evaluators, before anything else
-            self.scheduler.queue_held_out(held_out_jobs(self.engine, self.settings, episodes))
+        held_out = held_out_due(self.engine, self.settings, record)
+        if held_out:  # Metaworld's evaluation of the best policies, by the evaluators, before anything else
+            self.scheduler.queue_held_out(held_out)
             self.waiting = (record, time.perf_counter())
             return
         self.log_record(record)
