@@ -10,6 +10,9 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
+"""The repository root, where ``python -m benchmarks.<name>`` runs (the benchmarks' own child processes too)."""
+
 
 def median(values: Sequence[float]) -> float:
     return float(statistics.median(values))

@@ -8,24 +8,21 @@ both see the same machine load; each cell is the median over repeats, in millise
 amortised over S). The MuJoCo floor (``mj_step`` with the env's frame skip plus one ``mj_forward``,
 which stock performs each step) is printed beside them.
 
-    python benchmarks/env_step.py --json docs/results/bench_env_step_mt10.json                 # 5 repeats
-    python benchmarks/env_step.py --tasks MT50 --repeats 3 --json docs/results/bench_env_step_mt50.json
+    python -m benchmarks.env_step --json docs/results/bench_env_step_mt10.json                 # 5 repeats
+    python -m benchmarks.env_step --tasks MT50 --repeats 3 --json docs/results/bench_env_step_mt50.json
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, median, table, timed, write_json  # noqa: E402
+from amfea_ros.core import UnifiedSpace, architecture, resolve_tasks
+from amfea_ros.envs import EvalSettings, TaskEvaluator
+from amfea_ros.policy.mlp import MLPPolicy
 
-from amfea_ros.core import UnifiedSpace, architecture, resolve_tasks  # noqa: E402
-from amfea_ros.envs import EvalSettings, TaskEvaluator  # noqa: E402
-from amfea_ros.policy.mlp import MLPPolicy  # noqa: E402
+from .common import machine, median, table, timed, write_json
 
 
 def record_actions(env, policy, steps: int) -> list[np.ndarray]:

@@ -8,26 +8,23 @@ sum_k P_k * E * S * t_step(k) / cores. Two budgets are printed: the default one 
 paper's (E = 300 episodes of S = 200 steps, Table II/VII), with the paper's Table VII beside (train 4.2 s /
 eval 216.9 s for MT10 = 1.9 %, 19.5 / 1036.3 s for MT50).
 
-    python benchmarks/evolver_overhead.py --json docs/results/bench_evolver_overhead.json   # MT10, MT50
+    python -m benchmarks.evolver_overhead --json docs/results/bench_evolver_overhead.json   # MT10, MT50
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, median, table, timed, write_json  # noqa: E402
+from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace, architecture, resolve_tasks
+from amfea_ros.envs import EvalSettings, TaskEvaluator
+from amfea_ros.envs.rollout import run_episode
+from amfea_ros.policy.mlp import MLPPolicy
 
-from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace, architecture, resolve_tasks  # noqa: E402
-from amfea_ros.envs import EvalSettings, TaskEvaluator  # noqa: E402
-from amfea_ros.envs.rollout import run_episode  # noqa: E402
-from amfea_ros.policy.mlp import MLPPolicy  # noqa: E402
+from .common import machine, median, table, timed, write_json
 
 PAPER = {"MT10": (4.2, 216.9), "MT50": (19.5, 1036.3)}
 BUDGETS = {"default (E=1, S=150)": (1, 150), "paper (E=300, S=200)": (300, 200)}

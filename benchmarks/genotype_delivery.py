@@ -11,8 +11,8 @@ Bytes are counted where they arrive (the parameters of every message each subscr
 message built to the last one received by the last subscriber (one clock: same host), including the array ->
 message conversion.
 
-    python benchmarks/genotype_delivery.py                     # N = 1, 2, 4; 5 rounds each; default transports
-    python benchmarks/genotype_delivery.py --shm               # also with the package's large SHM profile
+    python -m benchmarks.genotype_delivery                     # N = 1, 2, 4; 5 rounds each; default transports
+    python -m benchmarks.genotype_delivery --shm               # also with the package's large SHM profile
 """
 
 from __future__ import annotations
@@ -27,14 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent))
-from common import machine, median, table, write_json  # noqa: E402
+from amfea_ros.core import MT10, architecture
+from amfea_ros.policy.mlp import param_count
+from amfea_ros.processes import Children, ros_environment
 
-from amfea_ros.core import MT10, architecture  # noqa: E402
-from amfea_ros.policy.mlp import param_count  # noqa: E402
-from amfea_ros.processes import Children, ros_environment  # noqa: E402
+from .common import ROOT, machine, median, table, write_json
 
 LEASE = 8
 
@@ -151,14 +148,14 @@ def run_config(shm: bool, shared: bool, subscribers: int, rounds: int, pop_per_t
     env = ros_environment(domain, "LOCALHOST", tmp / "ros_log", shm=shm)
     name = f"{'shm' if shm else 'default'}_{'shared' if shared else 'own'}_{subscribers}"
     kids = Children(env, tmp / f"logs_{name}")
-    me = [sys.executable, str(Path(__file__).resolve())] + (["--shared"] if shared else [])
+    me = [sys.executable, "-m", "benchmarks.genotype_delivery"] + (["--shared"] if shared else [])
     result = tmp / f"result_{name}.json"
     try:
         for i in range(subscribers):
-            kids.start(f"subscriber_{i}", me + ["--role", "subscriber", "--index", str(i)])
+            kids.start(f"subscriber_{i}", me + ["--role", "subscriber", "--index", str(i)], cwd=ROOT)
         pub = kids.start("publisher", me + ["--role", "publisher", "--subscribers", str(subscribers), "--rounds",
                                             str(rounds), "--pop-per-task", str(pop_per_task), "--result",
-                                            str(result)])
+                                            str(result)], cwd=ROOT)
         pub.wait(timeout=600)
         if pub.returncode != 0 or not result.exists():
             raise SystemExit(f"publisher failed:\n{kids.log('publisher')[-3000:]}")

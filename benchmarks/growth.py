@@ -6,7 +6,7 @@ the envs, is left out). If cost is linear in K * P_k * S, the MT50 / MT10 ratio 
 process (rclpy and the interface types imported, as in the evaluator node) builds and runs every env of the suite;
 its resident set size is read from /proc after each suite.
 
-    python benchmarks/growth.py --json docs/results/bench_growth.json   # P_k = 4, S = 100, 4 generations, 2 workers
+    python -m benchmarks.growth --json docs/results/bench_growth.json   # P_k = 4, S = 100, 4 generations, 2 workers
 """
 
 from __future__ import annotations
@@ -20,12 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent))
-from common import machine, median, table, write_json  # noqa: E402
+from amfea_ros.runlog import read_records
 
-from amfea_ros.runlog import read_records  # noqa: E402
+from .common import ROOT, machine, median, table, write_json
 
 
 def rss_mb() -> float:
@@ -87,8 +84,8 @@ def main(argv: list[str] | None = None) -> int:
             per_unit[suite] = ev / units
             rows.append((suite, k, k * a.pop_per_task, ev, tr, ev / units * 1e6))
             print(f"{suite}: eval {ev:.2f} s, train {tr:.3f} s per generation", flush=True)
-    probe = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--role", "memory"], check=True,
-                           capture_output=True, text=True)
+    probe = subprocess.run([sys.executable, "-m", "benchmarks.growth", "--role", "memory"], check=True,
+                           capture_output=True, text=True, cwd=ROOT)
     mem = json.loads(probe.stdout.strip().splitlines()[-1])
     print()
     print(f"machine: {machine()}; P_k={a.pop_per_task}, S={a.steps}, E=1, {a.workers} workers, "

@@ -7,28 +7,23 @@ evaluators (2 a second) over the generation. Its evaluation is measured here too
 episodes (S steps, E = 1) on the fast env. Both as CPU seconds (the MACs run in the evolver and the evaluators,
 beside the episodes); at Table II's E = 300, S = 200 the evaluation is 400 times that of E = 1, S = 150.
 
-    python benchmarks/mac_cost.py --json docs/results/bench_mac_cost.json
+    python -m benchmarks.mac_cost --json docs/results/bench_mac_cost.json
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent))
-from common import median, table, write_json  # noqa: E402
+from amfea_ros import auth
+from amfea_ros.core.tasks import MT10, architecture
+from amfea_ros.policy.mlp import param_count
+from amfea_ros.transport.convert import to_field
+from amfea_ros.transport.messages import import_messages
 
-from amfea_ros import auth  # noqa: E402
-from amfea_ros.core.tasks import MT10, architecture  # noqa: E402
-from amfea_ros.policy.mlp import param_count  # noqa: E402
-from amfea_ros.transport.convert import to_field  # noqa: E402
-from amfea_ros.transport.messages import import_messages  # noqa: E402
+from .common import median, table, write_json
 
 msgs, _ = import_messages()
 
@@ -147,7 +142,7 @@ def main(argv=None) -> int:
         "reject_forged_reply_ms": median(reject_reply) * 1e3, "reject_forged_heartbeat_ms": median(reject_beat) * 1e3,
         "reject_forged_lease_ms": median(reject_lease) * 1e3,
         "lease_megabytes": len(leases[0].parameters) * 4 / 1e6,
-        "command": "python benchmarks/mac_cost.py --json docs/results/bench_mac_cost.json"})
+        "command": "python -m benchmarks.mac_cost --json docs/results/bench_mac_cost.json"})
     return 0
 
 

@@ -1,7 +1,7 @@
 """The paper's evaluation budget through the ROS suite: evaluations far longer than every timeout, and a stop in the
 middle of one.
 
-    python benchmarks/paper_budget.py            # both parts; writes docs/results/bench_paper_budget.json
+    python -m benchmarks.paper_budget            # both parts; writes docs/results/bench_paper_budget.json
 
 1. Runs ``bringup.py --tasks reach-v3,push-v3 --goals random --episodes 300 --steps 200 --pop-per-task 2
    --generations 1`` (one individual = 60,000 env steps, far longer than ``evaluator_timeout_s`` = 5 s) to the end
@@ -24,13 +24,9 @@ import tempfile
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(ROOT))
-from common import machine  # noqa: E402
+from amfea_ros.processes import ros_environment
 
-from amfea_ros.processes import ros_environment  # noqa: E402
+from .common import ROOT, machine
 
 COMMAND = ["--tasks", "reach-v3,push-v3", "--goals", "random", "--episodes", "300", "--steps", "200",
            "--pop-per-task", "2", "--generations", "1"]

@@ -6,7 +6,7 @@ on /amfea/policy/reach_v3/observation and waits for the action on .../action bef
 sample is one full round trip through two DDS hops and the policy MLP. The same is then done through
 /amfea/get_action.
 
-    python benchmarks/policy_latency.py --json docs/results/bench_policy_latency.json   # 2000 round trips, 500 calls
+    python -m benchmarks.policy_latency --json docs/results/bench_policy_latency.json   # 2000 round trips, 500 calls
 """
 
 from __future__ import annotations
@@ -20,12 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent))
-from common import machine, table, write_json  # noqa: E402
+from amfea_ros.processes import Children, ros_environment
 
-from amfea_ros.processes import Children, ros_environment  # noqa: E402
+from .common import ROOT, machine, table, write_json
 
 TASK = "reach-v3"
 
@@ -114,8 +111,9 @@ def main(argv: list[str] | None = None) -> int:
         result = Path(tmp) / "latency.json"
         try:
             kids.start("policy_server", [sys.executable, "-m", "amfea_ros.nodes.policy_server"])
-            c = kids.start("client", [sys.executable, str(Path(__file__).resolve()), "--role", "client",
-                                      "--samples", str(a.samples), "--calls", str(a.calls), "--result", str(result)])
+            c = kids.start("client", [sys.executable, "-m", "benchmarks.policy_latency", "--role", "client",
+                                      "--samples", str(a.samples), "--calls", str(a.calls), "--result", str(result)],
+                           cwd=ROOT)
             c.wait(timeout=600)
             if c.returncode != 0:
                 raise SystemExit(f"client failed:\n{kids.log('client')[-3000:]}")

@@ -1,7 +1,7 @@
 """Where an env step goes: cProfile of stock and fast Metaworld envs over the same episodes, top functions by own time.
 
-    python benchmarks/profile_step.py                  # MT10, stock then fast
-    python benchmarks/profile_step.py --tasks push-v3,reach-v3 --top 15
+    python -m benchmarks.profile_step                  # MT10, stock then fast
+    python -m benchmarks.profile_step --tasks push-v3,reach-v3 --top 15
 """
 
 from __future__ import annotations
@@ -9,14 +9,11 @@ from __future__ import annotations
 import argparse
 import cProfile
 import pstats
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from amfea_ros.core import resolve_tasks  # noqa: E402
-from amfea_ros.envs import EvalSettings, TaskEvaluator  # noqa: E402
+from amfea_ros.core import resolve_tasks
+from amfea_ros.envs import EvalSettings, TaskEvaluator
 
 
 def main(argv: list[str] | None = None) -> int:

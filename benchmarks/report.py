@@ -1,7 +1,7 @@
 """The tables of docs/performance.md that come from committed benchmark results (docs/results/bench_*.json).
 
-    python benchmarks/report.py          # rewrite the generated blocks of docs/performance.md
-    python benchmarks/report.py --check  # exit 1 if a block differs from what the JSON files give
+    python -m benchmarks.report          # rewrite the generated blocks of docs/performance.md
+    python -m benchmarks.report --check  # exit 1 if a block differs from what the JSON files give
 
 A block is ``<!-- bench:<name> -->`` ... ``<!-- /bench -->``; ``<name>`` is a JSON file's name without ``bench_``.
 """

@@ -2,7 +2,7 @@
 node (goals drawn as Metaworld draws them, 500-step episodes ending at success) against Metaworld's own evaluation of
 the same policy, side by side, with a two-proportion z.
 
-    python benchmarks/served_success.py RUN_DIR --task reach-v3 --episodes 40 \
+    python -m benchmarks.served_success RUN_DIR --task reach-v3 --episodes 40 \
         --json docs/results/bench_served_success.json
 
 The policy is the run's best of ``--task``; the action episodes run through ``bringup.py --serve RUN_DIR --arm TASK``
@@ -23,15 +23,10 @@ import tempfile
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent))
-from common import write_json  # noqa: E402
+from amfea_ros.processes import Children, ros_environment
+from amfea_ros.transport.names import find_task
 
-from amfea_ros.processes import Children, ros_environment  # noqa: E402
-from amfea_ros.transport.names import find_task  # noqa: E402
-
-ROOT = HERE.parent
+from .common import ROOT, write_json
 
 
 def action_episodes(run: str, task: str, episodes: int, domain: int, timeout_s: float) -> list[dict]:
@@ -110,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     write_json(a.json, {"run": a.run, "task": a.task, "episodes": a.episodes, "served_success": served,
                         "metaworld_success": metaworld, "z": z, "within_noise": abs(z) < 1.96,
                         "action_episodes": results,
-                        "command": f"python benchmarks/served_success.py {a.run} --task {a.task} --episodes "
+                        "command": f"python -m benchmarks.served_success {a.run} --task {a.task} --episodes "
                                    f"{a.episodes}"})
     return 0
 

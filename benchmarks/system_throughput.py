@@ -6,7 +6,7 @@ side is ``python -m amfea_ros.runner --workers N`` (the engine and N pool proces
 generation is env_steps / eval_time from each run log (eval_time: from the generation's first lease or job to its
 last result); generation 0, which builds the envs, is left out. Runs alternate, so both see the same machine load.
 
-    python benchmarks/system_throughput.py            # MT10, P_k=10, S=150, 8 generations, 2 evaluators, 2 repeats
+    python -m benchmarks.system_throughput            # MT10, P_k=10, S=150, 8 generations, 2 evaluators, 2 repeats
 """
 
 from __future__ import annotations
@@ -20,13 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(ROOT))
-from common import machine, median, table, write_json  # noqa: E402
+from amfea_ros.runlog import read_records
 
-from amfea_ros.runlog import read_records  # noqa: E402
+from .common import ROOT, machine, median, table, write_json
 
 
 def common_args(a, out: Path) -> list[str]:

@@ -30,15 +30,13 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from amfea_ros import auth  # noqa: E402
-from amfea_ros.locks import Locked, child_environment, namespace_lock  # noqa: E402
-from amfea_ros.policyfile import PolicyFileError, load_policies  # noqa: E402
-from amfea_ros.processes import Children, ros_environment  # noqa: E402
-from amfea_ros.rundir import READY, RunDirError, claim, discard_new_folder, peek_identity, write_json  # noqa: E402
-from amfea_ros.runlog import read_records  # noqa: E402
-from amfea_ros.settings import (  # noqa: E402
+from amfea_ros import auth
+from amfea_ros.locks import Locked, child_environment, namespace_lock
+from amfea_ros.policyfile import PolicyFileError, load_policies
+from amfea_ros.processes import Children, ros_environment
+from amfea_ros.rundir import READY, RunDirError, claim, discard_new_folder, peek_identity, write_json
+from amfea_ros.runlog import read_records
+from amfea_ros.settings import (
     NODE_SETTINGS,
     PACKAGE_YAML,
     RUN_SECTIONS,
@@ -46,9 +44,9 @@ from amfea_ros.settings import (  # noqa: E402
     parse,
     yaml_value,
 )
-from amfea_ros.tools import build_interfaces  # noqa: E402
-from amfea_ros.transport.messages import BUILD_HINT, available  # noqa: E402
-from amfea_ros.transport.names import DEFAULT_DOMAIN_ID, POLICY, find_task, task_slug  # noqa: E402
+from amfea_ros.tools import build_interfaces
+from amfea_ros.transport.messages import BUILD_HINT, available
+from amfea_ros.transport.names import DEFAULT_DOMAIN_ID, POLICY, find_task, task_slug
 
 
 def parse_args(argv):

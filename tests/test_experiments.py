@@ -81,7 +81,7 @@ def test_performance_tables_are_generated_from_the_committed_benchmark_results()
     text = (root / "docs" / "performance.md").read_text()
     names = [m.group("name") for m in report.BLOCK.finditer(text)]
     assert sorted(names) == sorted([*report.RENDER, "summary"]), "every benchmark has its generated block"
-    assert report.regenerate(text) == text, "run: python benchmarks/report.py"
+    assert report.regenerate(text) == text, "run: python -m benchmarks.report"
     outside = report.BLOCK.sub("", text)
     assert not [line for line in outside.splitlines() if line.startswith("|")], "a table outside a generated block"
 

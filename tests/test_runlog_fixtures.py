@@ -6,16 +6,24 @@ are still the recordings made before the reorganisation (the old operator surviv
 The cases recorded with the tanh network, genes near the box centre and the symmetric RMP update pin those settings
 and still reproduce under the authors' defaults; ``mt10_defaults_*`` and ``engine_*_defaults`` record the defaults."""
 
+import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
-sys.path.insert(0, str(FIXTURES))
 
-import record_runlogs as rec  # noqa: E402
+
+def _recorder():
+    """tests/fixtures/record_runlogs.py, loaded from its file (a script, not a module on the path)."""
+    spec = importlib.util.spec_from_file_location("record_runlogs", FIXTURES / "record_runlogs.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+rec = _recorder()
 
 
 def expected(name: str):

@@ -1,9 +1,9 @@
 """Fast stepping for Metaworld 3.1.1: the stock task classes with their hot Python replaced.
 
-Profiling ``env.step`` (``benchmarks/profile_step.py``) shows MuJoCo's ``mj_step`` at 11–28 % of the time; the rest is
-Python around it. Each replacement below computes the same floating-point operations in the same order as the stock
-code it replaces, so observations, rewards and success are bit-identical (``tests/test_fast_env.py`` checks all 50
-tasks):
+Profiling ``env.step`` (``python -m benchmarks.profile_step``) shows MuJoCo's ``mj_step`` at 11–28 % of the time;
+the rest is Python around it. Each replacement below computes the same floating-point operations in the same order as
+the stock code it replaces, so observations, rewards and success are bit-identical (``tests/test_fast_env.py`` checks
+all 50 tasks):
 
 - ``touching_object``: the per-contact Python loops over ``data.contact`` become array masks over its columns; the
   contact forces are still summed one by one in contact order.

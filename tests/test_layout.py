@@ -1,0 +1,46 @@
+"""The project's layout holds without path edits: amfea_ros is installed (editable) in the environment, the benchmarks
+run as ``python -m benchmarks.<name>`` from the repository root, scripts and tests import what they need as installed
+modules or load it from its file. And the line the evolver prints when it is ready has one source,
+``amfea_ros.rundir.READY``, which tests and scripts import instead of spelling it.
+
+The searched texts are built from pieces so that this file does not contain them itself."""
+
+import re
+from pathlib import Path
+
+from amfea_ros.rundir import READY
+
+ROOT = Path(__file__).resolve().parents[1]
+FOLDERS = ("amfea_ros", "launch_scripts", "benchmarks", "tests")
+SYS_PATH = re.compile(re.escape("sys" + ".path") + r"\s*(\.\s*(insert|append|extend)\b|\[|\+=)")
+READY_TEXT = "evolver" + " ready"
+READY_HOME = "amfea_ros/rundir.py"
+
+
+def python_files() -> dict[str, str]:
+    files = {}
+    for folder in FOLDERS:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            if "__pycache__" not in path.parts:
+                files[path.relative_to(ROOT).as_posix()] = path.read_text(encoding="utf-8")
+    return files
+
+
+def test_the_project_files_are_found():
+    files = python_files()
+    assert {"amfea_ros/rundir.py", "launch_scripts/bringup.py", "benchmarks/report.py",
+            "tests/test_layout.py"} <= set(files)
+
+
+def test_no_file_edits_the_import_path():
+    hits = [f"{name}:{number}: {line.strip()}" for name, text in python_files().items()
+            for number, line in enumerate(text.splitlines(), 1) if SYS_PATH.search(line)]
+    assert not hits, ("the import path is edited (amfea_ros is installed; run benchmarks with python -m; load a "
+                      "script from its file with importlib):\n" + "\n".join(hits))
+
+
+def test_the_ready_line_is_spelled_only_in_rundir():
+    files = python_files()
+    assert READY_TEXT in files[READY_HOME] and READY == READY_TEXT, "the ready line moved: update this test"
+    spelled = [name for name, text in files.items() if name != READY_HOME and READY_TEXT in text]
+    assert not spelled, f"import amfea_ros.rundir.READY instead of spelling the ready line: {spelled}"
