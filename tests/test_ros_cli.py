@@ -99,9 +99,20 @@ def test_documented_commands_names_and_a_second_run_on_the_same_domain(tmp_path)
     finally:
         procs.stop_all()
         stop_daemon(env)
-    for run in ("first", "third"):  # neither run took the other's evaluators or results
+    # Neither run took the other's evaluators or results: each run's work was done by its own two evaluators only
+    # (the two sets disjoint), no result was rejected, and once both of a run's evaluators had joined (the second
+    # may join a generation or two after the first on a loaded machine) the run kept exactly those two.
+    done_by = {}
+    for run in ("first", "third"):
         records = [json.loads(line) for line in (tmp_path / run / "run_log.jsonl").read_text().splitlines()]
-        assert all(r["evaluators"] == 2 and not r.get("rejected") for r in records[1:]), (run, records[-1])
+        assert not any(r.get("rejected") for r in records), (run, records[-1])
+        joined = next((i for i, r in enumerate(records) if r["evaluators"] == 2), len(records))
+        assert all(r["evaluators"] <= 2 for r in records) and all(r["evaluators"] == 2 for r in records[joined:]), \
+            (run, [r["evaluators"] for r in records])
+        done_by[run] = set(records[-1]["evaluations_by_evaluator"])
+        assert 1 <= len(done_by[run]) <= 2, (run, done_by[run])
+    assert len(done_by["first"]) == 2, done_by  # the long run had both of its evaluators at work
+    assert not done_by["first"] & done_by["third"], done_by
 
 
 def test_ros2_run_starts_a_node_by_package_and_a_stop_of_an_idle_one_is_clean(tmp_path):
