@@ -66,7 +66,8 @@ def new_engine(settings: Settings) -> AMFEA:
     if settings.space.obs_norm == "rollout":
         from .envs.normaliser import rollout_normaliser
 
-        normalisers = [rollout_normaliser(t, settings.evaluation.steps, settings.run.seed) for t in tasks]
+        by_name = {t: rollout_normaliser(t, settings.evaluation.steps, settings.run.seed) for t in set(tasks)}
+        normalisers = [by_name[t] for t in tasks]  # twins share a task's ranges: measured once
     space = UnifiedSpace([architecture(t) for t in tasks], shared_layers=settings.space.shared_layers,
                          input_normalisers=normalisers)
     return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks,

@@ -100,15 +100,15 @@ class UnifiedSpace:
             self.task_slots.append(slots)
         self.dim = offset
         self._gather = [self._task_gene_indices(k) for k in range(self.num_tasks)]
+        if input_normalisers is not None and len(input_normalisers) != self.num_tasks:
+            raise ValueError(f"{len(input_normalisers)} input normalisers for {self.num_tasks} tasks")
         self.input_normalisers = None if input_normalisers is None else [
             self._check_normaliser(k, n) for k, n in enumerate(input_normalisers)]
-        if self.input_normalisers is not None and len(self.input_normalisers) != self.num_tasks:
-            raise ValueError(f"{len(self.input_normalisers)} input normalisers for {self.num_tasks} tasks")
 
     def _check_normaliser(self, task: int, normaliser) -> tuple[np.ndarray, np.ndarray] | None:
         if normaliser is None:
             return None
-        n_in = self.architectures[task][0] if task < self.num_tasks else -1
+        n_in = self.architectures[task][0]
         shift, scale = (np.asarray(v, dtype=np.float64) for v in normaliser)
         if shift.shape != (n_in,) or scale.shape != (n_in,):
             raise ValueError(f"input normaliser of task {task} must be two vectors of {n_in}, got {shift.shape}, "

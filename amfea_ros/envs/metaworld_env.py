@@ -40,12 +40,7 @@ def make_env(task_name: str, *, max_steps: int = 500, fast: bool = True):
 
     if task_name not in ALL_V3_ENVIRONMENTS:
         raise ValueError(f"unknown Metaworld task {task_name!r}")
-    cls = ALL_V3_ENVIRONMENTS[task_name]
-    if fast:
-        from .fast import fast_class
-
-        cls = fast_class(cls)
-    env = cls()
+    env = _task_class(ALL_V3_ENVIRONMENTS[task_name], fast)()
     kwargs = dict(ML1_ARGS_KWARGS[task_name]["kwargs"])
     kwargs.pop("task_id", None)
     env._set_task_inner(**kwargs)
