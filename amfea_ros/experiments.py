@@ -204,10 +204,13 @@ EXPERIMENTS = {
          # bringup's default demo under the authors' network and search (the defaults since the network experiment)
          *(Run(f"fixed_reference{f'_s{s}' if s else ''}", "MT10", seed=s, preset="reference", **FINAL)
            for s in range(5)),
-         # the faithful algorithm (--preset reference) and --preset efficient on MT-10-R, at the laptop budget
+         # the faithful algorithm (--preset reference), the same with the early-success bonus (the levers' best at
+         # the demo budget) and --preset efficient on MT-10-R, at the laptop budget
          Run("reference_s0", "MT10", goals="random", generations=-2, episodes=1, preset="reference"),
+         Run("reference_bonus_s0", "MT10", goals="random", generations=-2, episodes=1, preset="reference",
+             early_success_bonus=10.0),
          *(Run(f"efficient_s{s}", "MT10", goals="random", generations=-2, episodes=1, seed=s, preset="efficient",
-               early_success_bonus=10.0) for s in range(3))),
+               variant="improved", early_success_bonus=10.0) for s in range(3))),
         ("fixed", "random", "random_improved", "random_bonus", "random_improved_bonus", "fixed_reference")),
 }
 """A negative ``generations`` of a run divides the budget's generations by its absolute value."""

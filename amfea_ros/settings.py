@@ -302,6 +302,9 @@ _AUTHORS_NETWORK = {"activation": "relu_linear", "init_weight_scale": 0.0, "sbx_
 """The authors' network and search: ReLU hidden layers, a linear output clipped to the action box, initial genes
 uniform over this project's gene box, their SBX and their directional RMP update."""
 
+_TANH_NETWORK = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"}
+"""The tanh network with initial genes near the box centre (± 0.1) and the symmetric RMP update."""
+
 PRESETS: dict[str, dict[str, Any]] = {
     "demo": {},
     "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
@@ -309,9 +312,10 @@ PRESETS: dict[str, dict[str, Any]] = {
                   "early_success_bonus_form": "per_step", "reevaluate_survivors": True, "obs_norm": "none"},
     "authors": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.75,
                 "early_success_bonus_form": "authors", "reevaluate_survivors": False, "obs_norm": "none"},
-    "efficient": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 10.0,
-                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True, "obs_norm": "none"},
-    "tanh": {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"},
+    "efficient": {**_TANH_NETWORK, "sbx_variant": "authors", "variant": "improved", "mutation_prob": 0.0,
+                  "early_success_bonus": 10.0, "early_success_bonus_form": "per_step", "reevaluate_survivors": True,
+                  "obs_norm": "none"},
+    "tanh": _TANH_NETWORK,
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
 is Table II's budget (P_k 60, maxGen 1000, E 300; S 200 from the authors' code); ``reference`` is the paper's
@@ -319,9 +323,10 @@ algorithm with the authors' network and search, which the defaults follow, at th
 depends on pinned, so that it runs the same whatever the defaults; ``authors`` is ``reference`` with the authors'
 code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the env's
 target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists the
-differences it cannot reproduce); ``efficient`` is the best configuration the ``levers`` experiment measured at the
-demo budget: ``reference`` with episodes that end at the first success and earn 10 per step not run (the levers'
-table in docs/results.md says by how much, and which levers lost); ``tanh`` is the tanh network with genes near the
+differences it cannot reproduce); ``efficient`` is the best configuration measured at the laptop budget (MT-10-R,
+the ``generalization`` experiment): the tanh network and search with the improved variant, and episodes that end
+at the first success and earn 10 per step not run (the early-success bonus, the ``levers`` experiment's best at the
+demo budget; docs/results.md and docs/algorithm.md say lever by lever what each gave); ``tanh`` is the tanh network with genes near the
 box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment measured against ``reference``
 (docs/results.md)."""
 
