@@ -101,14 +101,16 @@ def _terminate(signum, frame) -> None:
     raise Terminated
 
 
-def main(argv: list[str] | None = None) -> int:
-    settings, args = parse(parser(), argv)
+def run_command(settings: Settings, given: frozenset[str] | None = None) -> int:
+    """:func:`run` as the command line runs it: progress printed, SIGTERM and SIGINT stop the run (checkpointed),
+    the summary printed at the end; returns the exit status (0 done, 2 folder refused, 130 / 143 interrupted, 1 a
+    failed write), with the reason on stderr."""
     previous = signal.signal(signal.SIGTERM, _terminate)
     # Ctrl-C / SIGINT stops the run even where it was started ignoring SIGINT (a background job of a shell without
     # job control: Python then installs no KeyboardInterrupt handler)
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        summary = run(settings, progress=print_progress, given=args.given)
+        summary = run(settings, progress=print_progress, given=given)
     except RunDirError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return 2
@@ -124,6 +126,11 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, previous_int)
     print(json.dumps(summary, indent=1))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    settings, args = parse(parser(), argv)
+    return run_command(settings, args.given)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ import sys
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from . import docblocks
 from .core.config import AMFEAConfig, check_fields, setting
 from .core.tasks import resolve_tasks
 from .policy.mlp import ACTIVATIONS
@@ -326,9 +327,9 @@ target_reward per step left; with randomized goals, survivors keep their fitness
 differences it cannot reproduce); ``efficient`` is the best configuration measured at the laptop budget (MT-10-R,
 the ``generalization`` experiment): the tanh network and search with the improved variant, and episodes that end
 at the first success and earn 10 per step not run (the early-success bonus, the ``levers`` experiment's best at the
-demo budget; docs/results.md and docs/algorithm.md say lever by lever what each gave); ``tanh`` is the tanh network with genes near the
-box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment measured against ``reference``
-(docs/results.md)."""
+demo budget; docs/results.md and docs/algorithm.md say lever by lever what each gave); ``tanh`` is the tanh
+network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
+measured against ``reference`` (docs/results.md)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = RUN_SECTIONS,
@@ -418,15 +419,15 @@ def markdown_table() -> str:
 
 def write_generated(root: str) -> list[str]:
     """Rewrite the generated files under the repository ``root``: the parameter file and the tables of
-    docs/ros_api.md (between its ``settings:begin`` / ``settings:end`` markers). Returns the paths written."""
+    docs/ros_api.md (its ``<!-- settings:parameters -->`` block, :mod:`amfea_ros.docblocks`). Returns the paths
+    written."""
     docs = os.path.join(root, "docs", "ros_api.md")
     with open(PACKAGE_YAML, "w") as f:
         f.write(yaml_text())
-    text = open(docs).read()
-    head, rest = text.split("<!-- settings:begin -->\n", 1)
-    tail = rest.split("<!-- settings:end -->", 1)[1]
+    with open(docs) as f:
+        text = f.read()
     with open(docs, "w") as f:
-        f.write(f"{head}<!-- settings:begin -->\n{markdown_table()}<!-- settings:end -->{tail}")
+        f.write(docblocks.rewrite(text, "settings", lambda _: markdown_table()))
     return [PACKAGE_YAML, docs]
 
 

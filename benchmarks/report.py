@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 from pathlib import Path
+
+from amfea_ros import docblocks
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 DOC = ROOT / "docs" / "performance.md"
-BLOCK = re.compile(r"(<!-- bench:(?P<name>\w+) -->\n)(.*?)(<!-- /bench -->)", re.S)
 
 
 def _table(headers, rows) -> str:
@@ -208,12 +208,10 @@ def load(name: str) -> dict:
 
 
 def regenerate(text: str) -> str:
-    def block(m: re.Match) -> str:
-        name = m.group("name")
-        body = summary(load) if name == "summary" else RENDER[name](load(name))
-        return f"{m.group(1)}{body}\n{m.group(4)}"
+    def block(name: str) -> str:
+        return (summary(load) if name == "summary" else RENDER[name](load(name))) + "\n"
 
-    return BLOCK.sub(block, text)
+    return docblocks.rewrite(text, "bench", block)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from amfea_ros import docblocks
 from amfea_ros.experiments import BUDGETS, EXPERIMENTS, main
 
 
@@ -61,13 +62,13 @@ def test_report_keeps_the_committed_summary_of_a_run_whose_folder_is_gone(tmp_pa
 def test_results_tables_are_generated_from_the_committed_summaries():
     """Every table of docs/results.md sits in a generated block and equals what ``python -m amfea_ros.experiments
     tables --write`` makes from docs/results/*.json."""
-    from amfea_ros.experiments import BLOCK, regenerate
+    from amfea_ros.experiments import regenerate
 
     docs = Path(__file__).resolve().parents[1] / "docs"
     text = (docs / "results.md").read_text()
-    assert len(BLOCK.findall(text)) >= 3
+    assert len(docblocks.arguments(text, "tables")) >= 3
     assert regenerate(text, docs) == text, "run: python -m amfea_ros.experiments tables --write"
-    outside = BLOCK.sub("", text)
+    outside = docblocks.outside(text, "tables")
     assert not [line for line in outside.splitlines() if line.startswith("|")], "a table outside a generated block"
 
 
@@ -79,10 +80,10 @@ def test_performance_tables_are_generated_from_the_committed_benchmark_results()
     report = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(report)
     text = (root / "docs" / "performance.md").read_text()
-    names = [m.group("name") for m in report.BLOCK.finditer(text)]
+    names = docblocks.arguments(text, "bench")
     assert sorted(names) == sorted([*report.RENDER, "summary"]), "every benchmark has its generated block"
     assert report.regenerate(text) == text, "run: python -m benchmarks.report"
-    outside = report.BLOCK.sub("", text)
+    outside = docblocks.outside(text, "bench")
     assert not [line for line in outside.splitlines() if line.startswith("|")], "a table outside a generated block"
 
 
@@ -108,3 +109,72 @@ def test_twin_separation_averages_twin_pairs_against_the_others(tmp_path):
     assert t["crossovers_twin"] == 2 * 8 * 10 and t["crossovers_other"] == 2 * 16 * 10
     assert t["improving_rate_twin"] == pytest.approx(2 * 2 * 2 * 4 / t["crossovers_twin"])
     assert t["improving_rate_other"] == pytest.approx(2 * 2 * 1 / t["crossovers_other"])
+
+
+RECORDED_NULL = {"mutation_prob": 0.0, "early_success_bonus": 0.0}
+"""Settings that older versions recorded as null for what is now 0.0 (1/D mutation; no bonus)."""
+
+
+def test_every_committed_result_is_what_its_run_runs_now():
+    """Rerunning a committed experiment reruns what it reports: for every summary under docs/results, the settings
+    recorded in its run's config.json equal what the catalogue's run resolves to at that budget today (settings the
+    recording predates are not compared)."""
+    from amfea_ros.experiments import settings_of
+    from amfea_ros.experiments.catalogue import EXPERIMENT_SET
+    from amfea_ros.settings import Settings
+
+    results = Path(__file__).resolve().parents[1] / "docs" / "results"
+    compared, differ = 0, []
+    for path in sorted(results.glob("*_*.json")):
+        name, budget = path.stem.rsplit("_", 1)
+        if name.startswith("bench"):
+            continue
+        runs = {r.name: r for r in EXPERIMENTS[name].runs}
+        for run_name, summary in json.loads(path.read_text())["runs"].items():
+            assert run_name in runs, f"{path.name}: {run_name} is not a run of the catalogue"
+            now = Settings.from_flat(settings_of(runs[run_name], BUDGETS[budget], Path("out"), 0)).flat()
+            for section in summary["config"].values():
+                for key, value in section.items() if isinstance(section, dict) else ():
+                    if key in EXPERIMENT_SET or key not in now:
+                        continue
+                    value = RECORDED_NULL.get(key, value) if value is None else value
+                    compared += 1
+                    if now[key] != value:
+                        differ.append(f"{path.name} {run_name}: {key} recorded {value!r}, runs {now[key]!r}")
+    assert compared > 1000 and not differ, "\n".join(differ)
+
+
+def test_a_run_names_only_settings_it_may_give():
+    from amfea_ros.experiments import run
+
+    with pytest.raises(ValueError, match="not settings a run may give"):
+        run("x", tasks="MT10", output_dir="elsewhere")
+    with pytest.raises(ValueError, match="not settings a run may give"):
+        run("x", tasks="MT10", no_such_setting=1)
+    with pytest.raises(ValueError, match="unknown preset"):
+        run("x", tasks="MT10", preset="fastest")
+    with pytest.raises(ValueError):
+        run("x", tasks="MT10", pop_per_task=0)
+
+
+def test_the_documented_worked_example_is_one_entry_that_runs_and_reports(tmp_path, monkeypatch):
+    """docs/architecture.md's example experiment, taken from the doc as written: one entry of the catalogue is
+    enough for `run` to run it, `report` to summarise it and the tables to show it."""
+    import re
+
+    from amfea_ros.experiments import catalogue, markdown_tables
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    section = text.split("## Adding an experiment", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    experiment = eval(code.strip().rstrip(","), vars(catalogue))
+    monkeypatch.setitem(catalogue.EXPERIMENTS, experiment.name, experiment)
+    root, docs = tmp_path / "runs", tmp_path / "docs"
+    assert main(["run", experiment.name, "--budget", "tiny", "--root", str(root), "--docs", str(docs),
+                 "--workers", "0", "--only", "default_s0", "bonus_s0"]) == 0
+    payload = json.loads((docs / "results" / f"{experiment.name}_tiny.json").read_text())
+    assert sorted(payload["runs"]) == ["bonus_s0", "default_s0"]
+    assert payload["runs"]["bonus_s0"]["config"]["evaluation"]["early_success_bonus"] == 10.0
+    assert payload["runs"]["default_s0"]["config"]["evaluation"]["goals"] == "random"
+    table = markdown_tables("tiny", docs, (experiment.name,))
+    assert "| bonus |" in table and "| default |" in table

@@ -48,7 +48,8 @@ def test_table_a1_rows_are_the_papers(paper):
             cells = _row(table, task.removesuffix("-v3"))
         assert (float(cells[2]), float(cells[5])) == (mt10, mt10r), task
     averages = next(line for line in table.splitlines() if line.startswith("Average success rate")).split("\t")
-    assert (float(averages[3]), float(averages[6])) == (PAPER_AVERAGES_A1["MT-10"], PAPER_AVERAGES_A1["MT-10-R"])
+    assert (float(averages[3]), float(averages[6]), float(averages[9])) == (
+        PAPER_AVERAGES_A1["MT-10"], PAPER_AVERAGES_A1["MT-10-R"], PAPER_AVERAGES_A1["MT-50"])
 
 
 def test_tables_iii_vi_vii_are_the_papers(paper):

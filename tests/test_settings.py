@@ -232,11 +232,13 @@ def test_ros2_param_describe_and_set_on_a_running_evolver(tmp_path):
 
 
 def test_docs_parameter_tables_are_the_generated_ones():
+    from amfea_ros import docblocks
     from amfea_ros.settings import markdown_table
 
     text = (ROOT / "docs" / "ros_api.md").read_text()
-    block = text.split("<!-- settings:begin -->\n", 1)[1].split("<!-- settings:end -->", 1)[0]
-    assert block == markdown_table(), "run: python -m amfea_ros.settings markdown, into docs/ros_api.md"
+    assert docblocks.arguments(text, "settings") == ["parameters"]
+    assert docblocks.rewrite(text, "settings", lambda _: markdown_table()) == text, \
+        "run: python -m amfea_ros.settings write"
 
 
 def test_presets_pin_what_they_say():

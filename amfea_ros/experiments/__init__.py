@@ -1,0 +1,46 @@
+"""The research questions of the paper as experiments: a config per (experiment, budget) and one command each.
+
+The package: :mod:`.catalogue` (budgets and experiments: the one place to add one), :mod:`.runs` (running,
+summaries, the docs' tables), :mod:`.stats` (seeds and spreads), :mod:`.analyses` (what a report adds),
+:mod:`.tables` (the renderers), :mod:`.paper` (the paper's numbers), :mod:`.cli`.
+
+    python -m amfea_ros.experiments list
+    python -m amfea_ros.experiments run rq4 --budget smoke            # runs, then writes tables and figures
+    python -m amfea_ros.experiments report rq4 --budget smoke         # tables and figures again from finished runs
+
+Runs go through the runner's library call (:func:`amfea_ros.runner.run_command`: the engine, the evaluation code
+and the worker pool the evaluator nodes use) into ``runs/experiments/<experiment>/<budget>/<run>/``; a run already
+complete there is not run again, an interrupted one resumes from its checkpoint. ``report`` writes the small
+summaries (CSV/JSON) into ``docs/results/`` and the figures into ``docs/figures/<experiment>_<budget>/``;
+docs/results.md quotes them.
+
+Budgets (P_k individuals per task, generations, S steps, E episodes):
+
+- ``tiny`` — seconds: what the test suite runs of the ladder;
+- ``smoke`` — minutes on 2 cores: P_k 10, 30 generations, S 150, E 1 (3 with random goals);
+- ``laptop`` — the ≤ 2-hour run: P_k 30, 300 generations, S 200, E 1 (about 30 min per run on 2 cores);
+- ``paper`` — Table II: P_k 60, 1000 generations (600 for RQ1), E 300; S 200 from the authors' code — for a cluster.
+"""
+
+from .catalogue import BUDGETS, EXPERIMENTS, Budget, Experiment, Run, run
+from .paper import (
+    AUTHORS_RESULTS_MT10R,
+    PAPER_AVERAGES_A1,
+    PAPER_TABLE_A1,
+    PAPER_TABLE_III,
+    PAPER_TABLE_VI,
+    PAPER_TABLE_VII,
+)
+from .runs import execute, markdown_tables, regenerate, report, run_dir, settings_of
+from .stats import twin_separation
+
+__all__ = ["AUTHORS_RESULTS_MT10R", "BUDGETS", "EXPERIMENTS", "PAPER_AVERAGES_A1", "PAPER_TABLE_A1",
+           "PAPER_TABLE_III", "PAPER_TABLE_VI", "PAPER_TABLE_VII", "Budget", "Experiment", "Run", "execute", "main",
+           "markdown_tables", "regenerate", "report", "run", "run_dir", "settings_of", "twin_separation"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line (:mod:`.cli`)."""
+    from .cli import main as cli_main
+
+    return cli_main(argv)

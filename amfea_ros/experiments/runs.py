@@ -1,0 +1,168 @@
+"""Running an experiment's runs through the runner, summarising them, and the docs they feed.
+
+Runs go into ``<root>/<experiment>/<budget>/<run>/``; a run already complete there is not run again, an
+interrupted one resumes from its checkpoint. ``report`` writes the summaries (CSV/JSON) into ``docs/results/`` and
+the figures into ``docs/figures/<experiment>_<budget>/``; :func:`regenerate` rewrites docs/results.md's tables."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import docblocks
+from ..runlog import read_records
+from ..settings import PRESETS, SPECS, Settings
+from . import analyses, tables
+from .catalogue import BUDGETS, EXPERIMENTS, Budget, Run
+
+
+def run_dir(root: Path, experiment: str, budget: str, run: Run) -> Path:
+    return root / experiment / budget / run.name
+
+
+def settings_of(run: Run, budget: Budget, out: Path, workers: int) -> dict[str, Any]:
+    """The settings a run runs with: its preset, then the budget, then its own overrides; then where it is written
+    (``out``, resumed if interrupted) and the runner's ``workers``."""
+    values = dict(PRESETS[run.preset]) if run.preset else {}
+    goals = run.settings.get("goals", values.get("goals", SPECS["goals"].default))
+    values.update(pop_per_task=budget.pop_per_task, generations=budget.generations // run.generations_divisor,
+                  steps=budget.steps, episodes=budget.random_episodes if goals == "random" else budget.episodes,
+                  held_out_episodes=budget.held_out_episodes, held_out_every=budget.held_out_every)
+    values.update(run.settings)
+    values.update(output_dir=str(out), checkpoint_every=10, resume=True, workers=workers)
+    return values
+
+
+def complete(out: Path, run: Run, budget: Budget) -> bool:
+    records = read_records(out / "run_log.jsonl") if (out / "run_log.jsonl").exists() else []
+    generations = Settings.from_flat(settings_of(run, budget, out, 0)).algorithm.generations
+    return bool(records) and records[-1]["generation"] >= generations
+
+
+def execute(name: str, budget_name: str, root: Path, workers: int, only: list[str] | None = None) -> int:
+    """Run the experiment's runs that are not complete, in order; a run that does not end well (interrupted,
+    refused, failed) ends the experiment: its exit status is returned (0: every run complete)."""
+    from ..runner import run_command
+
+    experiment, budget = EXPERIMENTS[name], BUDGETS[budget_name]
+    for run in experiment.runs:
+        if only and run.name not in only:
+            continue
+        out = run_dir(root, name, budget_name, run)
+        label = f"{name}/{budget_name}/{run.name}"
+        if complete(out, run, budget):
+            print(f"{label}: complete, skipped", flush=True)
+            continue
+        start = time.perf_counter()
+        print(f"{label}: running", flush=True)
+        values = settings_of(run, budget, out, workers)
+        code = run_command(Settings.from_flat(values), given=frozenset(values))
+        print(f"{label}: {time.perf_counter() - start:.0f} s", flush=True)
+        if code:
+            print(f"{label}: exit {code}; the experiment stops here (run it again to go on)", flush=True)
+            return code
+    return 0
+
+
+def run_summary(out: Path) -> dict:
+    records = read_records(out / "run_log.jsonl")
+    last = records[-1]
+    config = json.loads((out / "config.json").read_text())
+    seconds = np.cumsum([r["eval_time"] + r["train_time"] for r in records])
+    return {
+        "tasks": last["tasks"], "generations": last["generation"], "env_steps": last["env_steps_total"],
+        "best_success": last["best_success"], "best_fitness": last["best_fitness"],
+        "mean_best_success": float(np.mean(last["best_success"])),
+        "wall_s": float(seconds[-1]),  # evolution time, start-up aside
+        "train_time": float(np.median([r["train_time"] for r in records[1:]] or [0.0])),
+        "eval_time": float(np.median([r["eval_time"] for r in records[1:]] or [0.0])),
+        "first_full_success_generation": next((r["generation"] for r in records if min(r["best_success"]) > 0),
+                                              None),
+        "success_curve": [[r["env_steps_total"], float(np.mean(r["best_success"]))] for r in records],
+        "held_out_success": last.get("held_out_success"),
+        "held_out_success_per_task": last.get("held_out_success_per_task"),
+        "held_out_episodes": last.get("held_out_episodes", 0),
+        "held_out_curve": [[r["env_steps_total"], r["held_out_success"], r["held_out_episodes"], float(t)]
+                           for r, t in zip(records, seconds) if "held_out_success" in r],
+        "config": {k: config[k] for k in ("run", "space", "algorithm", "evaluation") if k in config},
+    }
+
+
+def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
+    """Summaries of every finished run of the experiment into docs/results, figures into docs/figures, then the
+    experiment's analyses. A run whose folder is not under ``root`` keeps the summary already committed for it."""
+    experiment, budget = EXPERIMENTS[name], BUDGETS[budget_name]
+    results_dir = docs / "results"
+    figures_dir = docs / "figures" / f"{name}_{budget_name}"
+    results_dir.mkdir(parents=True, exist_ok=True)
+    committed_path = results_dir / f"{name}_{budget_name}.json"
+    committed = json.loads(committed_path.read_text()) if committed_path.exists() else {}
+    summaries, folders = {}, {}
+    for run in experiment.runs:
+        out = run_dir(root, name, budget_name, run)
+        if not (out / "run_log.jsonl").exists():
+            if run.name in committed.get("runs", {}):  # its folder is gone (another machine, an earlier clone)
+                summaries[run.name] = committed["runs"][run.name]
+            continue
+        folders[run.name] = out
+        summaries[run.name] = run_summary(out)
+        summaries[run.name]["complete"] = complete(out, run, budget)
+        if experiment.figure_runs is not None and run.name not in experiment.figure_runs:
+            continue
+        try:
+            from ..figures import render
+        except ImportError:
+            continue
+        render(out, figures_dir / run.name, title=f"{name} {budget_name} {run.name}")
+    payload = {"experiment": name, "question": experiment.question, "budget": budget_name,
+               "budget_settings": vars(budget), "runs": summaries}
+    with open(results_dir / f"{name}_{budget_name}.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["run", "task", "best_success", "best_fitness", "generations", "env_steps", "wall_s"])
+        for run_name, s in summaries.items():
+            for task, succ, fit in zip(s["tasks"], s["best_success"], s["best_fitness"]):
+                writer.writerow([run_name, task, succ, round(fit, 2), s["generations"], s["env_steps"],
+                                 round(s["wall_s"], 1)])
+    context = analyses.Context(name, budget_name, folders, figures_dir, committed)
+    for analysis in experiment.analyses:
+        analysis(context, payload)
+    committed_path.write_text(json.dumps(payload, indent=1))
+    return payload
+
+
+def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None) -> str:
+    """The tables of docs/results.md at ``budget``, from the summaries ``report`` wrote: the experiments of
+    ``only`` (every experiment if None) in catalogue order, after the budgets and commands tables where ``only``
+    names them."""
+    def load(name: str) -> dict | None:
+        path = docs / "results" / f"{name}_{budget}.json"
+        return json.loads(path.read_text()) if path.exists() else None
+
+    out = []
+    if only is not None and "budgets" in only:
+        out.append(tables.budgets(BUDGETS))
+    if only is not None and "commands" in only:
+        out.append(tables.commands(EXPERIMENTS, budget, docs))
+    for name, experiment in EXPERIMENTS.items():
+        if experiment.render is None or (only is not None and name not in only):
+            continue
+        payload = load(name)
+        text = experiment.render(payload, budget, load) if payload else None
+        if text is not None:
+            out.append(text)
+    return "\n".join(out)
+
+
+def regenerate(text: str, docs: Path) -> str:
+    """``text`` with every ``<!-- tables:<budget>[:<experiment>,...] -->`` block replaced by those tables from the
+    committed summaries: what ``tables --write`` writes and tests/test_experiments.py checks."""
+    def block(argument: str) -> str:
+        budget, _, only = argument.partition(":")
+        return f"\n{markdown_tables(budget, docs, tuple(only.split(',')) if only else None)}\n"
+
+    return docblocks.rewrite(text, "tables", block)
