@@ -23,7 +23,7 @@ import numpy as np
 
 from .envs import EvalSettings, EvaluatorPool
 from .envs.held_out import HeldOutJob, held_out_env, summarize
-from .policyfile import PolicyFileError, Served, load_policies
+from .orchestration.policyfile import PolicyFileError, Served, load_policies
 from .settings import SPECS
 
 

@@ -15,8 +15,8 @@ import time
 import numpy as np
 
 from .envs import EvalSettings, EvaluatorPool
-from .jobs import add_held_out, held_out_due, jobs_for
-from .rundir import RunDirectory, RunDirError, claim
+from .orchestration.jobs import add_held_out, held_out_due, jobs_for
+from .orchestration.rundir import RunDirectory, RunDirError, claim
 from .settings import RUN_SECTIONS, Settings, add_arguments, parse
 
 RUNNER_EXTRA = ("fast_env", "workers")
@@ -25,8 +25,8 @@ RUNNER_EXTRA = ("fast_env", "workers")
 
 def run(settings: Settings, *, progress=None, given: frozenset[str] | None = None) -> dict:
     """Run to ``generations`` (or resume and finish). Returns the summary also written to disk. The folder is
-    claimed first (:func:`amfea_ros.rundir.claim`: RunDirError, before anything is written, when it may not be
-    used); a stop (Ctrl-C, SIGTERM, an error, a full disk) checkpoints where the run stands and writes a summary
+    claimed first (:func:`.orchestration.rundir.claim`: RunDirError, before anything is written, when it may not
+    be used); a stop (Ctrl-C, SIGTERM, an error, a full disk) checkpoints where the run stands and writes a summary
     that says ``"complete": false`` and why, then re-raises."""
     settings, lock = claim(settings, given)
     rundir = RunDirectory(settings, lock)

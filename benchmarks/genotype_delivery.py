@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from amfea_ros.core import MT10, architecture
+from amfea_ros.orchestration.processes import Children, ros_environment
 from amfea_ros.policy.mlp import param_count
-from amfea_ros.processes import Children, ros_environment
 
 from .common import ROOT, machine, median, table, write_json
 

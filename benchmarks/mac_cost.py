@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from amfea_ros import auth
 from amfea_ros.core.tasks import MT10, architecture
+from amfea_ros.orchestration import auth
 from amfea_ros.policy.mlp import param_count
 from amfea_ros.transport.convert import to_field
 from amfea_ros.transport.messages import import_messages

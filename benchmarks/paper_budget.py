@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from amfea_ros.processes import ros_environment
+from amfea_ros.orchestration.processes import ros_environment
 
 from .common import ROOT, machine
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amfea_ros.processes import Children, ros_environment
+from amfea_ros.orchestration.processes import Children, ros_environment
 
 from .common import ROOT, machine, table, write_json
 

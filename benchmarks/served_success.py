@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from amfea_ros.processes import Children, ros_environment
+from amfea_ros.orchestration.processes import Children, ros_environment
 from amfea_ros.transport.names import find_task
 
 from .common import ROOT, write_json

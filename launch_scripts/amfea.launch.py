@@ -22,8 +22,8 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
 
-from amfea_ros import auth
-from amfea_ros.rundir import new_run_folder
+from amfea_ros.orchestration import auth
+from amfea_ros.orchestration.rundir import new_run_folder
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS, Settings, yaml_value
 
 
@@ -45,7 +45,7 @@ def launch_text(value) -> str:
 def served_nodes(context, namespace: str, run: str, arm: str):
     """``serve:=RUN_DIR``: the policy server on a finished run (every file checked first) and, with ``arm:=TASK``,
     the arm on that task's topics; the launch shuts down when the server exits."""
-    from amfea_ros.policyfile import load_policies
+    from amfea_ros.orchestration.policyfile import load_policies
     from amfea_ros.transport.names import POLICY, find_task, task_slug
 
     served = load_policies(run)  # a bad file: an error naming it, before any node starts

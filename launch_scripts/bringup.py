@@ -30,11 +30,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from amfea_ros import auth
-from amfea_ros.locks import Locked, child_environment, namespace_lock
-from amfea_ros.policyfile import PolicyFileError, load_policies
-from amfea_ros.processes import Children, ros_environment
-from amfea_ros.rundir import READY, RunDirError, claim, discard_new_folder, peek_identity, write_json
+from amfea_ros.orchestration import auth
+from amfea_ros.orchestration.locks import Locked, child_environment, namespace_lock
+from amfea_ros.orchestration.policyfile import PolicyFileError, load_policies
+from amfea_ros.orchestration.processes import Children, ros_environment
+from amfea_ros.orchestration.rundir import READY, RunDirError, claim, discard_new_folder, peek_identity, write_json
 from amfea_ros.runlog import read_records
 from amfea_ros.settings import (
     NODE_SETTINGS,

@@ -18,8 +18,8 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float32MultiArray, String
 
-from amfea_ros import auth
-from amfea_ros.ownership import Claim
+from amfea_ros.orchestration import auth
+from amfea_ros.orchestration.ownership import Claim
 from amfea_ros.transport import qos
 from amfea_ros.transport.convert import to_field
 from amfea_ros.transport.messages import import_messages

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from amfea_ros.processes import Children, ros_environment
+from amfea_ros.orchestration.processes import Children, ros_environment
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -25,7 +25,7 @@ def require_ros():
 def ros_env(domain_id: int, tmp_path: Path) -> dict:
     """The test's own domain, localhost discovery, ROS logs in its temp dir, and a run key every node of the test's
     graph holds (AMFEA_KEY_FILE)."""
-    from amfea_ros import auth
+    from amfea_ros.orchestration import auth
 
     tmp_path.mkdir(parents=True, exist_ok=True)
     key = auth.create_key(tmp_path / "test_run.key")

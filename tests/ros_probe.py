@@ -26,8 +26,8 @@ import numpy as np
 import rclpy
 from std_msgs.msg import Bool, Float32MultiArray, String
 
-from amfea_ros import auth
-from amfea_ros.ownership import Claim
+from amfea_ros.orchestration import auth
+from amfea_ros.orchestration.ownership import Claim
 from amfea_ros.transport import qos
 from amfea_ros.transport.convert import from_field, to_field
 from amfea_ros.transport.messages import import_messages

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from ros_helpers import PY, ROOT, Procs, read_json, require_ros, ros_env, wait_for
 
-from amfea_ros import auth
-from amfea_ros.rundir import READY
+from amfea_ros.orchestration import auth
+from amfea_ros.orchestration.rundir import READY
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 pytestmark = pytest.mark.slow

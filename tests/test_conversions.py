@@ -83,8 +83,8 @@ lease_fields = st.fixed_dictionaries({
 @settings(max_examples=300, deadline=None)
 @given(fields=lease_fields)
 def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(fields):
+    from amfea_ros.orchestration.scheduler import validate_lease
     from amfea_ros.policy.mlp import param_count
-    from amfea_ros.scheduler import validate_lease
 
     msg = SimpleNamespace()
     for key, value in fields.items():
@@ -117,7 +117,7 @@ def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(fie
        gen=st.integers(0, 3), lease_id=st.integers(0, 3), evaluator=st.sampled_from(["e0", "e1", "x", ""]),
        run=st.sampled_from(["run", "other"]))
 def test_evolver_reply_check_never_raises_and_passes_only_clean_replies(n, fit, suc, gen, lease_id, evaluator, run):
-    from amfea_ros.scheduler import Lease, check_reply
+    from amfea_ros.orchestration.scheduler import Lease, check_reply
 
     leases = {1: Lease(1, "e0", [10, 11], 0.0, 2)}
     msg = SimpleNamespace()

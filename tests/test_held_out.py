@@ -102,7 +102,7 @@ def test_held_out_on_the_fast_path_is_bit_identical_to_metaworlds_own_classes():
     end episodes at success), on MT10's suite envs and on a custom list: the fast held-out env gives the stock one's
     every observation, reward, end and success."""
     from amfea_ros.core import MT10
-    from amfea_ros.policyfile import load_policies
+    from amfea_ros.orchestration.policyfile import load_policies
 
     served = load_policies(RUN / "best")
     steps = 0

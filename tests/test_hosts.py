@@ -11,9 +11,9 @@ import subprocess
 import pytest
 from ros_helpers import PY, ROOT, read_json, require_ros, wait_for
 
-from amfea_ros import auth
-from amfea_ros.processes import Children, ros_environment
-from amfea_ros.rundir import READY
+from amfea_ros.orchestration import auth
+from amfea_ros.orchestration.processes import Children, ros_environment
+from amfea_ros.orchestration.rundir import READY
 from amfea_ros.runlog import read_records
 
 pytestmark = pytest.mark.slow

@@ -1,20 +1,20 @@
 """The project's layout holds without path edits: amfea_ros is installed (editable) in the environment, the benchmarks
 run as ``python -m benchmarks.<name>`` from the repository root, scripts and tests import what they need as installed
 modules or load it from its file. And the line the evolver prints when it is ready has one source,
-``amfea_ros.rundir.READY``, which tests and scripts import instead of spelling it.
+``amfea_ros.orchestration.rundir.READY``, which tests and scripts import instead of spelling it.
 
 The searched texts are built from pieces so that this file does not contain them itself."""
 
 import re
 from pathlib import Path
 
-from amfea_ros.rundir import READY
+from amfea_ros.orchestration.rundir import READY
 
 ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = ("amfea_ros", "launch_scripts", "benchmarks", "tests")
 SYS_PATH = re.compile(re.escape("sys" + ".path") + r"\s*(\.\s*(insert|append|extend)\b|\[|\+=)")
 READY_TEXT = "evolver" + " ready"
-READY_HOME = "amfea_ros/rundir.py"
+READY_HOME = "amfea_ros/orchestration/rundir.py"
 
 
 def python_files() -> dict[str, str]:
@@ -28,7 +28,7 @@ def python_files() -> dict[str, str]:
 
 def test_the_project_files_are_found():
     files = python_files()
-    assert {"amfea_ros/rundir.py", "launch_scripts/bringup.py", "benchmarks/report.py",
+    assert {"amfea_ros/orchestration/rundir.py", "launch_scripts/bringup.py", "benchmarks/report.py",
             "tests/test_layout.py"} <= set(files)
 
 
@@ -43,4 +43,4 @@ def test_the_ready_line_is_spelled_only_in_rundir():
     files = python_files()
     assert READY_TEXT in files[READY_HOME] and READY == READY_TEXT, "the ready line moved: update this test"
     spelled = [name for name, text in files.items() if name != READY_HOME and READY_TEXT in text]
-    assert not spelled, f"import amfea_ros.rundir.READY instead of spelling the ready line: {spelled}"
+    assert not spelled, f"import amfea_ros.orchestration.rundir.READY instead of spelling the ready line: {spelled}"

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from ros_helpers import PY, ROOT, Procs, log_generations, read_json, require_ros, ros_env, wait_for
 
-from amfea_ros.locks import LOCK_DIR_ENV
-from amfea_ros.rundir import READY
+from amfea_ros.orchestration.locks import LOCK_DIR_ENV
+from amfea_ros.orchestration.rundir import READY
 from amfea_ros.runlog import read_records
 
 pytestmark = pytest.mark.slow

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from amfea_ros.core import AMFEA
-from amfea_ros.policyfile import POLICY_FORMAT, load_policies
+from amfea_ros.orchestration.policyfile import POLICY_FORMAT, load_policies
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,7 +8,7 @@ import pytest
 from helpers import drive, quadratic_fitness
 
 from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
-from amfea_ros.scheduler import Scheduler
+from amfea_ros.orchestration.scheduler import Scheduler
 from amfea_ros.settings import TransportSettings
 from amfea_ros.transport.convert import to_field
 

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from ros_helpers import PY, ROOT, Procs, read_json, require_ros, ros_env, wait_for
 
-from amfea_ros.policyfile import PolicyFileError, load_policies, load_policy
-from amfea_ros.rundir import READY
+from amfea_ros.orchestration.policyfile import PolicyFileError, load_policies, load_policy
+from amfea_ros.orchestration.rundir import READY
 
 pytestmark = pytest.mark.slow
 TASKS = "reach-v3,window-close-v3"

@@ -177,7 +177,7 @@ def test_descriptors_carry_description_type_range_and_read_only():
 
 
 def ros_node_env(tmp_path, domain):
-    from amfea_ros.processes import ros_environment
+    from amfea_ros.orchestration.processes import ros_environment
 
     return ros_environment(domain, "LOCALHOST", tmp_path / "ros_log")
 

@@ -1,5 +1,5 @@
-"""The namespace claim on the graph (amfea_ros.ownership): the evolver publishes and defends it; evaluators
-follow it."""
+"""The namespace claim on the graph (amfea_ros.orchestration.ownership): the evolver publishes and defends it;
+evaluators follow it."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import time
 import rclpy
 from std_msgs.msg import String
 
-from ..ownership import BadMac, Claim, Claims
+from ..orchestration.ownership import BadMac, Claim, Claims
 from ..settings import NODE_SETTINGS
 from ..transport import names, qos
 

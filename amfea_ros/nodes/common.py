@@ -32,7 +32,7 @@ from ..transport.names import DEFAULT_DISCOVERY, DEFAULT_DOMAIN_ID
 def isolation_defaults(env=os.environ) -> tuple[str, str]:
     """Fill in the suite's domain and discovery range (and its Fast DDS profile) where the environment leaves them
     unset; returns domain and range."""
-    from ..processes import DEFAULT_PROFILE
+    from ..orchestration.processes import DEFAULT_PROFILE
 
     env.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY)

@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import auth
 from ..envs import FAULT_FITNESS, EvalResult, EvalSettings, HeldOutJob, TaskEvaluator
-from ..ownership import run_of
+from ..orchestration import auth
+from ..orchestration.ownership import run_of
+from ..orchestration.scheduler import validate_lease
 from ..policy.mlp import param_count
-from ..scheduler import validate_lease
 from ..transport import names, qos
 from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages

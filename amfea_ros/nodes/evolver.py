@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 from std_msgs.msg import Float32MultiArray, String
 
-from .. import auth
-from ..jobs import add_held_out, held_out_due, training_seeds
-from ..locks import Locked, namespace_lock
-from ..ownership import Claim
-from ..rundir import READY, RunDirectory, new_run_id, peek_identity, recorded_settings
-from ..rundir import claim as claim_folder
-from ..scheduler import Scheduler
+from ..orchestration import auth
+from ..orchestration.jobs import add_held_out, held_out_due, training_seeds
+from ..orchestration.locks import Locked, namespace_lock
+from ..orchestration.ownership import Claim
+from ..orchestration.rundir import READY, RunDirectory, new_run_id, peek_identity, recorded_settings
+from ..orchestration.rundir import claim as claim_folder
+from ..orchestration.scheduler import Scheduler
 from ..settings import NODE_SETTINGS, SPECS
 from ..transport import messages, names, qos
 from .claims import WAY_OUT, NamespaceClaim, given_parameters, refusal

@@ -15,11 +15,11 @@ import numpy as np
 import rclpy
 from std_msgs.msg import Float32MultiArray, String
 
-from .. import auth
 from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM, mlp_shape_problem
-from ..locks import Locked, namespace_lock
+from ..orchestration import auth
+from ..orchestration.locks import Locked, namespace_lock
+from ..orchestration.policyfile import check_policy, load_policies
 from ..policy.mlp import MLPPolicy
-from ..policyfile import check_policy, load_policies
 from ..runlog import read_records
 from ..transport import messages, names, qos
 from ..transport.convert import from_field, to_field

@@ -159,7 +159,7 @@ def best_policy(msg_types, run_id: str, engine, task: int, activation: str, best
 
 
 def best_policy_of_file(msg_types, policy, run_id: str = ""):
-    """A BestPolicy of a best-policy file (amfea_ros.policyfile.PolicyFile), as the run published it."""
+    """A BestPolicy of a best-policy file (amfea_ros.orchestration.policyfile.PolicyFile), as the run published it."""
     out = msg_types.BestPolicy()
     out.run_id, out.task_index, out.task = run_id or policy.run_id, policy.index, policy.task
     out.architecture = to_field(policy.architecture, np.uint32)

@@ -31,12 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import AMFEA, UnifiedSpace, architecture
-from .core.state import atomic_write
+from ..core import AMFEA, UnifiedSpace, architecture
+from ..core.state import atomic_write
+from ..runlog import RunLog
+from ..settings import RUN_SECTIONS, SPECS, Settings
 from .locks import FileLock, Locked
 from .policyfile import POLICY_FORMAT
-from .runlog import RunLog
-from .settings import RUN_SECTIONS, SPECS, Settings
 
 CHECKPOINT_NAME = "checkpoint"
 RUNS_ROOT = Path("runs")
@@ -64,7 +64,7 @@ def new_engine(settings: Settings) -> AMFEA:
     tasks = settings.run.task_list
     normalisers = None
     if settings.space.obs_norm == "rollout":
-        from .envs.normaliser import rollout_normaliser
+        from ..envs.normaliser import rollout_normaliser
 
         by_name = {t: rollout_normaliser(t, settings.evaluation.steps, settings.run.seed) for t in set(tasks)}
         normalisers = [by_name[t] for t in tasks]  # twins share a task's ranges: measured once

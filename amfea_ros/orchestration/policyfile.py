@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.tasks import COMPLEXITY, architecture, mlp_shape_problem
-from .policy.mlp import ACTIVATIONS, MLPPolicy, param_count
+from ..core.tasks import COMPLEXITY, architecture, mlp_shape_problem
+from ..policy.mlp import ACTIVATIONS, MLPPolicy, param_count
 
 POLICY_FORMAT = 2
 """The version this code writes; it reads every version up to it."""
@@ -159,7 +159,7 @@ def load_policies(path: str | Path) -> Served:
 
 
 def run_tasks(config: dict) -> list[str] | None:
-    from .core.tasks import resolve_tasks
+    from ..core.tasks import resolve_tasks
 
     try:
         return resolve_tasks(config["run"]["tasks"])

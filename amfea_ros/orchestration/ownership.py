@@ -1,7 +1,7 @@
 """One owner per ROS namespace: the evolver's claim, the tie-break between two claims, and the run id on the wire.
 
-On one host a lock per (domain, namespace) decides at once (:func:`amfea_ros.locks.namespace_lock`). Across hosts
-the evolver publishes a :class:`Claim` on ``amfea/claim`` (latched, DDS liveliness with a lease, and republished
+On one host a lock per (domain, namespace) decides at once (:func:`.locks.namespace_lock`). Across hosts the
+evolver publishes a :class:`Claim` on ``amfea/claim`` (latched, DDS liveliness with a lease, and republished
 every second); two evolvers that both hear each other's claims agree on the owner by :meth:`Claim.beats`, whatever
 order the claims arrived in, and the other one stops. Evaluators follow the claim of their run.
 
@@ -37,7 +37,7 @@ class Claim:
         return (self.claimed_at, self.token) < (other.claimed_at, other.token)
 
     def to_json(self, key: bytes) -> str:
-        """The claim as JSON, signed with the run key (amfea_ros.auth.sign_json)."""
+        """The claim as JSON, signed with the run key (amfea_ros.orchestration.auth.sign_json)."""
         from .auth import sign_json
 
         return sign_json({**asdict(self), "tasks": list(self.tasks)}, key)

@@ -19,12 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .core import AMFEA, TellError
-from .core.tasks import COMPLEXITY, mlp_shape_problem
-from .envs.held_out import SUITES, HeldOutJob, HeldOutResult
-from .policy.mlp import ACTIVATIONS, param_count
-from .settings import BONUS_FORMS, GOAL_MODES, SPECS, TransportSettings
-from .transport.convert import from_field
+from ..core import AMFEA, TellError
+from ..core.tasks import COMPLEXITY, mlp_shape_problem
+from ..envs.held_out import SUITES, HeldOutJob, HeldOutResult
+from ..policy.mlp import ACTIVATIONS, param_count
+from ..settings import BONUS_FORMS, GOAL_MODES, SPECS, TransportSettings
+from ..transport.convert import from_field
 
 Problem = tuple[str, str]
 """``(reason, explanation)`` of a rejected input; the reason is a counter name on /diagnostics."""

@@ -4,15 +4,15 @@ goals) and, on the run's cadence, the best policy of every task on held-out goal
 After a generation completes, both follow one sequence: :func:`held_out_due` gives the held-out jobs due (none,
 mostly); whoever evaluates them (the runner's pool at once, the evolver's evaluators over leases) hands the results
 to :func:`add_held_out`, which puts them into the generation's record; then the record goes into the run
-directory (:meth:`amfea_ros.rundir.RunDirectory.record`)."""
+directory (:meth:`amfea_ros.orchestration.rundir.RunDirectory.record`)."""
 
 from __future__ import annotations
 
-from .core import AMFEA
-from .envs.held_out import HeldOutJob, HeldOutResult, summarize
-from .envs.metaworld_env import episode_seeds
-from .envs.pool import EvalJob
-from .settings import Settings
+from ..core import AMFEA
+from ..envs.held_out import HeldOutJob, HeldOutResult, summarize
+from ..envs.metaworld_env import episode_seeds
+from ..envs.pool import EvalJob
+from ..settings import Settings
 
 
 def training_seeds(settings: Settings, generation: int) -> tuple[int, ...] | None:
