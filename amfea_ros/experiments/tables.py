@@ -212,7 +212,9 @@ LEVER_LABELS = {
     "authors_bonus": "the authors' early-success bonus: episodes end at the first success, + 0.75 x the env's "
                      "target_reward per step left (drawer, window and door tasks; none elsewhere)",
     "obs_norm": "inputs centred and scaled by the ranges of random-walk rollouts on 10 goals per task "
-                "(`--obs-norm rollout`)"}
+                "(`--obs-norm rollout`)",
+    "efficient": "`--preset efficient`: the tanh network and search (genes near the box centre, symmetric RMP "
+                 "update), the improved variant and the bonus (chosen at the laptop budget)"}
 """What each group of the levers experiment changes against the defaults, in words."""
 
 
