@@ -4,7 +4,7 @@ One generation at Table II's size: P_k = 60 individuals for each MT10 task, deco
 (float32), packed eight per ``GenotypeBatch`` as the evolver's leases are, published on the evolver's QoS (reliable,
 keep-all) to N subscriber processes (the evaluators), the leases dealt round-robin. Two designs side by side:
 
-- ``per-evaluator topic`` (the suite's: amfea/evaluators/<id>/genotypes): each lease goes only to its evaluator;
+- ``per-evaluator topic`` (the suite's: amfea/evaluators/<id>/p<pid>/genotypes): each lease goes only to its evaluator;
 - ``one shared topic`` (the suite's former design): every evaluator receives every lease and drops the others'.
 
 Bytes are counted where they arrive (the parameters of every message each subscriber receives). Timed from the first
@@ -73,7 +73,7 @@ def subscriber(index: int, shared: bool) -> int:
             ack.publish(String(data=json.dumps({"index": index, "round": msg.generation, "t": time.time(),
                                                 "floats": floats[msg.generation]})))
 
-    topic = "/bench/genotypes" if shared else "/bench/" + genotypes(f"e{index}")
+    topic = "/bench/genotypes" if shared else "/bench/" + genotypes(f"e{index}", index)
     node.create_subscription(msgs.GenotypeBatch, topic, on_batch, qos.WORK)
     try:
         while rclpy.ok():
@@ -99,7 +99,7 @@ def publisher(subscribers: int, shared: bool, rounds: int, pop_per_task: int, re
     if shared:
         pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/genotypes", qos.WORK)] * subscribers
     else:
-        pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/" + genotypes(f"e{i}"), qos.WORK)
+        pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/" + genotypes(f"e{i}", i), qos.WORK)
                 for i in range(subscribers)]
     acks: list[dict] = []
     node.create_subscription(String, "/bench/ack", lambda m: acks.append(json.loads(m.data)), qos.WORK)

@@ -50,14 +50,14 @@ def main(out_path: str, timeout: float) -> None:
     key = auth.given_key("")
     pub_fit = Signed(node.create_publisher(msgs.FitnessBatch, "/amfea/fitness", qos.WORK), key)
     pub_status = Signed(node.create_publisher(msgs.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS), key)
-    pub_geno = Signed(node.create_publisher(msgs.GenotypeBatch, genotypes("e0"), qos.WORK), key)  # e0's work topic
     # several messages in a burst: a depth-1 writer may replace one not yet delivered
     pub_best = Signed(node.create_publisher(msgs.BestPolicy, "/amfea/best_policy", qos.LATCHED_MANY), key)
     pub_claim = node.create_publisher(String, "/amfea/claim", qos.claim(5.0))
     pub_obs = node.create_publisher(Float32MultiArray, "/amfea/policy/reach_v3/observation", qos.STREAM)
     pub_act = node.create_publisher(Float32MultiArray, "/amfea/policy/reach_v3/action", qos.STREAM)
     cli = node.create_client(srvs.GetAction, "/amfea/get_action")
-    state = {"mallory_lease": None, "replayed": False, "diag": {}, "sent": [], "answers": [], "e0_leases": set()}
+    state = {"mallory_lease": None, "replayed": False, "diag": {}, "sent": [], "answers": [], "e0_leases": set(),
+             "e0_work": None}
 
     def on_lease(m):
         if m.evaluator_id == "mallory" and state["mallory_lease"] is None:
@@ -76,8 +76,14 @@ def main(out_path: str, timeout: float) -> None:
         for s in m.status:
             state["diag"][s.name] = {kv.key: kv.value for kv in s.values}
 
-    for evaluator_id in ("mallory", "e0"):  # the work topics of mallory (ours) and of the real evaluator e0
-        node.create_subscription(msgs.GenotypeBatch, genotypes(evaluator_id), on_lease, qos.WORK)
+    def on_status(m):  # the real evaluator e0's work topic, named by its pid: listen to it, and publish on it
+        if m.evaluator_id == "e0" and state["e0_work"] is None:
+            topic = genotypes("e0", m.pid)
+            node.create_subscription(msgs.GenotypeBatch, topic, on_lease, qos.WORK)
+            state["e0_work"] = Signed(node.create_publisher(msgs.GenotypeBatch, topic, qos.WORK), key)
+
+    node.create_subscription(msgs.GenotypeBatch, genotypes("mallory", 1), on_lease, qos.WORK)  # ours (pid 1)
+    node.create_subscription(msgs.EvaluatorStatus, "/amfea/evaluator_status", on_status, qos.STATUS)
     node.create_subscription(msgs.FitnessBatch, "/amfea/fitness", on_fitness, qos.WORK)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos.STATUS)
 
@@ -125,7 +131,7 @@ def main(out_path: str, timeout: float) -> None:
         g.parameters = to_field(np.zeros(39 * 8 + 8 + 8 * 4 + 4), np.float32)
         for key, value in change.items():
             setattr(g, key, value)
-        pub_geno.publish(g)
+        state["e0_work"].publish(g)
 
     def attack_evaluator():
         lease_for_e0(task="no-such-task-v3")                                             # unknown_task
@@ -192,7 +198,8 @@ def main(out_path: str, timeout: float) -> None:
         if state["mallory_lease"] is not None and not attacked_evolver and pub_fit.get_subscription_count() > 0:
             attacked_evolver = True
             attack_evolver(state["mallory_lease"])
-        matched = all(p.get_subscription_count() > 0 for p in (pub_geno, pub_obs, pub_act, pub_best))
+        matched = state["e0_work"] is not None and all(
+            p.get_subscription_count() > 0 for p in (state["e0_work"], pub_obs, pub_act, pub_best))
         if attacked_evolver and not attacked_others and matched:
             attacked_others = True
             attack_evaluator()

@@ -224,8 +224,9 @@ def forge(out_path, timeout, key_file=""):
     def on_status(m):
         if m.evaluator_id and m.evaluator_id not in watched and not m.evaluator_id.startswith("forge"):
             watched.add(m.evaluator_id)
-            node.create_subscription(msgs.GenotypeBatch, genotypes(m.evaluator_id), on_lease, qos.WORK)
-            work[m.evaluator_id] = node.create_publisher(msgs.GenotypeBatch, genotypes(m.evaluator_id), qos.WORK)
+            topic = genotypes(m.evaluator_id, m.pid)
+            node.create_subscription(msgs.GenotypeBatch, topic, on_lease, qos.WORK)
+            work[m.evaluator_id] = node.create_publisher(msgs.GenotypeBatch, topic, qos.WORK)
         if m.evaluator_id in watched and sent["heartbeats"] < 200:  # a heartbeat claiming its id, a lease held
             h = msgs.EvaluatorStatus()
             h.evaluator_id, h.hostname, h.pid, h.state, h.lease_id = m.evaluator_id, m.hostname, m.pid, "busy", 1

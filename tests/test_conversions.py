@@ -56,7 +56,7 @@ def test_any_evaluator_id_gets_a_legal_work_topic(evaluator_id):
         assert not re.search(r"[A-Za-z0-9]", evaluator_id)
         return
     assert re.fullmatch(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*", token)  # ROS 2: no "__", no leading digit
-    assert genotypes(evaluator_id) == f"amfea/evaluators/{token}/genotypes"
+    assert genotypes(evaluator_id, 4242) == f"amfea/evaluators/{token}/p4242/genotypes"
 
 
 # -- validators: any message gives an answer, never an exception -----------------------------------------------------

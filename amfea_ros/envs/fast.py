@@ -10,7 +10,10 @@ all 50 tasks):
 - ``Rotation.from_matrix(m).as_quat()`` (scipy, ~100 µs a call, 22 of 50 tasks): the same Markley branch and the same
   normalisation in scalar arithmetic. Matrices that are not orthonormal to well within scipy's own tolerance (which it
   would orthogonalise) or have a non-positive determinant (which it rejects) still go to scipy.
-- observation assembly: cached body ids and preallocated arrays instead of named lookups, ``np.split`` and ``hstack``.
+- observation assembly: cached body ids and preallocated arrays instead of named lookups, ``np.split`` and ``hstack``;
+  ``get_body_com`` by cached body id; the MjData arrays read every step (``xpos``, ``site_xpos``, the mocap pose) as
+  views taken once, since each attribute access of the bindings builds a new array object; the mocap update on the
+  one mocap body's row.
 - ``reset`` with a frozen goal: after one real reset per goal, the full MuJoCo integration state (``mj_getState``), the
   model arrays that ``reset_model`` writes (goal sites, object bodies), the env's plain Python attributes and the reset
   observation are cached and restored. ``mj_forward`` is deliberately not
@@ -209,6 +212,14 @@ class FastSawyerMixin:
         self._fast_rfinger = self.data.site("rightEndEffector").id
         self._fast_lfinger = self.data.site("leftEndEffector").id
         self._fast_sites: dict[str, int] = {}
+        self._fast_bodies: dict[str, int] = {}
+        # views into MjData's buffers, read once: each attribute access of the bindings builds a new array object
+        data = self.data
+        self._fast_data = data
+        self._fast_xpos = data.xpos
+        self._fast_site_xpos = data.site_xpos
+        self._fast_mocap_pos = data.mocap_pos
+        self._fast_mocap_quat = data.mocap_quat
         self._fast_state = np.empty(mujoco.mj_stateSize(model, _STATE_SPEC))
         self._fast_resets: OrderedDict[bytes, tuple] = OrderedDict()
         self._fast_ready = True
@@ -218,7 +229,7 @@ class FastSawyerMixin:
         """Stock ``SawyerXYZEnv.step`` with the same operations in the same order, minus the wrapper calls."""
         if not self._set_task_called:
             raise RuntimeError("You must call env.set_task before using env.step")
-        if not self._fast_ready:
+        if not self._fast_ready or self.data is not self._fast_data:
             self._fast_init()
         assert len(action) == 4, f"Actions should be size 4, got {len(action)}"
         self.set_xyz_action(action[:3])
@@ -246,24 +257,35 @@ class FastSawyerMixin:
         return np.array(obs, dtype=np.float64), reward, False, truncate, info
 
     def set_xyz_action(self, action) -> None:
-        action = _clip(action, -1, 1)
-        pos_delta = action * self.action_scale
-        new_mocap_pos = self.data.mocap_pos + pos_delta[None]
-        new_mocap_pos[0, :] = _clip(new_mocap_pos[0, :], self.mocap_low, self.mocap_high)
-        self.data.mocap_pos = new_mocap_pos
-        self.data.mocap_quat = _MOCAP_QUAT
+        """Stock: ``mocap_pos + delta`` clipped to the mocap box, written back, and the constant quaternion; the
+        same element-wise operations on the one mocap body's row."""
+        if not self._fast_ready or self.data is not self._fast_data:
+            self._fast_init()
+        pos_delta = _clip(action, -1, 1) * self.action_scale
+        mocap_pos = self._fast_mocap_pos
+        mocap_pos[0] = _clip(mocap_pos[0] + pos_delta, self.mocap_low, self.mocap_high)
+        self._fast_mocap_quat[:] = _MOCAP_QUAT
 
     @property
     def tcp_center(self) -> np.ndarray:
         if not self._fast_ready:
             self._fast_init()
-        site_xpos = self.data.site_xpos
+        site_xpos = self._fast_site_xpos
         return (site_xpos[self._fast_rfinger] + site_xpos[self._fast_lfinger]) / 2.0
 
     def get_endeff_pos(self) -> np.ndarray:
         if not self._fast_ready:
             self._fast_init()
-        return self.data.xpos[self._fast_hand]
+        return self._fast_xpos[self._fast_hand]
+
+    def get_body_com(self, body_name: str) -> np.ndarray:
+        """Stock (gymnasium's ``MujocoEnv``): ``data.body(name).xpos``, a view of the body's row; by cached id."""
+        if not self._fast_ready:
+            self._fast_init()
+        body = self._fast_bodies.get(body_name)
+        if body is None:
+            body = self._fast_bodies[body_name] = self.data.body(body_name).id
+        return self._fast_xpos[body]
 
     def _site_id(self, name: str) -> int:
         if not self._fast_ready:
@@ -274,12 +296,14 @@ class FastSawyerMixin:
         return site
 
     def _get_site_pos(self, site_name: str) -> np.ndarray:
-        return self.data.site_xpos[self._site_id(site_name)].copy()
+        site = self._site_id(site_name)  # first: it makes the cached views on first use
+        return self._fast_site_xpos[site].copy()
 
     def _set_pos_site(self, name: str, pos: np.ndarray) -> None:
         assert isinstance(pos, np.ndarray)
         assert pos.ndim == 1
-        self.data.site_xpos[self._site_id(name)] = pos[:3]
+        site = self._site_id(name)
+        self._fast_site_xpos[site] = pos[:3]
 
     # -- contacts -------------------------------------------------------------------------------------------
     def touching_object(self, object_geom_id: int) -> bool:
@@ -305,7 +329,7 @@ class FastSawyerMixin:
     def _get_curr_obs_combined_no_goal(self) -> np.ndarray:
         if not self._fast_ready:
             self._fast_init()
-        xpos = self.data.xpos
+        xpos = self._fast_xpos
         apart = xpos[self._fast_rclaw] - xpos[self._fast_lclaw]
         distance = math.sqrt(apart.dot(apart)) / 0.1
         obj_pos = self._get_pos_objects()

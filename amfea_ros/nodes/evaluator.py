@@ -3,9 +3,10 @@
     python -m amfea_ros.nodes.evaluator --ros-args -p evaluator_id:=ws2-1
 
 Any number can run, each its own process, on any host of the DDS domain; they announce themselves by heartbeat and
-the evolver starts leasing them work on the evaluator's own topic, ``amfea/evaluators/<id>/genotypes`` (so each
-evaluator receives only its own leases). The node is named ``evaluator_<id>``, unique on the graph. Envs are built
-on first use per task and kept.
+the evolver starts leasing them work on the evaluator process's own topic,
+``amfea/evaluators/<id>/p<pid>/genotypes`` (so each evaluator receives only its own leases, and a restarted one
+none meant for its predecessor). The node is named ``evaluator_<id>``, unique on the graph. Envs are built on first
+use per task and kept.
 """
 
 from __future__ import annotations
@@ -67,8 +68,8 @@ class EvaluatorNode(SuiteNode):
         self.evaluator_id = p.evaluator_id or evaluator_id
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, names.FITNESS, qos.WORK)
         self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, qos.STATUS)
-        self.create_subscription(msg_types.GenotypeBatch, names.genotypes(self.evaluator_id), self.on_batch,
-                                 qos.WORK)
+        self.create_subscription(msg_types.GenotypeBatch, names.genotypes(self.evaluator_id, os.getpid()),
+                                 self.on_batch, qos.WORK)
         self.create_timer(p.heartbeat_period_s, self.heartbeat)
         self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
         self.queue: deque = deque()

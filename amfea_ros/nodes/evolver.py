@@ -45,7 +45,7 @@ class EvolverNode(SuiteNode):
         self.health = Health(self, "evolver")
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log)
         tasks = self.engine.task_names
-        self.pub_work: dict[str, object] = {}  # evaluator id -> the publisher of its own work topic
+        self.pub_work: dict[str, tuple[int, object]] = {}  # evaluator id -> its pid, the publisher of its work topic
         self.pub_rmp = self.create_publisher(Float32MultiArray, names.RMP, qos.LATCHED)
         self.rmp_image = RmpImage(self, tasks, self.settings.transport.rmp_image_period_s)
         self.pub_tasks = self.create_publisher(String, names.TASKS, qos.LATCHED)
@@ -135,18 +135,22 @@ class EvolverNode(SuiteNode):
         problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id))
         if problem:
             return self.health.reject(*problem)
-        if msg.evaluator_id not in self.pub_work:
+        pid = self.scheduler.evaluator_pids[msg.evaluator_id][1]  # a restart replaces the pid
+        known = self.pub_work.get(msg.evaluator_id)
+        if known is None or known[0] != pid:
             try:
-                topic = names.genotypes(msg.evaluator_id)
+                topic = names.genotypes(msg.evaluator_id, pid)
             except ValueError as exc:
                 return self.health.reject("bad_heartbeat", str(exc))
-            self.pub_work[msg.evaluator_id] = self.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK)
+            if known is not None:
+                self.destroy_publisher(known[1])
+            self.pub_work[msg.evaluator_id] = (pid, self.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK))
 
     def ready(self, evaluator_id: str) -> bool:
-        """An evaluator gets leases once its work topic has matched its subscription (a lease sent before would be
-        lost: work topics are volatile)."""
-        pub = self.pub_work.get(evaluator_id)
-        return pub is not None and pub.get_subscription_count() > 0
+        """An evaluator gets leases once the work topic of its process has matched its subscription (a lease sent
+        before would be lost: work topics are volatile)."""
+        known = self.pub_work.get(evaluator_id)
+        return known is not None and known[1].get_subscription_count() > 0
 
     def watch_evaluators(self) -> None:
         """A warning, in the log every ``no_evaluator_warning_s`` and as a standing WARN on /diagnostics, while
@@ -166,7 +170,7 @@ class EvolverNode(SuiteNode):
 
     def forget_departed(self) -> None:
         for evaluator_id in [e for e in self.pub_work if e not in self.scheduler.evaluators]:
-            self.destroy_publisher(self.pub_work.pop(evaluator_id))
+            self.destroy_publisher(self.pub_work.pop(evaluator_id)[1])
 
     def on_fitness(self, msg) -> None:
         if not auth.verify(msg, self.key):
@@ -213,7 +217,7 @@ class EvolverNode(SuiteNode):
             self.ask_time = time.perf_counter() - t0
             self.generation_started = time.perf_counter()
         for lease in sched.assign(self.ready):
-            pub = self.pub_work[lease.evaluator_id]
+            pub = self.pub_work[lease.evaluator_id][1]
             if lease.held_out is not None:
                 pub.publish(auth.sign(messages.held_out_batch(msg_types, lease, self.run_id), self.key))
                 continue

@@ -40,9 +40,10 @@ def slug(text: str) -> str:
     return token if not token[0].isdigit() else f"n{token}"
 
 
-def genotypes(evaluator_id: str) -> str:
-    """The work topic of one evaluator: leases go only to the evaluator that does them."""
-    return f"amfea/evaluators/{slug(evaluator_id)}/genotypes"
+def genotypes(evaluator_id: str, pid: int) -> str:
+    """The work topic of one evaluator process: leases go only to the evaluator that does them, and an evaluator
+    restarted under the same id (a new pid) has a new topic, which no reader of the old process still matches."""
+    return f"amfea/evaluators/{slug(evaluator_id)}/p{int(pid)}/genotypes"
 
 
 def best_policy(task: str, index: int, duplicated: bool) -> str:
