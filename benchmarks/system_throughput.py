@@ -6,6 +6,10 @@ side is ``python -m amfea_ros.runner --workers N`` (the engine and N pool proces
 generation is env_steps / eval_time from each run log (eval_time: from the generation's first lease or job to its
 last result); generation 0, which builds the envs, is left out. Runs alternate, so both see the same machine load.
 
+Where the CPU goes: each side's whole-run CPU time (user + system of every process it started, from the kernel's
+accounting of waited-for children), and on the ROS side each node's own, which it logs as its last line
+(``nodes.common.CPU_LINE``, DDS threads included).
+
     python -m benchmarks.system_throughput            # MT10, P_k=10, S=150, 8 generations, 2 evaluators, 2 repeats
 """
 
@@ -13,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -20,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from amfea_ros.nodes.common import CPU_LINE
 from amfea_ros.runlog import read_records
 
 from .common import ROOT, machine, median, table, write_json
@@ -38,6 +45,31 @@ def throughput(out: Path) -> tuple[list[float], float, list[dict]]:
     return rates, whole, records
 
 
+def children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed_cpu(cmd: list[str]) -> float:
+    """Run ``cmd`` to its end; the CPU seconds it and every process it waited for used."""
+    before = children_cpu()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    return children_cpu() - before
+
+
+def node_cpu(out: Path) -> dict[str, float]:
+    """Each node's CPU seconds, from the last line of its log in the run folder (evaluators summed)."""
+    pattern = re.compile(re.escape(CPU_LINE).replace(r"\{user:\.3f\}", r"(?P<user>[\d.]+)")
+                         .replace(r"\{system:\.3f\}", r"(?P<system>[\d.]+)"))
+    cpu: dict[str, float] = {}
+    for log in sorted((out / "logs").glob("*.log")):
+        found = pattern.search(log.read_text(errors="replace"))
+        if found:
+            role = re.sub(r"[_-]?\d+$", "", log.stem)
+            cpu[role] = cpu.get(role, 0.0) + float(found["user"]) + float(found["system"])
+    return cpu
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tasks", default="MT10")
@@ -53,14 +85,17 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     rates = {"bare": [], "ros": []}
     whole = {"bare": [], "ros": []}
+    cpu = {"bare": [], "ros": []}  # CPU seconds of the whole run, every process
+    nodes: list[dict[str, float]] = []
     with tempfile.TemporaryDirectory(prefix="amfea_sys_") as tmp:
         for rep in range(a.repeats):
             bare_out, ros_out = Path(tmp) / f"bare{rep}", Path(tmp) / f"ros{rep}"
-            subprocess.run([sys.executable, "-m", "amfea_ros.runner", *common_args(a, bare_out), "--workers",
-                            str(a.evaluators)], check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+            cpu["bare"].append(timed_cpu([sys.executable, "-m", "amfea_ros.runner", *common_args(a, bare_out),
+                                          "--workers", str(a.evaluators)]))
             cmd = [sys.executable, str(ROOT / "launch_scripts" / "bringup.py"), *common_args(a, ros_out),
                    "--evaluators", str(a.evaluators), "--domain-id", str(a.domain_id), "--quiet"]
-            subprocess.run(cmd + (["--shm"] if a.shm else []), check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+            cpu["ros"].append(timed_cpu(cmd + (["--shm"] if a.shm else [])))
+            nodes.append(node_cpu(ros_out))
             for name, out in (("bare", bare_out), ("ros", ros_out)):
                 r, w, records = throughput(out)
                 rates[name] += r
@@ -78,11 +113,15 @@ def main(argv: list[str] | None = None) -> int:
                 rows))
     print(f"\nROS / bare: {rows[1][2] / rows[0][2]:.3f} (eval phase), {rows[1][4] / rows[0][4]:.3f} (incl. train); "
           "target >= 0.95")
+    node_median = {role: median([n.get(role, 0.0) for n in nodes]) for role in sorted({r for n in nodes for r in n})}
+    print(f"CPU s per run (median): bare {median(cpu['bare']):.1f}, ros {median(cpu['ros']):.1f}; ros by node: "
+          + ", ".join(f"{role} {seconds:.1f}" for role, seconds in node_median.items()))
     write_json(a.json, {
         "tasks": a.tasks, "pop_per_task": a.pop_per_task, "steps": a.steps, "generations": a.generations,
         "evaluators": a.evaluators, "repeats": a.repeats, "shm": a.shm, "rates": rates, "whole": whole,
         "median_rate": {n: median(rates[n]) for n in rates}, "ratio_eval_phase": rows[1][2] / rows[0][2],
-        "ratio_incl_train": rows[1][4] / rows[0][4]})
+        "ratio_incl_train": rows[1][4] / rows[0][4], "cpu_s": cpu, "node_cpu_s": nodes,
+        "median_cpu_s": {n: median(cpu[n]) for n in cpu}, "median_node_cpu_s": node_median})
     return 0
 
 

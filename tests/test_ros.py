@@ -61,6 +61,11 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
     assert "held-out success" in out
     for name in ("transfer_bubbles.png", "rmp_final.png", "rmp_generations.png", "success.png"):
         assert (tmp_path / "run" / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    # every node logs its process's CPU time as it ends (what benchmarks/system_throughput.py reads)
+    from benchmarks.system_throughput import node_cpu
+
+    cpu = node_cpu(tmp_path / "run")
+    assert sorted(cpu) == ["evaluator", "evolver", "policy_server"] and all(s > 0 for s in cpu.values()), cpu
 
 
 def strip(records):

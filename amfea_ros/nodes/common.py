@@ -13,6 +13,7 @@ variables to reach other hosts (docs/ros_api.md, "Isolation and several hosts").
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import socket
 import sys
@@ -227,6 +228,17 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None, 
     finally:
         if node is not None:
             node.close()
+            node.get_logger().info(cpu_line())
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+CPU_LINE = "process cpu: user {user:.3f} s, system {system:.3f} s"
+"""The last line a node logs: its process's CPU time, DDS threads included (benchmarks/system_throughput.py reads
+it from each node's log)."""
+
+
+def cpu_line() -> str:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return CPU_LINE.format(user=usage.ru_utime, system=usage.ru_stime)
