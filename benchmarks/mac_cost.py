@@ -57,6 +57,7 @@ def reply(m):
 def heartbeat(counter: int):
     h = msgs.EvaluatorStatus()
     h.evaluator_id, h.hostname, h.pid, h.state, h.lease_id, h.counter = "host-1-0", "host", 1234, "busy", 9, counter
+    h.instance = "i" + "0" * 16
     return h
 
 

@@ -28,6 +28,10 @@ from amfea_ros.transport.names import genotypes
 msgs, srvs = import_messages()
 
 
+MALLORY = "i" + "a" * 16
+"""The instance token of the fuzzer's own evaluators (mallory, mallory2)."""
+
+
 class Signed:
     """A publisher whose messages carry a valid MAC (and, for heartbeats, a growing counter)."""
 
@@ -76,13 +80,13 @@ def main(out_path: str, timeout: float) -> None:
         for s in m.status:
             state["diag"][s.name] = {kv.key: kv.value for kv in s.values}
 
-    def on_status(m):  # the real evaluator e0's work topic, named by its pid: listen to it, and publish on it
+    def on_status(m):  # the real evaluator e0's work topic, named by its instance: listen to it, and publish on it
         if m.evaluator_id == "e0" and state["e0_work"] is None:
-            topic = genotypes("e0", m.pid)
+            topic = genotypes("e0", m.instance)
             node.create_subscription(msgs.GenotypeBatch, topic, on_lease, qos.WORK)
             state["e0_work"] = Signed(node.create_publisher(msgs.GenotypeBatch, topic, qos.WORK), key)
 
-    node.create_subscription(msgs.GenotypeBatch, genotypes("mallory", 1), on_lease, qos.WORK)  # ours (pid 1)
+    node.create_subscription(msgs.GenotypeBatch, genotypes("mallory", MALLORY), on_lease, qos.WORK)  # ours
     node.create_subscription(msgs.EvaluatorStatus, "/amfea/evaluator_status", on_status, qos.STATUS)
     node.create_subscription(msgs.FitnessBatch, "/amfea/fitness", on_fitness, qos.WORK)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos.STATUS)
@@ -90,6 +94,7 @@ def main(out_path: str, timeout: float) -> None:
     def heartbeat(evaluator_id="mallory"):
         h = msgs.EvaluatorStatus()
         h.evaluator_id, h.hostname, h.pid, h.state = evaluator_id, "fuzz", 1, "idle"
+        h.instance = MALLORY
         pub_status.publish(h)
 
     def reply(lease, **change):

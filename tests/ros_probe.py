@@ -224,12 +224,13 @@ def forge(out_path, timeout, key_file=""):
     def on_status(m):
         if m.evaluator_id and m.evaluator_id not in watched and not m.evaluator_id.startswith("forge"):
             watched.add(m.evaluator_id)
-            topic = genotypes(m.evaluator_id, m.pid)
+            topic = genotypes(m.evaluator_id, m.instance)
             node.create_subscription(msgs.GenotypeBatch, topic, on_lease, qos.WORK)
             work[m.evaluator_id] = node.create_publisher(msgs.GenotypeBatch, topic, qos.WORK)
         if m.evaluator_id in watched and sent["heartbeats"] < 200:  # a heartbeat claiming its id, a lease held
             h = msgs.EvaluatorStatus()
             h.evaluator_id, h.hostname, h.pid, h.state, h.lease_id = m.evaluator_id, m.hostname, m.pid, "busy", 1
+            h.instance = m.instance
             h.counter = m.counter + 1000
             pub_status.publish(auth.sign(h, key))
             sent["heartbeats"] += 1

@@ -4,12 +4,13 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from amfea_ros.transport.convert import TYPECODES, from_field, to_field
-from amfea_ros.transport.names import genotypes, slug, task_slug
+from amfea_ros.transport.names import genotypes, new_instance, slug, task_slug
 
 DTYPES = list(TYPECODES)
 
@@ -56,7 +57,10 @@ def test_any_evaluator_id_gets_a_legal_work_topic(evaluator_id):
         assert not re.search(r"[A-Za-z0-9]", evaluator_id)
         return
     assert re.fullmatch(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*", token)  # ROS 2: no "__", no leading digit
-    assert genotypes(evaluator_id, 4242) == f"amfea/evaluators/{token}/p4242/genotypes"
+    instance = new_instance()
+    assert genotypes(evaluator_id, instance) == f"amfea/evaluators/{token}/{instance}/genotypes"
+    with pytest.raises(ValueError, match="instance token"):
+        genotypes(evaluator_id, "../x")
 
 
 # -- validators: any message gives an answer, never an exception -----------------------------------------------------

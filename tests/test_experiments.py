@@ -111,17 +111,11 @@ def test_twin_separation_averages_twin_pairs_against_the_others(tmp_path):
     assert t["improving_rate_other"] == pytest.approx(2 * 2 * 1 / t["crossovers_other"])
 
 
-RECORDED_NULL = {"mutation_prob": 0.0, "early_success_bonus": 0.0}
-"""Settings that older versions recorded as null for what is now 0.0 (1/D mutation; no bonus)."""
-
-
 def test_every_committed_result_is_what_its_run_runs_now():
-    """Rerunning a committed experiment reruns what it reports: for every summary under docs/results, the settings
-    recorded in its run's config.json equal what the catalogue's run resolves to at that budget today (settings the
-    recording predates are not compared)."""
-    from amfea_ros.experiments import settings_of
-    from amfea_ros.experiments.catalogue import EXPERIMENT_SET
-    from amfea_ros.settings import Settings
+    """Rerunning a committed experiment reruns what it reports: for every summary under docs/results, the results
+    settings recorded in its run's config.json equal what the catalogue's run resolves to at that budget today
+    (settings the recording predates are not compared)."""
+    from amfea_ros.experiments.runs import differences
 
     results = Path(__file__).resolve().parents[1] / "docs" / "results"
     compared, differ = 0, []
@@ -132,16 +126,33 @@ def test_every_committed_result_is_what_its_run_runs_now():
         runs = {r.name: r for r in EXPERIMENTS[name].runs}
         for run_name, summary in json.loads(path.read_text())["runs"].items():
             assert run_name in runs, f"{path.name}: {run_name} is not a run of the catalogue"
-            now = Settings.from_flat(settings_of(runs[run_name], BUDGETS[budget], Path("out"), 0)).flat()
-            for section in summary["config"].values():
-                for key, value in section.items() if isinstance(section, dict) else ():
-                    if key in EXPERIMENT_SET or key not in now:
-                        continue
-                    value = RECORDED_NULL.get(key, value) if value is None else value
-                    compared += 1
-                    if now[key] != value:
-                        differ.append(f"{path.name} {run_name}: {key} recorded {value!r}, runs {now[key]!r}")
-    assert compared > 1000 and not differ, "\n".join(differ)
+            compared += 1
+            differ += [f"{path.name} {run_name}: {d}" for d in differences(summary["config"], runs[run_name],
+                                                                          BUDGETS[budget])]
+    assert compared > 100 and not differ, "\n".join(differ)
+
+
+def test_a_folder_recorded_with_other_settings_is_neither_complete_nor_reported(tmp_path, capsys):
+    """A run folder made by an earlier definition of a run (the same name, other settings) is not taken for the
+    run: ``run`` refuses to resume it (naming the differences) instead of skipping it as complete, and ``report``
+    leaves it out (keeping the summary reported before)."""
+    root, docs = tmp_path / "runs", tmp_path / "docs"
+    args = ["--budget", "tiny", "--root", str(root), "--docs", str(docs), "--workers", "0"]
+    first = EXPERIMENTS["rq2"].runs[0]
+    assert main(["run", "rq2", *args, "--only", first.name]) == 0
+    config_path = root / "rq2" / "tiny" / first.name / "config.json"
+    config = json.loads(config_path.read_text())
+    config["space"]["activation"] = "relu_linear"  # as if an earlier definition of the run had run the other network
+    config_path.write_text(json.dumps(config))
+    capsys.readouterr()
+    assert main(["run", "rq2", *args, "--only", first.name]) == 2
+    captured = capsys.readouterr()
+    assert "complete, skipped" not in captured.out and "activation: recorded 'relu_linear'" in captured.err
+    assert main(["report", "rq2", *args]) == 0
+    assert "was recorded with other settings (activation: recorded 'relu_linear', runs 'tanh'); left out" in \
+        capsys.readouterr().out
+    kept = json.loads((docs / "results" / "rq2_tiny.json").read_text())["runs"][first.name]
+    assert kept["config"]["space"]["activation"] == "tanh"  # the summary reported before, not the folder's
 
 
 def test_a_run_names_only_settings_it_may_give():

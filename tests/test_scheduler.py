@@ -108,9 +108,9 @@ def run_to_end(s, dead_after: dict[str, int] | None = None):
             else:
                 s.held.append(lease)
         s.clock.t += 1.0
-        for ev, (host, pid) in s.sched.evaluator_pids.items():
+        for ev, process in s.sched.processes.items():
             if alive(ev):
-                s.sched.heartbeat(ev, host, pid)
+                s.sched.heartbeat(ev, process.hostname, process.pid)
         assert step < 1000
     return records
 

@@ -201,6 +201,11 @@ class FastSawyerMixin:
     def task_name(self, value: str) -> None:  # stock's __init__ writes its class's name: ours stays the stock one
         pass
 
+    def _fast_stale(self) -> bool:
+        """Whether the cached ids and views are missing or belong to another MjData (an env rebuilt its data,
+        as an unpickled one does)."""
+        return not self._fast_ready or self.data is not self._fast_data
+
     def _fast_init(self) -> None:
         model = self.model
         body = mujoco.mjtObj.mjOBJ_BODY
@@ -220,6 +225,7 @@ class FastSawyerMixin:
         self._fast_site_xpos = data.site_xpos
         self._fast_mocap_pos = data.mocap_pos
         self._fast_mocap_quat = data.mocap_quat
+        self._fast_one_mocap = model.nmocap == 1  # Metaworld's Sawyer: the hand's mocap body, alone
         self._fast_state = np.empty(mujoco.mj_stateSize(model, _STATE_SPEC))
         self._fast_resets: OrderedDict[bytes, tuple] = OrderedDict()
         self._fast_ready = True
@@ -229,7 +235,7 @@ class FastSawyerMixin:
         """Stock ``SawyerXYZEnv.step`` with the same operations in the same order, minus the wrapper calls."""
         if not self._set_task_called:
             raise RuntimeError("You must call env.set_task before using env.step")
-        if not self._fast_ready or self.data is not self._fast_data:
+        if self._fast_stale():
             self._fast_init()
         assert len(action) == 4, f"Actions should be size 4, got {len(action)}"
         self.set_xyz_action(action[:3])
@@ -259,8 +265,10 @@ class FastSawyerMixin:
     def set_xyz_action(self, action) -> None:
         """Stock: ``mocap_pos + delta`` clipped to the mocap box, written back, and the constant quaternion; the
         same element-wise operations on the one mocap body's row."""
-        if not self._fast_ready or self.data is not self._fast_data:
+        if self._fast_stale():
             self._fast_init()
+        if not self._fast_one_mocap:
+            return super().set_xyz_action(action)
         pos_delta = _clip(action, -1, 1) * self.action_scale
         mocap_pos = self._fast_mocap_pos
         mocap_pos[0] = _clip(mocap_pos[0] + pos_delta, self.mocap_low, self.mocap_high)
@@ -268,19 +276,19 @@ class FastSawyerMixin:
 
     @property
     def tcp_center(self) -> np.ndarray:
-        if not self._fast_ready:
+        if self._fast_stale():
             self._fast_init()
         site_xpos = self._fast_site_xpos
         return (site_xpos[self._fast_rfinger] + site_xpos[self._fast_lfinger]) / 2.0
 
     def get_endeff_pos(self) -> np.ndarray:
-        if not self._fast_ready:
+        if self._fast_stale():
             self._fast_init()
         return self._fast_xpos[self._fast_hand]
 
     def get_body_com(self, body_name: str) -> np.ndarray:
         """Stock (gymnasium's ``MujocoEnv``): ``data.body(name).xpos``, a view of the body's row; by cached id."""
-        if not self._fast_ready:
+        if self._fast_stale():
             self._fast_init()
         body = self._fast_bodies.get(body_name)
         if body is None:
@@ -288,7 +296,7 @@ class FastSawyerMixin:
         return self._fast_xpos[body]
 
     def _site_id(self, name: str) -> int:
-        if not self._fast_ready:
+        if self._fast_stale():
             self._fast_init()
         site = self._fast_sites.get(name)
         if site is None:
@@ -307,7 +315,7 @@ class FastSawyerMixin:
 
     # -- contacts -------------------------------------------------------------------------------------------
     def touching_object(self, object_geom_id: int) -> bool:
-        if not self._fast_ready:
+        if self._fast_stale():
             self._fast_init()
         data = self.data
         if data.ncon == 0:
@@ -327,7 +335,7 @@ class FastSawyerMixin:
 
     # -- observation ----------------------------------------------------------------------------------------
     def _get_curr_obs_combined_no_goal(self) -> np.ndarray:
-        if not self._fast_ready:
+        if self._fast_stale():
             self._fast_init()
         xpos = self._fast_xpos
         apart = xpos[self._fast_rclaw] - xpos[self._fast_lclaw]
@@ -361,7 +369,7 @@ class FastSawyerMixin:
 
     # -- reset ----------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
-        if not self._fast_ready:
+        if self._fast_stale():
             self._fast_init()
         if seed is not None or not self._freeze_rand_vec or self._last_rand_vec is None:
             return super().reset(seed=seed, options=options)

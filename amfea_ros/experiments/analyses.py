@@ -3,6 +3,7 @@ context and the payload, and adds its key (or a figure). An experiment names its
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,11 @@ class Context:
     """The payload committed before this report (empty if none): what a run whose folder is gone keeps."""
 
 
+def can_draw() -> bool:
+    """Whether matplotlib (the optional ``analysis`` extra) is there to draw figures."""
+    return importlib.util.find_spec("matplotlib") is not None
+
+
 def seed_table(context: Context, payload: dict) -> None:
     """``table``: one row per group of seeds (:func:`.stats.seed_table`)."""
     payload["table"] = stats.seed_table(payload["runs"])
@@ -28,12 +34,10 @@ def seed_table(context: Context, payload: dict) -> None:
 
 def held_out_figure(context: Context, payload: dict) -> None:
     """The held-out curves of the seed-0 runs against env steps and evolution time (with matplotlib)."""
-    if not payload["runs"]:
+    if not payload["runs"] or not can_draw():
         return
-    try:
-        from ..figures import held_out_curves
-    except ImportError:
-        return
+    from ..figures import held_out_curves
+
     context.figures.mkdir(parents=True, exist_ok=True)
     held_out_curves({n: s["held_out_curve"] for n, s in payload["runs"].items() if stats.seed0(n)},
                     context.figures / "held_out_curve.png",
@@ -51,12 +55,10 @@ def twins(context: Context, payload: dict) -> None:
 
 def twins_figure(context: Context, payload: dict) -> None:
     """The twin separation over seeds, one line per seed (with matplotlib)."""
-    if not payload.get("twin_separation"):
+    if not payload.get("twin_separation") or not can_draw():
         return
-    try:
-        from ..figures import twin_separation
-    except ImportError:
-        return
+    from ..figures import twin_separation
+
     context.figures.mkdir(parents=True, exist_ok=True)
     twin_separation(stats.by_group(payload["twin_separation"]), context.figures / "twin_separation.png",
                     f"{context.experiment} {context.budget}: twin pairs against the other pairs, one line per seed")

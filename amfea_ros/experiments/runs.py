@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 
 from .. import docblocks
+from ..orchestration.rundir import NOT_COMPARED
 from ..runlog import read_records
-from ..settings import PRESETS, SPECS, Settings
+from ..settings import PRESETS, RUN_SECTIONS, SPECS, Settings
 from . import analyses, tables
 from .catalogue import BUDGETS, EXPERIMENTS, Budget, Run
 
@@ -38,10 +39,48 @@ def settings_of(run: Run, budget: Budget, out: Path, workers: int) -> dict[str, 
     return values
 
 
+def as_run_today(config: dict) -> dict:
+    """A recorded config.json's run-defining sections, read as today's settings mean them: runs made before the SBX
+    operator was corrected (their config has no ``rmp_update``, which came with the correction) ran the
+    two-spread operator, then called ``authors`` and now ``independent``, with the symmetric RMP update."""
+    config = {k: config[k] for k in RUN_SECTIONS if k in config}
+    algorithm = config.get("algorithm", {})
+    if "rmp_update" not in algorithm and algorithm.get("sbx_variant") == "authors":
+        config["algorithm"] = {**algorithm, "sbx_variant": "independent", "rmp_update": "symmetric"}
+    return config
+
+
+RECORDED_NULL = {"mutation_prob": 0.0, "early_success_bonus": 0.0}
+"""Settings that older versions recorded as null for what is now 0.0 (1/D mutation; no bonus)."""
+
+
+def differences(config: dict, run: Run, budget: Budget, *, resumable: bool = False) -> list[str]:
+    """Where a recorded config (config.json, or a summary's ``config``) differs from what ``run`` runs today at
+    ``budget``: every results setting it recorded (those it predates are not compared), as "name: recorded x,
+    runs y". ``resumable``: leave out what a resume may change (the generations: a run may be extended)."""
+    now = Settings.from_flat(settings_of(run, budget, Path("."), 0)).flat()
+    out = []
+    for values in as_run_today(config).values():
+        for name, value in values.items():
+            if name not in now or not SPECS[name].results or (resumable and name in NOT_COMPARED):
+                continue
+            value = RECORDED_NULL.get(name, value) if value is None else value
+            if now[name] != value:
+                out.append(f"{name}: recorded {value!r}, runs {now[name]!r}")
+    return out
+
+
+def folder_differences(out: Path, run: Run, budget: Budget) -> list[str]:
+    """:func:`differences` of the run recorded in ``out`` (none if it holds no run yet)."""
+    config = out / "config.json"
+    return differences(json.loads(config.read_text()), run, budget, resumable=True) if config.exists() else []
+
+
 def complete(out: Path, run: Run, budget: Budget) -> bool:
+    """Whether ``out`` holds ``run`` finished: its generations recorded, with the settings it runs today."""
     records = read_records(out / "run_log.jsonl") if (out / "run_log.jsonl").exists() else []
     generations = Settings.from_flat(settings_of(run, budget, out, 0)).algorithm.generations
-    return bool(records) and records[-1]["generation"] >= generations
+    return bool(records) and records[-1]["generation"] >= generations and not folder_differences(out, run, budget)
 
 
 def execute(name: str, budget_name: str, root: Path, workers: int, only: list[str] | None = None) -> int:
@@ -60,8 +99,8 @@ def execute(name: str, budget_name: str, root: Path, workers: int, only: list[st
             continue
         start = time.perf_counter()
         print(f"{label}: running", flush=True)
-        values = settings_of(run, budget, out, workers)
-        code = run_command(Settings.from_flat(values), given=frozenset(values))
+        # every setting given: a resumed folder recorded with other settings is refused (exit 2), naming them
+        code = run_command(Settings.from_flat(settings_of(run, budget, out, workers)), given=None)
         print(f"{label}: {time.perf_counter() - start:.0f} s", flush=True)
         if code:
             print(f"{label}: exit {code}; the experiment stops here (run it again to go on)", flush=True)
@@ -89,7 +128,7 @@ def run_summary(out: Path) -> dict:
         "held_out_episodes": last.get("held_out_episodes", 0),
         "held_out_curve": [[r["env_steps_total"], r["held_out_success"], r["held_out_episodes"], float(t)]
                            for r, t in zip(records, seconds) if "held_out_success" in r],
-        "config": {k: config[k] for k in ("run", "space", "algorithm", "evaluation") if k in config},
+        "config": as_run_today(config),
     }
 
 
@@ -105,22 +144,27 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
     summaries, folders = {}, {}
     for run in experiment.runs:
         out = run_dir(root, name, budget_name, run)
-        if not (out / "run_log.jsonl").exists():
+        differ = folder_differences(out, run, budget)
+        if differ:  # a folder of another run under this name (an earlier definition of it): not this run's result
+            print(f"{name}/{budget_name}/{run.name}: {out} was recorded with other settings ({'; '.join(differ)}); "
+                  "left out", flush=True)
+        if differ or not (out / "run_log.jsonl").exists():
             if run.name in committed.get("runs", {}):  # its folder is gone (another machine, an earlier clone)
                 summaries[run.name] = committed["runs"][run.name]
             continue
         folders[run.name] = out
         summaries[run.name] = run_summary(out)
         summaries[run.name]["complete"] = complete(out, run, budget)
-        if experiment.figure_runs is not None and run.name not in experiment.figure_runs:
-            continue
-        try:
+        if analyses.can_draw() and (experiment.figure_runs is None or run.name in experiment.figure_runs):
             from ..figures import render
-        except ImportError:
-            continue
-        render(out, figures_dir / run.name, title=f"{name} {budget_name} {run.name}")
+
+            render(out, figures_dir / run.name, title=f"{name} {budget_name} {run.name}")
     payload = {"experiment": name, "question": experiment.question, "budget": budget_name,
                "budget_settings": vars(budget), "runs": summaries}
+    context = analyses.Context(name, budget_name, folders, figures_dir, committed)
+    for analysis in experiment.analyses:
+        analysis(context, payload)
+    committed_path.write_text(json.dumps(payload, indent=1))
     with open(results_dir / f"{name}_{budget_name}.csv", "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["run", "task", "best_success", "best_fitness", "generations", "env_steps", "wall_s"])
@@ -128,10 +172,6 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
             for task, succ, fit in zip(s["tasks"], s["best_success"], s["best_fitness"]):
                 writer.writerow([run_name, task, succ, round(fit, 2), s["generations"], s["env_steps"],
                                  round(s["wall_s"], 1)])
-    context = analyses.Context(name, budget_name, folders, figures_dir, committed)
-    for analysis in experiment.analyses:
-        analysis(context, payload)
-    committed_path.write_text(json.dumps(payload, indent=1))
     return payload
 
 

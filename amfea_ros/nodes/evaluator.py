@@ -4,7 +4,7 @@
 
 Any number can run, each its own process, on any host of the DDS domain; they announce themselves by heartbeat and
 the evolver starts leasing them work on the evaluator process's own topic,
-``amfea/evaluators/<id>/p<pid>/genotypes`` (so each evaluator receives only its own leases, and a restarted one
+``amfea/evaluators/<id>/<instance>/genotypes`` (so each evaluator receives only its own leases, and a restarted one
 none meant for its predecessor). The node is named ``evaluator_<id>``, unique on the graph. Envs are built on first
 use per task and kept.
 """
@@ -68,7 +68,8 @@ class EvaluatorNode(SuiteNode):
         self.evaluator_id = p.evaluator_id or evaluator_id
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, names.FITNESS, qos.WORK)
         self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, qos.STATUS)
-        self.create_subscription(msg_types.GenotypeBatch, names.genotypes(self.evaluator_id, os.getpid()),
+        self.instance = names.new_instance()  # names this process's work topic (a restart gets another)
+        self.create_subscription(msg_types.GenotypeBatch, names.genotypes(self.evaluator_id, self.instance),
                                  self.on_batch, qos.WORK)
         self.create_timer(p.heartbeat_period_s, self.heartbeat)
         self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
@@ -108,6 +109,7 @@ class EvaluatorNode(SuiteNode):
         self.last_beat = time.monotonic()
         msg = msg_types.EvaluatorStatus()
         msg.evaluator_id, msg.hostname, msg.pid = self.evaluator_id, socket.gethostname(), os.getpid()
+        msg.instance = self.instance
         msg.state = "busy" if self.current is not None else "idle"
         msg.lease_id = self.current.msg.lease_id if self.current is not None else 0
         msg.evaluations, msg.env_steps = self.evaluations, self.env_steps

@@ -45,7 +45,8 @@ class EvolverNode(SuiteNode):
         self.health = Health(self, "evolver")
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log)
         tasks = self.engine.task_names
-        self.pub_work: dict[str, tuple[int, object]] = {}  # evaluator id -> its pid, the publisher of its work topic
+        # evaluator id -> the instance token of its process and the publisher of that process's work topic
+        self.pub_work: dict[str, tuple[str, object]] = {}
         self.pub_rmp = self.create_publisher(Float32MultiArray, names.RMP, qos.LATCHED)
         self.rmp_image = RmpImage(self, tasks, self.settings.transport.rmp_image_period_s)
         self.pub_tasks = self.create_publisher(String, names.TASKS, qos.LATCHED)
@@ -59,7 +60,7 @@ class EvolverNode(SuiteNode):
         self.create_subscription(msg_types.FitnessBatch, names.FITNESS, self.on_fitness, qos.WORK)
         self.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status, qos.STATUS)
         self.best_published: list[tuple[int, float] | None] = [None] * len(tasks)
-        self.heartbeat_counters: dict[tuple[str, int], int] = {}  # (evaluator id, pid) -> the last counter
+        self.heartbeat_counters: dict[tuple[str, str], int] = {}  # (evaluator id, instance) -> the last counter
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
         self.finished, self.exit_code, self.done_at = False, 0, None
         self.waiting: tuple[dict, float] | None = None  # a record and when its held-out evaluation was queued
@@ -127,24 +128,25 @@ class EvolverNode(SuiteNode):
         if not auth.verify(msg, self.key):
             return self.health.reject("bad_mac", f"heartbeat claiming evaluator {msg.evaluator_id[:80]!r} "
                                                  f"(pid {msg.pid} on {msg.hostname[:80]!r})")
-        last = self.heartbeat_counters.get((msg.evaluator_id, msg.pid))
+        try:
+            topic = names.genotypes(msg.evaluator_id, msg.instance)
+        except ValueError as exc:
+            return self.health.reject("bad_heartbeat", str(exc))
+        last = self.heartbeat_counters.get((msg.evaluator_id, msg.instance))
         if last is not None and msg.counter <= last:
             return self.health.reject("replayed", f"heartbeat {msg.counter} of {msg.evaluator_id[:80]!r} after "
                                                   f"{last}")
-        self.heartbeat_counters[(msg.evaluator_id, msg.pid)] = msg.counter
-        problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id))
+        self.heartbeat_counters[(msg.evaluator_id, msg.instance)] = msg.counter
+        problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id), msg.instance)
         if problem:
             return self.health.reject(*problem)
-        pid = self.scheduler.evaluator_pids[msg.evaluator_id][1]  # a restart replaces the pid
         known = self.pub_work.get(msg.evaluator_id)
-        if known is None or known[0] != pid:
-            try:
-                topic = names.genotypes(msg.evaluator_id, pid)
-            except ValueError as exc:
-                return self.health.reject("bad_heartbeat", str(exc))
+        if known is None or known[0] != msg.instance:  # a new evaluator, or a restart: the new process's topic
             if known is not None:
                 self.destroy_publisher(known[1])
-            self.pub_work[msg.evaluator_id] = (pid, self.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK))
+                self.heartbeat_counters.pop((msg.evaluator_id, known[0]), None)
+            self.pub_work[msg.evaluator_id] = (msg.instance,
+                                               self.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK))
 
     def ready(self, evaluator_id: str) -> bool:
         """An evaluator gets leases once the work topic of its process has matched its subscription (a lease sent
@@ -170,7 +172,9 @@ class EvolverNode(SuiteNode):
 
     def forget_departed(self) -> None:
         for evaluator_id in [e for e in self.pub_work if e not in self.scheduler.evaluators]:
-            self.destroy_publisher(self.pub_work.pop(evaluator_id)[1])
+            instance, publisher = self.pub_work.pop(evaluator_id)
+            self.destroy_publisher(publisher)
+            self.heartbeat_counters.pop((evaluator_id, instance), None)
 
     def on_fitness(self, msg) -> None:
         if not auth.verify(msg, self.key):

@@ -16,6 +16,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -120,6 +121,14 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
     return None
 
 
+class EvaluatorProcess(NamedTuple):
+    """Where an evaluator's heartbeats come from; another one under the same id is a restart."""
+
+    hostname: str
+    pid: int
+    instance: str = ""
+
+
 class Scheduler:
     """The evolver's side: which individuals are out with whom, and what comes back.
 
@@ -136,7 +145,7 @@ class Scheduler:
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.engine, self.settings, self.run_id, self.log, self.clock = engine, settings, run_id, log, clock
         self.evaluators: dict[str, float] = {}  # id -> last heartbeat
-        self.evaluator_pids: dict[str, tuple[str, int]] = {}
+        self.processes: dict[str, EvaluatorProcess] = {}  # id -> the process its heartbeats come from
         self.leases: dict[int, Lease] = {}
         self.unleased: deque[int] = deque()
         self.finished_leases: deque[int] = deque(maxlen=10_000)  # replies to these again are duplicates
@@ -146,20 +155,23 @@ class Scheduler:
         self.held_out_results: dict[int, HeldOutResult] = {}
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
-    def heartbeat(self, evaluator_id: str, hostname: str, pid: int, lease_id: int = 0) -> Problem | None:
+    def heartbeat(self, evaluator_id: str, hostname: str, pid: int, lease_id: int = 0,
+                  instance: str = "") -> Problem | None:
         """An evaluator is alive; ``lease_id`` is the lease it is evaluating (0: idle). While it works on one of
-        ours, none of its leases times out (those queued behind wait their turn)."""
+        ours, none of its leases times out (those queued behind wait their turn). A heartbeat of the same id from
+        another process (host, pid or instance token) is a restart."""
         if not evaluator_id or len(evaluator_id) > 256:
             return "bad_heartbeat", f"heartbeat with evaluator id {evaluator_id[:40]!r}"
-        known = self.evaluator_pids.get(evaluator_id)
+        process = EvaluatorProcess(hostname, pid, instance)
+        known = self.processes.get(evaluator_id)
         if evaluator_id not in self.evaluators:
             self.log("info", f"evaluator {evaluator_id} joined (pid {pid} on {hostname})")
-        elif known is not None and known != (hostname, pid):
+        elif known is not None and known != process:
             # the same id from a new process: whatever the old one held is gone with it
-            self.withdraw(evaluator_id, f"restarted (pid {known[1]} -> {pid})")
+            self.withdraw(evaluator_id, f"restarted (pid {known.pid} -> {pid})")
         now = self.clock()
         self.evaluators[evaluator_id] = now
-        self.evaluator_pids[evaluator_id] = (hostname, pid)
+        self.processes[evaluator_id] = process
         current = self.leases.get(lease_id)
         if current is not None and current.evaluator_id == evaluator_id:
             for lease in self.leases.values():

@@ -8,6 +8,7 @@ so two runs can share a DDS domain.
 from __future__ import annotations
 
 import re
+import secrets
 from collections.abc import Sequence
 
 DEFAULT_DOMAIN_ID = 42
@@ -40,10 +41,21 @@ def slug(text: str) -> str:
     return token if not token[0].isdigit() else f"n{token}"
 
 
-def genotypes(evaluator_id: str, pid: int) -> str:
+INSTANCE = re.compile(r"i[0-9a-f]{16}")
+"""An evaluator process's instance token, drawn at its start (:func:`new_instance`)."""
+
+
+def new_instance() -> str:
+    return "i" + secrets.token_hex(8)
+
+
+def genotypes(evaluator_id: str, instance: str) -> str:
     """The work topic of one evaluator process: leases go only to the evaluator that does them, and an evaluator
-    restarted under the same id (a new pid) has a new topic, which no reader of the old process still matches."""
-    return f"amfea/evaluators/{slug(evaluator_id)}/p{int(pid)}/genotypes"
+    restarted under the same id (a new instance, even with the same pid and host, as in a restarted container) has
+    a new topic, which no reader of the old process still matches. ValueError for a malformed instance token."""
+    if not INSTANCE.fullmatch(instance):
+        raise ValueError(f"instance token {instance[:40]!r} is not 'i' and 16 hex digits")
+    return f"amfea/evaluators/{slug(evaluator_id)}/{instance}/genotypes"
 
 
 def best_policy(task: str, index: int, duplicated: bool) -> str:

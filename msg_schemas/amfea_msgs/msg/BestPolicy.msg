@@ -10,5 +10,5 @@ float32 success
 uint32 generation
 uint64 individual_id
 
-# HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.auth.canonical)
+# HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.orchestration.auth.canonical)
 uint8[] mac

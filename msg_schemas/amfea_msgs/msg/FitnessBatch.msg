@@ -13,5 +13,5 @@ float64[] episode_returns      # len(individual_ids) x episodes, row-major
 string[] errors                # per individual, empty when the evaluation was clean
 float64 seconds                # wall time of the whole lease
 
-# HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.auth.canonical)
+# HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.orchestration.auth.canonical)
 uint8[] mac

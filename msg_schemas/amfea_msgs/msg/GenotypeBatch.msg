@@ -25,5 +25,5 @@ string early_success_bonus_form  # per_step | authors (bonus x the env's target_
 string held_out_protocol       # "" for training; MT10 | MT50 (the suite's env) | custom (custom-mt-envs)
                                # episodes = episodes per policy; seed = the env's seed; one policy per individual
 
-# HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.auth.canonical)
+# HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.orchestration.auth.canonical)
 uint8[] mac
