@@ -26,10 +26,10 @@ import sys
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from . import docblocks
 from .core.config import AMFEAConfig, check_fields, setting
 from .core.tasks import resolve_tasks
 from .policy.mlp import ACTIVATIONS
+from .tools import docblocks
 
 GOAL_MODES = ("fixed", "random")
 BONUS_FORMS = ("per_step", "authors")
@@ -316,7 +316,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "efficient": {**_TANH_NETWORK, "sbx_variant": "authors", "variant": "improved", "mutation_prob": 0.0,
                   "early_success_bonus": 10.0, "early_success_bonus_form": "per_step", "reevaluate_survivors": True,
                   "obs_norm": "none"},
-    "tanh": _TANH_NETWORK,
+    "tanh": dict(_TANH_NETWORK),
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
 is Table II's budget (P_k 60, maxGen 1000, E 300; S 200 from the authors' code); ``reference`` is the paper's

@@ -4,7 +4,8 @@ One generation at Table II's size: P_k = 60 individuals for each MT10 task, deco
 (float32), packed eight per ``GenotypeBatch`` as the evolver's leases are, published on the evolver's QoS (reliable,
 keep-all) to N subscriber processes (the evaluators), the leases dealt round-robin. Two designs side by side:
 
-- ``per-evaluator topic`` (the suite's: amfea/evaluators/<id>/<instance>/genotypes): each lease goes only to its evaluator;
+- ``per-evaluator topic`` (the suite's: amfea/evaluators/<id>/<instance>/genotypes): each lease goes only to its
+  evaluator;
 - ``one shared topic`` (the suite's former design): every evaluator receives every lease and drops the others'.
 
 Bytes are counted where they arrive (the parameters of every message each subscriber receives). Timed from the first

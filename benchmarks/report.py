@@ -11,13 +11,40 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-from amfea_ros import docblocks
+from amfea_ros.tools import docblocks
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 DOC = ROOT / "docs" / "performance.md"
+
+
+@dataclass(frozen=True)
+class Target:
+    """A benchmark's target, written once: the threshold, how a measurement meets it, and its text."""
+
+    value: float
+    op: str  # ">=", "<=" or "<"
+    unit: str = ""
+
+    def met(self, measured: float) -> bool:
+        return {">=": measured >= self.value, "<=": measured <= self.value, "<": measured < self.value}[self.op]
+
+    @property
+    def text(self) -> str:
+        return f"{ {'>=': '≥', '<=': '≤', '<': '<'}[self.op]} {self.value:g}{self.unit}"
+
+
+TARGETS = {
+    "env_step": Target(3, ">=", "×"),  # fast over stock, MT10 mean
+    "system_throughput": Target(0.95, ">="),  # ROS over bare, eval phase
+    "evolver_overhead": Target(1, "<=", " %"),  # train/eval at the default budget
+    "policy_latency": Target(2, "<=", " ms"),  # observation -> action over topics, p99
+    "mac_cost": Target(1, "<", " %"),  # MAC CPU over episode CPU
+    "mac_reject": Target(0.1, "<", " ms"),  # rejecting a forged reply or heartbeat
+}
 
 
 def _table(headers, rows) -> str:
@@ -48,7 +75,8 @@ def system_throughput(d: dict) -> str:
     return "\n".join([
         _table(["system", "generations measured", "median env steps/s (eval phase)", "min"], rows),
         f"\nROS / bare: **{d['ratio_eval_phase']:.3f}** (eval phase), {d['ratio_incl_train']:.3f} (including the "
-        f"evolver's train time); target ≥ 0.95 {_verdict(d['ratio_eval_phase'] >= 0.95)}.",
+        f"evolver's train time); target {TARGETS['system_throughput'].text} "
+        f"{_verdict(TARGETS['system_throughput'].met(d['ratio_eval_phase']))}.",
         _machine(d, f"; {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, {d['evaluators']} evaluators, "
                     f"generations 1–{d['generations'] - 1}, {d['repeats']} repeats")])
 
@@ -88,12 +116,13 @@ def env_step(d: dict) -> str:
     rows.append((f"**{d['suite']} mean**", _g(m["stock_ms"]), _g(m["fast_ms"]), f"**{m['speedup']:.2f}**",
                  _g(m["floor_ms"])))
     gains = sorted(r["speedup"] for r in d["rows"])
-    need = m["stock_ms"] / 3
+    target = TARGETS["env_step"]
+    need = m["stock_ms"] / target.value
     out = [_table(["task", "stock ms/step", "fast ms/step", "speed-up", "MuJoCo floor ms/step"], rows),
-           f"\n{d['suite']} mean speed-up (ratio of the mean step times): **{m['speedup']:.2f}×**, target ≥ 3× "
-           f"{_verdict(m['speedup'] >= 3)}"
-           + (f" by {100 * (1 - m['speedup'] / 3):.0f} % (the mean fast step would have to drop from "
-              f"{m['fast_ms']:.3f} to {need:.3f} ms)" if m["speedup"] < 3 else "")
+           f"\n{d['suite']} mean speed-up (ratio of the mean step times): **{m['speedup']:.2f}×**, target "
+           f"{target.text} {_verdict(target.met(m['speedup']))}"
+           + (f" by {100 * (1 - m['speedup'] / target.value):.0f} % (the mean fast step would have to drop from "
+              f"{m['fast_ms']:.3f} to {need:.3f} ms)" if not target.met(m["speedup"]) else "")
            + f". The mean fast step is {m['fast_ms'] / m['floor_ms']:.2f}× the MuJoCo floor "
              f"({m['floor_ms']:.3f} ms), {1e3 * (m['fast_ms'] - m['floor_ms']):.0f} µs of Python per step above it. "
              f"Per task the speed-up ranges from {gains[0]:.2f}× to {gains[-1]:.2f}×.",
@@ -109,12 +138,14 @@ def evolver_overhead(d: dict) -> str:
     by = {(r["suite"], r["budget"].split(" ")[0]): r for r in d["rows"]}
     suites = list(dict.fromkeys(r["suite"] for r in d["rows"]))
     out = [_table(["suite", "population", "budget", "train_time s", "eval_time s", "train/eval %"], rows), ""]
+    target = TARGETS["evolver_overhead"]
     for s in suites:
         default, paper, table7 = by[(s, "default")], by[(s, "paper")], by[(s, "paper's")]
         out.append(f"- {s}: the evolver is {default['train_eval_pct']:.2g} % of a generation at the default budget "
                    f"and {paper['train_eval_pct']:.2g} % at the paper's (its Table VII: "
-                   f"{table7['train_eval_pct']:.2g} %); target ≤ 1 % {_verdict(default['train_eval_pct'] <= 1)} at "
-                   f"the default budget, {_verdict(paper['train_eval_pct'] <= 1)} at the paper's.")
+                   f"{table7['train_eval_pct']:.2g} %); target {target.text} "
+                   f"{_verdict(target.met(default['train_eval_pct']))} at the default budget, "
+                   f"{_verdict(target.met(paper['train_eval_pct']))} at the paper's.")
     out.append(_machine(d, f"; P_k = {d['pop_per_task']}, train_time median of {d['generations']} generations, "
                            f"eval_time for {d['cores']} cores"))
     return "\n".join(out)
@@ -125,8 +156,8 @@ def policy_latency(d: dict) -> str:
             for r in d["rows"]]
     topic = d["rows"][0]
     return "\n".join([_table(["path", "samples", "p50 ms", "p99 ms", "max ms", "lost"], rows),
-                      f"\nTopics: p99 **{topic['p99_ms']:.3g} ms**, target ≤ 2 ms "
-                      f"{_verdict(topic['p99_ms'] <= 2)}.", _machine(d)])
+                      f"\nTopics: p99 **{topic['p99_ms']:.3g} ms**, target {TARGETS['policy_latency'].text} "
+                      f"{_verdict(TARGETS['policy_latency'].met(topic['p99_ms']))}.", _machine(d)])
 
 
 def growth(d: dict) -> str:
@@ -160,21 +191,23 @@ def summary(load) -> str:
     topic = load("policy_latency")["rows"][0]
     g = load("growth")["rows"]
     unit = g[-1]["eval_us_per_unit"] / g[0]["eval_us_per_unit"]
+    step, system, evolver, latency = (TARGETS[n] for n in ("env_step", "system_throughput", "evolver_overhead",
+                                                           "policy_latency"))
+    default_met, paper_met = evolver.met(over[("MT10", "default")]), evolver.met(over[("MT10", "paper")])
     rows = [
-        ("a) env step, fast vs stock, MT10 mean", "≥ 3×", f"**{mt10['speedup']:.2f}×** (MT50: {mt50['speedup']:.2f}×)",
-         _verdict(mt10["speedup"] >= 3)),
-        ("b) whole system vs bare multiprocess loop", "≥ 0.95", f"**{sys_['ratio_eval_phase']:.2f}** (eval phase)",
-         _verdict(sys_["ratio_eval_phase"] >= 0.95)),
-        ("c) evolver / evaluation time per generation", "≤ 1 %",
+        ("a) env step, fast vs stock, MT10 mean", step.text,
+         f"**{mt10['speedup']:.2f}×** (MT50: {mt50['speedup']:.2f}×)", _verdict(step.met(mt10["speedup"]))),
+        ("b) whole system vs bare multiprocess loop", system.text,
+         f"**{sys_['ratio_eval_phase']:.2f}** (eval phase)", _verdict(system.met(sys_["ratio_eval_phase"]))),
+        ("c) evolver / evaluation time per generation", evolver.text,
          f"{over[('MT10', 'default')]:.2g} % (MT10) / {over[('MT50', 'default')]:.2g} % (MT50) at E = 1, S = 150; "
          f"**{over[('MT10', 'paper')]:.2g} % / {over[('MT50', 'paper')]:.2g} %** at the paper's E = 300, S = 200",
-         "met at the paper's budget only" if over[("MT10", "default")] > 1 >= over[("MT10", "paper")]
-         else _verdict(over[("MT10", "default")] <= 1)),
+         "met at the paper's budget only" if paper_met and not default_met else _verdict(default_met)),
         ("d) one MT10 generation of genotypes to 1, 2, 4 evaluators", "bytes flat in N",
          f"{flat:.2f}× the bytes at N = {delivery[-1]['evaluators']} against N = {delivery[0]['evaluators']}",
          "flat" if abs(flat - 1) < 0.05 else "grows"),
-        ("e) policy server observation → action, p99", "≤ 2 ms",
-         f"**{topic['p99_ms']:.2f} ms** (p50 {topic['p50_ms']:.2f} ms)", _verdict(topic["p99_ms"] <= 2)),
+        ("e) policy server observation → action, p99", latency.text,
+         f"**{topic['p99_ms']:.2f} ms** (p50 {topic['p50_ms']:.2f} ms)", _verdict(latency.met(topic["p99_ms"]))),
         ("f) cost MT10 → MT50", "≈ linear in K·P·S",
          f"{g[-1]['eval_s'] / g[0]['eval_s']:.2f}× for {g[-1]['population'] / g[0]['population']:.0f}× the work "
          f"({unit:.2f} per unit)", "linear" if abs(unit - 1) < 0.2 else "not linear"),
@@ -185,15 +218,17 @@ def summary(load) -> str:
 def mac_cost(d: dict) -> str:
     rows = [(r["step"], f"{r['median_ms']:.3g}", r["count"], f"{r['seconds'] * 1e3:.1f}") for r in d["rows"]]
     s = d["settings"]
+    cost, reject = TARGETS["mac_cost"], TARGETS["mac_reject"]
+    slowest = max(d["reject_forged_reply_ms"], d["reject_forged_heartbeat_ms"])
     return "\n".join([
         _table(["step", "median ms", "per generation", "ms per generation"], rows),
         f"\nMT10, P_k {s['pop_per_task']}, lease size {s['lease_size']}, S {s['steps']}, E 1: the MACs cost "
         f"{d['mac_cpu_seconds_per_generation'] * 1e3:.0f} ms of CPU per generation against "
         f"{d['evaluation_cpu_seconds_per_generation']:.1f} s of CPU for its episodes: **{100 * d['ratio']:.2f} %** "
-        f"(target < 1 % {_verdict(d['ratio'] < 0.01)}); at Table II's E 300, S 200 "
-        f"**{100 * d['ratio_table_ii']:.4f} %** {_verdict(d['ratio_table_ii'] < 0.01)}. Rejecting a forged reply "
-        f"costs {d['reject_forged_reply_ms']:.3f} ms, a forged heartbeat {d['reject_forged_heartbeat_ms']:.3f} ms "
-        f"(target < 0.1 ms {_verdict(max(d['reject_forged_reply_ms'], d['reject_forged_heartbeat_ms']) < 0.1)}), a "
+        f"(target {cost.text} {_verdict(cost.met(100 * d['ratio']))}); at Table II's E 300, S 200 "
+        f"**{100 * d['ratio_table_ii']:.4f} %** {_verdict(cost.met(100 * d['ratio_table_ii']))}. Rejecting a forged "
+        f"reply costs {d['reject_forged_reply_ms']:.3f} ms, a forged heartbeat {d['reject_forged_heartbeat_ms']:.3f} "
+        f"ms (target {reject.text} {_verdict(reject.met(slowest))}), a "
         f"forged {d['lease_megabytes']:.1f} MB lease {d['reject_forged_lease_ms']:.2f} ms (hashing it).",
         _machine(d)])
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amfea_ros.nodes.common import CPU_LINE
+from amfea_ros.nodes.common import cpu_seconds
 from amfea_ros.runlog import read_records
 
 from .common import ROOT, machine, median, table, write_json
@@ -59,14 +59,12 @@ def timed_cpu(cmd: list[str]) -> float:
 
 def node_cpu(out: Path) -> dict[str, float]:
     """Each node's CPU seconds, from the last line of its log in the run folder (evaluators summed)."""
-    pattern = re.compile(re.escape(CPU_LINE).replace(r"\{user:\.3f\}", r"(?P<user>[\d.]+)")
-                         .replace(r"\{system:\.3f\}", r"(?P<system>[\d.]+)"))
     cpu: dict[str, float] = {}
     for log in sorted((out / "logs").glob("*.log")):
-        found = pattern.search(log.read_text(errors="replace"))
-        if found:
+        seconds = cpu_seconds(log.read_text(errors="replace"))
+        if seconds is not None:
             role = re.sub(r"[_-]?\d+$", "", log.stem)
-            cpu[role] = cpu.get(role, 0.0) + float(found["user"]) + float(found["system"])
+            cpu[role] = cpu.get(role, 0.0) + seconds
     return cpu
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amfea_ros import docblocks
 from amfea_ros.experiments import BUDGETS, EXPERIMENTS, main
+from amfea_ros.tools import docblocks
 
 
 def test_rq4_runs_every_variant_at_an_equal_budget_and_reports(tmp_path, capsys):
@@ -73,12 +73,9 @@ def test_results_tables_are_generated_from_the_committed_summaries():
 
 
 def test_performance_tables_are_generated_from_the_committed_benchmark_results():
-    import importlib.util
+    from benchmarks import report
 
     root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location("bench_report", root / "benchmarks" / "report.py")
-    report = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(report)
     text = (root / "docs" / "performance.md").read_text()
     names = docblocks.arguments(text, "bench")
     assert sorted(names) == sorted([*report.RENDER, "summary"]), "every benchmark has its generated block"
@@ -186,6 +183,7 @@ def test_the_documented_worked_example_is_one_entry_that_runs_and_reports(tmp_pa
     payload = json.loads((docs / "results" / f"{experiment.name}_tiny.json").read_text())
     assert sorted(payload["runs"]) == ["bonus_s0", "default_s0"]
     assert payload["runs"]["bonus_s0"]["config"]["evaluation"]["early_success_bonus"] == 10.0
-    assert payload["runs"]["default_s0"]["config"]["evaluation"]["goals"] == "random"
+    assert payload["runs"]["bonus_s0"]["config"]["algorithm"]["variant"] == "improved"
+    assert payload["runs"]["default_s0"]["config"]["algorithm"]["variant"] == "adaptive"
     table = markdown_tables("tiny", docs, (experiment.name,))
     assert "| bonus |" in table and "| default |" in table

@@ -232,8 +232,8 @@ def test_ros2_param_describe_and_set_on_a_running_evolver(tmp_path):
 
 
 def test_docs_parameter_tables_are_the_generated_ones():
-    from amfea_ros import docblocks
     from amfea_ros.settings import markdown_table
+    from amfea_ros.tools import docblocks
 
     text = (ROOT / "docs" / "ros_api.md").read_text()
     assert docblocks.arguments(text, "settings") == ["parameters"]

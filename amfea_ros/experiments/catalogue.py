@@ -17,6 +17,7 @@ from typing import Any
 from ..core.config import VARIANTS
 from ..settings import PRESETS, RUN_SECTIONS, SPECS, Settings
 from . import analyses, tables
+from .levers import LEVERS, RANDOM
 
 
 @dataclass(frozen=True)
@@ -90,13 +91,9 @@ class Experiment:
 
 RQ1_TASKS = ["reach-v3", "drawer-close-v3", "button-press-v3", "door-open-v3", "window-close-v3"] * 2
 
-RANDOM = {"goals": "random", "episodes": 1, "generations_divisor": 2}
-"""Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
-(docs/algorithm.md), so each generation costs twice the steps and the run has half the generations; E = 1."""
-EARLY = {**PRESETS["tanh"], "sbx_variant": "independent"}
-"""What the first experiments ran (the defaults of their time): ``--preset tanh`` (the tanh network, genes near the
-box centre, the symmetric RMP update) with the SBX that draws one spread per gene for each child
-(``independent``)."""
+EARLY = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric", "sbx_variant": "independent"}
+"""What the first experiments ran (the defaults of their time): the tanh network, genes near the box centre, the
+symmetric RMP update, and the SBX that draws one spread per gene for each child (``independent``)."""
 FINAL = {"held_out_every": 0}
 """Only the final held-out evaluation (50 episodes per task): for the many-seed comparisons, where the cheaper
 intermediate ones would cost half a smoke run."""
@@ -142,22 +139,6 @@ def _init_runs(seeds=range(4)) -> tuple[Run, ...]:
     return tuple(run(f"{prefix}{where}_s{s}", tasks="reach-v3", seed=s, pop_per_task=16, generations=20,
                      activation=activation, init_weight_scale=scale, **FINAL)
                  for s in seeds for prefix, activation in networks.items() for where, scale in genes.items())
-
-
-LEVERS = {
-    "default": {},
-    "bonus": {"early_success_bonus": 10.0},
-    "improved": {"variant": "improved"},
-    "pop20": {"pop_per_task": 20, "generations_divisor": 2},  # equal env steps: twice P_k, half the generations
-    "pop5": {"pop_per_task": 5, "generations": 120},
-    "random": RANDOM,  # survivors re-evaluated: half the generations
-    "mutation100": {"mutation_prob": 0.001},
-    "random_keep": {"goals": "random", "episodes": 1, "reevaluate_survivors": False},
-    "authors_bonus": {"early_success_bonus": 0.75, "early_success_bonus_form": "authors"},
-    "obs_norm": {"obs_norm": "rollout"},
-}
-"""The levers experiment's groups: what each changes against ``--preset reference`` (tables.LEVER_LABELS says it
-in words)."""
 
 
 def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:

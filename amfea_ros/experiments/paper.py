@@ -1,6 +1,8 @@
 """The paper's numbers that the tables quote beside ours (tests/test_paper_constants.py reads them back from the
 paper's text)."""
 
+import math
+
 PAPER_TABLE_III = {"reach-v3": (86.3, 86.6), "drawer-close-v3": (100, 100), "button-press-v3": (97.6, 99.3),
                    "door-open-v3": (100, 100), "window-close-v3": (100, 100)}
 """Success (%) of A-MFEA-RL in RQ1, twin #1 and #2 (the paper's Table III)."""
@@ -29,8 +31,9 @@ AUTHORS_RESULTS_MT10R = {"full_transfer": 73.2, "no_transfer": 63.4, "mfea": 63.
 PAPER_TABLE_VII = {"single": (0.36, 23.53), "mt10": (4.2, 216.9), "mt50": (19.5, 1036.3)}
 """train_time, eval_time (s per generation) in the paper's Table VII (56 cores, E = 300, S = 200)."""
 
-PAPER_MT10R_STEPS = 600 * 1001 * 300 * 200
+PAPER_MT10R_BUDGET = {"individuals": 600, "generations": 1001, "episodes": 300, "steps": 200}
 """The paper's MT-10-R budget: 600 individuals (P_k 60 x 10 tasks), 1001 evaluated generations, E 300 x S 200."""
+PAPER_MT10R_STEPS = math.prod(PAPER_MT10R_BUDGET.values())
 
 PAPER_STATED_SAMPLES = 6e6
 """The processed samples the paper states below Table II (6 x 10^6; 15 x 10^6 for its RL baselines)."""

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import docblocks
 from ..orchestration.rundir import NOT_COMPARED
 from ..runlog import read_records
 from ..settings import PRESETS, RUN_SECTIONS, SPECS, Settings
+from ..tools import docblocks
 from . import analyses, tables
 from .catalogue import BUDGETS, EXPERIMENTS, Budget, Run
 

@@ -12,9 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from . import stats
+from .levers import LEVER_LABELS
 from .paper import (
     AUTHORS_RESULTS_MT10R,
     PAPER_AVERAGES_A1,
+    PAPER_MT10R_BUDGET,
     PAPER_MT10R_STEPS,
     PAPER_STATED_SAMPLES,
     PAPER_TABLE_A1,
@@ -137,8 +139,10 @@ def rq4r(payload: dict, budget: str, load) -> str | None:
         out.append(f"| {r['group']} | {r['variant']} | {update} | {r['seeds']} | {_held_out(r)} | {_training(r)} | "
                    f"{r['env_steps']:,} | {'—' if paper is None else f'{paper}%'} | "
                    f"{'—' if authors is None else f'{authors}%'} |")
+    table, file = PAPER_TABLE_VI, AUTHORS_RESULTS_MT10R
     out.append("\nThe paper's Table VI and the authors' results file label the two fixed-rmp columns the other way "
-               "round (no transfer 73.2 / full transfer 63.4 in the table, FULL0 63.4 / FULL1 73.2 in the file).")
+               f"round (no transfer {table['no_transfer']} / full transfer {table['full_transfer']} in the table, "
+               f"FULL0 {file['no_transfer']} / FULL1 {file['full_transfer']} in the file).")
     base = next((r for r in rows if r["group"] == "adaptive"), None)
     if base:
         out.append("\nEach difference from `adaptive` in held-out success, with its standard error over seeds "
@@ -195,27 +199,6 @@ def network(payload: dict, budget: str, load) -> str | None:
                    f"{len(tanh_runs)} give the same held-out success to the last episode.")
     out.append("")
     return "\n".join(out)
-
-
-LEVER_LABELS = {
-    "default": "the defaults (`--preset reference`)",
-    "bonus": "episodes end at the first success, +10 per step not run (`--early-success-bonus 10`)",
-    "improved": "the improved variant (`--variant improved`)",
-    "pop20": "P_k 20, 30 generations (equal env steps)",
-    "pop5": "P_k 5, 120 generations (equal env steps)",
-    "random": "randomized goals, a new goal per generation, survivors re-evaluated (30 generations: equal env "
-              "steps)",
-    "mutation100": "per-gene mutation probability 0.001: about 93 of MT10's 93,188 genes per child instead of one "
-                   "(1/D)",
-    "random_keep": "randomized goals, a new goal per generation, survivors keep their fitness (the authors' code; "
-                   "60 generations)",
-    "authors_bonus": "the authors' early-success bonus: episodes end at the first success, + 0.75 x the env's "
-                     "target_reward per step left (drawer, window and door tasks; none elsewhere)",
-    "obs_norm": "inputs centred and scaled by the ranges of random-walk rollouts on 10 goals per task "
-                "(`--obs-norm rollout`)",
-    "efficient": "`--preset efficient`: the tanh network and search (genes near the box centre, symmetric RMP "
-                 "update), the improved variant and the bonus (chosen at the laptop budget)"}
-"""What each group of the levers experiment changes against the defaults, in words."""
 
 
 def levers(payload: dict, budget: str, load) -> str | None:
@@ -382,10 +365,12 @@ def budgets(budgets: dict) -> str:
             continue
         run = 10 * b.pop_per_task * (b.generations + 1) * b.steps * b.episodes
         per = b.steps * b.episodes
+        paper_per = PAPER_MT10R_BUDGET["episodes"] * PAPER_MT10R_BUDGET["steps"]
         out.append(f"| {name} | {b.pop_per_task} | {b.generations} | {b.steps} | {b.episodes} | {run:,} | "
-                   f"{PAPER_MT10R_STEPS / run:,.0f} | {per:,} | {300 * 200 / per:,.0f} |")
+                   f"{PAPER_MT10R_STEPS / run:,.0f} | {per:,} | {paper_per / per:,.0f} |")
+    factors = " × ".join(str(v) for v in PAPER_MT10R_BUDGET.values())
     out.append(f"\nThe paper's budget, two ways: the text below Table II states {PAPER_STATED_SAMPLES:.0e} processed "
-               f"samples; Table II's settings imply 600 × 1001 × 300 × 200 = {PAPER_MT10R_STEPS:.2e} env steps for an "
+               f"samples; Table II's settings imply {factors} = {PAPER_MT10R_STEPS:.2e} env steps for an "
                "MT-10-R run. The authors' episodes end at the first success, so the second is an upper bound; the "
                "paper does not say how the first was counted. The ratios above use the second.\n")
     return "\n".join(out)

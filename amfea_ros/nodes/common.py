@@ -13,6 +13,7 @@ variables to reach other hosts (docs/ros_api.md, "Isolation and several hosts").
 from __future__ import annotations
 
 import os
+import re
 import resource
 import signal
 import socket
@@ -242,3 +243,9 @@ it from each node's log)."""
 def cpu_line() -> str:
     usage = resource.getrusage(resource.RUSAGE_SELF)
     return CPU_LINE.format(user=usage.ru_utime, system=usage.ru_stime)
+
+
+def cpu_seconds(log: str) -> float | None:
+    """The CPU seconds (user + system) a node's log reports in its :data:`CPU_LINE`, or None if it has none."""
+    found = re.search(r"process cpu: user (?P<user>[\d.]+) s, system (?P<system>[\d.]+) s", log)
+    return float(found["user"]) + float(found["system"]) if found else None

@@ -1,0 +1,39 @@
+"""The levers experiment's groups, each once: what it changes against ``--preset reference`` (setting overrides,
+and ``generations_divisor`` where the generations change to keep the env steps) and what the table says of it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+RANDOM = {"goals": "random", "episodes": 1, "generations_divisor": 2}
+"""Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
+(docs/algorithm.md), so each generation costs twice the steps and the run has half the generations; E = 1."""
+
+_LEVERS: dict[str, tuple[dict[str, Any], str]] = {
+    "default": ({}, "the defaults (`--preset reference`)"),
+    "bonus": ({"early_success_bonus": 10.0},
+              "episodes end at the first success, +10 per step not run (`--early-success-bonus 10`)"),
+    "improved": ({"variant": "improved"}, "the improved variant (`--variant improved`)"),
+    "pop20": ({"pop_per_task": 20, "generations_divisor": 2}, "P_k 20, 30 generations (equal env steps)"),
+    "pop5": ({"pop_per_task": 5, "generations": 120}, "P_k 5, 120 generations (equal env steps)"),
+    "random": (RANDOM, "randomized goals, a new goal per generation, survivors re-evaluated (30 generations: "
+                       "equal env steps)"),
+    "mutation100": ({"mutation_prob": 0.001}, "per-gene mutation probability 0.001: about 93 of MT10's 93,188 genes "
+                                              "per child instead of one (1/D)"),
+    "random_keep": ({"goals": "random", "episodes": 1, "reevaluate_survivors": False},
+                    "randomized goals, a new goal per generation, survivors keep their fitness (the authors' code; "
+                    "60 generations)"),
+    "authors_bonus": ({"early_success_bonus": 0.75, "early_success_bonus_form": "authors"},
+                      "the authors' early-success bonus: episodes end at the first success, + 0.75 x the env's "
+                      "target_reward per step left (drawer, window and door tasks; none elsewhere)"),
+    "obs_norm": ({"obs_norm": "rollout"}, "inputs centred and scaled by the ranges of random-walk rollouts on 10 "
+                                          "goals per task (`--obs-norm rollout`)"),
+}
+
+LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}
+"""Each lever's overrides of ``--preset reference``."""
+
+LEVER_LABELS = {name: label for name, (_, label) in _LEVERS.items()}
+LEVER_LABELS["efficient"] = ("`--preset efficient`: the tanh network and search (genes near the box centre, "
+                             "symmetric RMP update), the improved variant and the bonus (chosen at the laptop budget)")
+"""What each group of the levers table changes against the defaults, in words."""
