@@ -149,7 +149,7 @@ def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:
             for s in seeds for name, kw in LEVERS.items()]
     runs += [run(f"{name}_s{s}", tasks="MT10", seed=s, preset="reference", **LEVERS[name], **FINAL)
              for s in (3, 4) for name in ("default", "bonus")]
-    # --preset efficient (chosen at the laptop budget) at this budget, against the defaults on the same five seeds
+    # --preset efficient (chosen at the laptop budget) at this budget, against the defaults on the same seeds
     runs += [run(f"efficient_s{s}", tasks="MT10", seed=s, preset="efficient", **FINAL) for s in range(5)]
     return tuple(runs)
 

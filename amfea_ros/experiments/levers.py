@@ -28,6 +28,10 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                       "target_reward per step left (drawer, window and door tasks; none elsewhere)"),
     "obs_norm": ({"obs_norm": "rollout"}, "inputs centred and scaled by the ranges of random-walk rollouts on 10 "
                                           "goals per task (`--obs-norm rollout`)"),
+    "tanh_improved": ({"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric",
+                       "variant": "improved"},
+                      "the tanh network and search (genes near the box centre, symmetric RMP update) with the "
+                      "improved variant: `--preset efficient` without the bonus"),
 }
 
 LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}
