@@ -314,7 +314,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "authors": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.75,
                 "early_success_bonus_form": "authors", "reevaluate_survivors": False, "obs_norm": "none"},
     "efficient": {**_TANH_NETWORK, "sbx_variant": "authors", "variant": "improved", "mutation_prob": 0.0,
-                  "early_success_bonus": 10.0, "early_success_bonus_form": "per_step", "reevaluate_survivors": True,
+                  "early_success_bonus": 0.0, "early_success_bonus_form": "per_step", "reevaluate_survivors": True,
                   "obs_norm": "none"},
     "tanh": dict(_TANH_NETWORK),
 }
@@ -324,11 +324,11 @@ algorithm with the authors' network and search, which the defaults follow, at th
 depends on pinned, so that it runs the same whatever the defaults; ``authors`` is ``reference`` with the authors'
 code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the env's
 target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists the
-differences it cannot reproduce); ``efficient`` joins what the measurements favour beyond the paper: the tanh
-network and search with the improved variant (the best held-out success at the laptop budget, MT-10-R, the
-``generalization`` experiment's ``tanh_improved_s0``) and episodes that end at the first success and earn 10 per
-step not run (the early-success bonus, the ``levers`` experiment's best at the demo budget, for fewer env steps);
-docs/results.md and docs/algorithm.md say lever by lever what each gave, and what the preset gives; ``tanh`` is the tanh
+differences it cannot reproduce); ``efficient`` is the best configuration measured at the laptop budget (MT-10-R,
+the ``generalization`` experiment's ``tanh_improved_s0``): the tanh network and search with the improved variant,
+everything else pinned as in ``reference`` (the early-success bonus, the levers' best at the demo budget, lost
+held-out success with this network at both budgets); docs/results.md and docs/algorithm.md say lever by lever what
+each gave; ``tanh`` is the tanh
 network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
 measured against ``reference`` (docs/results.md)."""
 

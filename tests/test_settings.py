@@ -244,7 +244,7 @@ def test_docs_parameter_tables_are_the_generated_ones():
 def test_presets_pin_what_they_say():
     """``reference`` pins the defaults it was measured with (the fixtures hold its runs bit for bit); ``authors``
     and ``efficient`` are ``reference`` with only their documented changes (``efficient``: the ``tanh`` preset's
-    network and search, the improved variant and the bonus); every preset parses to valid settings."""
+    network and search and the improved variant); every preset parses to valid settings."""
     from amfea_ros.settings import PRESETS, SPECS, Settings
 
     for values in PRESETS.values():
@@ -253,5 +253,5 @@ def test_presets_pin_what_they_say():
     changed = {name: {k for k, v in PRESETS[name].items() if PRESETS["reference"].get(k) != v}
                for name in ("authors", "efficient")}
     assert changed == {"authors": {"early_success_bonus", "early_success_bonus_form", "reevaluate_survivors"},
-                       "efficient": {"early_success_bonus", "variant", *PRESETS["tanh"]}}
+                       "efficient": {"variant", *PRESETS["tanh"]}}
     assert set(PRESETS["authors"]) == set(PRESETS["efficient"]) == set(PRESETS["reference"])

@@ -149,8 +149,6 @@ def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:
             for s in seeds for name, kw in LEVERS.items()]
     runs += [run(f"{name}_s{s}", tasks="MT10", seed=s, preset="reference", **LEVERS[name], **FINAL)
              for s in (3, 4) for name in ("default", "bonus")]
-    # --preset efficient (chosen at the laptop budget) at this budget, against the defaults on the same seeds
-    runs += [run(f"efficient_s{s}", tasks="MT10", seed=s, preset="efficient", **FINAL) for s in range(5)]
     return tuple(runs)
 
 
@@ -167,11 +165,12 @@ def _generalization_runs() -> tuple[Run, ...]:
     runs += [run(f"fixed_reference{f'_s{s}' if s else ''}", tasks="MT10", seed=s, preset="reference", **FINAL)
              for s in range(5)]
     # at the laptop budget: the faithful algorithm, the same with the early-success bonus (the levers' best at the
-    # demo budget), the tanh network and search with the improved variant, and --preset efficient (that with the
-    # bonus)
+    # demo budget), the tanh network and search with the improved variant (what --preset efficient became), that
+    # with the bonus, and --preset efficient on three seeds (its seed 0 repeats tanh_improved_s0 on today's code)
     runs += [run("reference_s0", **random, preset="reference"),
              run("reference_bonus_s0", **random, preset="reference", early_success_bonus=10.0),
-             run("tanh_improved_s0", **random, preset="tanh", variant="improved")]
+             run("tanh_improved_s0", **random, preset="tanh", variant="improved"),
+             run("tanh_improved_bonus_s0", **random, preset="efficient", early_success_bonus=10.0)]
     runs += [run(f"efficient_s{s}", **random, seed=s, preset="efficient") for s in range(3)]
     return tuple(runs)
 

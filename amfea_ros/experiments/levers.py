@@ -9,6 +9,8 @@ RANDOM = {"goals": "random", "episodes": 1, "generations_divisor": 2}
 """Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
 (docs/algorithm.md), so each generation costs twice the steps and the run has half the generations; E = 1."""
 
+_TANH_IMPROVED = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric", "variant": "improved"}
+
 _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
     "default": ({}, "the defaults (`--preset reference`)"),
     "bonus": ({"early_success_bonus": 10.0},
@@ -28,16 +30,14 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                       "target_reward per step left (drawer, window and door tasks; none elsewhere)"),
     "obs_norm": ({"obs_norm": "rollout"}, "inputs centred and scaled by the ranges of random-walk rollouts on 10 "
                                           "goals per task (`--obs-norm rollout`)"),
-    "tanh_improved": ({"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric",
-                       "variant": "improved"},
-                      "the tanh network and search (genes near the box centre, symmetric RMP update) with the "
-                      "improved variant: `--preset efficient` without the bonus"),
+    "tanh_improved": (_TANH_IMPROVED, "the tanh network and search (genes near the box centre, symmetric RMP update) "
+                                      "with the improved variant: `--preset efficient`"),
+    "tanh_improved_bonus": ({**_TANH_IMPROVED, "early_success_bonus": 10.0},
+                            "the same with the bonus (`--preset efficient --early-success-bonus 10`)"),
 }
 
 LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}
 """Each lever's overrides of ``--preset reference``."""
 
 LEVER_LABELS = {name: label for name, (_, label) in _LEVERS.items()}
-LEVER_LABELS["efficient"] = ("`--preset efficient`: the tanh network and search (genes near the box centre, "
-                             "symmetric RMP update), the improved variant and the bonus (chosen at the laptop budget)")
 """What each group of the levers table changes against the defaults, in words."""
