@@ -1,6 +1,10 @@
-import pytest
+import numerics
 
-from amfea_ros.core import UnifiedSpace
+numerics.pin()  # before anything imports numpy
+
+import pytest  # noqa: E402
+
+from amfea_ros.core import UnifiedSpace  # noqa: E402
 
 
 @pytest.fixture

@@ -4,7 +4,10 @@ engine alone on a synthetic problem. Re-recorded on deliberate changes of behavi
 re-evaluated) and the corrected SBX operator; ``engine_adaptive_independent`` and ``engine_adaptive_textbook_box``
 are still the recordings made before the reorganisation (the old operator survives under the name ``independent``).
 The cases recorded with the tanh network, genes near the box centre and the symmetric RMP update pin those settings
-and still reproduce under the authors' defaults; ``mt10_defaults_*`` and ``engine_*_defaults`` record the defaults."""
+and still reproduce under the authors' defaults; ``mt10_defaults_*`` and ``engine_*_defaults`` record the defaults.
+Recorded on numpy's and OpenBLAS's AVX2 code paths (tests/numerics.py, pinned for the whole suite): the recordings
+made on an AVX-512 machine's paths did not reproduce on an AVX2-only one, the code unchanged (the code of the
+previous recording reproduces these, checked when they were made)."""
 
 import importlib.util
 import json
