@@ -60,7 +60,9 @@ class EvolverNode(SuiteNode):
         self.create_subscription(msg_types.FitnessBatch, names.FITNESS, self.on_fitness, qos.WORK)
         self.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status, qos.STATUS)
         self.best_published: list[tuple[int, float] | None] = [None] * len(tasks)
-        self.heartbeat_counters: dict[tuple[str, str], int] = {}  # (evaluator id, instance) -> the last counter
+        # (evaluator id, instance) -> the last counter; kept for departed processes too, so that a replay of an old
+        # process's heartbeat is refused instead of being taken for a restart
+        self.heartbeat_counters: dict[tuple[str, str], int] = {}
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
         self.finished, self.exit_code, self.done_at = False, 0, None
         self.waiting: tuple[dict, float] | None = None  # a record and when its held-out evaluation was queued
@@ -144,7 +146,6 @@ class EvolverNode(SuiteNode):
         if known is None or known[0] != msg.instance:  # a new evaluator, or a restart: the new process's topic
             if known is not None:
                 self.destroy_publisher(known[1])
-                self.heartbeat_counters.pop((msg.evaluator_id, known[0]), None)
             self.pub_work[msg.evaluator_id] = (msg.instance,
                                                self.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK))
 
@@ -172,9 +173,7 @@ class EvolverNode(SuiteNode):
 
     def forget_departed(self) -> None:
         for evaluator_id in [e for e in self.pub_work if e not in self.scheduler.evaluators]:
-            instance, publisher = self.pub_work.pop(evaluator_id)
-            self.destroy_publisher(publisher)
-            self.heartbeat_counters.pop((evaluator_id, instance), None)
+            self.destroy_publisher(self.pub_work.pop(evaluator_id)[1])
 
     def on_fitness(self, msg) -> None:
         if not auth.verify(msg, self.key):
