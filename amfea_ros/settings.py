@@ -31,7 +31,9 @@ from .core.tasks import resolve_tasks
 from .policy.mlp import ACTIVATIONS
 from .tools import docblocks
 
-GOAL_MODES = ("fixed", "random")
+GOAL_MODES = ("fixed", "random", "per_episode")
+RANDOMIZED_GOALS = ("random", "per_episode")
+"""The goal modes that draw new goals as the run goes (MT-10-R)."""
 BONUS_FORMS = ("per_step", "authors")
 OBS_NORMS = ("none", "rollout")
 PACKAGE_YAML = os.path.join(os.path.dirname(__file__), "config", "amfea.yaml")
@@ -88,7 +90,9 @@ class EvaluationSettings:
     """How an individual's fitness is measured (Section IV-D)."""
 
     goals: str = setting("fixed", "fixed: one goal per task for the run (MT-10); random: new goals every "
-                         "generation (MT-10-R)", choices=GOAL_MODES)
+                         "generation, the same E for every individual of it (MT-10-R); per_episode: a fresh goal "
+                         "for every episode of every individual (MT-10-R as the authors' code draws it)",
+                         choices=GOAL_MODES)
     episodes: int = setting(1, "E, episodes per evaluation (Table II: 300); fitness is their median return",
                             low=1, high=10_000)
     steps: int = setting(150, "S, steps per episode (200 in the authors' code; Table II gives none)", low=1,

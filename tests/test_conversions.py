@@ -75,7 +75,7 @@ lease_fields = st.fixed_dictionaries({
     "parameters": hnp.arrays(np.float32, st.integers(0, 3000)),
     "activation": st.sampled_from(["tanh", "relu", "", "sigmoid"]),
     "episodes": st.integers(0, 2**32 - 1), "steps": st.integers(0, 2**32 - 1),
-    "goals": st.sampled_from(["fixed", "random", "other"]),
+    "goals": st.sampled_from(["fixed", "random", "per_episode", "other"]),
     "episode_seeds": st.lists(st.integers(0, 2**64 - 1), max_size=3),
     "early_success_bonus": st.floats(),
     "early_success_bonus_form": st.sampled_from(["per_step", "authors", "", "median"]),
@@ -110,7 +110,8 @@ def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(fie
         else:
             assert math.isfinite(fields["early_success_bonus"]) and fields["early_success_bonus"] >= 0
             assert fields["early_success_bonus_form"] in ("per_step", "authors")
-            assert 1 <= fields["steps"] and fields["goals"] in ("fixed", "random")
+            assert 1 <= fields["steps"] and fields["goals"] in ("fixed", "random", "per_episode")
+            assert fields["goals"] == "fixed" or len(fields["episode_seeds"]) == fields["episodes"]
     else:
         reason, text = problem
         assert reason and text

@@ -45,6 +45,23 @@ def test_fitness_is_median_return_and_success_any_step():
     assert r1.returns == r2.returns
 
 
+def test_per_episode_goals_are_fresh_for_every_individual_and_reproducible():
+    arch, params = small_policy("reach-v3")
+    seeds = episode_seeds(0, 4, 3)
+    fresh = TaskEvaluator(EvalSettings(episodes=3, steps=60, goals="per_episode"))
+    first = fresh.evaluate("reach-v3", arch, params, seeds, individual=7)
+    other = fresh.evaluate("reach-v3", arch, params, seeds, individual=8)
+    shared = TaskEvaluator(EvalSettings(episodes=3, steps=60, goals="random")).evaluate("reach-v3", arch, params, seeds)
+    again = TaskEvaluator(EvalSettings(episodes=3, steps=60, goals="per_episode")).evaluate(
+        "reach-v3", arch, params, seeds, individual=7)
+    assert not first.error and len(set(first.returns)) == 3
+    assert not set(first.returns) & set(other.returns)  # the same policy, other goals: another individual's
+    assert not set(first.returns) & set(shared.returns)  # not the generation's shared goals either
+    assert again.returns == first.returns  # the same individual and generation: the same goals, in a fresh process
+    missing = fresh.evaluate("reach-v3", arch, params, seeds)
+    assert missing.fitness == FAULT_FITNESS and "individual" in missing.error
+
+
 def test_faults_give_worst_fitness_and_the_evaluator_survives():
     arch, params = small_policy("reach-v3")
     ev = TaskEvaluator(EvalSettings(steps=20))

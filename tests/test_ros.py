@@ -68,6 +68,28 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
     assert sorted(cpu) == ["evaluator", "evolver", "policy_server"] and all(s > 0 for s in cpu.values()), cpu
 
 
+def test_per_episode_goals_over_ros_give_the_runners_run(tmp_path):
+    # the evaluator nodes draw each individual's goals from the lease's seeds and its id, as the runner's pool does
+    from amfea_ros.runner import run
+    from amfea_ros.settings import Settings
+
+    common = dict(tasks="reach-v3,push-v3", pop_per_task=4, generations=3, steps=40, seed=2, goals="per_episode",
+                  episodes=2, held_out_episodes=0)
+    run(Settings.from_flat(dict(common, workers=0, output_dir=str(tmp_path / "runner"))))
+    procs = Procs(ros_env(86, tmp_path), tmp_path / "logs")
+    try:
+        procs.node("e0", "evaluator", evaluator_id="e0")
+        evolver = procs.node("evolver", "evolver", output_dir=str(tmp_path / "ros"), **common)
+        assert evolver.wait(timeout=180) == 0, procs.log("evolver")
+    finally:
+        procs.stop_all()
+    runner, ros = (read_records(tmp_path / name / "run_log.jsonl") for name in ("runner", "ros"))
+    assert len(ros) == 4 and strip(ros) == strip(runner)
+    for key in ("pop_genes", "pop_fitness", "rmp"):
+        np.testing.assert_array_equal(np.load(tmp_path / "ros" / "checkpoint.npz")[key],
+                                      np.load(tmp_path / "runner" / "checkpoint.npz")[key])
+
+
 def strip(records):
     return [{k: v for k, v in r.items() if k not in DEPLOYMENT_KEYS} for r in records]
 

@@ -27,7 +27,7 @@ evolver:
     mutation_prob: 0.0  # per-gene mutation probability; 0: 1/D with D the genotype size
     init_weight_scale: 0.0  # 0: initial genes uniform over the whole box, as in the authors' code; otherwise initial parameters uniform in +-this (genes near the box centre)
     improved_mutation_genes: 4.0  # improved variant only: expected genes mutated per child (per-gene probability this / D), crossed children too
-    goals: "fixed"  # fixed: one goal per task for the run (MT-10); random: new goals every generation (MT-10-R)
+    goals: "fixed"  # fixed: one goal per task for the run (MT-10); random: new goals every generation, the same E for every individual of it (MT-10-R); per_episode: a fresh goal for every episode of every individual (MT-10-R as the authors' code draws it)
     episodes: 1  # E, episodes per evaluation (Table II: 300); fitness is their median return
     steps: 150  # S, steps per episode (200 in the authors' code; Table II gives none)
     reevaluate_survivors: true  # randomized goals: the survivors are evaluated again with every generation's offspring, on the same goals, so that selection compares like with like (each generation costs 2 P evaluations); false: survivors keep the fitness they earned (the authors' code; P evaluations)

@@ -16,7 +16,7 @@ import numpy as np
 from ..settings import GOAL_MODES
 
 __all__ = ["GOAL_MODES", "command_goal", "commandable_goal", "episode_seeds", "freeze_goal", "goal_position",
-           "goal_seed", "goal_space", "make_env", "seed_goal", "suite_task_env"]
+           "goal_seed", "goal_space", "individual_seeds", "make_env", "seed_goal", "suite_task_env"]
 
 
 def goal_seed(run_seed: int, task_name: str) -> int:
@@ -28,6 +28,12 @@ def episode_seeds(run_seed: int, generation: int, episodes: int) -> list[int]:
     """Goal seeds of a generation's E episodes in randomized-goal mode (common to all individuals of it)."""
     state = np.random.SeedSequence([int(run_seed), int(generation), 7]).generate_state(episodes)
     return [int(s) for s in state]
+
+
+def individual_seeds(seeds: list[int], individual: int) -> list[int]:
+    """``per_episode`` goals: the goal seeds of one individual's episodes, from its generation's :func:`episode_seeds`
+    and its id, so that no two evaluations of a generation share a goal (a survivor evaluated again gets new ones)."""
+    return [int(np.random.SeedSequence([int(s), int(individual), 11]).generate_state(1)[0]) for s in seeds]
 
 
 def make_env(task_name: str, *, max_steps: int = 500, fast: bool = True):

@@ -17,7 +17,8 @@ from .rollout import EvalResult, EvalSettings, TaskEvaluator
 
 @dataclass(frozen=True)
 class EvalJob:
-    """One individual to evaluate; ``key`` is returned with its result (e.g. the individual id)."""
+    """One individual to evaluate; ``key`` is returned with its result: the individual's id (``per_episode`` goals
+    derive its goals from it)."""
 
     key: int
     task_name: str
@@ -54,7 +55,7 @@ def _evaluate(evaluator: TaskEvaluator, job: EvalJob | HeldOutJob) -> tuple[int,
     if isinstance(job, HeldOutJob):
         return job.key, job.run()
     seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
-    return job.key, evaluator.evaluate(job.task_name, job.architecture, job.params, seeds)
+    return job.key, evaluator.evaluate(job.task_name, job.architecture, job.params, seeds, individual=job.key)
 
 
 def _run_job(job: EvalJob | HeldOutJob) -> tuple[int, EvalResult | HeldOutResult]:

@@ -17,7 +17,7 @@ import numpy as np
 from ..policy.mlp import MLPPolicy
 from ..settings import BONUS_FORMS, GOAL_MODES, EvaluationSettings, EvaluatorSettings, RunSettings, SpaceSettings
 from .faults import FaultPlan
-from .metaworld_env import freeze_goal, goal_seed, make_env, seed_goal
+from .metaworld_env import freeze_goal, goal_seed, individual_seeds, make_env, seed_goal
 
 FAULT_FITNESS = -1.0
 """Fitness given to an individual whose episode failed (an exception inside the env, a NaN/Inf observation or
@@ -38,7 +38,8 @@ class EvalSettings:
     steps: int = EvaluationSettings.steps
     """S, steps per episode."""
     goals: str = EvaluationSettings.goals
-    """``fixed``: one goal per task for the whole run (MT-10); ``random``: new goals every generation (MT-10-R)."""
+    """``fixed``: one goal per task for the whole run (MT-10); ``random``: new goals every generation, the same for
+    all its individuals; ``per_episode``: a fresh goal for every episode of every individual (both MT-10-R)."""
     seed: int = RunSettings.seed
     """Run seed; fixed goals derive from it and the task name."""
     activation: str = SpaceSettings.activation
@@ -112,9 +113,11 @@ class TaskEvaluator:
         params: np.ndarray,
         episode_seeds: list[int] | None = None,
         tick=None,
+        individual: int | None = None,
     ) -> EvalResult:
         """Run E episodes of the decoded network on ``task_name``. Faults give FAULT_FITNESS, never an exception.
-        ``tick()`` is called after every episode (an evaluator node keeps its heartbeat going)."""
+        ``tick()`` is called after every episode (an evaluator node keeps its heartbeat going). With randomized
+        goals ``episode_seeds`` are the generation's; ``per_episode`` goals also need the ``individual``'s id."""
         start = time.perf_counter()
         s = self.settings
         try:
@@ -123,13 +126,12 @@ class TaskEvaluator:
             return EvalResult(FAULT_FITNESS, 0.0, 0, [], time.perf_counter() - start, f"bad parameters: {exc}")
         returns, successes, steps = [], [], 0
         try:
+            seeds = self._goal_seeds(episode_seeds, individual)
             real = self.env(task_name)
             env = self._faults.wrap(real)
             for e in range(s.episodes):
-                if s.goals == "random":
-                    if episode_seeds is None or len(episode_seeds) != s.episodes:
-                        raise ValueError(f"randomized goals need {s.episodes} episode seeds, got {episode_seeds}")
-                    self._set_goal(real, task_name, int(episode_seeds[e]))  # on the env itself, not a wrapper
+                if seeds is not None:
+                    self._set_goal(real, task_name, seeds[e])  # on the env itself, not a wrapper
                 ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus, s.early_success_bonus_form)
                 returns.append(ret)
                 successes.append(ok)
@@ -142,6 +144,20 @@ class TaskEvaluator:
                               f"{type(exc).__name__}: {exc}")
         return EvalResult(float(np.median(returns)), float(np.mean(successes)), steps, returns,
                           time.perf_counter() - start)
+
+    def _goal_seeds(self, episode_seeds: list[int] | None, individual: int | None) -> list[int] | None:
+        """The goal seed of each episode (None: the task's fixed goal)."""
+        s = self.settings
+        if s.goals == "fixed":
+            return None
+        if episode_seeds is None or len(episode_seeds) != s.episodes:
+            raise ValueError(f"randomized goals need {s.episodes} episode seeds, got {episode_seeds}")
+        seeds = [int(seed) for seed in episode_seeds]
+        if s.goals == "random":
+            return seeds
+        if individual is None:
+            raise ValueError("per_episode goals need the individual's id")
+        return individual_seeds(seeds, individual)
 
     def _set_goal(self, env, task_name: str, seed: int) -> None:
         """Randomized goals: the goal drawn from ``seed`` (one real reset per seed; later episodes reuse the vector,

@@ -25,6 +25,12 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
     "random_keep": ({"goals": "random", "episodes": 1, "reevaluate_survivors": False},
                     "randomized goals, a new goal per generation, survivors keep their fitness (the authors' code; "
                     "60 generations)"),
+    "per_episode": ({"goals": "per_episode", "episodes": 1, "reevaluate_survivors": False},
+                    "a fresh goal for every episode of every individual, survivors keep their fitness (the authors' "
+                    "code; E 1, 60 generations)"),
+    "per_episode_e3": ({"goals": "per_episode", "episodes": 3, "reevaluate_survivors": False,
+                        "generations_divisor": 3},
+                       "the same with E 3 (fitness the median of 3 fresh goals; 20 generations: equal env steps)"),
     "authors_bonus": ({"early_success_bonus": 0.75, "early_success_bonus_form": "authors"},
                       "the authors' early-success bonus: episodes end at the first success, + 0.75 x the env's "
                       "target_reward per step left (drawer, window and door tasks; none elsewhere)"),

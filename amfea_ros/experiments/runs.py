@@ -16,7 +16,7 @@ import numpy as np
 
 from ..orchestration.rundir import NOT_COMPARED
 from ..runlog import read_records
-from ..settings import PRESETS, RUN_SECTIONS, SPECS, Settings
+from ..settings import PRESETS, RANDOMIZED_GOALS, RUN_SECTIONS, SPECS, Settings
 from ..tools import docblocks
 from . import analyses, tables
 from .catalogue import BUDGETS, EXPERIMENTS, Budget, Run
@@ -32,7 +32,7 @@ def settings_of(run: Run, budget: Budget, out: Path, workers: int) -> dict[str, 
     values = dict(PRESETS[run.preset]) if run.preset else {}
     goals = run.settings.get("goals", values.get("goals", SPECS["goals"].default))
     values.update(pop_per_task=budget.pop_per_task, generations=budget.generations // run.generations_divisor,
-                  steps=budget.steps, episodes=budget.random_episodes if goals == "random" else budget.episodes,
+                  steps=budget.steps, episodes=budget.random_episodes if goals in RANDOMIZED_GOALS else budget.episodes,
                   held_out_episodes=budget.held_out_episodes, held_out_every=budget.held_out_every)
     values.update(run.settings)
     values.update(output_dir=str(out), checkpoint_every=10, resume=True, workers=workers)

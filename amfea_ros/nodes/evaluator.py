@@ -180,8 +180,9 @@ class EvaluatorNode(SuiteNode):
                 result = held_out_result(msg, lease.architecture, lease.next_params(), self.keep_alive, self.fast_env)
             else:
                 seeds = [int(s) for s in msg.episode_seeds] or None
+                individual = int(msg.individual_ids[len(results)])
                 result = lease.evaluator.evaluate(msg.task, lease.architecture, lease.next_params(), seeds,
-                                                  self.keep_alive)
+                                                  self.keep_alive, individual)
         except Interrupted:  # stopping: the lease stays unanswered (the evolver gives it to another evaluator)
             self.get_logger().info(f"lease {msg.lease_id} interrupted by a stop request")
             return

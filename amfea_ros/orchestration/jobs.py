@@ -12,13 +12,16 @@ from ..core import AMFEA
 from ..envs.held_out import HeldOutJob, HeldOutResult, summarize
 from ..envs.metaworld_env import episode_seeds
 from ..envs.pool import EvalJob
-from ..settings import Settings
+from ..settings import RANDOMIZED_GOALS, Settings
 
 
 def training_seeds(settings: Settings, generation: int) -> tuple[int, ...] | None:
-    """The goal seeds of a generation's E episodes with randomized goals (common to every individual of it)."""
+    """The goal seeds of a generation's E episodes with randomized goals (common to every individual of it; with
+    ``per_episode`` goals each evaluation derives its own from them and the individual's id)."""
     ev = settings.evaluation
-    return tuple(episode_seeds(settings.run.seed, generation, ev.episodes)) if ev.goals == "random" else None
+    if ev.goals not in RANDOMIZED_GOALS:
+        return None
+    return tuple(episode_seeds(settings.run.seed, generation, ev.episodes))
 
 
 def jobs_for(engine: AMFEA, settings: Settings) -> list[EvalJob]:

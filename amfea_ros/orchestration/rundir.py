@@ -34,7 +34,7 @@ import numpy as np
 from ..core import AMFEA, UnifiedSpace, architecture
 from ..core.state import atomic_write
 from ..runlog import RunLog
-from ..settings import RUN_SECTIONS, SPECS, Settings
+from ..settings import RANDOMIZED_GOALS, RUN_SECTIONS, SPECS, Settings
 from .locks import FileLock, Locked
 from .policyfile import POLICY_FORMAT
 
@@ -70,8 +70,9 @@ def new_engine(settings: Settings) -> AMFEA:
         normalisers = [by_name[t] for t in tasks]  # twins share a task's ranges: measured once
     space = UnifiedSpace([architecture(t) for t in tasks], shared_layers=settings.space.shared_layers,
                          input_normalisers=normalisers)
-    return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks,
-                 reevaluate=settings.evaluation.goals == "random" and settings.evaluation.reevaluate_survivors)
+    ev = settings.evaluation
+    reevaluate = ev.goals in RANDOMIZED_GOALS and ev.reevaluate_survivors
+    return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks, reevaluate=reevaluate)
 
 
 # -- where a run goes ------------------------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from ..core import AMFEA, TellError
 from ..core.tasks import COMPLEXITY, mlp_shape_problem
 from ..envs.held_out import SUITES, HeldOutJob, HeldOutResult
 from ..policy.mlp import ACTIVATIONS, param_count
-from ..settings import BONUS_FORMS, GOAL_MODES, SPECS, TransportSettings
+from ..settings import BONUS_FORMS, GOAL_MODES, RANDOMIZED_GOALS, SPECS, TransportSettings
 from ..transport.convert import from_field
 
 Problem = tuple[str, str]
@@ -112,7 +112,7 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
     if (not (episodes.low <= msg.episodes <= episodes.high and steps.low <= msg.steps <= steps.high)
             or msg.goals not in GOAL_MODES):
         return "bad_settings", f"episodes {msg.episodes}, steps {msg.steps}, goals {msg.goals[:20]!r}"
-    if msg.goals == "random" and len(msg.episode_seeds) != msg.episodes:
+    if msg.goals in RANDOMIZED_GOALS and len(msg.episode_seeds) != msg.episodes:
         return "bad_settings", f"{len(msg.episode_seeds)} episode seeds for {msg.episodes} episodes"
     if not (math.isfinite(msg.early_success_bonus) and msg.early_success_bonus >= 0):
         return "bad_settings", f"early-success bonus {msg.early_success_bonus} (must be finite and >= 0)"

@@ -15,9 +15,9 @@ float32[] parameters           # len(individual_ids) x param_count(architecture)
 # How to evaluate (the same for every batch of a run)
 uint32 episodes
 uint32 steps
-string goals                   # fixed | random
+string goals                   # fixed | random | per_episode
 int64 seed                     # run seed (fixed goals derive from it)
-uint64[] episode_seeds         # goal seeds of the E episodes (random goals)
+uint64[] episode_seeds         # goal seeds of the E episodes (random goals; per_episode: with each individual id)
 float64 early_success_bonus    # 0: off; > 0: end on success, add this per step not run
 string early_success_bonus_form  # per_step | authors (bonus x the env's target_reward x steps left)
 
