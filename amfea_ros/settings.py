@@ -165,8 +165,8 @@ class TransportSettings:
                                    "liveliness lease, and republished every second); a killed evolver's claim "
                                    "blocks a new run no longer than this", low=0.5)
     rmp_image_period_s: float = setting(10.0, "the evolver draws the RMP as an image on amfea/rmp_image at most this "
-                                        "often (and at the end; needs matplotlib); 0: only at the end", low=0.0,
-                                        read_only=False)
+                                        "often while something subscribes to it (and at the end; needs "
+                                        "matplotlib); 0: only at the end", low=0.0, read_only=False)
     no_evaluator_warning_s: float = setting(10.0, "the evolver warns (log and /diagnostics) when work waits and no "
                                             "evaluator has been seen for this long", low=0.1, read_only=False)
 

@@ -48,6 +48,9 @@ def listen(out_dir, k, timeout):
     node.create_subscription(Float32MultiArray, "/amfea/rmp", on_rmp, qos.LATCHED)
     node.create_subscription(String, "/amfea/tasks", lambda m: got.__setitem__("tasks", m.data), qos.LATCHED)
     node.create_subscription(msgs.BestPolicy, "/amfea/best_policy", on_best, qos.LATCHED_MANY)
+    from sensor_msgs.msg import Image
+
+    node.create_subscription(Image, "/amfea/rmp_image", lambda m: None, qos.LATCHED)  # a viewer: the RMP is drawn
     print("ready", flush=True)  # the test starts the graph only after this
     deadline = time.monotonic() + timeout
     done = Path(out_dir) / "run_ended"  # written by the test once the run has exited: every final best is in

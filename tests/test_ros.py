@@ -1,5 +1,7 @@
 """The node suite with real ROS 2 processes: bringup end to end, evaluators sharing work, arm <-> policy server."""
 
+import re
+
 import numpy as np
 import pytest
 from ros_helpers import Procs, log_generations, read_json, require_ros, ros_env, wait_for
@@ -59,6 +61,10 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
         replay = HeldOutJob.of(k, tasks, k, 1, best["architecture"], best["params"], str(best["activation"]), 2).run()
         assert replay.success == summary["held_out_success_per_task"][k] == log[-1]["held_out_success_per_task"][k]
     assert "held-out success" in out
+    # the RMP image is drawn during a run only while something subscribes (the probe did; the evolver below, alone)
+    evolver_log = (tmp_path / "run" / "logs" / "evolver.log").read_text()
+    drawn = re.search(r"amfea/rmp_image: (\d+) drawn during the run", evolver_log)
+    assert drawn and int(drawn[1]) >= 1, procs.log("bringup")
     for name in ("transfer_bubbles.png", "rmp_final.png", "rmp_generations.png", "success.png"):
         assert (tmp_path / "run" / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     # every node logs its process's CPU time as it ends (what benchmarks/system_throughput.py reads)
@@ -83,6 +89,7 @@ def test_per_episode_goals_over_ros_give_the_runners_run(tmp_path):
         assert evolver.wait(timeout=180) == 0, procs.log("evolver")
     finally:
         procs.stop_all()
+    assert "amfea/rmp_image: 0 drawn during the run" in procs.log("evolver")  # no subscriber: no drawing
     runner, ros = (read_records(tmp_path / name / "run_log.jsonl") for name in ("runner", "ros"))
     assert len(ros) == 4 and strip(ros) == strip(runner)
     for key in ("pop_genes", "pop_fitness", "rmp"):

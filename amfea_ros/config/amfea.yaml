@@ -44,7 +44,7 @@ evolver:
     linger_s: 2.0  # the evolver stays up this long after the run, serving latched topics
     peer_check_s: 3.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
-    rmp_image_period_s: 10.0  # the evolver draws the RMP as an image on amfea/rmp_image at most this often (and at the end; needs matplotlib); 0: only at the end
+    rmp_image_period_s: 10.0  # the evolver draws the RMP as an image on amfea/rmp_image at most this often while something subscribes to it (and at the end; needs matplotlib); 0: only at the end
     no_evaluator_warning_s: 10.0  # the evolver warns (log and /diagnostics) when work waits and no evaluator has been seen for this long
     key_file: ""  # the run's key file (the membership of the run: docs/ros_api.md, Authentication); empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts
 evaluator:

@@ -2,8 +2,10 @@
 tile per layer with task labels, the colour scale of the run's figures (amfea_ros.figures.draw_rmp), for
 ``rqt_image_view``.
 
-Drawing takes a few hundred milliseconds, so it happens on a thread of its own, at most once per ``period_s`` (the
-latest RMP offered wins) and once more at the end; without matplotlib nothing is published (one log line says so).
+Drawing takes a few hundred milliseconds of CPU that the evaluators on the same cores would otherwise have, so it
+happens only while something subscribes to the topic (the latest RMP is drawn as soon as a subscriber appears), on a
+thread of its own, at most once per ``period_s`` (the latest RMP offered wins), and once more at the end, for a
+subscriber that comes later (the topic is latched); without matplotlib nothing is published (one log line says so).
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ class RmpImage:
         self.latest: tuple[np.ndarray, int] | None = None
         self.pending: Future | None = None
         self.last = -float("inf")
+        self.drawn = 0
+        """Drawings started before the final one (none while nothing subscribes)."""
         try:
             from ..figures import rmp_image
 
@@ -46,14 +50,16 @@ class RmpImage:
             self.poll()
 
     def poll(self) -> None:
-        """Publish a finished drawing; start the next one when due."""
+        """Publish a finished drawing; start the next one when due and something subscribes."""
         if self.pool is None:
             return
         if self.pending is not None and self.pending.done():
             self.publish(self.pending.result())
             self.pending = None
-        if self.pending is None and self.latest is not None and time.monotonic() - self.last >= self.period_s:
+        if self.pending is None and self.latest is not None and time.monotonic() - self.last >= self.period_s \
+                and self.pub.get_subscription_count() > 0:
             self.pending = self.pool.submit(self.draw, *self.latest)
+            self.drawn += 1
             self.latest, self.last = None, time.monotonic()
 
     def final(self, rmp: np.ndarray, generation: int) -> None:
@@ -64,6 +70,8 @@ class RmpImage:
             self.pool.shutdown(wait=True, cancel_futures=True)
             self.pool, self.pending, self.latest = None, None, None
         self.publish(self.draw(rmp, generation))
+        self.node.get_logger().info(f"{names.RMP_IMAGE}: {self.drawn} drawn during the run (only while something "
+                                    "subscribed), and the final one")
 
     def publish(self, rgb: np.ndarray) -> None:
         msg = Image()
