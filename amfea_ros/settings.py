@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from .core.config import AMFEAConfig, check_fields, setting
-from .core.tasks import resolve_tasks
+from .core.tasks import parse_hidden, resolve_tasks
 from .policy.mlp import ACTIVATIONS
 from .tools import docblocks
 
@@ -76,6 +76,9 @@ class SpaceSettings:
     activation: str = setting("relu_linear", "activations of the policy MLP: relu_linear (ReLU hidden, linear output "
                               "clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu "
                               "(hidden; tanh output)", choices=ACTIVATIONS)
+    hidden_layers: str = setting("", "hidden widths of every task's policy network, comma separated (e.g. 64,64); "
+                                 "empty: Table I's by the task's complexity (256,128,128 and one or two more "
+                                 "128s)")
     obs_norm: str = setting("none", "input normalisation: none | rollout (each input centred and scaled by the "
                             "range it takes in rollouts of a random walk of actions on 10 goals per task, measured "
                             "at the run's start and folded into the first layer of every decoded network: "
@@ -83,6 +86,12 @@ class SpaceSettings:
 
     def __post_init__(self) -> None:
         check_fields(self)
+        parse_hidden(self.hidden_layers)  # ValueError naming what is wrong
+
+    @property
+    def hidden(self) -> tuple[int, ...] | None:
+        """The hidden widths of every task (None: Table I's)."""
+        return parse_hidden(self.hidden_layers)
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,10 @@
+import json
+
 import numpy as np
 import pytest
 
 from amfea_ros.core import MT10, MT50, UnifiedSpace, architecture
-from amfea_ros.core.tasks import COMPLEXITY, resolve_tasks
+from amfea_ros.core.tasks import COMPLEXITY, parse_hidden, resolve_tasks
 
 
 def layer_params(arch):
@@ -17,6 +19,34 @@ def test_table_a1_covers_mt50_and_table_i_sizes():
     with pytest.raises(ValueError, match="unknown Metaworld task"):
         architecture("fly-to-moon")
     assert resolve_tasks("reach,reach-v3,push") == ["reach-v3", "reach-v3", "push-v3"]
+
+
+def test_hidden_layers_give_every_task_the_same_widths_and_bad_ones_are_refused():
+    from amfea_ros.settings import Settings
+
+    assert architecture("door-open-v3", parse_hidden("32")) == (39, 32, 4)
+    assert Settings().space.hidden is None and Settings().updated(hidden_layers="64,64").space.hidden == (64, 64)
+    for bad in ("64,x", "0", ",", "5000", ",".join(["8"] * 15)):
+        with pytest.raises(ValueError, match="hidden_layers"):
+            Settings().updated(hidden_layers=bad)
+
+
+def test_a_run_with_small_hidden_layers_is_judged_again_from_its_folder(tmp_path, capsys):
+    from amfea_ros.evaluate import main as evaluate
+    from amfea_ros.orchestration.policyfile import load_policies
+    from amfea_ros.runner import run
+    from amfea_ros.settings import Settings
+
+    out = tmp_path / "run"
+    run(Settings.from_flat(dict(tasks="reach-v3,door-open-v3", hidden_layers="16,8", pop_per_task=4, generations=2,
+                                steps=20, workers=0, held_out_episodes=2, output_dir=str(out))))
+    policies = load_policies(out).policies
+    assert [tuple(p.architecture) for p in policies] == [(39, 16, 8, 4), (39, 16, 8, 4)]
+    summary = json.loads((out / "summary.json").read_text())
+    capsys.readouterr()
+    assert evaluate([str(out), "--json", "--workers", "0"]) == 0
+    judged = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert judged["held_out_success_per_task"] == summary["held_out_success_per_task"]
 
 
 @pytest.mark.parametrize("shared", [0, 2, 4, 6])

@@ -10,6 +10,7 @@ evolver:
     overwrite: false  # replace the run that output_dir holds (its files are deleted first)
     shared_layers: -1  # phi_sh, leading layer positions shared by all tasks; -1: every position
     activation: "relu_linear"  # activations of the policy MLP: relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu (hidden; tanh output)
+    hidden_layers: ""  # hidden widths of every task's policy network, comma separated (e.g. 64,64); empty: Table I's by the task's complexity (256,128,128 and one or two more 128s)
     obs_norm: "none"  # input normalisation: none | rollout (each input centred and scaled by the range it takes in rollouts of a random walk of actions on 10 goals per task, measured at the run's start and folded into the first layer of every decoded network: amfea_ros/envs/normaliser.py)
     pop_per_task: 10  # P_k, individuals per task (Table II: 60)
     generations: 60  # maxGen, generations after the initial population (Table II: 1000; 600 in RQ1)

@@ -79,8 +79,22 @@ def resolve_tasks(suite_or_tasks: str | Sequence[str]) -> list[str]:
     return tasks
 
 
-def architecture(task: str, hidden: dict[str, tuple[int, ...]] | None = None) -> tuple[int, ...]:
-    """Layer sizes ``(OBS_DIM, h1, ..., ACT_DIM)`` of the Table I network for ``task``."""
-    levels = HIDDEN_LAYERS if hidden is None else hidden
-    return (OBS_DIM, *levels[COMPLEXITY[canonical_task_name(task)]], ACT_DIM)
+def architecture(task: str, hidden: tuple[int, ...] | None = None) -> tuple[int, ...]:
+    """Layer sizes ``(OBS_DIM, h1, ..., ACT_DIM)`` of ``task``'s network: Table I's for its complexity, or the
+    ``hidden`` widths given for every task."""
+    widths = HIDDEN_LAYERS[COMPLEXITY[canonical_task_name(task)]] if hidden is None else hidden
+    return (OBS_DIM, *widths, ACT_DIM)
+
+
+def parse_hidden(text: str) -> tuple[int, ...] | None:
+    """The ``hidden_layers`` setting: empty for Table I (None), else comma-separated widths; ValueError otherwise."""
+    if not text.strip():
+        return None
+    try:
+        widths = tuple(int(w) for w in text.split(","))
+    except ValueError:
+        raise ValueError(f"hidden_layers must be comma-separated widths such as '64,64', got {text!r}") from None
+    if not 1 <= len(widths) <= MAX_DEPTH - 2 or not all(1 <= w <= MAX_WIDTH for w in widths):
+        raise ValueError(f"hidden_layers needs 1 to {MAX_DEPTH - 2} widths of 1 to {MAX_WIDTH}, got {text!r}")
+    return widths
 

@@ -5,9 +5,18 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..core import MT10, UnifiedSpace, architecture
+from ..core.tasks import parse_hidden
+
 RANDOM = {"goals": "random", "episodes": 1, "generations_divisor": 2}
 """Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
 (docs/algorithm.md), so each generation costs twice the steps and the run has half the generations; E = 1."""
+
+def _genes(hidden_layers: str) -> int:
+    """The unified space's dimension on MT10 with these hidden widths (empty: Table I's)."""
+    hidden = parse_hidden(hidden_layers)
+    return UnifiedSpace([architecture(task, hidden) for task in MT10]).dim
+
 
 _TANH_IMPROVED = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric", "variant": "improved"}
 
@@ -31,6 +40,11 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
     "per_episode_e3": ({"goals": "per_episode", "episodes": 3, "reevaluate_survivors": False,
                         "generations_divisor": 3},
                        "the same with E 3 (fitness the median of 3 fresh goals; 20 generations: equal env steps)"),
+    "hidden64x2": ({"hidden_layers": "64,64"},
+                   f"every task's network 39-64-64-4 instead of Table I's ({_genes('64,64'):,} genes instead of "
+                   f"MT10's {_genes(''):,}; `--hidden-layers 64,64`)"),
+    "hidden32": ({"hidden_layers": "32"}, f"one hidden layer of 32 ({_genes('32'):,} genes; `--hidden-layers 32`): "
+                                          "small networks as in random-search policy studies (Mania et al. 2018)"),
     "authors_bonus": ({"early_success_bonus": 0.75, "early_success_bonus_form": "authors"},
                       "the authors' early-success bonus: episodes end at the first success, + 0.75 x the env's "
                       "target_reward per step left (drawer, window and door tasks; none elsewhere)"),

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.tasks import COMPLEXITY, architecture, mlp_shape_problem
+from ..core.tasks import COMPLEXITY, mlp_shape_problem
 from ..policy.mlp import ACTIVATIONS, MLPPolicy, param_count
 
 POLICY_FORMAT = 2
@@ -51,16 +51,13 @@ class PolicyFile:
 
 
 def check_policy(task: str, arch: tuple[int, ...], params: np.ndarray, activation: str) -> str | None:
-    """What is wrong with a policy (None: nothing): a known task, its Table I architecture, the parameter count,
-    finite values, a known activation."""
+    """What is wrong with a policy (None: nothing): a known task, a Metaworld policy MLP (Table I's or the widths
+    of a run's ``hidden_layers``), the parameter count, finite values, a known activation."""
     if task not in COMPLEXITY:
         return f"unknown task {task[:80]!r}"
     shape = mlp_shape_problem(arch)
     if shape:
         return shape
-    expected = tuple(architecture(task))
-    if arch != expected:
-        return f"architecture {list(arch)} is not {task}'s {list(expected)}"
     if params.ndim != 1 or params.size != param_count(arch):
         return f"{params.size} parameters, architecture {list(arch)} needs {param_count(arch)}"
     if not np.all(np.isfinite(params)):

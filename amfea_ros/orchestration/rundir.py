@@ -68,8 +68,8 @@ def new_engine(settings: Settings) -> AMFEA:
 
         by_name = {t: rollout_normaliser(t, settings.evaluation.steps, settings.run.seed) for t in set(tasks)}
         normalisers = [by_name[t] for t in tasks]  # twins share a task's ranges: measured once
-    space = UnifiedSpace([architecture(t) for t in tasks], shared_layers=settings.space.shared_layers,
-                         input_normalisers=normalisers)
+    architectures = [architecture(t, settings.space.hidden) for t in tasks]
+    space = UnifiedSpace(architectures, shared_layers=settings.space.shared_layers, input_normalisers=normalisers)
     ev = settings.evaluation
     reevaluate = ev.goals in RANDOMIZED_GOALS and ev.reevaluate_survivors
     return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks, reevaluate=reevaluate)
