@@ -176,6 +176,10 @@ class TransportSettings:
     rmp_image_period_s: float = setting(10.0, "the evolver draws the RMP as an image on amfea/rmp_image at most this "
                                         "often while something subscribes to it (and at the end; needs "
                                         "matplotlib); 0: only at the end", low=0.0, read_only=False)
+    idle_wait_s: float = setting(0.25, "every node: how long an idle node waits for events before its own upkeep "
+                                 "(a message or a timer wakes it at once; each wait costs rclpy CPU that "
+                                 "evaluators on the same cores would have: benchmarks/idle_cpu.py); a stop "
+                                 "request is seen within it", low=0.001, high=5.0)
     no_evaluator_warning_s: float = setting(10.0, "the evolver warns (log and /diagnostics) when work waits and no "
                                             "evaluator has been seen for this long", low=0.1, read_only=False)
 
@@ -301,10 +305,10 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
     "evolver": (*(s.name for s in SPECS.values() if s.section in ("run", "space", "algorithm", "evaluation",
                                                                     "transport")), "key_file"),
     "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s",
-                  "key_file"),
-    "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s", "key_file"),
+                  "key_file", "idle_wait_s"),
+    "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s", "key_file", "idle_wait_s"),
     "arm_sim": ("task", "seed", "steps", "max_episodes", "observation_topic", "action_topic", "resend_period_s",
-                "end_on_success"),
+                "end_on_success", "idle_wait_s"),
 }
 """The ROS parameters of each node, by setting name."""
 

@@ -72,13 +72,27 @@ def genotype_delivery(d: dict) -> str:
 def system_throughput(d: dict) -> str:
     rows = [(name, len(d["rates"][name]), f"{d['median_rate'][name]:.0f}", f"{min(d['rates'][name]):.0f}")
             for name in ("bare", "ros")]
+    cpu = []
+    if "median_cpu_s" in d:
+        nodes = ", ".join(f"{role} {seconds:.1f} s" for role, seconds in d["median_node_cpu_s"].items())
+        cpu = [f"\nCPU per run (median, every process): bare {d['median_cpu_s']['bare']:.1f} s, ROS "
+               f"{d['median_cpu_s']['ros']:.1f} s; on the ROS side by node: {nodes}."]
     return "\n".join([
         _table(["system", "generations measured", "median env steps/s (eval phase)", "min"], rows),
         f"\nROS / bare: **{d['ratio_eval_phase']:.3f}** (eval phase), {d['ratio_incl_train']:.3f} (including the "
         f"evolver's train time); target {TARGETS['system_throughput'].text} "
-        f"{_verdict(TARGETS['system_throughput'].met(d['ratio_eval_phase']))}.",
+        f"{_verdict(TARGETS['system_throughput'].met(d['ratio_eval_phase']))}.", *cpu,
         _machine(d, f"; {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, {d['evaluators']} evaluators, "
                     f"generations 1–{d['generations'] - 1}, {d['repeats']} repeats")])
+
+
+def idle_cpu(d: dict) -> str:
+    default = str(d["default"])
+    rows = [(node, wait, f"{100 * share:.2f} %", f"{share / by[default]:.1f}×")
+            for node, by in d["median"].items() for wait, share in by.items()]
+    return "\n".join([
+        _table(["node", "idle_wait_s", "CPU while idle (median, share of one core)", "against the default"], rows),
+        _machine(d, f"; a {d['window_s']:g} s window per measurement, median of {d['repeats']} repeats")])
 
 
 def paper_budget(d: dict) -> str:
@@ -235,7 +249,8 @@ def mac_cost(d: dict) -> str:
 
 RENDER = {"mac_cost": mac_cost, "genotype_delivery": genotype_delivery, "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
-          "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth}
+          "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
+          "idle_cpu": idle_cpu}
 
 
 def load(name: str) -> dict:

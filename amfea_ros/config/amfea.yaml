@@ -46,6 +46,7 @@ evolver:
     peer_check_s: 3.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
     rmp_image_period_s: 10.0  # the evolver draws the RMP as an image on amfea/rmp_image at most this often while something subscribes to it (and at the end; needs matplotlib); 0: only at the end
+    idle_wait_s: 0.25  # every node: how long an idle node waits for events before its own upkeep (a message or a timer wakes it at once; each wait costs rclpy CPU that evaluators on the same cores would have: benchmarks/idle_cpu.py); a stop request is seen within it
     no_evaluator_warning_s: 10.0  # the evolver warns (log and /diagnostics) when work waits and no evaluator has been seen for this long
     key_file: ""  # the run's key file (the membership of the run: docs/ros_api.md, Authentication); empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts
 evaluator:
@@ -57,6 +58,7 @@ evaluator:
     max_parameters: 67108864  # evaluator node: most float32 values one lease may carry; larger leases are rejected unread
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
     key_file: ""  # the run's key file (the membership of the run: docs/ros_api.md, Authentication); empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts
+    idle_wait_s: 0.25  # every node: how long an idle node waits for events before its own upkeep (a message or a timer wakes it at once; each wait costs rclpy CPU that evaluators on the same cores would have: benchmarks/idle_cpu.py); a stop request is seen within it
 policy_server:
   ros__parameters:
     topic_prefix: "amfea/policy"  # prefix of the per-task observation/action topics (relative: it follows the node's namespace)
@@ -64,6 +66,7 @@ policy_server:
     peer_check_s: 3.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
     key_file: ""  # the run's key file (the membership of the run: docs/ros_api.md, Authentication); empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts
+    idle_wait_s: 0.25  # every node: how long an idle node waits for events before its own upkeep (a message or a timer wakes it at once; each wait costs rclpy CPU that evaluators on the same cores would have: benchmarks/idle_cpu.py); a stop request is seen within it
 arm_sim:
   ros__parameters:
     task: "reach-v3"  # the Metaworld task of the scene
@@ -74,3 +77,4 @@ arm_sim:
     action_topic: ""  # empty: amfea/policy/<task>/action
     resend_period_s: 0.5  # repeat the observation this often until a controller answers
     end_on_success: true  # an episode ends at its first success (as in Metaworld's evaluation); false: it always runs `steps` steps
+    idle_wait_s: 0.25  # every node: how long an idle node waits for events before its own upkeep (a message or a timer wakes it at once; each wait costs rclpy CPU that evaluators on the same cores would have: benchmarks/idle_cpu.py); a stop request is seen within it

@@ -77,6 +77,7 @@ def declare_settings(node, role: str, on_change=None) -> Settings:
         except Exception as exc:  # rclpy's InvalidParameterTypeException / InvalidParameterValueException
             raise ValueError(f"parameter {name}: {exc}") from exc
     settings = Settings.from_flat(values)
+    node.idle_wait_s = settings.transport.idle_wait_s
     state = {"settings": settings}
 
     def on_set(params) -> SetParametersResult:
@@ -176,6 +177,8 @@ class SuiteNode(Node):
     exit_code: int = 0
     stop_reason: str | None = None
     """Why the node stopped, when it stopped on a fault (set by :func:`run_node`; :meth:`close` may record it)."""
+    idle_wait_s: float = SPECS["idle_wait_s"].default
+    """How long the loop waits for events while the node is not busy (its ``idle_wait_s`` parameter)."""
 
     @property
     def busy(self) -> bool:
@@ -193,8 +196,11 @@ class SuiteNode(Node):
         """Called once before the node is destroyed, however the loop ended (checkpoints, summaries)."""
 
 
-def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None, *, slice_s: float = 0.05) -> int:
-    """Start rclpy, build the node, spin until it finishes or a signal arrives; returns the exit code."""
+def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) -> int:
+    """Start rclpy, build the node, spin until it finishes or a signal arrives; returns the exit code.
+
+    A node that is not busy waits up to its ``idle_wait_s`` for events (a message or a timer wakes it at once);
+    each wait costs CPU in rclpy, which evaluators on the same cores would otherwise have."""
     argv = sys.argv if argv is None else argv
     global STOP
     stopper = STOP = Stopper()
@@ -211,7 +217,7 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None, 
         node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")
         while rclpy.ok() and not stopper.requested and not node.finished:
             # A node with work in hand only polls; an idle one waits up to one slice for events.
-            rclpy.spin_once(node, timeout_sec=0.0 if node.busy else slice_s)
+            rclpy.spin_once(node, timeout_sec=0.0 if node.busy else node.idle_wait_s)
             node.step()
         # Stopped by a signal with work in hand: the shell convention 128 + signal (130 for SIGINT, 143 for SIGTERM);
         # a node with nothing to interrupt (an idle evaluator, the policy server) stopped cleanly: 0.

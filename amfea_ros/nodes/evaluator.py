@@ -240,7 +240,7 @@ def evaluator_id_argument(argv: list[str] | None = None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_node(EvaluatorNode, argv, slice_s=0.01)
+    return run_node(EvaluatorNode, argv)
 
 
 if __name__ == "__main__":
