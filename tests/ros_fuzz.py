@@ -187,7 +187,9 @@ def main(out_path: str, timeout: float) -> None:
         def total(name):
             return int(diag.get(name, {}).get("rejected.total", 0))
 
-        return (total("amfea/evolver") >= 12 and total("amfea/evaluator/e0") >= 8
+        # the replay is counted apart: other rejections (e0's late replies on a loaded machine) can make the total
+        duplicate = int(diag.get("amfea/evolver", {}).get("rejected.duplicate", 0)) >= 1
+        return (total("amfea/evolver") >= 12 and duplicate and total("amfea/evaluator/e0") >= 8
                 and total("amfea/policy_server") >= 5 and total("amfea/arm_sim") >= 2)
     while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
