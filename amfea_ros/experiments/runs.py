@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..orchestration.rundir import NOT_COMPARED
+from ..orchestration.rundir import COMPARED, NOT_COMPARED, setting_differences
 from ..runlog import read_records
 from ..settings import PRESETS, RANDOMIZED_GOALS, RUN_SECTIONS, SPECS, Settings
 from ..tools import docblocks
@@ -59,15 +59,9 @@ def differences(config: dict, run: Run, budget: Budget, *, resumable: bool = Fal
     ``budget``: every results setting it recorded (those it predates are not compared), as "name: recorded x,
     runs y". ``resumable``: leave out what a resume may change (the generations: a run may be extended)."""
     now = Settings.from_flat(settings_of(run, budget, Path("."), 0)).flat()
-    out = []
-    for values in as_run_today(config).values():
-        for name, value in values.items():
-            if name not in now or not SPECS[name].results or (resumable and name in NOT_COMPARED):
-                continue
-            value = RECORDED_NULL.get(name, value) if value is None else value
-            if now[name] != value:
-                out.append(f"{name}: recorded {value!r}, runs {now[name]!r}")
-    return out
+    recorded = {name: RECORDED_NULL.get(name, value) if value is None else value
+                for values in as_run_today(config).values() for name, value in values.items()}
+    return setting_differences(recorded, now, COMPARED - NOT_COMPARED if resumable else COMPARED, "runs")
 
 
 def folder_differences(out: Path, run: Run, budget: Budget) -> list[str]:
@@ -76,11 +70,14 @@ def folder_differences(out: Path, run: Run, budget: Budget) -> list[str]:
     return differences(json.loads(config.read_text()), run, budget, resumable=True) if config.exists() else []
 
 
-def complete(out: Path, run: Run, budget: Budget) -> bool:
-    """Whether ``out`` holds ``run`` finished: its generations recorded, with the settings it runs today."""
+def complete(out: Path, run: Run, budget: Budget, differ: list[str] | None = None) -> bool:
+    """Whether ``out`` holds ``run`` finished: its generations recorded, with the settings it runs today
+    (``differ``: its :func:`folder_differences`, where the caller has them)."""
     records = read_records(out / "run_log.jsonl") if (out / "run_log.jsonl").exists() else []
     generations = Settings.from_flat(settings_of(run, budget, out, 0)).algorithm.generations
-    return bool(records) and records[-1]["generation"] >= generations and not folder_differences(out, run, budget)
+    if differ is None:
+        differ = folder_differences(out, run, budget)
+    return bool(records) and records[-1]["generation"] >= generations and not differ
 
 
 def execute(name: str, budget_name: str, root: Path, workers: int, only: list[str] | None = None) -> int:
@@ -154,7 +151,7 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
             continue
         folders[run.name] = out
         summaries[run.name] = run_summary(out)
-        summaries[run.name]["complete"] = complete(out, run, budget)
+        summaries[run.name]["complete"] = complete(out, run, budget, differ)
         if analyses.can_draw() and (experiment.figure_runs is None or run.name in experiment.figure_runs):
             from ..figures import render
 

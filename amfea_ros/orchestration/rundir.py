@@ -51,6 +51,14 @@ READY = "evolver ready"
 """The evolver's log line once it holds its namespace and folder (bringup starts the evaluators on it)."""
 NOT_COMPARED = frozenset({"generations"})
 """A resumed run may be extended to more generations."""
+COMPARED = frozenset(name for name, spec in SPECS.items() if spec.section in RUN_SECTIONS and spec.results)
+"""The settings a run's results depend on: what a resumed run, and a committed result, are compared on."""
+
+
+def setting_differences(recorded: dict, now: dict, names, verb: str) -> list[str]:
+    """"name: recorded x, <verb> y" for each of ``names`` that both hold with different values, sorted by name."""
+    return [f"{name}: recorded {recorded[name]!r}, {verb} {now[name]!r}" for name in sorted(names)
+            if name in recorded and name in now and recorded[name] != now[name]]
 
 
 class RunDirError(ValueError):
@@ -149,10 +157,8 @@ def reconcile(recorded: Settings, requested: Settings, given: frozenset[str]) ->
     """The settings of a resumed run: the recorded ones, with the given settings that cannot change results (and
     ``generations``) taken from the request. A given setting that changes results must agree with the recording;
     otherwise RunDirError names every one that differs, with both values."""
-    comparable = {name for name, spec in SPECS.items() if spec.section in RUN_SECTIONS and spec.results}
-    old, new = recorded.flat(), requested.flat()
-    differ = [f"{name}: recorded {old[name]!r}, given {new[name]!r}"
-              for name in sorted(given & (comparable - NOT_COMPARED)) if old[name] != new[name]]
+    new = requested.flat()
+    differ = setting_differences(recorded.flat(), new, given & (COMPARED - NOT_COMPARED), "given")
     if differ:
         raise RunDirError(f"the run in {requested.run.output_dir} was recorded with other settings ("
                           + "; ".join(differ) + "); resume with the recorded values (give none: --resume "
