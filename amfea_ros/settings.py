@@ -327,12 +327,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     "demo": {},
     "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
     "reference": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.0,
-                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True, "obs_norm": "none"},
+                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True, "obs_norm": "none",
+                  "hidden_layers": ""},
     "authors": {**_AUTHORS_NETWORK, "variant": "adaptive", "mutation_prob": 0.0, "early_success_bonus": 0.75,
-                "early_success_bonus_form": "authors", "reevaluate_survivors": False, "obs_norm": "none"},
+                "early_success_bonus_form": "authors", "reevaluate_survivors": False, "obs_norm": "none",
+                "hidden_layers": ""},
     "efficient": {**_TANH_NETWORK, "sbx_variant": "authors", "variant": "improved", "mutation_prob": 0.0,
                   "early_success_bonus": 0.0, "early_success_bonus_form": "per_step", "reevaluate_survivors": True,
-                  "obs_norm": "none"},
+                  "obs_norm": "none", "hidden_layers": ""},
     "tanh": dict(_TANH_NETWORK),
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
