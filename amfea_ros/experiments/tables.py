@@ -59,7 +59,9 @@ def _config_of(payload: dict, group: str) -> dict:
 
 def _seed_list(runs: dict, group: str) -> str:
     seeds = stats.seeds_of(runs, group)
-    return f"{seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ", ".join(map(str, seeds))
+    if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(map(str, seeds))
 
 
 def rq1(payload: dict, budget: str, load) -> str | None:
