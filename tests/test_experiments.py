@@ -152,6 +152,24 @@ def test_a_folder_recorded_with_other_settings_is_neither_complete_nor_reported(
     assert kept["config"]["space"]["activation"] == "tanh"  # the summary reported before, not the folder's
 
 
+def test_a_run_not_finished_is_left_out_of_the_report(tmp_path, capsys):
+    """A run still going (or stopped early) is not reported: its partial log would count as a seed."""
+    root, docs = tmp_path / "runs", tmp_path / "docs"
+    args = ["--budget", "tiny", "--root", str(root), "--docs", str(docs), "--workers", "0"]
+    first = EXPERIMENTS["rq2"].runs[0]
+    assert main(["run", "rq2", *args, "--only", first.name]) == 0
+    log = root / "rq2" / "tiny" / first.name / "run_log.jsonl"
+    log.write_text(log.read_text().splitlines(keepends=True)[0])  # as if it had stopped after generation 0
+    (docs / "results" / "rq2_tiny.json").unlink(missing_ok=True)  # no summary reported before to keep
+    capsys.readouterr()
+    assert main(["report", "rq2", *args]) == 0
+    assert f"rq2/tiny/{first.name}: not finished in" in capsys.readouterr().out
+    assert first.name not in json.loads((docs / "results" / "rq2_tiny.json").read_text())["runs"]
+    log.write_text("")  # as if it had just started
+    assert main(["report", "rq2", *args]) == 0
+    assert first.name not in json.loads((docs / "results" / "rq2_tiny.json").read_text())["runs"]
+
+
 def test_a_run_names_only_settings_it_may_give():
     from amfea_ros.experiments import run
 

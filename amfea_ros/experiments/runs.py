@@ -105,8 +105,11 @@ def execute(name: str, budget_name: str, root: Path, workers: int, only: list[st
     return 0
 
 
-def run_summary(out: Path) -> dict:
+def run_summary(out: Path) -> dict | None:
+    """A run folder's summary for the docs (None while its log holds no generation yet)."""
     records = read_records(out / "run_log.jsonl")
+    if not records:
+        return None
     last = records[-1]
     config = json.loads((out / "config.json").read_text())
     seconds = np.cumsum([r["eval_time"] + r["train_time"] for r in records])
@@ -145,13 +148,17 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
         if differ:  # a folder of another run under this name (an earlier definition of it): not this run's result
             print(f"{name}/{budget_name}/{run.name}: {out} was recorded with other settings ({'; '.join(differ)}); "
                   "left out", flush=True)
-        if differ or not (out / "run_log.jsonl").exists():
-            if run.name in committed.get("runs", {}):  # its folder is gone (another machine, an earlier clone)
+        summary = None if differ or not (out / "run_log.jsonl").exists() else run_summary(out)
+        if summary is not None and not complete(out, run, budget, differ):
+            print(f"{name}/{budget_name}/{run.name}: not finished in {out}; left out", flush=True)
+            summary = None
+        if summary is None:  # no finished run of it here: its folder is gone (another machine, a clone) or running
+            if run.name in committed.get("runs", {}):
                 summaries[run.name] = committed["runs"][run.name]
             continue
         folders[run.name] = out
-        summaries[run.name] = run_summary(out)
-        summaries[run.name]["complete"] = complete(out, run, budget, differ)
+        summaries[run.name] = summary
+        summary["complete"] = True
         if analyses.can_draw() and (experiment.figure_runs is None or run.name in experiment.figure_runs):
             from ..figures import render
 
