@@ -216,7 +216,7 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
             return 2
         node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")
         while rclpy.ok() and not stopper.requested and not node.finished:
-            # A node with work in hand only polls; an idle one waits up to one slice for events.
+            # A node with work in hand only polls; an idle one waits up to its idle_wait_s for events.
             rclpy.spin_once(node, timeout_sec=0.0 if node.busy else node.idle_wait_s)
             node.step()
         # Stopped by a signal with work in hand: the shell convention 128 + signal (130 for SIGINT, 143 for SIGTERM);

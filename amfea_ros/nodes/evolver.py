@@ -299,6 +299,9 @@ class EvolverNode(SuiteNode):
             self.rundir.write_summary(self.engine, rejected=self.health.rejected,
                                       evaluations_by_evaluator=c.by_evaluator, reassigned=c.reassigned)
             self.rmp_image.final(self.engine.rmp, self.engine.generation)
+            if self.rmp_image.render is not None:  # without matplotlib nothing is drawn (said at start)
+                self.get_logger().info(f"{names.RMP_IMAGE}: {self.rmp_image.drawn} drawn during the run (only "
+                                       "while something subscribed), and the final one")
             self.get_logger().info(f"run complete after {self.engine.generation} generations; results in "
                                    f"{self.rundir.path}")
         if time.monotonic() - self.done_at >= self.settings.transport.linger_s:

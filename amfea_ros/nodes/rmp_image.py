@@ -70,9 +70,6 @@ class RmpImage:
             self.pool.shutdown(wait=True, cancel_futures=True)
             self.pool, self.pending, self.latest = None, None, None
         self.publish(self.draw(rmp, generation))
-        if self.period_s > 0:  # a running evolver's (a served run's only image is this one)
-            self.node.get_logger().info(f"{names.RMP_IMAGE}: {self.drawn} drawn during the run (only while "
-                                        "something subscribed), and the final one")
 
     def publish(self, rgb: np.ndarray) -> None:
         msg = Image()
