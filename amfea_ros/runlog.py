@@ -11,7 +11,7 @@ import json
 import os
 from pathlib import Path
 
-TIMING_KEYS = ("train_time", "eval_time", "wall_time", "held_out_time")
+TIMING_KEYS = ("train_time", "eval_time", "wall_time", "held_out_time", "validation_time")
 """Fields that measure wall-clock time."""
 DEPLOYMENT_KEYS = TIMING_KEYS + ("faults", "evaluators", "reassigned", "rejected", "evaluations_by_evaluator")
 """Fields that describe how a run was executed (timing, evaluator processes); every other field of a record is a
@@ -28,9 +28,11 @@ class RunLog:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
 
-    def truncate(self, last_generation: int) -> None:
-        """Keep only complete records with ``generation <= last_generation`` (rewritten atomically)."""
+    def truncate(self, last_generation: int, then: dict | None = None) -> None:
+        """Keep only complete records with ``generation <= last_generation``, and ``then`` after them if given
+        (rewritten atomically: a kill leaves the old log or the new one)."""
         keep = [r for r in read_records(self.path) if r["generation"] <= last_generation]
+        keep += [then] if then is not None else []
         tmp = self.path.with_name(self.path.name + ".tmp")
         with open(tmp, "w") as f:
             for record in keep:

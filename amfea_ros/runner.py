@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from .envs import EvalSettings, EvaluatorPool
-from .orchestration.jobs import add_held_out, held_out_due, jobs_for
+from .orchestration.jobs import add_held_out, add_validation, held_out_due, jobs_for, validation_due
 from .orchestration.rundir import RunDirectory, RunDirError, claim
 from .settings import RUN_SECTIONS, Settings, add_arguments, parse
 
@@ -50,6 +50,14 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
     start = time.perf_counter()
     pool = EvaluatorPool(EvalSettings.of(settings), settings.evaluator.workers, fast=settings.evaluator.fast_env)
     with pool:
+        redo = rundir.final_record_to_redo(engine)
+        if redo is not None:  # a stop cut the final evaluation short: it is done now
+            try:
+                evaluate_due(engine, settings, pool, redo)
+            finally:  # stopped again: what was done of it is recorded
+                rundir.record(engine, redo)
+            if progress is not None:
+                progress(redo)
         while not engine.done:
             t0 = time.perf_counter()
             jobs = jobs_for(engine, settings)  # builds the offspring (operators) on first ask of a generation
@@ -66,15 +74,28 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
             t3 = time.perf_counter()
             for record in records:
                 record.update(train_time=(t1 - t0) + (t3 - t2), eval_time=t2 - t1, faults=faults)
-                held_out = held_out_due(engine, settings, record)
-                if held_out:
-                    t4 = time.perf_counter()
-                    results = dict(pool.imap(held_out))
-                    add_held_out(record, engine, results, time.perf_counter() - t4)
-                record["wall_time"] = time.perf_counter() - start
-                rundir.record(engine, record)
+                try:
+                    evaluate_due(engine, settings, pool, record)
+                finally:  # a stop during the evaluations still records the generation (a resume redoes them)
+                    record["wall_time"] = time.perf_counter() - start
+                    rundir.record(engine, record)
                 if progress is not None:
                     progress(record)
+
+
+def evaluate_due(engine, settings: Settings, pool: EvaluatorPool, record: dict) -> None:
+    """The evaluations due after the generation of ``record``, into it: the validation that chooses the deployed
+    policies after the last generation, then a held-out evaluation."""
+    validation = validation_due(engine, settings)
+    if validation:
+        t = time.perf_counter()
+        results = dict(pool.imap(validation))
+        add_validation(record, engine, settings, results, time.perf_counter() - t)
+    held_out = held_out_due(engine, settings, record)
+    if held_out:
+        t = time.perf_counter()
+        results = dict(pool.imap(held_out))
+        add_held_out(record, engine, results, time.perf_counter() - t)
 
 
 def parser(description: str = "Run A-MFEA-RL on Metaworld (no ROS).") -> argparse.ArgumentParser:

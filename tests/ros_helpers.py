@@ -50,13 +50,21 @@ class Procs(Children):
         self.stop(grace_s=10.0)
 
 
-def wait_for(predicate, timeout: float, what: str, procs: Procs | None = None):
+def wait_until(predicate, timeout: float):
+    """The predicate's first true value before the deadline, else None."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         value = predicate()
         if value:
             return value
         time.sleep(0.1)
+    return None
+
+
+def wait_for(predicate, timeout: float, what: str, procs: Procs | None = None):
+    value = wait_until(predicate, timeout)
+    if value:
+        return value
     logs = "" if procs is None else "\n".join(f"--- {n}\n{procs.log(n)[-2000:]}" for n in procs.procs)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{logs}")
 

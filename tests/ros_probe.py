@@ -199,7 +199,7 @@ def forge(out_path, timeout, key_file=""):
     pub_status = node.create_publisher(msgs.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
     pub_best = node.create_publisher(msgs.BestPolicy, "/amfea/best_policy", qos.LATCHED)
     work = {}
-    genuine = []
+    replayed: set[int] = set()
 
     def on_lease(m):  # answer first, with the best possible numbers
         if m.lease_id >= 10**6:  # one of our own forged leases
@@ -230,6 +230,7 @@ def forge(out_path, timeout, key_file=""):
             topic = genotypes(m.evaluator_id, m.instance)
             node.create_subscription(msgs.GenotypeBatch, topic, on_lease, qos.WORK)
             work[m.evaluator_id] = node.create_publisher(msgs.GenotypeBatch, topic, qos.WORK)
+            print(f"watching {m.evaluator_id}", flush=True)
         if m.evaluator_id in watched and sent["heartbeats"] < 200:  # a heartbeat claiming its id, a lease held
             h = msgs.EvaluatorStatus()
             h.evaluator_id, h.hostname, h.pid, h.state, h.lease_id = m.evaluator_id, m.hostname, m.pid, "busy", 1
@@ -238,9 +239,17 @@ def forge(out_path, timeout, key_file=""):
             pub_status.publish(auth.sign(h, key))
             sent["heartbeats"] += 1
 
-    def on_fitness(m):
-        if m.fitness and float(m.fitness[0]) != 99999.0 and len(genuine) < 30:
-            genuine.append(m)
+    def on_fitness(m):  # replay a genuine result at once, as it was signed, and again with one bit flipped
+        if not m.fitness or float(m.fitness[0]) == 99999.0 or m.lease_id in replayed or len(replayed) >= 30:
+            return  # ours, or one already replayed (our own replays come back to us too)
+        replayed.add(m.lease_id)
+        pub_fit.publish(m)
+        sent["replays"] += 1
+        bits = np.frombuffer(np.asarray(m.fitness, np.float64).tobytes(), np.uint64).copy()
+        bits[0] ^= np.uint64(1)
+        m.fitness = to_field(bits.view(np.float64), np.float64)
+        pub_fit.publish(m)
+        sent["flipped"] += 1
 
     node.create_subscription(msgs.EvaluatorStatus, "/amfea/evaluator_status", on_status, qos.STATUS)
     node.create_subscription(msgs.FitnessBatch, "/amfea/fitness", on_fitness, qos.WORK)
@@ -261,15 +270,6 @@ def forge(out_path, timeout, key_file=""):
             last = time.monotonic()
             pub_best.publish(auth.sign(policy, key))
             sent["policies"] += 1
-            if genuine:  # replay a genuine result as it was signed, and one with a bit of its fitness flipped
-                m = genuine.pop(0)
-                pub_fit.publish(m)
-                sent["replays"] += 1
-                bits = np.frombuffer(np.asarray(m.fitness, np.float64).tobytes(), np.uint64).copy()
-                bits[0] ^= np.uint64(1)
-                m.fitness = to_field(bits.view(np.float64), np.float64)
-                pub_fit.publish(m)
-                sent["flipped"] += 1
             with open(out_path, "w") as f:
                 json.dump(sent, f)
     with open(out_path, "w") as f:

@@ -73,6 +73,8 @@ def test_a_node_without_the_key_cannot_change_the_run_or_the_served_policy(tmp_p
         procs.node("e0", "evaluator", evaluator_id="e0")
         procs.node("e1", "evaluator", evaluator_id="e1")
         procs.node("policy_server", "policy_server")
+        wait_for(lambda: all(f"watching {e}" in procs.log("forge") for e in ("e0", "e1")), 120,
+                 "the forger to hear both evaluators", procs)  # else a short run on a loaded machine can end unheard
         evolver = procs.node("evolver", "evolver", output_dir=str(out), lease_size=2, linger_s=3.0, **SETTINGS)
         assert evolver.wait(timeout=300) == 0, procs.log("evolver")
         wait_for(lambda: "task 0 (reach-v3): policy of generation" in procs.log("policy_server"), 30,

@@ -158,3 +158,72 @@ def test_reevaluation_compares_survivors_and_offspring_on_the_same_goals(tmp_pat
         else:
             assert improvements == crossovers > 0  # stale parents: every child looks better
         assert AMFEA.load(eng.save(tmp_path / f"ckpt_{reevaluate}")).reevaluate is reevaluate
+
+
+def test_a_deployed_member_replaces_the_best_until_the_next_generation(tmp_path):
+    from dataclasses import replace
+
+    space, targets = synthetic()
+    cfg = AMFEAConfig(pop_per_task=6, generations=3)
+    engine = AMFEA(space, cfg, seed=3)
+    fit = quadratic_fitness(targets)
+    drive(engine, fit, stop_after=2)
+    with pytest.raises(RuntimeError, match="last generation"):  # a choice while selection still runs
+        engine.deploy({0: int(engine.population.ids[engine.ranked(0)[2]])}, 0)
+    drive(engine, fit)
+    rows = engine.ranked(1)
+    assert engine.best(1)["rank"] == 1 and engine.best(1)["individual_id"] == engine.population.ids[rows[0]]
+    third, steps = int(engine.population.ids[rows[2]]), engine.env_steps_total
+    with pytest.raises(ValueError, match="not a member of task 0"):
+        engine.deploy({1: third, 0: third}, 5)
+    assert engine.state.deployed == {} and engine.env_steps_total == steps  # refused whole
+    engine.deploy({1: third}, 123)
+    best = engine.best(1)
+    assert (best["individual_id"], best["rank"], best["fitness"]) == (third, 3, engine.population.fitness[rows[2]])
+    np.testing.assert_array_equal(best["params"], engine.space.decode_flat(engine.population.genes[rows[2]], 1))
+    assert engine.best(0)["rank"] == 1  # the other tasks keep their best
+    assert engine.env_steps_total == steps + 123
+
+    engine.save(tmp_path / "ckpt")
+    resumed = AMFEA.load(tmp_path / "ckpt")
+    assert resumed.best(1)["individual_id"] == third and resumed.env_steps_total == steps + 123
+    resumed.config = replace(cfg, generations=4)  # extended: selection runs again and the choice is forgotten
+    drive(resumed, fit)
+    assert resumed.best(1)["rank"] == 1
+
+
+def test_validation_deploys_the_most_successful_candidate_the_better_ranked_of_tied_ones():
+    from amfea_ros.envs.held_out import HeldOutResult
+    from amfea_ros.orchestration.jobs import add_validation
+    from amfea_ros.settings import Settings
+
+    space, targets = synthetic()
+    engine = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=1), seed=3)
+    drive(engine, quadratic_fitness(targets))
+    settings = Settings().updated(validation_candidates=3)
+    success = {0: (0.2, 0.6, 0.6), 1: (0.0, 0.0, 0.0), 2: (0.1, 0.0, 0.9)}  # by task, candidates best first
+    results = {k * 3 + j: HeldOutResult(s, 0.0, 5, 100 * k + j, 0.0) for k, row in success.items()
+               for j, s in enumerate(row)}
+    steps, record = engine.env_steps_total, {}
+    add_validation(record, engine, settings, results, 1.5)
+    assert record["validation_rank"] == [2, 1, 3] and record["validation_success"] == [0.6, 0.0, 0.9]
+    for k, rank in enumerate(record["validation_rank"]):
+        assert engine.best(k)["individual_id"] == engine.population.ids[engine.ranked(k)[rank - 1]]
+    assert record["validation_env_steps"] == sum(r.steps for r in results.values()) == 909
+    assert record["env_steps_total"] == engine.env_steps_total == steps + 909
+
+    # the held-out evaluation judges the deployed policies, and the best by fitness where another was deployed
+    from amfea_ros.orchestration.jobs import add_held_out, held_out_jobs
+
+    jobs = {job.key: job for job in held_out_jobs(engine, settings, 4)}
+    assert sorted(jobs) == [0, 1, 2, 3, 5]  # K + task for tasks 0 and 2
+    for key, row in ((0, engine.ranked(0)[1]), (3, engine.ranked(0)[0]), (1, engine.ranked(1)[0]),
+                     (5, engine.ranked(2)[0])):
+        np.testing.assert_array_equal(jobs[key].params, engine.space.decode_flat(engine.population.genes[row],
+                                                                                 jobs[key].key % 3))
+    held_out = {key: HeldOutResult(s, 0.0, 4, 10, 0.0) for key, s in ((0, 0.5), (1, 0.25), (2, 1.0), (3, 0.0),
+                                                                     (5, 0.75))}
+    add_held_out(record, engine, held_out, 2.0)
+    assert record["held_out_success_per_task"] == [0.5, 0.25, 1.0]
+    assert record["held_out_success_by_fitness_per_task"] == [0.0, 0.25, 0.75]
+    assert record["held_out_success_by_fitness"] == pytest.approx(1 / 3) and record["held_out_env_steps"] == 50

@@ -205,3 +205,18 @@ def test_the_documented_worked_example_is_one_entry_that_runs_and_reports(tmp_pa
     assert payload["runs"]["default_s0"]["config"]["algorithm"]["variant"] == "adaptive"
     table = markdown_tables("tiny", docs, (experiment.name,))
     assert "| bonus |" in table and "| default |" in table
+
+
+def test_deployment_by_validation_is_judged_against_the_best_by_fitness_of_the_same_runs():
+    from amfea_ros.experiments import stats
+    from amfea_ros.experiments.tables import _validation_pairs
+
+    runs = {f"validation_s{k}": {"held_out_success": h, "held_out_success_by_fitness": f}
+            for k, (h, f) in enumerate(((0.33, 0.28), (0.30, 0.27), (0.31, 0.25)))}
+    runs["default_s0"] = {"held_out_success": 0.27}  # no pair: not in the lines
+    lines = _validation_pairs(runs)
+    assert len(lines) == 2 and lines[1].startswith("- validation (seed 0: 33% against 28%, seed 1: 30% against 27%")
+    assert "+4.7 points" in lines[1] and lines[1].endswith(": better.")
+    assert stats.paired_verdict([0.05, -0.04, 0.01])[2] == "inside the spread"
+    assert stats.paired_verdict([0.05, 0.04])[2] == "too few seeds to compare against a spread"
+    assert _validation_pairs({"default_s0": {"held_out_success": 0.27}}) == []

@@ -121,8 +121,10 @@ def test_training_goals_never_meet_the_held_out_goals():
 
     from amfea_ros.core import MT10
     from amfea_ros.envs.metaworld_env import episode_seeds, goal_seed, make_env, seed_goal
+    from amfea_ros.settings import Settings
 
     held_out = {}
+    validation_tasks = metaworld.MT10(seed=Settings().evaluation.validation_seed).train_tasks
     for task in metaworld.MT10(seed=1).train_tasks:
         held_out.setdefault(task.env_name, []).append(pickle.loads(task.data)["rand_vec"])
     for name in MT10:
@@ -133,6 +135,9 @@ def test_training_goals_never_meet_the_held_out_goals():
         distance = np.abs(train[:, None, :] - goals[None, :, :]).max(axis=2)
         assert distance.min() > 1e-6, name
         assert len(np.unique(train, axis=0)) == len(seeds)  # the training draws differ from one another too
+        validation = np.array([pickle.loads(t.data)["rand_vec"] for t in validation_tasks if t.env_name == name])
+        distance = np.abs(validation[:, None, :] - goals[None, :, :]).max(axis=2)
+        assert len(validation) == 50 and distance.min() > 1e-6, name  # deployment by validation: other goals too
 
 
 def test_a_run_reports_held_out_success_that_a_replay_of_its_best_policies_measures(tmp_path):
@@ -156,3 +161,48 @@ def test_a_run_reports_held_out_success_that_a_replay_of_its_best_policies_measu
                                str(best["activation"]), 4, fast=False).run()  # the run judged on the fast path
         assert replay.success == summary["held_out_success_per_task"][k]
     assert json.loads((tmp_path / "summary.json").read_text())["held_out_episodes"] == 4
+
+
+def test_deployment_by_validation_deploys_the_candidate_metaworld_judges_best(tmp_path, capsys):
+    from amfea_ros.core import AMFEA
+    from amfea_ros.envs.held_out import env_seed
+    from amfea_ros.evaluate import main as evaluate
+    from amfea_ros.policy.mlp import MLPPolicy
+    from amfea_ros.runlog import read_records
+    from amfea_ros.runner import run
+    from amfea_ros.settings import Settings
+
+    tasks = ["drawer-close-v3", "window-close-v3"]
+    settings = Settings.from_flat(dict(tasks=",".join(tasks), pop_per_task=6, generations=2, steps=40, workers=0,
+                                       seed=1, held_out_episodes=3, validation_candidates=6, validation_episodes=3,
+                                       output_dir=str(tmp_path)))
+    summary = run(settings)
+    records = read_records(tmp_path / "run_log.jsonl")
+    last = records[-1]
+    engine = AMFEA.load(tmp_path / "checkpoint")
+    seed = settings.evaluation.validation_seed
+    steps, scores_of = 0, {}
+    for k, task in enumerate(tasks):  # every candidate judged again, on Metaworld's own classes
+        rows = engine.ranked(k)
+        judged = [evaluate_policy(MLPPolicy(engine.space.architectures[k], engine.space.decode_flat(
+            engine.population.genes[row], k), "relu"), "custom", task, env_seed(tasks, k, seed), 3, fast=False)
+            for row in rows]
+        scores = scores_of[k] = [r.success for r in judged]
+        steps += sum(r.steps for r in judged)
+        assert last["validation_rank"][k] == int(np.argmax(scores)) + 1
+        assert last["validation_success"][k] == max(scores)
+        assert engine.best(k)["individual_id"] == engine.population.ids[rows[int(np.argmax(scores))]]
+    assert len(set(scores_of[0])) > 1  # the candidates' validation differs (drawer-close: 1.0 for most, not all)
+    assert last["validation_env_steps"] == steps
+    assert summary["env_steps_total"] == sum(r["env_steps"] for r in records) + steps
+    for k, path in enumerate(sorted((tmp_path / "best").glob("*.npz"))):  # the deployed ones are on disk
+        np.testing.assert_array_equal(np.load(path)["params"], engine.best(k)["params"])
+    capsys.readouterr()
+    assert evaluate([str(tmp_path), "--json", "--workers", "0"]) == 0  # and judged held-out
+    judged = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert judged["held_out_success_per_task"] == summary["held_out_success_per_task"]
+    by_fitness = [summary["held_out_success_per_task"][k] if rank == 1 else None  # the same policy where rank 1
+                  for k, rank in enumerate(last["validation_rank"])]
+    assert [b for b in by_fitness if b is not None] == [
+        s for s, b in zip(last["held_out_success_by_fitness_per_task"], by_fitness) if b is not None]
+    assert summary["validation_rank"] == last["validation_rank"]

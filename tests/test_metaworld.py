@@ -181,6 +181,47 @@ def test_randomized_goals_reevaluate_the_survivors_unless_told_not_to(tmp_path):
     assert steps[True] == [2 * 4 * 20] * 2 and steps[False] == [4 * 20] * 2
 
 
+def test_the_relative_frame_reads_metaworlds_observation_from_the_hand(tmp_path):
+    """On a real observation, ``T x`` holds the hand, the object and the goal as offsets from the hand and the change
+    since the last frame; a run with ``input_frame relative`` (and rollout ranges of ``T x``) keeps the frame in its
+    checkpoint, and its best policy files hold the networks the engine decodes, on raw observations."""
+    from amfea_ros.core import AMFEA
+    from amfea_ros.envs.metaworld_env import make_env, seed_goal
+    from amfea_ros.envs.normaliser import observed_ranges, relative_frame, rollout_normaliser
+
+    frame = relative_frame()
+    env = make_env("push-v3", max_steps=20)
+    seed_goal(env, 5, freeze=True)
+    first, _ = env.reset()
+    obs, *_ = env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+    z = frame @ obs
+    np.testing.assert_allclose(z[:4], obs[:4])
+    np.testing.assert_allclose(z[7:11], obs[7:11])  # the object's quaternion as it is
+    np.testing.assert_allclose(z[11:14], -obs[:3], atol=1e-12)  # push has no second object: its zeros read -hand
+    np.testing.assert_allclose(z[4:7], env._get_pos_objects()[:3] - obs[:3], atol=1e-12)
+    np.testing.assert_allclose(z[36:39], env._target_pos - obs[:3], atol=1e-12)
+    np.testing.assert_allclose(z[18:21], obs[:3] - first[:3], atol=1e-12)
+    assert np.linalg.norm(z[18:21]) > 1e-4 and np.allclose((frame @ first)[18:36], 0.0)  # no change at a reset
+    env.close()
+    low, high = observed_ranges("push-v3", 40, 2, frame)
+    assert np.all(high[36:39] - low[36:39] > 0.01)  # the hand moves, so its offset to the goal does
+    run(Settings.from_flat(dict(tasks="push-v3", pop_per_task=4, generations=1, steps=40, seed=2, workers=0,
+                                held_out_episodes=0, input_frame="relative", obs_norm="rollout",
+                                output_dir=str(tmp_path))))
+    engine = AMFEA.load(tmp_path / "checkpoint")
+    np.testing.assert_array_equal(engine.space.input_frames[0], frame)
+    np.testing.assert_array_equal(engine.space.input_normalisers[0][0], rollout_normaliser("push-v3", 40, 2, frame)[0])
+    best = np.load(next((tmp_path / "best").glob("*.npz")))
+    np.testing.assert_array_equal(best["params"], engine.best(0)["params"])
+    genes = engine.population.genes[int(engine.ranked(0)[0])]
+    (w, b), *_ = engine.space.decode(genes, 0, np.float64)  # the first layer a policy file holds, on raw inputs
+    (w_genes, b_genes), *_ = engine.space.split_flat(engine.space.genes_to_params(genes[engine.space.task_genes[0]]), 0)
+    shift, scale = engine.space.input_normalisers[0]
+    np.testing.assert_allclose(w @ obs + b, w_genes @ ((frame @ obs - shift) / scale) + b_genes, rtol=1e-9, atol=1e-9)
+    assert not np.allclose(w, w_genes)
+    assert json.loads((tmp_path / "config.json").read_text())["space"]["input_frame"] == "relative"
+
+
 def test_rollout_normaliser_is_reproducible_and_covers_what_its_rollouts_saw(tmp_path):
     """The ranges come from the task alone (its goals, the run seed): the same call twice gives the same vectors,
     every observed value lies in shift ± scale, and a run with ``obs_norm rollout`` keeps them in its checkpoint

@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 from helpers import drive, quadratic_fitness
@@ -102,6 +104,88 @@ def test_improved_selection_ranks_success_first_and_passes_over_clones():
     improved = elitist_selection(skill, fitness, ids, [3], success=success, distinct=True)
     assert improved.tolist() == [5, 0, 3]  # the successful one first, then one clone, then the next distinct
     assert elitist_selection(skill, fitness, ids, [5], distinct=True).tolist() == [0, 3, 4, 5, 1]  # clones fill up
+
+
+def test_clearing_passes_over_near_copies_of_a_better_candidate_on_its_own_tasks_genes():
+    from amfea_ros.core.population import Clearing
+
+    skill = np.array([0, 0, 0, 0, 1, 1])
+    fitness = np.array([10.0, 9.0, 8.0, 7.0, 5.0, 4.0])
+    ids = np.arange(6)
+    genes = np.zeros((6, 4), dtype=np.float32)
+    genes[1, 0] = 0.01  # task 0 decodes genes 0-1: candidate 1 is 0.01 / sqrt(2) from the best
+    genes[2, 1] = 0.5  # candidate 2 lies 0.5 / sqrt(2) from both
+    genes[3, 2] = 9.0  # candidate 3 differs from the best only on a gene task 0 does not decode: a copy
+    genes[5, 3] = 0.3  # task 1 decodes genes 2-3
+    task_genes = [np.array([0, 1]), np.array([2, 3])]
+    blocks = (genes[:2], genes[2:])  # P and Q: candidate j is row j of their concatenation
+    clearing = Clearing(blocks, task_genes, radius=0.05)
+    assert elitist_selection(skill, fitness, ids, [2, 2], clearing=clearing).tolist() == [0, 2, 4, 5]
+    # the passed-over fill places that would stay empty, in rank order
+    assert elitist_selection(skill, fitness, ids, [4, 2], clearing=clearing).tolist() == [0, 2, 1, 3, 4, 5]
+    # a radius below the distance from candidate 1 to the best is the paper's selection for two places
+    tight = Clearing(blocks, task_genes, radius=1e-3)
+    assert (elitist_selection(skill, fitness, ids, [2, 2], clearing=tight).tolist()
+            == elitist_selection(skill, fitness, ids, [2, 2]).tolist() == [0, 1, 4, 5])
+    # a radius around the best covering all of task 0: the best, then the others in rank order
+    wide = Clearing(blocks, task_genes, radius=0.4)
+    assert elitist_selection(skill, fitness, ids, [2, 2], clearing=wide).tolist() == [0, 1, 4, 5]
+    assert Clearing(blocks, task_genes, radius=0.4).passed(np.array([0, 1, 2, 3]), 0,
+                                                           np.zeros(4, dtype=bool)).tolist() == [0, 1, 1, 1]
+
+
+def test_clearing_compares_with_the_kept_only_and_passes_over_clones_with_the_cleared():
+    from amfea_ros.core.population import Clearing
+
+    skill = np.zeros(5, dtype=np.int64)
+    fitness = np.array([10.0, 9.0, 8.0, 8.0, 7.0])
+    ids = np.arange(5)
+    genes = np.zeros((5, 1), dtype=np.float32)
+    genes[1, 0] = 0.3  # near the best: passed over
+    genes[2, 0] = 0.6  # near candidate 1 (passed over) but not the best: kept
+    genes[3, 0] = 1.5  # far from every better one: kept, unless passed over as a clone by fitness of candidate 2
+    genes[4, 0] = 1.8  # near candidate 3 only: passed over where 3 is kept, kept where 3 is a passed-over clone
+    clearing = Clearing((genes,), [np.array([0])], radius=0.4)
+    assert elitist_selection(skill, fitness, ids, [3], clearing=clearing).tolist() == [0, 2, 3]
+    assert elitist_selection(skill, fitness, ids, [5], clearing=clearing).tolist() == [0, 2, 3, 1, 4]
+    # with the improved variant's clone removal: the clone and the cleared fill the empty places, in rank order
+    assert elitist_selection(skill, fitness, ids, [5], distinct=True, clearing=clearing).tolist() == [0, 2, 4, 1, 3]
+
+
+def test_an_engine_with_clearing_keeps_its_tasks_spread_and_resumes_exactly(tmp_path):
+    space = UnifiedSpace([(3, 4, 2)] * 3)
+    rng = np.random.default_rng(1)
+    targets = [rng.uniform(-0.5, 0.5, space.task_param_count(0)) for _ in range(3)]
+
+    def spread(eng):
+        genes = eng.population.genes
+        return min(np.sqrt(((genes[a] - genes[b]) ** 2).mean())
+                   for k in range(3) for a in eng.population.members(k) for b in eng.population.members(k) if a < b)
+
+    plain = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=25), seed=3)
+    drive(plain, quadratic_fitness(targets))
+    cleared = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=25, clearing_radius=0.05), seed=3)
+    drive(cleared, quadratic_fitness(targets), stop_after=12)
+    cleared = AMFEA.load(cleared.save(tmp_path / "ckpt"))
+    drive(cleared, quadratic_fitness(targets))
+    straight = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=25, clearing_radius=0.05), seed=3)
+    drive(straight, quadratic_fitness(targets))
+    np.testing.assert_array_equal(cleared.population.genes, straight.population.genes)
+    assert np.all(np.bincount(cleared.population.skill) == 6)
+    assert spread(plain) < 0.05 <= spread(cleared)  # plain selection keeps near-copies; clearing, none at 25
+    # a checkpoint written before clearing existed (its meta in the .json only) loads with the paper's selection
+    from amfea_ros.core.state import META_KEY
+
+    saved = AMFEA.load(tmp_path / "ckpt").population.genes
+    meta = json.loads((tmp_path / "ckpt.json").read_text())
+    assert meta["config"].pop("clearing_radius") == 0.05
+    with np.load(tmp_path / "ckpt.npz") as data:
+        arrays = {name: data[name] for name in data.files if name != META_KEY}
+    np.savez(tmp_path / "ckpt.npz", **arrays)
+    (tmp_path / "ckpt.json").write_text(json.dumps(meta))
+    old = AMFEA.load(tmp_path / "ckpt")
+    assert old.config.clearing_radius == 0.0
+    np.testing.assert_array_equal(old.population.genes, saved)
 
 
 def _worked_case():

@@ -74,13 +74,15 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
     assert sorted(cpu) == ["evaluator", "evolver", "policy_server"] and all(s > 0 for s in cpu.values()), cpu
 
 
-def test_per_episode_goals_over_ros_give_the_runners_run(tmp_path):
-    # the evaluator nodes draw each individual's goals from the lease's seeds and its id, as the runner's pool does
+def test_per_episode_goals_and_validation_over_ros_give_the_runners_run(tmp_path):
+    # the evaluator nodes draw each individual's goals from the lease's seeds and its id, as the runner's pool does,
+    # and the evolver deploys by validation over leases what the runner deploys with its pool
     from amfea_ros.runner import run
     from amfea_ros.settings import Settings
 
-    common = dict(tasks="reach-v3,push-v3", pop_per_task=4, generations=3, steps=40, seed=2, goals="per_episode",
-                  episodes=2, held_out_episodes=0)
+    common = dict(tasks="reach-v3,window-close-v3", pop_per_task=4, generations=3, steps=40, seed=2,
+                  goals="per_episode", episodes=2, held_out_episodes=1, validation_candidates=2,
+                  validation_episodes=1)
     run(Settings.from_flat(dict(common, workers=0, output_dir=str(tmp_path / "runner"))))
     procs = Procs(ros_env(86, tmp_path), tmp_path / "logs")
     try:
@@ -92,9 +94,45 @@ def test_per_episode_goals_over_ros_give_the_runners_run(tmp_path):
     assert "amfea/rmp_image: 0 drawn during the run" in procs.log("evolver")  # no subscriber: no drawing
     runner, ros = (read_records(tmp_path / name / "run_log.jsonl") for name in ("runner", "ros"))
     assert len(ros) == 4 and strip(ros) == strip(runner)
+    assert len(ros[-1]["validation_rank"]) == 2 and ros[-1]["validation_env_steps"] > 0
     for key in ("pop_genes", "pop_fitness", "rmp"):
         np.testing.assert_array_equal(np.load(tmp_path / "ros" / "checkpoint.npz")[key],
                                       np.load(tmp_path / "runner" / "checkpoint.npz")[key])
+    deployed = [read_json(tmp_path / name / "checkpoint.json")["deployed"] for name in ("runner", "ros")]
+    assert deployed[0] == deployed[1] and len(deployed[0]) == 2
+
+
+def test_evolver_resuming_a_run_stopped_during_its_final_evaluations_does_them(tmp_path, monkeypatch):
+    # a runner's run stopped once its final validation is in, resumed by the evolver: its evaluators do the held-out
+    # evaluation of the deployed policies, and the run is the uninterrupted one
+    from amfea_ros import runner
+    from amfea_ros.settings import Settings
+
+    flat = dict(tasks="reach-v3,window-close-v3", pop_per_task=4, generations=2, steps=30, workers=0,
+                held_out_episodes=2, held_out_every=0, validation_candidates=2, validation_episodes=1)
+    whole = runner.run(Settings.from_flat(dict(flat, output_dir=str(tmp_path / "whole"))))
+    real = runner.add_held_out
+
+    def stop_at_the_end(record, engine, *args):
+        if engine.done:
+            raise KeyboardInterrupt
+        return real(record, engine, *args)
+
+    monkeypatch.setattr(runner, "add_held_out", stop_at_the_end)
+    with pytest.raises(KeyboardInterrupt):
+        runner.run(Settings.from_flat(dict(flat, output_dir=str(tmp_path / "cut"))))
+    procs = Procs(ros_env(87, tmp_path), tmp_path / "logs")
+    try:
+        procs.node("e0", "evaluator", evaluator_id="e0")
+        evolver = procs.node("evolver", "evolver", output_dir=str(tmp_path / "cut"), resume=True)
+        assert evolver.wait(timeout=180) == 0, procs.log("evolver")
+    finally:
+        procs.stop_all()
+    summary = read_json(tmp_path / "cut" / "summary.json")
+    assert summary["complete"] is True and summary["starts"] == 2
+    assert summary["held_out_success_per_task"] == whole["held_out_success_per_task"]
+    runs = (read_records(tmp_path / name / "run_log.jsonl") for name in ("whole", "cut"))
+    assert strip(next(runs)) == strip(next(runs))
 
 
 def strip(records):

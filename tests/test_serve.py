@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_helpers import PY, ROOT, Procs, read_json, require_ros, ros_env, wait_for
+from ros_helpers import PY, ROOT, Procs, read_json, require_ros, ros_env, wait_for, wait_until
 
 from amfea_ros.orchestration.policyfile import PolicyFileError, load_policies, load_policy
 from amfea_ros.orchestration.rundir import READY
@@ -215,11 +215,17 @@ def test_the_ros2_cli_commands_the_served_arm(finished_run, tmp_path):
         assert "steps: 40" in sent.stdout or "success: true" in sent.stdout, sent.stdout
         echo = ros2("topic", "echo", "--once", "/amfea/best_policy/reach_v3", "--no-arr", env=env)
         assert "task: reach-v3" in echo.stdout, echo.stdout
-        pub = ros2("topic", "pub", "--once", "/amfea/arm/goal", "geometry_msgs/msg/PointStamped",
-                   "{header: {frame_id: world}, point: {x: 0.02, y: 0.82, z: 0.12}}", env=env)
-        assert pub.returncode == 0, pub.stderr
-        wait_for(lambda: "new goal [0.02, 0.82, 0.12]" in arm_log(procs), 60, "the topic goal to start an episode",
-                 procs)
+        # `pub --once` waits until its writer has matched the arm's reader, publishes one sample and exits 0.1 s
+        # later; on a loaded machine the reader can match the writer only after that, and the sample is gone (no
+        # heartbeat came to repair it). So publish again, as a user would, until the goal starts an episode.
+        def goal_started():
+            pub = ros2("topic", "pub", "--once", "--keep-alive", "1", "/amfea/arm/goal",
+                       "geometry_msgs/msg/PointStamped",
+                       "{header: {frame_id: world}, point: {x: 0.02, y: 0.82, z: 0.12}}", env=env)
+            assert pub.returncode == 0, pub.stderr
+            return wait_until(lambda: "new goal [0.02, 0.82, 0.12]" in arm_log(procs), 10)
+
+        wait_for(goal_started, 90, "the topic goal to start an episode", procs)
     finally:
         procs.stop_all()
 

@@ -89,10 +89,12 @@ def test_updated_checks_names_types_and_ranges():
     assert s.updated(alpha=1).algorithm.alpha == 1.0  # an int is taken for a float
     for bad, words in (({"nope": 1}, "unknown settings"), ({"pop_per_task": 2.5}, "pop_per_task must be int"),
                        ({"resume": 1}, "resume must be bool"), ({"episodes": 0}, "episodes must be >= 1"),
-                       ({"goals": "some"}, "goals must be one of")):
+                       ({"goals": "some"}, "goals must be one of"),
+                       ({"validation_candidates": 5, "validation_seed": 9000}, "validation_seed 9000 is within")):
         with pytest.raises(ValueError, match=words):
             s.updated(**bad)
     assert Settings.from_dict(s.updated(seed=4, steps=9).to_dict()) == s.updated(seed=4, steps=9)
+    assert s.updated(validation_seed=9000).evaluation.validation_seed == 9000  # no validation: any seed
 
 
 def test_presets_use_table_ii_values():

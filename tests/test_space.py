@@ -25,23 +25,28 @@ def test_hidden_layers_give_every_task_the_same_widths_and_bad_ones_are_refused(
     from amfea_ros.settings import Settings
 
     assert architecture("door-open-v3", parse_hidden("32")) == (39, 32, 4)
+    assert architecture("door-open-v3", parse_hidden("none")) == (39, 4)  # a linear policy
     assert Settings().space.hidden is None and Settings().updated(hidden_layers="64,64").space.hidden == (64, 64)
     for bad in ("64,x", "0", ",", "5000", ",".join(["8"] * 15)):
         with pytest.raises(ValueError, match="hidden_layers"):
             Settings().updated(hidden_layers=bad)
 
 
-def test_a_run_with_small_hidden_layers_is_judged_again_from_its_folder(tmp_path, capsys):
+@pytest.mark.parametrize("hidden, frame, arch", [("16,8", "world", (39, 16, 8, 4)), ("none", "relative", (39, 4))])
+def test_a_run_with_small_hidden_layers_is_judged_again_from_its_folder(tmp_path, capsys, hidden, frame, arch):
+    """Networks other than Table I's (a linear policy on the relative input frame too): the policy files carry the
+    architecture and a re-judgement from the folder gives the summary's numbers."""
     from amfea_ros.evaluate import main as evaluate
     from amfea_ros.orchestration.policyfile import load_policies
     from amfea_ros.runner import run
     from amfea_ros.settings import Settings
 
     out = tmp_path / "run"
-    run(Settings.from_flat(dict(tasks="reach-v3,door-open-v3", hidden_layers="16,8", pop_per_task=4, generations=2,
-                                steps=20, workers=0, held_out_episodes=2, output_dir=str(out))))
+    run(Settings.from_flat(dict(tasks="reach-v3,door-open-v3", hidden_layers=hidden, input_frame=frame,
+                                pop_per_task=4, generations=2, steps=20, workers=0, held_out_episodes=2,
+                                output_dir=str(out))))
     policies = load_policies(out).policies
-    assert [tuple(p.architecture) for p in policies] == [(39, 16, 8, 4), (39, 16, 8, 4)]
+    assert [tuple(p.architecture) for p in policies] == [arch, arch]
     summary = json.loads((out / "summary.json").read_text())
     capsys.readouterr()
     assert evaluate([str(out), "--json", "--workers", "0"]) == 0
@@ -144,3 +149,39 @@ def test_an_input_normaliser_is_folded_into_the_first_layer_and_survives_a_check
     loaded = AMFEA.load(engine.save(tmp_path / "ckpt"))
     assert "input_normalisers" in folded.describe() and "input_normalisers" not in plain.describe()
     np.testing.assert_array_equal(loaded.space.decode_flat(genes, 0), folded.decode_flat(genes, 0))
+
+
+def test_an_input_frame_is_folded_in_before_the_normaliser_and_survives_a_checkpoint(tmp_path):
+    """With a matrix ``T`` (and a normaliser of ``T x``) for a task, the decoded network on a raw observation acts as
+    the plain decoded network on ``(T x - shift) / scale``; encode takes both out again; a singular or misshapen
+    frame is refused; the checkpoint keeps the frames."""
+    from amfea_ros.core import AMFEA, AMFEAConfig
+    from amfea_ros.policy.mlp import MLPPolicy
+
+    archs = [(5, 7, 3), (5, 4, 4, 2)]
+    rng = np.random.default_rng(4)
+    frame = np.eye(5) + np.triu(rng.normal(size=(5, 5)), 1)
+    norm = (rng.normal(size=5), rng.uniform(0.05, 2.0, size=5))
+    plain = UnifiedSpace(archs)
+    folded = UnifiedSpace(archs, input_normalisers=[norm, None], input_frames=[frame, frame])
+    genes = rng.uniform(0.0, 1.0, plain.dim)
+    x = rng.normal(size=(6, 5))
+    for task, seen in ((0, (x @ frame.T - norm[0]) / norm[1]), (1, x @ frame.T)):
+        raw = MLPPolicy(archs[task], folded.decode_flat(genes, task, np.float64), dtype=np.float64)
+        ref = MLPPolicy(archs[task], plain.decode_flat(genes, task, np.float64), dtype=np.float64)
+        np.testing.assert_allclose(raw(x), ref(seen), rtol=1e-9, atol=1e-9)
+        again = folded.encode(folded.decode(genes, task, np.float64), task, genes)
+        np.testing.assert_allclose(again, genes, rtol=0, atol=1e-12)
+        assert not np.allclose(folded.decode_flat(genes, task), plain.decode_flat(genes, task))
+    singular = frame.copy()
+    singular[1] = singular[0]
+    with pytest.raises(ValueError, match="invertible"):
+        UnifiedSpace(archs, input_frames=[singular, None])
+    with pytest.raises(ValueError, match="5 x 5 matrix"):
+        UnifiedSpace(archs, input_frames=[frame[:4], None])
+    with pytest.raises(ValueError, match="2 tasks"):
+        UnifiedSpace(archs, input_frames=[frame])
+    loaded = AMFEA.load(AMFEA(folded, AMFEAConfig(pop_per_task=4, generations=1), seed=0).save(tmp_path / "ckpt"))
+    assert "input_frames" in folded.describe() and "input_frames" not in plain.describe()
+    for task in (0, 1):
+        np.testing.assert_array_equal(loaded.space.decode_flat(genes, task), folded.decode_flat(genes, task))

@@ -10,8 +10,9 @@ evolver:
     overwrite: false  # replace the run that output_dir holds (its files are deleted first)
     shared_layers: -1  # phi_sh, leading layer positions shared by all tasks; -1: every position
     activation: "relu_linear"  # activations of the policy MLP: relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu (hidden; tanh output)
-    hidden_layers: ""  # hidden widths of every task's policy network, comma separated (e.g. 64,64); empty: Table I's by the task's complexity (256,128,128 and one or two more 128s)
+    hidden_layers: ""  # hidden widths of every task's policy network, comma separated (e.g. 64,64); empty: Table I's by the task's complexity (256,128,128 and one or two more 128s); none: no hidden layer, a linear policy clipped to the action box
     obs_norm: "none"  # input normalisation: none | rollout (each input centred and scaled by the range it takes in rollouts of a random walk of actions on 10 goals per task, measured at the run's start and folded into the first layer of every decoded network: amfea_ros/envs/normaliser.py)
+    input_frame: "world"  # coordinates the genes encode the first layer in: world (Metaworld's observation as it is) | relative (objects and goal as offsets from the hand, the previous frame as the change since it; a fixed change of coordinates folded into the first layer of every decoded network, so policies still read raw observations: amfea_ros/envs/normaliser.py)
     pop_per_task: 10  # P_k, individuals per task (Table II: 60)
     generations: 60  # maxGen, generations after the initial population (Table II: 1000; 600 in RQ1)
     variant: "adaptive"  # adaptive (A-MFEA-RL) | no_transfer | full_transfer | mfea (classic MFEA, scalar rmp) | improved (adaptive + success-first selection, clone removal, mutation of every child)
@@ -28,6 +29,7 @@ evolver:
     mutation_prob: 0.0  # per-gene mutation probability; 0: 1/D with D the genotype size
     init_weight_scale: 0.0  # 0: initial genes uniform over the whole box, as in the authors' code; otherwise initial parameters uniform in +-this (genes near the box centre)
     improved_mutation_genes: 4.0  # improved variant only: expected genes mutated per child (per-gene probability this / D), crossed children too
+    clearing_radius: 0.0  # 0: the paper's selection; otherwise clearing (Petrowski 1996), beyond the paper: a candidate within this root-mean-square gene distance (over its task's genes) of a better one its task keeps survives only where a place would stay empty
     goals: "fixed"  # fixed: one goal per task for the run (MT-10); random: new goals every generation, the same E for every individual of it (MT-10-R); per_episode: a fresh goal for every episode of every individual (MT-10-R as the authors' code draws it)
     episodes: 1  # E, episodes per evaluation (Table II: 300); fitness is their median return
     steps: 150  # S, steps per episode (200 in the authors' code; Table II gives none)
@@ -38,6 +40,9 @@ evolver:
     held_out_every: 20  # every N generations a cheaper held-out evaluation (held_out_subset_episodes per task) goes into the run log; 0: only at the end
     held_out_subset_episodes: 5  # episodes per task of the every-N-generations held-out evaluation
     held_out_seed: 1  # seed of Metaworld's held-out goal sets (gym.make_vec(..., seed=...))
+    validation_candidates: 0  # after the last generation, the N best members of every task by fitness are judged by Metaworld's protocol on goal sets of validation_seed, and the one with the highest success is deployed (best policies, final held-out evaluation, policy server; its env steps count); 0: the best by fitness, Algorithm 1 line 32
+    validation_episodes: 20  # episodes per candidate of the validation
+    validation_seed: 10001  # seed of the validation's goal sets (a Metaworld seed, as held_out_seed, at least 10,000 from it)
     lease_size: 8  # most individuals per lease (smaller as a generation's queue drains)
     leases_per_evaluator: 2  # leases in flight per evaluator
     lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)

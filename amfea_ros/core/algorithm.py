@@ -173,9 +173,11 @@ class AMFEA:
         else:
             apply_reevaluation(s.population, batch)
             transfers = count_transfers(batch, s.population)  # line 25
-            select_survivors(s.population, children, self.variant, [self.config.pop_per_task] * self.num_tasks)
+            select_survivors(s.population, children, self.variant, [self.config.pop_per_task] * self.num_tasks,
+                             self.config.clearing_radius, self.space.task_genes)
             s.rmp = self.variant.update_rmp(s.rmp, transfers, self.valid, self.config)  # line 30
             s.generation += 1
+            s.deployed = {}
         self._spare_genes = batch.genes  # the next offspring batch is written into it
         s.env_steps_total += int(batch.steps.sum())
         s.evaluations_total += int(batch.ids.size)
@@ -207,15 +209,35 @@ class AMFEA:
         group, idx = self._find(individual_id)
         return self.space.decode_flat(group.genes[idx], int(group.skill[idx]), dtype)
 
-    def best(self, task: int) -> dict:
-        """The best individual of ``task`` in the population (Algorithm 1 line 32)."""
+    def ranked(self, task: int) -> np.ndarray:
+        """Population rows of ``task``'s members, best first (fitness, ties to the older)."""
         if self.population is None:
             raise RuntimeError("the initial population has not been evaluated yet")
         pop = self.population
         members = pop.members(task)
-        i = members[np.lexsort((pop.ids[members], -pop.fitness[members]))[0]]
+        return members[np.lexsort((pop.ids[members], -pop.fitness[members]))]
+
+    def best(self, task: int) -> dict:
+        """The policy of ``task`` that a run deploys: the best individual of the task in the population (Algorithm 1
+        line 32), or the one :meth:`deploy` chose among its best after the last generation."""
+        pop, rows = self.population, self.ranked(task)
+        chosen = self.state.deployed.get(task)
+        i = int(rows[0]) if chosen is None else int(np.flatnonzero(pop.ids == chosen)[0])
         return {"individual_id": int(pop.ids[i]), "task": task, "fitness": float(pop.fitness[i]),
-                "success": float(pop.success[i]), "params": self.space.decode_flat(pop.genes[i], task)}
+                "success": float(pop.success[i]), "params": self.space.decode_flat(pop.genes[i], task),
+                "rank": int(np.flatnonzero(rows == i)[0]) + 1}
+
+    def deploy(self, chosen: dict[int, int], steps: int) -> None:
+        """Make the member ``chosen[task]`` of each task the policy :meth:`best` gives (the choice by validation,
+        once the run is done; a later generation forgets it), and count the ``steps`` the choice took toward the
+        run's env steps. Raises before changing anything."""
+        if not self.done:
+            raise RuntimeError("a deployed policy is chosen once the last generation is complete")
+        for task, individual_id in chosen.items():
+            if individual_id not in self.population.ids[self.population.members(task)]:
+                raise ValueError(f"individual {individual_id} is not a member of task {task}")
+        self.state.deployed, self.state.env_steps_total = ({int(t): int(i) for t, i in chosen.items()},
+                                                           self.state.env_steps_total + int(steps))
 
     def _record(self, batch: Offspring, children: Population, crossovers: np.ndarray, improved: np.ndarray,
                 worsened: np.ndarray) -> dict:
@@ -255,7 +277,7 @@ class AMFEA:
         s = meta["space"]
         space = UnifiedSpace(s["architectures"], shared_layers=s["shared_layers"],
                              gene_bounds=tuple(s["gene_bounds"]), weight_bounds=tuple(s["weight_bounds"]),
-                             input_normalisers=s.get("input_normalisers"))
+                             input_normalisers=s.get("input_normalisers"), input_frames=s.get("input_frames"))
         return cls(space, AMFEAConfig.from_dict(meta["config"]), seed=meta["seed"], task_names=meta["task_names"],
                    reevaluate=meta["reevaluate"], state=state)
 

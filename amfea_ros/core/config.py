@@ -74,6 +74,10 @@ class AMFEAConfig:
                                        low=0.0)
     improved_mutation_genes: float = setting(4.0, "improved variant only: expected genes mutated per child "
                                              "(per-gene probability this / D), crossed children too", low=0.0)
+    clearing_radius: float = setting(0.0, "0: the paper's selection; otherwise clearing (Petrowski 1996), beyond the "
+                                     "paper: a candidate within this root-mean-square gene distance (over its task's "
+                                     "genes) of a better one its task keeps survives only where a place would "
+                                     "stay empty", low=0.0)
 
     def __post_init__(self) -> None:
         check_fields(self)

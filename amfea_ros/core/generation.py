@@ -7,12 +7,14 @@ Everything random comes from the ``rng`` passed in, in a fixed order, so a seed 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .config import AMFEAConfig
 from .operators import polynomial_mutation, sbx
+from .population import Clearing
 from .space import UnifiedSpace
 from .state import Offspring, Population
 from .variants import Adaptive
@@ -190,12 +192,17 @@ def count_transfers(batch: Offspring, pop: Population | None) -> Transfers:
     return Transfers(batch.skill[rows], batch.helping[rows], batch.mask[rows], diff)
 
 
-def select_survivors(pop: Population, batch: Population, variant: Adaptive, sizes: list[int]) -> None:
-    """Lines 28-29: P' = P u Q, keep the best P_k of every task. P is written in place: the offspring that survive
-    take the rows of the parents that did not (row order carries no meaning; pairing permutes it anyway)."""
+def select_survivors(pop: Population, batch: Population, variant: Adaptive, sizes: list[int],
+                     clearing_radius: float = 0.0, task_genes: Sequence[np.ndarray] = ()) -> None:
+    """Lines 28-29: P' = P u Q, keep the best P_k of every task (``clearing_radius`` > 0: with clearing, an option
+    beyond the paper, over each task's ``task_genes``). P is written in place: the offspring that survive take the
+    rows of the parents that did not (row order carries no meaning; pairing permutes it anyway)."""
     merged = {key: np.concatenate([getattr(pop, key), getattr(batch, key)])
               for key in ("skill", "fitness", "ids", "success")}
-    keep = variant.select(merged["skill"], merged["fitness"], merged["ids"], merged["success"], sizes)
+    clearing = None
+    if clearing_radius > 0:
+        clearing = Clearing((pop.genes, batch.genes), task_genes, clearing_radius)
+    keep = variant.select(merged["skill"], merged["fitness"], merged["ids"], merged["success"], sizes, clearing)
     n_old = pop.ids.size
     from_new = keep[keep >= n_old] - n_old
     dropped = np.setdiff1d(np.arange(n_old), keep[keep < n_old], assume_unique=True)

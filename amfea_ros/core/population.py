@@ -1,4 +1,5 @@
-"""Multifactorial population bookkeeping of Section III-B: factorial rank, scalar fitness, elitist selection.
+"""Multifactorial population bookkeeping of Section III-B: factorial rank, scalar fitness, elitist selection (and
+clearing, an option beyond the paper).
 
 Every individual is evaluated on its own task only (its skill factor); its factorial cost on any other task is
 +infinity, so its best factorial rank is its rank among the individuals of its own task. Fitness is maximised
@@ -9,6 +10,7 @@ deterministic and keeps an incumbent against an equal newcomer.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,13 +38,16 @@ def elitist_selection(
     *,
     success: np.ndarray | None = None,
     distinct: bool = False,
+    clearing: Clearing | None = None,
 ) -> np.ndarray:
     """Indices of the survivors of P u Q: the ``pop_per_task[k]`` best of every task k by scalar fitness.
 
     Survivors are returned grouped by task and sorted by rank within a task. The paper's selection is the default;
     two options serve the ``improved`` variant: ``success`` ranks individuals with success > 0 before the others
     (fitness decides within each group), and ``distinct`` passes over candidates whose fitness equals that of a
-    better-ranked one of the same task (clones), taking them only if places would otherwise stay empty.
+    better-ranked one of the same task (clones). ``clearing`` passes over candidates near a better-ranked one that
+    is kept, in gene space (:class:`Clearing`). The passed-over fill, in rank order, only places that would
+    otherwise stay empty.
     """
     key = fitness if success is None else fitness + np.where(np.asarray(success) > 0, _SUCCESS_FIRST, 0.0)
     ranks = factorial_ranks(skill_factor, key, ids)
@@ -52,13 +57,47 @@ def elitist_selection(
         if members.size < size:
             raise ValueError(f"task {task} has {members.size} candidates for {size} places")
         ordered = members[np.argsort(ranks[members])]
+        passed = np.zeros(ordered.size, dtype=bool)
         if distinct:
             _, first = np.unique(fitness[ordered], return_index=True)
-            unique = np.zeros(ordered.size, dtype=bool)
-            unique[first] = True  # the best-ranked of each fitness value
-            ordered = np.concatenate([ordered[unique], ordered[~unique]])
-        keep.append(ordered[:size])
+            passed[:] = True
+            passed[first] = False  # the best-ranked of each fitness value
+        if clearing is not None:
+            passed = clearing.passed(ordered, task, passed)
+        keep.append(np.concatenate([ordered[~passed], ordered[passed]])[:size])
     return np.concatenate(keep)
+
+
+@dataclass(frozen=True)
+class Clearing:
+    """Clearing with a niche capacity of one (Pétrowski 1996, "A clearing procedure as a niching method for genetic
+    algorithms"): in rank order, a candidate whose genes lie within ``radius`` of a candidate already kept (root
+    mean square difference over its task's own genes, ``task_genes[task]``) is passed over."""
+
+    blocks: Sequence[np.ndarray]
+    """The candidates' genotypes, (n_i, D) each: candidate j is row j of their concatenation (P, then Q)."""
+    task_genes: Sequence[np.ndarray]
+    """Per task, the genotype indices its network decodes."""
+    radius: float
+
+    def _genes(self, rows: np.ndarray, task: int) -> np.ndarray:
+        cols, out, start = self.task_genes[task], np.empty((rows.size, len(self.task_genes[task]))), 0
+        for block in self.blocks:
+            inside = (rows >= start) & (rows < start + len(block))
+            out[inside] = block[np.ix_(rows[inside] - start, cols)]
+            start += len(block)
+        return out
+
+    def passed(self, ordered: np.ndarray, task: int, already: np.ndarray) -> np.ndarray:
+        """Which of ``ordered`` (one task's candidates in rank order) are passed over: those ``already`` passed
+        over (clones), and those near a better one that is kept."""
+        genes, passed, kept = self._genes(ordered, task), already.copy(), []
+        for i in np.flatnonzero(~already):
+            if kept and np.sqrt(np.mean((genes[kept] - genes[i]) ** 2, axis=1)).min() < self.radius:
+                passed[i] = True
+            else:
+                kept.append(i)
+        return passed
 
 
 _SUCCESS_FIRST = 1e9

@@ -54,6 +54,11 @@ class UnifiedSpace:
             layer (``W1 / scale``, ``b1 - (W1 / scale) @ shift``), so the decoded network reads raw observations
             and every consumer of decoded parameters (evaluators, policy files, the policy server) needs nothing
             more. ``None``: no task normalises.
+        input_frames: per task, ``None`` or an invertible ``n_in x n_in`` matrix ``T``: the genes then encode the
+            network of the transformed input ``T x`` (normalised after, where the task has a normaliser, which is then
+            of ``T x``), folded into the first layer the same way (``W1 @ T``). A change of coordinates: it changes
+            what a gene, a mutation and a crossover mean, and, the genes being bounded, which first-layer weights
+            can be decoded. ``None``: no task transforms.
     """
 
     def __init__(
@@ -64,6 +69,7 @@ class UnifiedSpace:
         gene_bounds: tuple[float, float] = (0.0, 1.0),
         weight_bounds: tuple[float, float] = (-1.0, 1.0),
         input_normalisers: Sequence[tuple[Sequence[float], Sequence[float]] | None] | None = None,
+        input_frames: Sequence[Sequence[Sequence[float]] | None] | None = None,
     ) -> None:
         if not architectures:
             raise ValueError("at least one task architecture is required")
@@ -100,10 +106,16 @@ class UnifiedSpace:
             self.task_slots.append(slots)
         self.dim = offset
         self._gather = [self._task_gene_indices(k) for k in range(self.num_tasks)]
-        if input_normalisers is not None and len(input_normalisers) != self.num_tasks:
-            raise ValueError(f"{len(input_normalisers)} input normalisers for {self.num_tasks} tasks")
-        self.input_normalisers = None if input_normalisers is None else [
-            self._check_normaliser(k, n) for k, n in enumerate(input_normalisers)]
+        self.input_normalisers = self._per_task(input_normalisers, "input normalisers", self._check_normaliser)
+        self.input_frames = self._per_task(input_frames, "input frames", self._check_frame)
+
+    def _per_task(self, values, what: str, check) -> list | None:
+        """``values`` (one per task, or None for none) each passed through ``check(task, value)``."""
+        if values is None:
+            return None
+        if len(values) != self.num_tasks:
+            raise ValueError(f"{len(values)} {what} for {self.num_tasks} tasks")
+        return [check(k, v) for k, v in enumerate(values)]
 
     def _check_normaliser(self, task: int, normaliser) -> tuple[np.ndarray, np.ndarray] | None:
         if normaliser is None:
@@ -116,6 +128,17 @@ class UnifiedSpace:
         if not (np.all(np.isfinite(shift)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
             raise ValueError(f"input normaliser of task {task} must be finite with positive scales")
         return shift, scale
+
+    def _check_frame(self, task: int, frame) -> np.ndarray | None:
+        if frame is None:
+            return None
+        n_in = self.architectures[task][0]
+        frame = np.asarray(frame, dtype=np.float64)
+        if frame.shape != (n_in, n_in) or not np.all(np.isfinite(frame)):
+            raise ValueError(f"input frame of task {task} must be a finite {n_in} x {n_in} matrix, got {frame.shape}")
+        if np.linalg.cond(frame) > 1e8:
+            raise ValueError(f"input frame of task {task} must be invertible")
+        return frame
 
     # -- layout ---------------------------------------------------------------------------------------------------
     @property
@@ -141,6 +164,11 @@ class UnifiedSpace:
         arch = self.architectures[task]
         return [(arch[i + 1], arch[i]) for i in range(self.depths[task])]
 
+    @property
+    def task_genes(self) -> tuple[np.ndarray, ...]:
+        """Per task, the genotype index of every parameter its network decodes (in :meth:`decode_flat`'s order)."""
+        return tuple(self._gather)
+
     def _task_gene_indices(self, task: int) -> np.ndarray:
         """Genotype index of every parameter of ``task``, in the order W1 (row-major), b1, W2, b2, ..."""
         parts = []
@@ -160,25 +188,32 @@ class UnifiedSpace:
 
     def decode_flat(self, genotype: np.ndarray, task: int, dtype: type = np.float32) -> np.ndarray:
         """The flat parameter vector (W1, b1, W2, b2, ...) of ``task``'s network decoded from ``genotype``."""
-        params = self.genes_to_params(genotype[self._gather[task]])
-        normaliser = self.input_normalisers[task] if self.input_normalisers is not None else None
-        if normaliser is not None:
-            params = self._fold(params, task, *normaliser, inverse=False)
+        params = self._fold(self.genes_to_params(genotype[self._gather[task]]), task, inverse=False)
         return params.astype(dtype, copy=False)
 
-    def _fold(self, params: np.ndarray, task: int, shift: np.ndarray, scale: np.ndarray, *,
-              inverse: bool) -> np.ndarray:
-        """The first layer with the input normalisation folded in (``inverse``: taken out again)."""
+    def _fold(self, params: np.ndarray, task: int, *, inverse: bool) -> np.ndarray:
+        """The first layer with the task's input frame and normalisation folded in (``inverse``: taken out again);
+        ``params`` itself where the task has neither."""
+        normaliser = self.input_normalisers[task] if self.input_normalisers is not None else None
+        frame = self.input_frames[task] if self.input_frames is not None else None
+        if normaliser is None and frame is None:
+            return params
         rows, cols = self.layer_shapes(task)[0]
         out = np.array(params, dtype=np.float64)
         w = out[: rows * cols].reshape(rows, cols)
         b = out[rows * cols : rows * cols + rows]
         if inverse:
-            b += w @ shift
-            w *= scale
+            if frame is not None:
+                w[...] = np.linalg.solve(frame.T, w.T).T  # W T^-1: the network of T x
+            if normaliser is not None:
+                b += w @ normaliser[0]
+                w *= normaliser[1]
         else:
-            w /= scale
-            b -= w @ shift
+            if normaliser is not None:
+                w /= normaliser[1]
+                b -= w @ normaliser[0]
+            if frame is not None:
+                w[...] = w @ frame
         return out
 
     def decode(self, genotype: np.ndarray, task: int, dtype: type = np.float32) -> list[Layer]:
@@ -214,10 +249,7 @@ class UnifiedSpace:
         out = (
             np.full(self.dim, 0.5 * sum(self.gene_bounds)) if genotype is None else np.array(genotype, dtype=float)
         )
-        params = np.concatenate(flat)
-        normaliser = self.input_normalisers[task] if self.input_normalisers is not None else None
-        if normaliser is not None:
-            params = self._fold(params, task, *normaliser, inverse=True)
+        params = self._fold(np.concatenate(flat), task, inverse=True)
         out[self._gather[task]] = self.params_to_genes(params)
         return out
 
@@ -232,4 +264,6 @@ class UnifiedSpace:
             "shared_dim": self.shared_dim,
             **({} if self.input_normalisers is None else {"input_normalisers": [
                 None if n is None else [n[0].tolist(), n[1].tolist()] for n in self.input_normalisers]}),
+            **({} if self.input_frames is None else {"input_frames": [
+                None if t is None else t.tolist() for t in self.input_frames]}),
         }

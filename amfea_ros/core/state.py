@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -106,6 +106,8 @@ class EngineState:
     """P, once the initial population is evaluated."""
     batch: Offspring | None = None
     """The individuals being evaluated (None between a completed generation and the next ask)."""
+    deployed: dict[int, int] = field(default_factory=dict)
+    """Task -> id of the member chosen by validation as its deployed policy (empty: the best by fitness)."""
 
     def save(self, path: str | os.PathLike, meta: dict) -> Path:
         """Write the state and ``meta`` (what rebuilds the engine around it) atomically; returns ``path``."""
@@ -118,6 +120,7 @@ class EngineState:
             "format": CHECKPOINT_FORMAT, **meta,
             **{key: getattr(self, key) for key in ("generation", "next_id", "env_steps_total", "evaluations_total")},
             "has_population": self.population is not None, "has_batch": self.batch is not None,
+            "deployed": {str(task): individual for task, individual in self.deployed.items()},
             "rng_state": self.rng.bit_generator.state,
         }
         text = json.dumps(meta, indent=1)
@@ -152,6 +155,7 @@ class EngineState:
                                                           "evaluations_total")})
         state.population = Population(**groups["pop_"]) if meta["has_population"] else None
         state.batch = Offspring(**groups["batch_"]) if meta["has_batch"] else None
+        state.deployed = {int(task): int(individual) for task, individual in meta.get("deployed", {}).items()}
         return state, meta
 
 

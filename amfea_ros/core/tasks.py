@@ -87,13 +87,17 @@ def architecture(task: str, hidden: tuple[int, ...] | None = None) -> tuple[int,
 
 
 def parse_hidden(text: str) -> tuple[int, ...] | None:
-    """The ``hidden_layers`` setting: empty for Table I (None), else comma-separated widths; ValueError otherwise."""
+    """The ``hidden_layers`` setting: empty for Table I (None), ``none`` for no hidden layer (``()``: a linear
+    policy), else comma-separated widths; ValueError otherwise."""
     if not text.strip():
         return None
+    if text.strip() == "none":
+        return ()
     try:
         widths = tuple(int(w) for w in text.split(","))
     except ValueError:
-        raise ValueError(f"hidden_layers must be comma-separated widths such as '64,64', got {text!r}") from None
+        raise ValueError(f"hidden_layers must be comma-separated widths such as '64,64', or none, got {text!r}") \
+            from None
     if not 1 <= len(widths) <= MAX_DEPTH - 2 or not all(1 <= w <= MAX_WIDTH for w in widths):
         raise ValueError(f"hidden_layers needs 1 to {MAX_DEPTH - 2} widths of 1 to {MAX_WIDTH}, got {text!r}")
     return widths

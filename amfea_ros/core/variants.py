@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import AMFEAConfig
-from .population import elitist_selection
+from .population import Clearing, elitist_selection
 from .rmp import update_rmp, update_rmp_reference
 
 
@@ -41,9 +41,10 @@ class Adaptive:
         return ~crossed, cfg.mutation_prob or 1.0 / dim
 
     def select(self, skill: np.ndarray, fitness: np.ndarray, ids: np.ndarray, success: np.ndarray,
-               sizes: list[int]) -> np.ndarray:
-        """Lines 28-29: the best P_k of every task in P u Q by scalar fitness."""
-        return elitist_selection(skill, fitness, ids, sizes)
+               sizes: list[int], clearing: Clearing | None = None) -> np.ndarray:
+        """Lines 28-29: the best P_k of every task in P u Q by scalar fitness (with ``clearing``, an option beyond
+        the paper, near-copies of a better one only where places would stay empty)."""
+        return elitist_selection(skill, fitness, ids, sizes, clearing=clearing)
 
     def update_rmp(self, rmp: np.ndarray, transfers, valid: np.ndarray, cfg: AMFEAConfig) -> np.ndarray:
         """Line 30: eq. (5), in the form ``cfg.rmp_update`` names (docs/algorithm.md)."""
@@ -98,8 +99,8 @@ class Improved(Adaptive):
     def mutation(self, crossed, cfg, dim):
         return np.ones(crossed.size, dtype=bool), min(1.0, cfg.improved_mutation_genes / dim)
 
-    def select(self, skill, fitness, ids, success, sizes):
-        return elitist_selection(skill, fitness, ids, sizes, success=success, distinct=True)
+    def select(self, skill, fitness, ids, success, sizes, clearing=None):
+        return elitist_selection(skill, fitness, ids, sizes, success=success, distinct=True, clearing=clearing)
 
 
 STRATEGIES = {cls.name: cls for cls in (Adaptive, NoTransfer, FullTransfer, MFEA, Improved)}

@@ -18,6 +18,14 @@ def _genes(hidden_layers: str) -> int:
     return UnifiedSpace([architecture(task, hidden) for task in MT10]).dim
 
 
+def _one_gene_reach() -> float:
+    """The largest root-mean-square distance a change of one gene across the whole box moves an MT10 task's
+    genotype (Table I's networks; the task with the fewest genes)."""
+    space = UnifiedSpace([architecture(task, None) for task in MT10])
+    lo, hi = space.gene_bounds
+    return (hi - lo) / min(len(genes) for genes in space.task_genes) ** 0.5
+
+
 _TANH_IMPROVED = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric", "variant": "improved"}
 
 _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
@@ -50,6 +58,35 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                       "target_reward per step left (drawer, window and door tasks; none elsewhere)"),
     "obs_norm": ({"obs_norm": "rollout"}, "inputs centred and scaled by the ranges of random-walk rollouts on 10 "
                                           "goals per task (`--obs-norm rollout`)"),
+    "relative": ({"input_frame": "relative"},
+                 "the first layer's genes read the objects and the goal as offsets from the hand and the previous "
+                 "frame as the change since it (`--input-frame relative`): a fixed, invertible change of input "
+                 "coordinates, as goal-reaching controllers act on target − hand"),
+    "linear_relative": ({"hidden_layers": "none", "input_frame": "relative"},
+                        f"a linear policy ({_genes('none'):,} genes; `--hidden-layers none`, linear policies as in "
+                        "Mania et al. 2018) on the relative input frame"),
+    "linear_relative_norm": ({"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"},
+                             "the same with the rollout normalisation of its inputs (`--obs-norm rollout`: each input "
+                             "divided by half its observed range, a few decimetres for an offset, so weights in the "
+                             "box give gains above 1)"),
+    "linear_relative_random": ({**RANDOM, "hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"},
+                               "the same on randomized goals, a new goal per generation, survivors re-evaluated (30 "
+                               "generations: equal env steps): a linear policy learns in few generations, so goals "
+                               "that change may teach it to act on the offsets"),
+    "linear_relative_per_episode": ({"goals": "per_episode", "episodes": 1, "reevaluate_survivors": False,
+                                     "hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"},
+                                    "the same with a fresh goal for every episode of every individual, survivors "
+                                    "keeping their fitness (the authors' goal draw; E 1, 60 generations)"),
+    "validation": ({"validation_candidates": 5, "validation_episodes": 20},
+                   "after the last generation, the 5 best of every task by fitness judged on 20 episodes of goals "
+                   "the held-out evaluation never uses (Metaworld's protocol), the most successful deployed; its env "
+                   "steps counted (the elite chosen by re-evaluating the best on extra episodes: Such et al. 2017, "
+                   "Deep Neuroevolution)"),
+    "clearing": ({"clearing_radius": 0.02},
+                 "clearing (Pétrowski 1996, a niching method): a candidate within 0.02 root-mean-square gene "
+                 "distance of a better one its task keeps survives only where a place would stay empty "
+                 f"(`--clearing-radius 0.02`; one mutated gene moves a task's genotype at most {_one_gene_reach():.4f}"
+                 " on MT10, so mutants of a few genes and crosses of near-copies fall inside)"),
     "tanh_improved": (_TANH_IMPROVED, "the tanh network and search (genes near the box centre, symmetric RMP update) "
                                       "with the improved variant: `--preset efficient`"),
     "tanh_improved_bonus": ({**_TANH_IMPROVED, "early_success_bonus": 10.0},

@@ -126,6 +126,8 @@ def run_summary(out: Path) -> dict | None:
         "held_out_success": last.get("held_out_success"),
         "held_out_success_per_task": last.get("held_out_success_per_task"),
         "held_out_episodes": last.get("held_out_episodes", 0),
+        **({"held_out_success_by_fitness": last["held_out_success_by_fitness"]}  # deployment by validation
+           if "held_out_success_by_fitness" in last else {}),
         "held_out_curve": [[r["env_steps_total"], r["held_out_success"], r["held_out_episodes"], float(t)]
                            for r, t in zip(records, seconds) if "held_out_success" in r],
         "config": as_run_today(config),

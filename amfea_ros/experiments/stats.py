@@ -99,6 +99,19 @@ def verdict(a: dict, b: dict, key: str = "held_out") -> str:
     return f"better than {b['group']}" if diff > 0 else f"worse than {b['group']}"
 
 
+def paired_verdict(differences) -> tuple[float, float, str]:
+    """The spread rule for per-seed differences of two deployments of the same runs: their mean, its standard
+    error, and the verdict (under two standard errors: inside the spread; fewer than three seeds: no spread)."""
+    d = np.asarray(differences, dtype=float)
+    mean, std = spread(d)
+    se = std / np.sqrt(d.size)
+    if d.size < 3:
+        return mean, se, "too few seeds to compare against a spread"
+    if abs(mean) < 2 * se:
+        return mean, se, "inside the spread"
+    return mean, se, "better" if mean > 0 else "worse"
+
+
 def twin_separation(out: Path) -> dict:
     """Do the twins of RQ1 (task i and task i + K/2 are the same task) find each other? From a run's log: the final
     RMP per layer averaged over twin pairs and over the other off-diagonal pairs, and the share of crossovers that

@@ -222,7 +222,26 @@ def levers(payload: dict, budget: str, load) -> str | None:
         out += [_difference(r, stats.on_seeds_of(runs, "default", r["group"]),
                             f"{r['group']} (seeds {_seed_list(runs, r['group'])})")
                 for r in rows if r["group"] != "default"]
+    out += _validation_pairs(payload["runs"])
     return "\n".join(out) + "\n"
+
+
+def _validation_pairs(runs: dict) -> list[str]:
+    """Deployment by validation judged on its own runs: each run's deployed policies against its best by fitness,
+    both by Metaworld's evaluation (a paired difference: the same populations)."""
+    paired = {n: s for n, s in runs.items() if s.get("held_out_success_by_fitness") is not None}
+    if not paired:
+        return []
+    out = ["\nDeployment by validation against the best by fitness of the same runs (held-out success of both, "
+           "per seed; the paired difference with its standard error, by the same two-standard-error rule):\n"]
+    for name, group in stats.by_group(paired).items():
+        seeds = ", ".join(f"seed {stats.seed(n) if n != name else 0}: {_pct(s['held_out_success'])} against "
+                          f"{_pct(s['held_out_success_by_fitness'])}" for n, s in paired.items()
+                          if stats.group(n) == name)
+        mean, se, verdict = stats.paired_verdict([s["held_out_success"] - s["held_out_success_by_fitness"]
+                                                  for s in group])
+        out.append(f"- {name} ({seeds}): {100 * mean:+.1f} points (standard error {100 * se:.1f}): {verdict}.")
+    return out
 
 
 def init(payload: dict, budget: str, load) -> str | None:

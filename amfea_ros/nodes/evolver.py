@@ -18,7 +18,7 @@ import numpy as np
 from std_msgs.msg import Float32MultiArray, String
 
 from ..orchestration import auth
-from ..orchestration.jobs import add_held_out, held_out_due, training_seeds
+from ..orchestration.jobs import add_held_out, add_validation, held_out_due, training_seeds, validation_due
 from ..orchestration.locks import Locked, namespace_lock
 from ..orchestration.ownership import Claim
 from ..orchestration.rundir import READY, RunDirectory, new_run_id, peek_identity, recorded_settings
@@ -65,11 +65,15 @@ class EvolverNode(SuiteNode):
         self.heartbeat_counters: dict[tuple[str, str], int] = {}
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
         self.finished, self.exit_code, self.done_at = False, 0, None
-        self.waiting: tuple[dict, float] | None = None  # a record and when its held-out evaluation was queued
+        # a record, when its validation or held-out evaluation was queued, and which of the two it waits for
+        self.waiting: tuple[dict, float, str] | None = None
         self.last_evaluator_seen, self.last_warning = time.monotonic(), 0.0
         self.pub_tasks.publish(String(data=",".join(tasks)))
         if self.engine.population is not None:  # resumed: publish the state we continue from
             self.publish_state(None)
+        redo = self.rundir.final_record_to_redo(self.engine)
+        if redo is not None:  # a stop cut the final evaluation short: the evaluators do it now
+            self.evaluate_then_log(redo)
         a = self.settings.algorithm
         resumed = self.rundir.start > 1
         self.get_logger().info(
@@ -204,10 +208,15 @@ class EvolverNode(SuiteNode):
             return
         sched = self.scheduler
         if self.waiting is not None and sched.held_out_done:
-            record, started = self.waiting
-            add_held_out(record, self.engine, sched.held_out_results, time.perf_counter() - started)
-            self.log_record(record)
+            record, started, phase = self.waiting
             self.waiting = None
+            if phase == "validation":
+                add_validation(record, self.engine, self.settings, sched.held_out_results,
+                               time.perf_counter() - started)
+                self.held_out(record)
+            else:
+                add_held_out(record, self.engine, sched.held_out_results, time.perf_counter() - started)
+                self.log_record(record)
         if self.engine.done and self.waiting is None:
             return self.finish()
         sched.expire()
@@ -234,10 +243,23 @@ class EvolverNode(SuiteNode):
                       eval_time=time.perf_counter() - self.generation_started - tell_time, evaluators=evaluators,
                       reassigned=c.reassigned, rejected=self.health.rejected,
                       evaluations_by_evaluator=dict(c.by_evaluator))
+        self.evaluate_then_log(record)
+
+    def evaluate_then_log(self, record: dict) -> None:
+        """The evaluations due after the record's generation (validation after the last, then held-out), queued
+        for the evaluators before anything else; the record goes into the log when they are in."""
+        validation = validation_due(self.engine, self.settings)
+        if validation:  # the choice of the deployed policies comes before their held-out evaluation
+            self.scheduler.queue_held_out(validation)
+            self.waiting = (record, time.perf_counter(), "validation")
+            return
+        self.held_out(record)
+
+    def held_out(self, record: dict) -> None:
         held_out = held_out_due(self.engine, self.settings, record)
         if held_out:  # Metaworld's evaluation of the best policies, by the evaluators, before anything else
             self.scheduler.queue_held_out(held_out)
-            self.waiting = (record, time.perf_counter())
+            self.waiting = (record, time.perf_counter(), "held_out")
             return
         self.log_record(record)
 

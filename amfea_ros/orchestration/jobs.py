@@ -8,6 +8,8 @@ directory (:meth:`amfea_ros.orchestration.rundir.RunDirectory.record`)."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..core import AMFEA
 from ..envs.held_out import HeldOutJob, HeldOutResult, summarize
 from ..envs.metaworld_env import episode_seeds
@@ -52,18 +54,68 @@ def held_out_due(engine: AMFEA, settings: Settings, record: dict) -> list[HeldOu
 
 
 def add_held_out(record: dict, engine: AMFEA, results: dict[int, HeldOutResult], seconds: float) -> None:
-    """A held-out evaluation's results (by task index) and its duration, into the generation's record."""
-    record.update(summarize(engine.task_names, results))
+    """A held-out evaluation's results (by job key) and its duration, into the generation's record. After a
+    deployment by validation it also holds what the best by fitness would have scored
+    (``held_out_success_by_fitness``: the lever's gain on the same population)."""
+    k_tasks = engine.num_tasks
+    record.update(summarize(engine.task_names, {k: results[k] for k in range(k_tasks)}))
+    if engine.state.deployed:
+        by_fitness = [results.get(k_tasks + k, results[k]).success for k in range(k_tasks)]
+        record.update(held_out_success_by_fitness=float(np.mean(by_fitness)),
+                      held_out_success_by_fitness_per_task=by_fitness)
+        record["held_out_env_steps"] += sum(results[key].steps for key in results if key >= k_tasks)
     record["held_out_time"] = seconds
 
 
 def held_out_jobs(engine: AMFEA, settings: Settings, episodes: int) -> list[HeldOutJob]:
-    """The best individual of every task (by fitness, Algorithm 1 line 32), to judge on held-out goals."""
-    tasks = tuple(engine.task_names)
+    """The deployed policy of every task (the best individual by fitness, Algorithm 1 line 32, unless validation
+    chose another), to judge on held-out goals; where validation deployed another, the best by fitness too (key
+    K + task)."""
+    tasks, pop = tuple(engine.task_names), engine.population
     jobs = []
     for k in range(engine.num_tasks):
         best = engine.best(k)
-        jobs.append(HeldOutJob.of(k, tasks, k, settings.evaluation.held_out_seed, engine.space.architectures[k],
-                                  best["params"], settings.space.activation, episodes,
-                                  fast=settings.evaluator.fast_env))
+        chosen = [(k, best["params"])]
+        if best["rank"] > 1:
+            chosen.append((engine.num_tasks + k, engine.decode(int(pop.ids[engine.ranked(k)[0]]))))
+        jobs += [HeldOutJob.of(key, tasks, k, settings.evaluation.held_out_seed, engine.space.architectures[k],
+                               params, settings.space.activation, episodes, fast=settings.evaluator.fast_env)
+                 for key, params in chosen]
     return jobs
+
+
+def validation_due(engine: AMFEA, settings: Settings) -> list[HeldOutJob]:
+    """The validation due after the generation just completed (none but after the last one, when the run deploys
+    by validation and has not chosen yet): the ``validation_candidates`` best members of every task by fitness,
+    each judged by Metaworld's protocol for ``validation_episodes`` on the goal sets of ``validation_seed``, which
+    are not the held-out ones (job key: task x candidates + rank - 1)."""
+    ev = settings.evaluation
+    if not (engine.done and ev.validation_candidates) or engine.state.deployed:
+        return []
+    tasks, pop, n = tuple(engine.task_names), engine.population, ev.validation_candidates
+    return [HeldOutJob.of(k * n + j, tasks, k, ev.validation_seed, engine.space.architectures[k],
+                          engine.decode(int(pop.ids[row])), settings.space.activation, ev.validation_episodes,
+                          fast=settings.evaluator.fast_env)
+            for k in range(engine.num_tasks) for j, row in enumerate(engine.ranked(k)[:n])]
+
+
+def add_validation(record: dict, engine: AMFEA, settings: Settings, results: dict[int, HeldOutResult],
+                   seconds: float) -> None:
+    """Every task deploys the candidate with the highest validation success (ties: the better by fitness), the
+    validation's env steps count toward the run's, and the choice goes into the generation's record (before its
+    held-out evaluation, which then judges the deployed policies)."""
+    candidates = settings.evaluation.validation_candidates
+    chosen, ranks, success, steps = {}, [], [], 0
+    for k in range(engine.num_tasks):
+        rows = engine.ranked(k)[:candidates]
+        scores = [results[k * candidates + j].success for j in range(rows.size)]
+        j = int(np.argmax(scores))  # the first maximum: the best-ranked of the tied
+        chosen[k] = int(engine.population.ids[rows[j]])
+        ranks.append(j + 1)
+        success.append(float(scores[j]))
+        steps += sum(results[k * candidates + i].steps for i in range(rows.size))
+    # the record first, the engine last: a stop in between leaves an engine that has not chosen, and a resume
+    # validates again (the same choice), never a choice the record does not hold
+    record.update(validation_rank=ranks, validation_success=success, validation_env_steps=steps,
+                  validation_time=seconds, env_steps_total=engine.env_steps_total + steps)
+    engine.deploy(chosen, steps)

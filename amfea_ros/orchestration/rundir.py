@@ -69,15 +69,17 @@ def new_engine(settings: Settings) -> AMFEA:
     """The engine of a fresh run of ``settings``. With randomized goals the survivors are evaluated again with every
     generation's offspring, on the same goals (common random numbers; docs/algorithm.md), unless
     ``reevaluate_survivors`` is off."""
+    from ..envs.normaliser import relative_frame, rollout_normaliser
+
     tasks = settings.run.task_list
+    frame = relative_frame() if settings.space.input_frame == "relative" else None
     normalisers = None
     if settings.space.obs_norm == "rollout":
-        from ..envs.normaliser import rollout_normaliser
-
-        by_name = {t: rollout_normaliser(t, settings.evaluation.steps, settings.run.seed) for t in set(tasks)}
+        by_name = {t: rollout_normaliser(t, settings.evaluation.steps, settings.run.seed, frame) for t in set(tasks)}
         normalisers = [by_name[t] for t in tasks]  # twins share a task's ranges: measured once
     architectures = [architecture(t, settings.space.hidden) for t in tasks]
-    space = UnifiedSpace(architectures, shared_layers=settings.space.shared_layers, input_normalisers=normalisers)
+    space = UnifiedSpace(architectures, shared_layers=settings.space.shared_layers, input_normalisers=normalisers,
+                         input_frames=None if frame is None else [frame] * len(tasks))
     ev = settings.evaluation
     reevaluate = ev.goals in RANDOMIZED_GOALS and ev.reevaluate_survivors
     return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks, reevaluate=reevaluate)
@@ -264,6 +266,7 @@ class RunDirectory:
         self.log = RunLog(self.path / "run_log.jsonl")
         self.identity: dict = {}
         self._written_best: dict[int, tuple] = {}
+        self._last_logged: int | None = None  # the generation of the log's last record
 
     @property
     def checkpoint_path(self) -> Path:
@@ -303,14 +306,33 @@ class RunDirectory:
             self.log.truncate(-1)
             return new_engine(self.settings)
         self.log.truncate(engine.generation if engine.population is not None else -1)
+        records = self.log.records()
+        self._last_logged = records[-1]["generation"] if records else None
         if engine.population is not None:
             self.write_best_policies(engine)
         return engine
 
+    def final_record_to_redo(self, engine: AMFEA) -> dict | None:
+        """A finished run's last record when a stop cut its final validation or held-out evaluation short (the
+        record went into the log without them): the caller evaluates what is missing and records it again."""
+        if not engine.done or self._last_logged != engine.generation:
+            return None
+        last = self.log.records()[-1]
+        ev = self.settings.evaluation
+        if (ev.held_out_episodes and last.get("held_out_episodes") != ev.held_out_episodes) or (
+                ev.validation_candidates and ("validation_rank" not in last or not engine.state.deployed)):
+            return last
+        return None
+
     def record(self, engine: AMFEA, record: dict) -> None:
         """Append a generation's record; rewrite the best policies that changed; checkpoint every
-        ``checkpoint_every`` generations and at the end."""
-        self.log.append(record)
+        ``checkpoint_every`` generations and at the end. A record of the generation the log ends with replaces it
+        (its final evaluation, done after a resume)."""
+        if record["generation"] == self._last_logged:  # one atomic rewrite: never a log without the generation
+            self.log.truncate(record["generation"] - 1, then=record)
+        else:
+            self.log.append(record)
+        self._last_logged = record["generation"]
         self.write_best_policies(engine)
         if record["generation"] % self.settings.run.checkpoint_every == 0 or engine.done:
             self.checkpoint(engine)
@@ -357,6 +379,7 @@ class RunDirectory:
             "held_out_success": last.get("held_out_success"),
             "held_out_success_per_task": last.get("held_out_success_per_task"),
             "held_out_episodes": last.get("held_out_episodes", 0),
+            **{key: last[key] for key in ("held_out_success_by_fitness", "validation_rank") if key in last},
             "training_success": training,
             "best_fitness": [b["fitness"] for b in bests],
             "best_success": [b["success"] for b in bests],
