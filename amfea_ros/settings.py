@@ -183,8 +183,9 @@ class TransportSettings:
                                      read_only=False)
     evaluator_timeout_s: float = setting(5.0, "an evaluator without a heartbeat for this long is considered gone",
                                          low=0.1, read_only=False)
-    linger_s: float = setting(2.0, "the evolver stays up this long after the run, serving latched topics",
-                              low=0.0, read_only=False)
+    linger_s: float = setting(2.0, "the evolver stays up this long after the run, and the arm after its last "
+                              "episode (max_episodes), serving latched topics to late subscribers", low=0.0,
+                              read_only=False)
     peer_check_s: float = setting(3.0, "a starting evolver listens this long for another evolver's claim on its "
                                   "namespace (other hosts; on one host a lock decides at once), longer while an "
                                   "evolver is listed whose claim has not arrived (0: no wait)", low=0.0)
@@ -221,7 +222,7 @@ class ArmSettings:
     """The simulated arm node (it also reads ``seed`` and ``steps``: the fixed goal and episode length of the run)."""
 
     task: str = setting("reach-v3", "the Metaworld task of the scene")
-    max_episodes: int = setting(0, "episodes to run before the node exits; 0: forever", low=0)
+    max_episodes: int = setting(0, "episodes to run before the node exits (linger_s later); 0: forever", low=0)
     observation_topic: str = setting("", "empty: amfea/policy/<task>/observation")
     action_topic: str = setting("", "empty: amfea/policy/<task>/action")
     resend_period_s: float = setting(0.5, "repeat the observation this often until a controller answers",
@@ -325,8 +326,8 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
     "evaluator": ("fast_env", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s",
                   "key_file", "idle_wait_s"),
     "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s", "key_file", "idle_wait_s"),
-    "arm_sim": ("task", "seed", "steps", "max_episodes", "observation_topic", "action_topic", "resend_period_s",
-                "end_on_success", "idle_wait_s"),
+    "arm_sim": ("task", "seed", "steps", "max_episodes", "linger_s", "observation_topic", "action_topic",
+                "resend_period_s", "end_on_success", "idle_wait_s"),
 }
 """The ROS parameters of each node, by setting name."""
 

@@ -181,8 +181,10 @@ def test_arm_succeeds_with_evolved_reach_policy_over_topics(tmp_path):
         procs.start("probe", ["tests/ros_probe.py", "arm", str(tmp_path / "arm.json"), "90"])
         procs.start("serve", ["tests/ros_probe.py", "serve", str(policy), "120"])
         procs.node("policy_server", "policy_server")
-        procs.node("arm", "arm_sim", task="reach-v3", seed=0, steps=120, max_episodes=1)
+        # the episode can end before the probe has matched the arm: the arm stays up linger_s after its last one
+        arm = procs.node("arm", "arm_sim", task="reach-v3", seed=0, steps=120, max_episodes=1, linger_s=15.0)
         wait_for(lambda: procs.procs["probe"].poll() is not None, 120, "an arm episode", procs)
+        assert arm.wait(timeout=60) == 0, procs.log("arm")  # then exits by itself
     finally:
         procs.stop_all()
     assert read_json(tmp_path / "arm.json")["success"] == [True], procs.log("arm")

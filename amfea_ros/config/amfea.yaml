@@ -47,7 +47,7 @@ evolver:
     leases_per_evaluator: 2  # leases in flight per evaluator
     lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)
     evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
-    linger_s: 2.0  # the evolver stays up this long after the run, serving latched topics
+    linger_s: 2.0  # the evolver stays up this long after the run, and the arm after its last episode (max_episodes), serving latched topics to late subscribers
     peer_check_s: 3.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
     rmp_image_period_s: 10.0  # the evolver draws the RMP as an image on amfea/rmp_image at most this often while something subscribes to it (and at the end; needs matplotlib); 0: only at the end
@@ -77,7 +77,8 @@ arm_sim:
     task: "reach-v3"  # the Metaworld task of the scene
     seed: 0  # seed of the run: the engine's generator, fixed goals and goal draws derive from it
     steps: 150  # S, steps per episode (200 in the authors' code; Table II gives none)
-    max_episodes: 0  # episodes to run before the node exits; 0: forever
+    max_episodes: 0  # episodes to run before the node exits (linger_s later); 0: forever
+    linger_s: 2.0  # the evolver stays up this long after the run, and the arm after its last episode (max_episodes), serving latched topics to late subscribers
     observation_topic: ""  # empty: amfea/policy/<task>/observation
     action_topic: ""  # empty: amfea/policy/<task>/action
     resend_period_s: 0.5  # repeat the observation this often until a controller answers

@@ -173,8 +173,8 @@ def _generalization_runs() -> tuple[Run, ...]:
              run("tanh_improved_bonus_s0", **random, preset="efficient", early_success_bonus=10.0)]
     runs += [run(f"efficient_s{s}", **random, seed=s, preset="efficient") for s in range(3)]
     # the linear policy on the relative input frame with normalised inputs (the demo budget's levers linear_relative_*)
-    runs += [run("reference_linear_relative_s0", **random, preset="reference", hidden_layers="none",
-                 input_frame="relative", obs_norm="rollout")]
+    runs += [run(f"reference_linear_relative_s{s}", **random, seed=s, preset="reference", hidden_layers="none",
+                 input_frame="relative", obs_norm="rollout") for s in range(3)]
     return tuple(runs)
 
 

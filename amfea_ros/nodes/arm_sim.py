@@ -67,9 +67,15 @@ class ArmSimNode(SuiteNode):
         """Nothing a stop could lose: a signal ends this node cleanly (exit 0)."""
         return False
 
+    @property
+    def finished(self) -> bool:
+        """After its last episode (``max_episodes``) the arm stays up ``linger_s``, so that a subscriber that comes late
+        still gets the latched outcome of the episode (a node that exits takes its latched samples with it)."""
+        return self.ended_at is not None and time.monotonic() - self.ended_at >= self.linger_s
+
     def __init__(self) -> None:
         super().__init__("arm_sim")
-        settings = declare_settings(self, "arm_sim")
+        settings = declare_settings(self, "arm_sim", on_change=self.on_settings)
         self.health = Health(self, "arm_sim")
         self.p = p = settings.arm
         self.steps = settings.evaluation.steps
@@ -102,10 +108,15 @@ class ArmSimNode(SuiteNode):
         self.awaiting = False  # an observation was sent and not yet acted on
         self.stale = 0
         self.episode = 0
-        self.finished = False
+        self.linger_s = settings.transport.linger_s
+        self.ended_at: float | None = None  # when the last of max_episodes ended; it then lingers, then exits
         self.current = Episode("start", self.steps)
         self.reset()
         self.get_logger().info(f"arm on {self.task}: {self.steps}-step episodes; joints {self.joint_names}")
+
+    def on_settings(self, settings) -> None:
+        """``linger_s`` may be set at run time (the others are read-only)."""
+        self.linger_s = settings.transport.linger_s
 
     # -- episodes -----------------------------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -121,12 +132,12 @@ class ArmSimNode(SuiteNode):
         """A new episode at the env's current goal; a running one ends (an action's canceled), and is published."""
         previous = self.current
         pending = previous.done is not None and not previous.done.done()
-        if pending or (self.t > 0 and not self.finished):
+        if pending or (self.t > 0 and self.ended_at is None):
             self.publish_episode("preempted by a new goal", ended=False)
         if pending:
             previous.done.set_result(self.outcome("preempted by a new goal", canceled=True))
         self.current = episode
-        self.finished = False
+        self.ended_at = None
         self.reset()
 
     def outcome(self, message: str, canceled: bool = False) -> dict:
@@ -138,7 +149,9 @@ class ArmSimNode(SuiteNode):
         if self.current.done is not None and not self.current.done.done():
             self.current.done.set_result(self.outcome(message, canceled))
         if self.p.max_episodes and self.episode >= self.p.max_episodes:
-            self.finished = True
+            self.ended_at = time.monotonic()
+            self.get_logger().info(f"{self.episode} episodes run: exiting in {self.linger_s:g} s (the latched "
+                                   "outcome stays up for late subscribers until then)")
             return
         self.t = 0  # nothing of it is left to preempt
         self.begin(Episode("repeat", self.steps))
@@ -200,7 +213,7 @@ class ArmSimNode(SuiteNode):
 
     def resend(self) -> None:
         """Until a controller answers, repeat the current observation (it may have started after us)."""
-        if not self.finished and time.monotonic() - self.last_sent > self.p.resend_period_s:
+        if self.ended_at is None and time.monotonic() - self.last_sent > self.p.resend_period_s:
             self.publish()
 
     def point(self, xyz) -> PointStamped:
@@ -283,7 +296,7 @@ class ArmSimNode(SuiteNode):
     # -- stepping -----------------------------------------------------------------------------------------------------
     def on_action(self, msg) -> None:
         action = from_field(msg.data, np.float32)
-        if self.finished:
+        if self.ended_at is not None:
             return
         if action.shape != (ACT_DIM,) or not np.all(np.isfinite(action)):
             return self.health.reject("bad_action", f"action must be {ACT_DIM} finite values, got {action[:8]}")
