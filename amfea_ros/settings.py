@@ -225,8 +225,8 @@ class ArmSettings:
     max_episodes: int = setting(0, "episodes to run before the node exits (linger_s later); 0: forever", low=0)
     observation_topic: str = setting("", "empty: amfea/policy/<task>/observation")
     action_topic: str = setting("", "empty: amfea/policy/<task>/action")
-    resend_period_s: float = setting(0.5, "repeat the observation this often until a controller answers",
-                                     low=0.01)
+    resend_period_s: float = setting(0.5, "repeat the observation this often until a controller answers (ten times "
+                                     "less often while one answers and its readers are unchanged: only late)", low=0.01)
     end_on_success: bool = setting(True, "an episode ends at its first success (as in Metaworld's evaluation); "
                                    "false: it always runs `steps` steps")
 

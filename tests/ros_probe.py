@@ -289,7 +289,9 @@ def peer(slug, n, out_path, timeout):
     node.create_subscription(msgs.EpisodeResult, "/amfea/arm/episodes", episodes.append, qos.LATCHED_MANY)
     sensor = rclpy.qos.qos_profile_sensor_data  # best effort, as a camera driver's publisher
     node.create_subscription(Float32MultiArray, f"/amfea/policy/{slug}/action", answers.append, sensor)
-    client = ActionClient(node, actions.RunEpisode, "/amfea/arm/run_episode")
+    # every step's feedback kept until read (the default depth of 10 may drop some on a loaded machine)
+    client = ActionClient(node, actions.RunEpisode, "/amfea/arm/run_episode",
+                          feedback_sub_qos_profile=rclpy.qos.QoSProfile(depth=1000))
     from sensor_msgs.msg import Image
 
     images = []
@@ -320,7 +322,7 @@ def peer(slug, n, out_path, timeout):
     steps_a = []
     first = client.send_goal_async(actions.RunEpisode.Goal(), feedback_callback=lambda f: steps_a.append(1))
     spin_until(first.done)
-    spin_until(lambda: len(steps_a) >= 5)
+    spin_until(lambda: len(steps_a) >= 1)  # it runs: preempt it at once (a policy may succeed in a few dozen steps)
     second = client.send_goal_async(actions.RunEpisode.Goal())
     spin_until(second.done)
     first_result = first.result().get_result_async()

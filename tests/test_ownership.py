@@ -116,9 +116,11 @@ def test_a_killed_evolvers_claim_blocks_a_new_run_no_longer_than_its_lease(tmp_p
     procs = Procs(env, tmp_path / "logs")
     lease = 3.0
     try:
+        started = time.monotonic()
         first = procs.node("first", "evolver", output_dir=str(tmp_path / "a"), tasks="reach-v3", generations=1000,
                            pop_per_task=4, steps=30, claim_lease_s=lease)
         wait_for(lambda: READY in procs.log("first"), 60, "the first evolver", procs)
+        start_up = time.monotonic() - started  # imports, rclpy, the watch for other claims: on this machine, now
         first.kill()
         first.wait()
         started = time.monotonic()
@@ -130,8 +132,8 @@ def test_a_killed_evolvers_claim_blocks_a_new_run_no_longer_than_its_lease(tmp_p
         procs.stop_all()
         if shutil.which("fastdds"):
             subprocess.run(["fastdds", "shm", "clean"], capture_output=True, timeout=60)
-    # start-up (imports, rclpy) plus at most the watch and one lease
-    assert waited < 15 + lease, waited
+    # a start-up like the first one's, plus at most one lease (and a margin for a loaded machine)
+    assert waited < 1.5 * start_up + lease + 5, (waited, start_up)
 
 
 def test_ctrl_c_leaves_a_policy_per_task_and_resume_from_the_folder_alone_finishes(tmp_path):

@@ -81,6 +81,6 @@ arm_sim:
     linger_s: 2.0  # the evolver stays up this long after the run, and the arm after its last episode (max_episodes), serving latched topics to late subscribers
     observation_topic: ""  # empty: amfea/policy/<task>/observation
     action_topic: ""  # empty: amfea/policy/<task>/action
-    resend_period_s: 0.5  # repeat the observation this often until a controller answers
+    resend_period_s: 0.5  # repeat the observation this often until a controller answers (ten times less often while one answers and its readers are unchanged: only late)
     end_on_success: true  # an episode ends at its first success (as in Metaworld's evaluation); false: it always runs `steps` steps
     idle_wait_s: 0.25  # every node: how long an idle node waits for events before its own upkeep (a message or a timer wakes it at once; each wait costs rclpy CPU that evaluators on the same cores would have: benchmarks/idle_cpu.py); a stop request is seen within it

@@ -17,6 +17,7 @@ whose goal follows from an object, is refused with a log line and a ``rejected.<
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -25,6 +26,7 @@ import numpy as np
 from geometry_msgs.msg import Point, PointStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import GoalEvent
+from rclpy.qos import QoSProfile
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32MultiArray, Float64
@@ -103,9 +105,12 @@ class ArmSimNode(SuiteNode):
         self.action_server = ActionServer(self, action_types.RunEpisode, f"{names.ARM}/run_episode",
                                           execute_callback=self.execute, goal_callback=self.on_action_goal,
                                           handle_accepted_callback=self.on_accepted,
-                                          cancel_callback=lambda handle: CancelResponse.ACCEPT)
+                                          cancel_callback=lambda handle: CancelResponse.ACCEPT,
+                                          # a whole episode of feedback kept for a client that reads it late
+                                          feedback_pub_qos_profile=QoSProfile(depth=self.env.max_path_length))
         self.create_timer(p.resend_period_s, self.resend)
         self.awaiting = False  # an observation was sent and not yet acted on
+        self.last_action = -math.inf  # when an action last arrived
         self.stale = 0
         self.episode = 0
         self.linger_s = settings.transport.linger_s
@@ -178,6 +183,7 @@ class ArmSimNode(SuiteNode):
     # -- publishing ---------------------------------------------------------------------------------------------------
     def publish(self) -> None:
         self.last_sent = time.monotonic()
+        self.readers_at_send = self.pub_obs.get_subscription_count()
         self.awaiting = True
         self.pub_obs.publish(labelled(self.obs, OBSERVATION_LAYOUT))
         stamp = self.get_clock().now().to_msg()
@@ -212,9 +218,16 @@ class ArmSimNode(SuiteNode):
         return out
 
     def resend(self) -> None:
-        """Until a controller answers, repeat the current observation (it may have started after us)."""
-        if self.ended_at is None and time.monotonic() - self.last_sent > self.p.resend_period_s:
-            self.publish()
+        """Until a controller answers, repeat the current observation (it may have started after us). While a
+        controller is answering (an action within ten periods) and the observation's readers are those it was sent
+        to, an answer is only late: it is repeated ten times later, since a slow controller that answered both would
+        step the arm twice on one observation."""
+        if self.ended_at is None:
+            now = time.monotonic()
+            late = self.pub_obs.get_subscription_count() == self.readers_at_send and \
+                now - self.last_action < 10 * self.p.resend_period_s
+            if now - self.last_sent > self.p.resend_period_s * (10 if late else 1):
+                self.publish()
 
     def point(self, xyz) -> PointStamped:
         msg = PointStamped()
@@ -298,6 +311,7 @@ class ArmSimNode(SuiteNode):
         action = from_field(msg.data, np.float32)
         if self.ended_at is not None:
             return
+        self.last_action = time.monotonic()
         if action.shape != (ACT_DIM,) or not np.all(np.isfinite(action)):
             return self.health.reject("bad_action", f"action must be {ACT_DIM} finite values, got {action[:8]}")
         if self.stale:

@@ -80,8 +80,11 @@ class PolicyServerNode(SuiteNode):
         own = served.run_dir / auth.KEY_NAME if served.run_dir is not None else None
         self.key = auth.load_key(given) if given else auth.load_key(own) if own and own.exists() else auth.new_key()
         listener = ClaimListener(self, transport.claim_lease_s, self.key)
-        deadline = time.monotonic() + transport.peer_check_s
-        while time.monotonic() < deadline:
+        # listen peer_check_s for a live evolver's claim, and up to a lease longer while an evolver is listed in the
+        # namespace (another host's: its claim may not have arrived yet)
+        started = time.monotonic()
+        while (waited := time.monotonic() - started) < transport.peer_check_s or (
+                waited < transport.peer_check_s + transport.claim_lease_s and self.evolver_listed()):
             rclpy.spin_once(self, timeout_sec=0.05)
             alive = listener.claims.alive() + listener.unverified.alive()
             if alive:
@@ -92,6 +95,9 @@ class PolicyServerNode(SuiteNode):
         self.publish_final_rmp(served)
         self.get_logger().info(f"serving {len(served.policies)} policies of {path}: "
                                + ", ".join(f"{p.index}:{p.task} (generation {p.generation})" for p in served.policies))
+
+    def evolver_listed(self) -> bool:
+        return any(n == "evolver" and ns == self.get_namespace() for n, ns in self.get_node_names_and_namespaces())
 
     def publish_final_rmp(self, served) -> None:
         """A served run's last RMP, as during the run: the tensor on amfea/rmp and its picture on amfea/rmp_image."""
