@@ -18,7 +18,7 @@ from amfea_ros.orchestration.rundir import READY
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 pytestmark = pytest.mark.slow
-SETTINGS = dict(tasks="reach-v3,window-close-v3", pop_per_task=4, generations=6, steps=60, seed=3,
+SETTINGS = dict(tasks="reach-v3,window-close-v3", pop_per_task=4, generations=20, steps=60, seed=3,
                 held_out_episodes=0)
 
 
@@ -75,7 +75,9 @@ def test_a_node_without_the_key_cannot_change_the_run_or_the_served_policy(tmp_p
         procs.node("policy_server", "policy_server")
         wait_for(lambda: all(f"watching {e}" in procs.log("forge") for e in ("e0", "e1")), 120,
                  "the forger to hear both evaluators", procs)  # else a short run on a loaded machine can end unheard
-        evolver = procs.node("evolver", "evolver", output_dir=str(out), lease_size=2, linger_s=3.0, **SETTINGS)
+        # a loaded machine may match the forger's writers only after the last generation: what the evolver refuses
+        # while it lingers goes into the summary too
+        evolver = procs.node("evolver", "evolver", output_dir=str(out), lease_size=2, linger_s=6.0, **SETTINGS)
         assert evolver.wait(timeout=300) == 0, procs.log("evolver")
         wait_for(lambda: "task 0 (reach-v3): policy of generation" in procs.log("policy_server"), 30,
                  "the genuine policy", procs)

@@ -306,6 +306,9 @@ class EvolverNode(SuiteNode):
         if self.waiting is not None:  # its held-out evaluation cut short: the record goes into the log without it
             self.rundir.record(self.engine, self.waiting[0])
             self.waiting = None
+        if self.done_at is not None and dict(self.health.rejected) != self.summary_rejected:
+            # what it refused while it lingered (a forger's messages that came late) goes into the summary too
+            self.rundir.update_summary(rejected=dict(self.health.rejected))
         if self.done_at is None:  # stopped before the end (or during the final held-out evaluation)
             c = self.scheduler.counters
             self.rundir.stop(self.engine, self.stop_reason or "interrupted", rejected=self.health.rejected,
@@ -320,6 +323,7 @@ class EvolverNode(SuiteNode):
             c = self.scheduler.counters
             self.rundir.write_summary(self.engine, rejected=self.health.rejected,
                                       evaluations_by_evaluator=c.by_evaluator, reassigned=c.reassigned)
+            self.summary_rejected = dict(self.health.rejected)
             self.rmp_image.final(self.engine.rmp, self.engine.generation)
             if self.rmp_image.render is not None:  # without matplotlib nothing is drawn (said at start)
                 self.get_logger().info(f"{names.RMP_IMAGE}: {self.rmp_image.drawn} drawn during the run (only "

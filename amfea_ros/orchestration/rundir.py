@@ -393,6 +393,11 @@ class RunDirectory:
         write_json(self.path / "summary.json", summary)
         return summary
 
+    def update_summary(self, **fields) -> None:
+        """Replace some fields of the summary already written (the evolver's rejections while it lingered)."""
+        path = self.path / "summary.json"
+        write_json(path, {**json.loads(path.read_text()), **fields})
+
     def stop(self, engine: AMFEA, reason: str, **extra) -> dict | None:
         """On a stop before the end: checkpoint where the run stands and write a summary saying so (each step
         attempted even when an earlier one fails, e.g. on a full disk; the last good files stay whole)."""
