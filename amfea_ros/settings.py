@@ -344,18 +344,19 @@ _TANH_NETWORK = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "
 
 _PINNED_OFF = {"mutation_prob": 0.0, "obs_norm": "none", "input_frame": "world", "hidden_layers": "",
                "validation_candidates": 0, "clearing_radius": 0.0}
-"""What the ``reference``, ``authors`` and ``efficient`` presets pin alike: 1/D mutation, Table I's networks, and the
-options beyond the paper off."""
+"""What ``reference`` pins, and with it ``authors`` and ``efficient`` (which turns three of them on): 1/D mutation,
+Table I's networks, and the options beyond the paper off."""
+
+_REFERENCE = {**_AUTHORS_NETWORK, **_PINNED_OFF, "variant": "adaptive", "early_success_bonus": 0.0,
+              "early_success_bonus_form": "per_step", "reevaluate_survivors": True}
 
 PRESETS: dict[str, dict[str, Any]] = {
     "demo": {},
     "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
-    "reference": {**_AUTHORS_NETWORK, **_PINNED_OFF, "variant": "adaptive", "early_success_bonus": 0.0,
-                  "early_success_bonus_form": "per_step", "reevaluate_survivors": True},
-    "authors": {**_AUTHORS_NETWORK, **_PINNED_OFF, "variant": "adaptive", "early_success_bonus": 0.75,
-                "early_success_bonus_form": "authors", "reevaluate_survivors": False},
-    "efficient": {**_TANH_NETWORK, **_PINNED_OFF, "sbx_variant": "authors", "variant": "improved",
-                  "early_success_bonus": 0.0, "early_success_bonus_form": "per_step", "reevaluate_survivors": True},
+    "reference": dict(_REFERENCE),
+    "authors": {**_REFERENCE, "early_success_bonus": 0.75, "early_success_bonus_form": "authors",
+                "reevaluate_survivors": False},
+    "efficient": {**_REFERENCE, "hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"},
     "tanh": dict(_TANH_NETWORK),
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
@@ -365,10 +366,9 @@ depends on pinned, so that it runs the same whatever the defaults; ``authors`` i
 code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the env's
 target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists the
 differences it cannot reproduce); ``efficient`` is the best configuration measured at the laptop budget (MT-10-R,
-the ``generalization`` experiment's ``tanh_improved_s0``): the tanh network and search with the improved variant,
-everything else pinned as in ``reference`` (the early-success bonus, the levers' best at the demo budget, lost
-held-out success with this network at both budgets); docs/results.md and docs/algorithm.md say lever by lever what
-each gave; ``tanh`` is the tanh
+the ``generalization`` experiment's ``reference_linear_relative_s0``-``s2``): ``reference`` with a linear policy
+(``hidden_layers none``) on the relative input frame with inputs normalised by the rollouts' ranges, everything else
+as ``reference`` pins it; docs/results.md and docs/algorithm.md say lever by lever what each gave; ``tanh`` is the tanh
 network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
 measured against ``reference`` (docs/results.md)."""
 

@@ -245,8 +245,8 @@ def test_docs_parameter_tables_are_the_generated_ones():
 
 def test_presets_pin_what_they_say():
     """``reference`` pins the defaults it was measured with (the fixtures hold its runs bit for bit); ``authors``
-    and ``efficient`` are ``reference`` with only their documented changes (``efficient``: the ``tanh`` preset's
-    network and search and the improved variant); every preset parses to valid settings."""
+    and ``efficient`` are ``reference`` with only their documented changes (``efficient``: a linear policy on the
+    relative input frame with normalised inputs); every preset parses to valid settings."""
     from amfea_ros.settings import PRESETS, SPECS, Settings
 
     for values in PRESETS.values():
@@ -255,5 +255,7 @@ def test_presets_pin_what_they_say():
     changed = {name: {k for k, v in PRESETS[name].items() if PRESETS["reference"].get(k) != v}
                for name in ("authors", "efficient")}
     assert changed == {"authors": {"early_success_bonus", "early_success_bonus_form", "reevaluate_survivors"},
-                       "efficient": {"variant", *PRESETS["tanh"]}}
+                       "efficient": {"hidden_layers", "input_frame", "obs_norm"}}
+    assert {k: PRESETS["efficient"][k] for k in ("hidden_layers", "input_frame", "obs_norm")} == \
+        {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
     assert set(PRESETS["authors"]) == set(PRESETS["efficient"]) == set(PRESETS["reference"])

@@ -17,7 +17,7 @@ from typing import Any
 from ..core.config import VARIANTS
 from ..settings import PRESETS, RUN_SECTIONS, SPECS, Settings
 from . import analyses, tables
-from .levers import LEVERS, RANDOM
+from .levers import LEVERS, RANDOM, TANH_IMPROVED
 
 
 @dataclass(frozen=True)
@@ -165,14 +165,16 @@ def _generalization_runs() -> tuple[Run, ...]:
     runs += [run(f"fixed_reference{f'_s{s}' if s else ''}", tasks="MT10", seed=s, preset="reference", **FINAL)
              for s in range(5)]
     # at the laptop budget: the faithful algorithm, the same with the early-success bonus (the levers' best at the
-    # demo budget), the tanh network and search with the improved variant (what --preset efficient became), that
-    # with the bonus, and --preset efficient on three seeds (its seed 0 repeats tanh_improved_s0 on today's code)
+    # demo budget), the tanh network and search with the improved variant, that with the bonus, and the former
+    # `--preset efficient` (the tanh network and search with the improved variant, pinned here) on three seeds (its
+    # seed 0 repeats tanh_improved_s0 on today's code)
     runs += [run("reference_s0", **random, preset="reference"),
              run("reference_bonus_s0", **random, preset="reference", early_success_bonus=10.0),
              run("tanh_improved_s0", **random, preset="tanh", variant="improved"),
-             run("tanh_improved_bonus_s0", **random, preset="efficient", early_success_bonus=10.0)]
-    runs += [run(f"efficient_s{s}", **random, seed=s, preset="efficient") for s in range(3)]
-    # the linear policy on the relative input frame with normalised inputs (the demo budget's levers linear_relative_*)
+             run("tanh_improved_bonus_s0", **random, preset="reference", **TANH_IMPROVED, early_success_bonus=10.0)]
+    runs += [run(f"efficient_tanh_s{s}", **random, seed=s, preset="reference", **TANH_IMPROVED) for s in range(3)]
+    # the linear policy on the relative input frame with normalised inputs (the demo budget's levers linear_relative_*),
+    # the faithful algorithm otherwise: what `--preset efficient` became on these three seeds
     runs += [run(f"reference_linear_relative_s{s}", **random, seed=s, preset="reference", hidden_layers="none",
                  input_frame="relative", obs_norm="rollout") for s in range(3)]
     return tuple(runs)

@@ -26,7 +26,9 @@ def _one_gene_reach() -> float:
     return (hi - lo) / min(len(genes) for genes in space.task_genes) ** 0.5
 
 
-_TANH_IMPROVED = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric", "variant": "improved"}
+TANH_IMPROVED = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric", "variant": "improved"}
+"""The tanh network and search with the improved variant, over ``--preset reference``: what ``--preset efficient`` was
+before the linear policy on the relative frame replaced it."""
 
 _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
     "default": ({}, "the defaults (`--preset reference`)"),
@@ -87,10 +89,10 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                  "distance of a better one its task keeps survives only where a place would stay empty "
                  f"(`--clearing-radius 0.02`; one mutated gene moves a task's genotype at most {_one_gene_reach():.4f}"
                  " on MT10, so mutants of a few genes and crosses of near-copies fall inside)"),
-    "tanh_improved": (_TANH_IMPROVED, "the tanh network and search (genes near the box centre, symmetric RMP update) "
-                                      "with the improved variant: `--preset efficient`"),
-    "tanh_improved_bonus": ({**_TANH_IMPROVED, "early_success_bonus": 10.0},
-                            "the same with the bonus (`--preset efficient --early-success-bonus 10`)"),
+    "tanh_improved": (TANH_IMPROVED, "the tanh network and search (genes near the box centre, symmetric RMP update) "
+                                      "with the improved variant (the former `--preset efficient`)"),
+    "tanh_improved_bonus": ({**TANH_IMPROVED, "early_success_bonus": 10.0},
+                            "the same with the bonus (`--early-success-bonus 10`)"),
 }
 
 LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}

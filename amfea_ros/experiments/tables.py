@@ -359,6 +359,11 @@ def generalization(payload: dict, budget: str, load) -> str:
         out.append("\nHeld-out success against `fixed`, with the standard error over seeds (under two standard "
                    "errors: inside the spread):\n")
         out += [_difference(g, spreads["fixed"]) for g in several]
+    elif len(seeded := [g for g in spreads.values() if g["seeds"] >= 3]) > 1:  # no baseline run: each pair
+        out.append("\nHeld-out success between the groups of three seeds or more, with the standard error over "
+                   "seeds (under two standard errors: inside the spread):\n")
+        out += [_difference(a, b, f"{a['group']} against {b['group']}")
+                for i, b in enumerate(seeded) for a in seeded[i + 1:]]
     out.append("")
     return "\n".join(out)
 

@@ -65,6 +65,7 @@ class EvolverNode(SuiteNode):
         self.heartbeat_counters: dict[tuple[str, str], int] = {}
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
         self.finished, self.exit_code, self.done_at = False, 0, None
+        self.summary_rejected: dict | None = None  # the rejections the final summary holds, once written
         # a record, when its validation or held-out evaluation was queued, and which of the two it waits for
         self.waiting: tuple[dict, float, str] | None = None
         self.last_evaluator_seen, self.last_warning = time.monotonic(), 0.0
@@ -306,7 +307,8 @@ class EvolverNode(SuiteNode):
         if self.waiting is not None:  # its held-out evaluation cut short: the record goes into the log without it
             self.rundir.record(self.engine, self.waiting[0])
             self.waiting = None
-        if self.done_at is not None and dict(self.health.rejected) != self.summary_rejected:
+        summarised = getattr(self, "summary_rejected", None)
+        if summarised is not None and dict(self.health.rejected) != summarised:
             # what it refused while it lingered (a forger's messages that came late) goes into the summary too
             self.rundir.update_summary(rejected=dict(self.health.rejected))
         if self.done_at is None:  # stopped before the end (or during the final held-out evaluation)
