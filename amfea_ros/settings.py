@@ -222,7 +222,8 @@ class ArmSettings:
     """The simulated arm node (it also reads ``seed`` and ``steps``: the fixed goal and episode length of the run)."""
 
     task: str = setting("reach-v3", "the Metaworld task of the scene")
-    max_episodes: int = setting(0, "episodes to run before the node exits (linger_s later); 0: forever", low=0)
+    max_episodes: int = setting(0, "episodes to run before the node exits (linger_s later, refusing goals "
+                                "meanwhile); 0: forever", low=0)
     observation_topic: str = setting("", "empty: amfea/policy/<task>/observation")
     action_topic: str = setting("", "empty: amfea/policy/<task>/action")
     resend_period_s: float = setting(0.5, "repeat the observation this often until a controller answers (ten times "

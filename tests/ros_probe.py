@@ -363,6 +363,23 @@ def peer(slug, n, out_path, timeout):
         json.dump(out, f)
 
 
+def goal(timeout):
+    """Command a goal on the topic (a default publisher) every half second until the deadline."""
+    from geometry_msgs.msg import PointStamped
+
+    node = rclpy.create_node("probe_goal")
+    pub = node.create_publisher(PointStamped, "/amfea/arm/goal", 10)
+    target = PointStamped()
+    target.header.frame_id = "world"
+    target.point.x, target.point.y, target.point.z = 0.05, 0.85, 0.2
+    deadline, last = time.monotonic() + timeout, 0.0
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if time.monotonic() - last > 0.5:
+            last = time.monotonic()
+            pub.publish(target)
+
+
 if __name__ == "__main__":
     rclpy.init()
     mode, *args = sys.argv[1:]
@@ -379,6 +396,8 @@ if __name__ == "__main__":
             forge(args[0], float(args[1]), *(args[2:3]))
         elif mode == "peer":
             peer(args[0], int(args[1]), args[2], float(args[3]))
+        elif mode == "goal":
+            goal(float(args[0]))
         else:
             arm(args[0], float(args[1]))
     finally:

@@ -184,11 +184,14 @@ def test_arm_succeeds_with_evolved_reach_policy_over_topics(tmp_path):
         # the episode can end before the probe has matched the arm: the arm stays up linger_s after its last one
         arm = procs.node("arm", "arm_sim", task="reach-v3", seed=0, steps=120, max_episodes=1, linger_s=15.0)
         wait_for(lambda: procs.procs["probe"].poll() is not None, 120, "an arm episode", procs)
+        # while it lingers a new goal is refused: max_episodes episodes run, no more
+        procs.start("goal", ["tests/ros_probe.py", "goal", "60"])
+        wait_for(lambda: "rejected (finished" in procs.log("arm"), 30, "a goal refused while the arm lingers", procs)
         assert arm.wait(timeout=60) == 0, procs.log("arm")  # then exits by itself
     finally:
         procs.stop_all()
     assert read_json(tmp_path / "arm.json")["success"] == [True], procs.log("arm")
-    assert "episode 0: success True" in procs.log("arm")
+    assert "episode 0: success True" in procs.log("arm") and "episode 1" not in procs.log("arm")
 
 
 def test_goals_commanded_over_ros_succeed_as_often_as_metaworld_evaluation_says(tmp_path):

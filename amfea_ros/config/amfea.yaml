@@ -77,7 +77,7 @@ arm_sim:
     task: "reach-v3"  # the Metaworld task of the scene
     seed: 0  # seed of the run: the engine's generator, fixed goals and goal draws derive from it
     steps: 150  # S, steps per episode (200 in the authors' code; Table II gives none)
-    max_episodes: 0  # episodes to run before the node exits (linger_s later); 0: forever
+    max_episodes: 0  # episodes to run before the node exits (linger_s later, refusing goals meanwhile); 0: forever
     linger_s: 2.0  # the evolver stays up this long after the run, and the arm after its last episode (max_episodes), serving latched topics to late subscribers
     observation_topic: ""  # empty: amfea/policy/<task>/observation
     action_topic: ""  # empty: amfea/policy/<task>/action

@@ -106,7 +106,8 @@ class ArmSimNode(SuiteNode):
                                           execute_callback=self.execute, goal_callback=self.on_action_goal,
                                           handle_accepted_callback=self.on_accepted,
                                           cancel_callback=lambda handle: CancelResponse.ACCEPT,
-                                          # a whole episode of feedback kept for a client that reads it late
+                                          # a whole episode of feedback kept for a client whose reader keeps as
+                                          # many (a client's default depth is 10)
                                           feedback_pub_qos_profile=QoSProfile(depth=self.env.max_path_length))
         self.create_timer(p.resend_period_s, self.resend)
         self.awaiting = False  # an observation was sent and not yet acted on
@@ -257,9 +258,15 @@ class ArmSimNode(SuiteNode):
         else:
             command_goal(self.env, np.array([msg.point.x, msg.point.y, msg.point.z]))
 
+    def ended_problem(self) -> tuple[str, str] | None:
+        """Why no goal is taken any more: the last of max_episodes has run (the arm lingers, then exits)."""
+        if self.ended_at is None:
+            return None
+        return "finished", f"the arm ran its {self.p.max_episodes} episodes (max_episodes) and is exiting"
+
     def on_goal(self, msg) -> None:
         """A goal on the topic: a new episode at it, or a refusal that keeps the current goal."""
-        problem = self.goal_problem(msg)
+        problem = self.ended_problem() or self.goal_problem(msg)
         if problem:
             keep = f"keeping the goal {np.round(goal_position(self.env), 3).tolist()}"
             return self.health.reject(problem[0], f"{problem[1]}; {keep}")
@@ -271,7 +278,7 @@ class ArmSimNode(SuiteNode):
 
     def on_action_goal(self, request) -> GoalResponse:
         target = request.target
-        problem = None if target.header.frame_id == "" else self.goal_problem(target)
+        problem = self.ended_problem() or (None if target.header.frame_id == "" else self.goal_problem(target))
         limit = self.env.max_path_length
         if problem is None and request.max_steps > limit:
             problem = ("max_steps", f"max_steps {request.max_steps} beyond the scene's {limit}")

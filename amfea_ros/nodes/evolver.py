@@ -310,7 +310,10 @@ class EvolverNode(SuiteNode):
         summarised = getattr(self, "summary_rejected", None)
         if summarised is not None and dict(self.health.rejected) != summarised:
             # what it refused while it lingered (a forger's messages that came late) goes into the summary too
-            self.rundir.update_summary(rejected=dict(self.health.rejected))
+            try:
+                self.rundir.update_summary(rejected=dict(self.health.rejected))
+            except (OSError, ValueError) as exc:  # the summary as written at the end of the run stays
+                self.get_logger().warning(f"summary.json not updated with the rejections since the run ended: {exc}")
         if self.done_at is None:  # stopped before the end (or during the final held-out evaluation)
             c = self.scheduler.counters
             self.rundir.stop(self.engine, self.stop_reason or "interrupted", rejected=self.health.rejected,
