@@ -30,6 +30,9 @@ TANH_IMPROVED = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "
 """The tanh network and search with the improved variant, over ``--preset reference``: what ``--preset efficient`` was
 before the linear policy on the relative frame replaced it."""
 
+LINEAR_RELATIVE_RANDOM = {**RANDOM, "hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
+"""A linear policy on the relative input frame, its inputs normalised, trained on randomized goals."""
+
 _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
     "default": ({}, "the defaults (`--preset reference`)"),
     "bonus": ({"early_success_bonus": 10.0},
@@ -71,7 +74,7 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                              "the same with the rollout normalisation of its inputs (`--obs-norm rollout`: each input "
                              "divided by half its observed range, a few decimetres for an offset, so weights in the "
                              "box give gains above 1)"),
-    "linear_relative_random": ({**RANDOM, "hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"},
+    "linear_relative_random": (LINEAR_RELATIVE_RANDOM,
                                "the same on randomized goals, a new goal per generation, survivors re-evaluated (30 "
                                "generations: equal env steps): a linear policy learns in few generations, so goals "
                                "that change may teach it to act on the offsets"),
@@ -84,6 +87,13 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                    "the held-out evaluation never uses (Metaworld's protocol), the most successful deployed; its env "
                    "steps counted (the elite chosen by re-evaluating the best on extra episodes: Such et al. 2017, "
                    "Deep Neuroevolution)"),
+    "linear_relative_random_validation": ({**LINEAR_RELATIVE_RANDOM, "validation_candidates": 5,
+                                           "validation_episodes": 10},
+                                          "`linear_relative_random` with the validation of `validation` on 10 "
+                                          "episodes per candidate: goals that change in training and a deployed "
+                                          "policy chosen on goals it never trained on"),
+    "linear_relative_random_bonus": ({**LINEAR_RELATIVE_RANDOM, "early_success_bonus": 10.0},
+                                     "`linear_relative_random` with the bonus (`--early-success-bonus 10`)"),
     "clearing": ({"clearing_radius": 0.02},
                  "clearing (Pétrowski 1996, a niching method): a candidate within 0.02 root-mean-square gene "
                  "distance of a better one its task keeps survives only where a place would stay empty "
