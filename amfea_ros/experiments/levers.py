@@ -94,6 +94,14 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                                           "policy chosen on goals it never trained on"),
     "linear_relative_random_bonus": ({**LINEAR_RELATIVE_RANDOM, "early_success_bonus": 10.0},
                                      "`linear_relative_random` with the bonus (`--early-success-bonus 10`)"),
+    "linear_relative_centre": ({"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout",
+                                "init_weight_scale": 0.1},
+                               "`linear_relative_norm` with its initial weights in ± 0.1 (genes near the box centre) "
+                               "instead of over the whole box: policies that start near zero, as random search on "
+                               "linear policies starts at zero (Mania et al. 2018), so that a gain on an input that "
+                               "does not matter is not there to be unlearned"),
+    "linear_relative_random_centre": ({**LINEAR_RELATIVE_RANDOM, "init_weight_scale": 0.1},
+                                      "`linear_relative_random` with its initial weights in ± 0.1"),
     "clearing": ({"clearing_radius": 0.02},
                  "clearing (Pétrowski 1996, a niching method): a candidate within 0.02 root-mean-square gene "
                  "distance of a better one its task keeps survives only where a place would stay empty "
