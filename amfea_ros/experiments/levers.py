@@ -94,13 +94,9 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                                           "policy chosen on goals it never trained on"),
     "linear_relative_random_bonus": ({**LINEAR_RELATIVE_RANDOM, "early_success_bonus": 10.0},
                                      "`linear_relative_random` with the bonus (`--early-success-bonus 10`)"),
-    "linear_relative_random_improved": ({**LINEAR_RELATIVE_RANDOM, "variant": "improved"},
-                                        "`linear_relative_random` with the improved variant (`--variant improved`: "
-                                        "success-first selection, clone removal, every child mutated)"),
-    "linear_relative_random_s100": ({**LINEAR_RELATIVE_RANDOM, "steps": 100, "generations": 45},
-                                    "`linear_relative_random` with training episodes of S 100 steps instead of 150 and "
-                                    "45 generations instead of 30 (equal env steps): more generations for policies "
-                                    "that act quickly (held-out episodes stay Metaworld's 500 steps)"),
+    "linear_relative_random_bonus_validation": ({**LINEAR_RELATIVE_RANDOM, "early_success_bonus": 10.0,
+                                                 "validation_candidates": 5, "validation_episodes": 10},
+                                                "`linear_relative_random` with both: the bonus and the validation"),
     "linear_relative_centre": ({"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout",
                                 "init_weight_scale": 0.1},
                                "`linear_relative_norm` with its initial weights in ± 0.1 (genes near the box centre) "
