@@ -121,3 +121,10 @@ LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}
 
 LEVER_LABELS = {name: label for name, (_, label) in _LEVERS.items()}
 """What each group of the levers table changes against the defaults, in words."""
+
+LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
+               "linear_relative_random_centre": "linear_relative_random",
+               "linear_relative_random_validation": "linear_relative_random",
+               "linear_relative_random_bonus": "linear_relative_random",
+               "linear_relative_random_bonus_validation": "linear_relative_random"}
+"""Levers that extend another lever, by that lever: the table also compares them with it."""

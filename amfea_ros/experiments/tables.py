@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stats
-from .levers import LEVER_LABELS
+from .levers import LEVER_BASES, LEVER_LABELS
 from .paper import (
     AUTHORS_RESULTS_MT10R,
     PAPER_AVERAGES_A1,
@@ -58,7 +58,10 @@ def _config_of(payload: dict, group: str) -> dict:
 
 
 def _seed_list(runs: dict, group: str) -> str:
-    seeds = stats.seeds_of(runs, group)
+    return _seed_range(stats.seeds_of(runs, group))
+
+
+def _seed_range(seeds: list[int]) -> str:
     if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[-1] + 1)):
         return f"{seeds[0]}–{seeds[-1]}"
     return ", ".join(map(str, seeds))
@@ -222,8 +225,24 @@ def levers(payload: dict, budget: str, load) -> str | None:
         out += [_difference(r, stats.on_seeds_of(runs, "default", r["group"]),
                             f"{r['group']} (seeds {_seed_list(runs, r['group'])})")
                 for r in rows if r["group"] != "default"]
+    out += _against_bases(payload["runs"], {r["group"] for r in rows})
     out += _validation_pairs(payload["runs"])
     return "\n".join(out) + "\n"
+
+
+def _against_bases(runs: dict, groups: set[str]) -> list[str]:
+    """Each lever that extends another against that one, on the seeds both ran."""
+    pairs = [(name, base) for name, base in LEVER_BASES.items() if name in groups and base in groups]
+    if not pairs:
+        return []
+    out = ["\nHeld-out success of the levers that extend another against that one, on the seeds both ran (the same "
+           "rule):\n"]
+    for name, base in pairs:
+        common = sorted(set(stats.seeds_of(runs, name)) & set(stats.seeds_of(runs, base)))
+        r = {**stats.on_seeds_of(runs, name, base), "group": name}
+        out.append(_difference(r, stats.on_seeds_of(runs, base, name),
+                               f"{name} against {base} (seeds {_seed_range(common)})"))
+    return out
 
 
 def _validation_pairs(runs: dict) -> list[str]:
