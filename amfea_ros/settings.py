@@ -351,13 +351,18 @@ Table I's networks, and the options beyond the paper off."""
 _REFERENCE = {**_AUTHORS_NETWORK, **_PINNED_OFF, "variant": "adaptive", "early_success_bonus": 0.0,
               "early_success_bonus_form": "per_step", "reevaluate_survivors": True}
 
+_LINEAR_RELATIVE = {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
+"""A linear policy on the relative input frame, its inputs normalised by the rollouts' ranges."""
+
 PRESETS: dict[str, dict[str, Any]] = {
     "demo": {},
     "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
     "reference": dict(_REFERENCE),
     "authors": {**_REFERENCE, "early_success_bonus": 0.75, "early_success_bonus_form": "authors",
                 "reevaluate_survivors": False},
-    "efficient": {**_REFERENCE, "hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"},
+    "efficient": {**_REFERENCE, **_LINEAR_RELATIVE},
+    "efficient_demo": {**_REFERENCE, **_LINEAR_RELATIVE, "goals": "random", "episodes": 1, "generations": 30,
+                       "early_success_bonus": 10.0, "validation_candidates": 5, "validation_episodes": 10},
     "tanh": dict(_TANH_NETWORK),
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
@@ -369,7 +374,11 @@ target_reward per step left; with randomized goals, survivors keep their fitness
 differences it cannot reproduce); ``efficient`` is the best configuration measured at the laptop budget (MT-10-R,
 the ``generalization`` experiment's ``reference_linear_relative_s0``-``s2``): ``reference`` with a linear policy
 (``hidden_layers none``) on the relative input frame with inputs normalised by the rollouts' ranges, everything else
-as ``reference`` pins it; docs/results.md and docs/algorithm.md say lever by lever what each gave; ``tanh`` is the tanh
+as ``reference`` pins it; ``efficient_demo`` is the best configuration measured at the demo budget (the ``levers``
+experiment's ``linear_relative_random_bonus_validation``, five seeds): ``efficient``'s policy on randomized goals (a
+new goal per generation, survivors re-evaluated, 30 generations: the env steps of the demo's 60 on fixed goals), with
+the flat early-success bonus (10) and the deployed policy of each task chosen among its 5 best on 10 episodes of other
+goals (validation); docs/results.md and docs/algorithm.md say lever by lever what each gave; ``tanh`` is the tanh
 network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
 measured against ``reference`` (docs/results.md)."""
 

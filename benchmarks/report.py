@@ -40,6 +40,7 @@ class Target:
 TARGETS = {
     "env_step": Target(3, ">=", "×"),  # fast over stock, MT10 mean
     "system_throughput": Target(0.95, ">="),  # ROS over bare, eval phase
+    "demo_wall": Target(300, "<=", " s"),  # the demo, bringup start to exit, 2 cores
     "evolver_overhead": Target(1, "<=", " %"),  # train/eval at the default budget
     "policy_latency": Target(2, "<=", " ms"),  # observation -> action over topics, p99
     "mac_cost": Target(1, "<", " %"),  # MAC CPU over episode CPU
@@ -204,6 +205,7 @@ def summary(load) -> str:
     flat = delivery[-1]["received_mb"] / delivery[0]["received_mb"]
     topic = load("policy_latency")["rows"][0]
     g = load("growth")["rows"]
+    demo = load("demo_wall")
     unit = g[-1]["eval_us_per_unit"] / g[0]["eval_us_per_unit"]
     step, system, evolver, latency = (TARGETS[n] for n in ("env_step", "system_throughput", "evolver_overhead",
                                                            "policy_latency"))
@@ -225,6 +227,9 @@ def summary(load) -> str:
         ("f) cost MT10 → MT50", "≈ linear in K·P·S",
          f"{g[-1]['eval_s'] / g[0]['eval_s']:.2f}× for {g[-1]['population'] / g[0]['population']:.0f}× the work "
          f"({unit:.2f} per unit)", "linear" if abs(unit - 1) < 0.2 else "not linear"),
+        ("g) the demo, bringup start to exit (2 cores)", TARGETS["demo_wall"].text,
+         ", ".join(f"{side} {m['wall_s']:.0f} s" for side, m in demo["median"].items()),
+         "; ".join(f"{side} {_verdict(TARGETS['demo_wall'].met(m['wall_s']))}" for side, m in demo["median"].items())),
     ]
     return _table(["", "target", "measured", ""], rows)
 
@@ -247,10 +252,22 @@ def mac_cost(d: dict) -> str:
         _machine(d)])
 
 
+def demo_wall(d: dict) -> str:
+    target = TARGETS["demo_wall"]
+    rows = [(side, " ".join(d["flags"][side]) or "(none)", f"{m['wall_s']:.0f}", f"{100 * m['held_out_success']:.1f} %",
+             f"{m['env_steps_total']:,.0f}", f"{m['held_out_env_steps_total']:,.0f}",
+             _verdict(target.met(m["wall_s"])))
+            for side, m in d["median"].items()]
+    return "\n".join([
+        _table(["bringup", "flags", "wall s (median)", "held-out success", "env steps (training, validation)",
+                "env steps (held-out)", f"wall {target.text}"], rows),
+        _machine(d, f"; seed {d['seed']}, {d['repeats']} repeat(s), sides alternating")])
+
+
 RENDER = {"mac_cost": mac_cost, "genotype_delivery": genotype_delivery, "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
-          "idle_cpu": idle_cpu}
+          "idle_cpu": idle_cpu, "demo_wall": demo_wall}
 
 
 def load(name: str) -> dict:

@@ -259,3 +259,24 @@ def test_presets_pin_what_they_say():
     assert {k: PRESETS["efficient"][k] for k in ("hidden_layers", "input_frame", "obs_norm")} == \
         {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
     assert set(PRESETS["authors"]) == set(PRESETS["efficient"]) == set(PRESETS["reference"])
+
+
+def test_the_demo_preset_runs_what_the_levers_experiment_measured():
+    """``--preset efficient_demo`` with no other flag (bringup's demo budget) is, setting for setting, the levers
+    experiment's ``linear_relative_random_bonus_validation`` runs at the demo budget, seed aside: its five seeds are
+    the preset's measurement."""
+    from amfea_ros.experiments import BUDGETS, EXPERIMENTS
+    from amfea_ros.experiments.runs import settings_of
+    from amfea_ros.settings import RUN_SECTIONS, SPECS
+
+    settings, _ = load_script("bringup").parse_args(["--preset", "efficient_demo"])
+    preset = {k: v for k, v in settings.flat().items() if SPECS[k].section in RUN_SECTIONS and SPECS[k].results}
+    runs = {r.name: r for r in EXPERIMENTS["levers"].runs}
+    for seed in range(5):
+        measured = Settings.from_flat({k: v for k, v in settings_of(
+            runs[f"linear_relative_random_bonus_validation_s{seed}"], BUDGETS["demo"], Path("unused"), 2).items()
+            if k in SPECS and SPECS[k].section in RUN_SECTIONS}).flat()
+        differ = {k: (v, measured[k]) for k, v in preset.items() if k != "seed" and measured[k] != v}
+        assert not differ, differ
+        assert measured["seed"] == seed
+    assert preset["generations"] == 30 and preset["goals"] == "random" and preset["hidden_layers"] == "none"
