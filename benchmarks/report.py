@@ -254,6 +254,7 @@ def mac_cost(d: dict) -> str:
 
 def demo_wall(d: dict) -> str:
     target = TARGETS["demo_wall"]
+    ratio = d["median"]["efficient_demo"]["wall_s"] / d["median"]["defaults"]["wall_s"]
     rows = [(side, " ".join(d["flags"][side]) or "(none)", f"{m['wall_s']:.0f}", f"{100 * m['held_out_success']:.1f} %",
              f"{m['env_steps_total']:,.0f}", f"{m['held_out_env_steps_total']:,.0f}",
              _verdict(target.met(m["wall_s"])))
@@ -261,6 +262,7 @@ def demo_wall(d: dict) -> str:
     return "\n".join([
         _table(["bringup", "flags", "wall s (median)", "held-out success", "env steps (training, validation)",
                 "env steps (held-out)", f"wall {target.text}"], rows),
+        f"\n`efficient_demo` / defaults, wall-clock time: **{ratio:.2f}×**.",
         _machine(d, f"; seed {d['seed']}, {d['repeats']} repeat(s), sides alternating")])
 
 
