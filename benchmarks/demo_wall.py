@@ -4,7 +4,7 @@ Each side is the whole of what a user waits for, ``launch_scripts/bringup.py`` f
 starting, the generations, the validation where the preset has one, the final held-out evaluation by Metaworld's
 protocol (50 episodes per task) and the figures. Sides alternate within every repeat, so both see the same machine
 load; each cell is the median over repeats. Held-out success and env steps come from each run's ``summary.json``.
-The demo's budget is 5 minutes of wall-clock time on 2 cores (issue targets; docs/results.md).
+The demo's budget is 5 minutes of wall-clock time on 2 cores (docs/performance.md, g).
 
     python -m benchmarks.demo_wall --json docs/results/bench_demo_wall.json          # 1 repeat, seed 0
 """
@@ -45,10 +45,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--domain-id", type=int, default=89)
     p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     a = p.parse_args(argv)
+    if a.repeats < 1:
+        p.error("--repeats must be at least 1")
     runs: dict[str, list[dict]] = {side: [] for side in SIDES}
     with tempfile.TemporaryDirectory(prefix="amfea_demo_") as tmp:
         for rep in range(a.repeats):
-            for side, flags in SIDES.items():
+            order = list(SIDES.items())
+            for side, flags in order if rep % 2 == 0 else order[::-1]:  # alternating: each side goes first as often
                 runs[side].append(timed_run(flags, Path(tmp) / f"{side}{rep}", a.domain_id, a.seed))
                 r = runs[side][-1]
                 print(f"repeat {rep} {side}: {r['wall_s']:.0f} s, held-out success {r['held_out_success']:.3f}",

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Start the amfea_ros suite as separate processes: evolver, N evaluators, policy server, optional simulated arm.
 
-    python launch_scripts/bringup.py                      # short MT10 demo (~5 minutes on 2 cores)
+    python launch_scripts/bringup.py                      # short MT10 demo (minutes on 2 cores)
     python launch_scripts/bringup.py --tasks MT10 --pop-per-task 60 --generations 200 --evaluators 8
     python launch_scripts/bringup.py --arm reach-v3       # also drive a simulated arm with the best reach policy
 

@@ -143,8 +143,8 @@ def _init_runs(seeds=range(4)) -> tuple[Run, ...]:
 
 def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:
     """Each lever against the defaults on the same seeds, seed-major so that an interrupted experiment has every
-    lever at the seeds it reached; then the kept lever and the defaults on two more seeds (the five-seed
-    confirmation)."""
+    lever at the seeds it reached; then the defaults, the bonus and the demo budget's best configuration on two more
+    seeds (the five-seed confirmation)."""
     runs = [run(f"{name}_s{s}", tasks="MT10", seed=s, preset="reference", **kw, **FINAL)
             for s in seeds for name, kw in LEVERS.items()]
     runs += [run(f"{name}_s{s}", tasks="MT10", seed=s, preset="reference", **LEVERS[name], **FINAL)

@@ -128,3 +128,6 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "linear_relative_random_bonus": "linear_relative_random",
                "linear_relative_random_bonus_validation": "linear_relative_random"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
+if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
+    raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
+                       f"{sorted(set(LEVER_BASES) | set(LEVER_BASES.values()) - set(_LEVERS))}")

@@ -212,7 +212,7 @@ def levers(payload: dict, budget: str, load) -> str | None:
     if not payload.get("table"):
         return None
     rows = [r for r in payload["table"] if "held_out_mean" in r]
-    out = [f"### Sample-efficiency levers at the default demo budget (MT10, fixed goals; {budget})\n",
+    out = [f"### Sample-efficiency levers at the default demo budget (MT10; {budget})\n",
            "| lever | what it changes | seeds | held-out success mean ± std | min–max | training success mean ± std | "
            "env steps per run |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -239,6 +239,8 @@ def _against_bases(runs: dict, groups: set[str]) -> list[str]:
            "rule):\n"]
     for name, base in pairs:
         common = sorted(set(stats.seeds_of(runs, name)) & set(stats.seeds_of(runs, base)))
+        if not common:
+            continue
         r = {**stats.on_seeds_of(runs, name, base), "group": name}
         out.append(_difference(r, stats.on_seeds_of(runs, base, name),
                                f"{name} against {base} (seeds {_seed_range(common)})"))
