@@ -351,7 +351,7 @@ Table I's networks, and the options beyond the paper off."""
 _REFERENCE = {**_AUTHORS_NETWORK, **_PINNED_OFF, "variant": "adaptive", "early_success_bonus": 0.0,
               "early_success_bonus_form": "per_step", "reevaluate_survivors": True}
 
-_LINEAR_RELATIVE = {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
+LINEAR_RELATIVE = {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
 """A linear policy on the relative input frame, its inputs normalised by the rollouts' ranges."""
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -360,8 +360,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "reference": dict(_REFERENCE),
     "authors": {**_REFERENCE, "early_success_bonus": 0.75, "early_success_bonus_form": "authors",
                 "reevaluate_survivors": False},
-    "efficient": {**_REFERENCE, **_LINEAR_RELATIVE},
-    "efficient_demo": {**_REFERENCE, **_LINEAR_RELATIVE, "goals": "random", "episodes": 1, "generations": 30,
+    "efficient": {**_REFERENCE, **LINEAR_RELATIVE},
+    "efficient_demo": {**_REFERENCE, **LINEAR_RELATIVE, "goals": "random", "episodes": 1, "generations": 30,
                        "early_success_bonus": 10.0, "validation_candidates": 5, "validation_episodes": 10},
     "tanh": dict(_TANH_NETWORK),
 }

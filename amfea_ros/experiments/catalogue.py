@@ -15,7 +15,7 @@ from types import MappingProxyType
 from typing import Any
 
 from ..core.config import VARIANTS
-from ..settings import PRESETS, RUN_SECTIONS, SPECS, Settings
+from ..settings import LINEAR_RELATIVE, PRESETS, RUN_SECTIONS, SPECS, Settings
 from . import analyses, tables
 from .levers import LEVERS, RANDOM, TANH_IMPROVED
 
@@ -175,8 +175,8 @@ def _generalization_runs() -> tuple[Run, ...]:
     runs += [run(f"efficient_tanh_s{s}", **random, seed=s, preset="reference", **TANH_IMPROVED) for s in range(3)]
     # the linear policy on the relative input frame with normalised inputs (the demo budget's levers linear_relative_*),
     # the faithful algorithm otherwise: what `--preset efficient` became on these three seeds
-    runs += [run(f"reference_linear_relative_s{s}", **random, seed=s, preset="reference", hidden_layers="none",
-                 input_frame="relative", obs_norm="rollout") for s in range(3)]
+    runs += [run(f"reference_linear_relative_s{s}", **random, seed=s, preset="reference", **LINEAR_RELATIVE)
+             for s in range(3)]
     return tuple(runs)
 
 

@@ -7,6 +7,7 @@ from typing import Any
 
 from ..core import MT10, UnifiedSpace, architecture
 from ..core.tasks import parse_hidden
+from ..settings import LINEAR_RELATIVE
 
 RANDOM = {"goals": "random", "episodes": 1, "generations_divisor": 2}
 """Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
@@ -30,7 +31,7 @@ TANH_IMPROVED = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "
 """The tanh network and search with the improved variant, over ``--preset reference``: what ``--preset efficient`` was
 before the linear policy on the relative frame replaced it."""
 
-LINEAR_RELATIVE_RANDOM = {**RANDOM, "hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
+LINEAR_RELATIVE_RANDOM = {**RANDOM, **LINEAR_RELATIVE}
 """A linear policy on the relative input frame, its inputs normalised, trained on randomized goals."""
 
 _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
@@ -70,7 +71,7 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
     "linear_relative": ({"hidden_layers": "none", "input_frame": "relative"},
                         f"a linear policy ({_genes('none'):,} genes; `--hidden-layers none`, linear policies as in "
                         "Mania et al. 2018) on the relative input frame"),
-    "linear_relative_norm": ({"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"},
+    "linear_relative_norm": (LINEAR_RELATIVE,
                              "the same with the rollout normalisation of its inputs (`--obs-norm rollout`: each input "
                              "divided by half its observed range, a few decimetres for an offset, so weights in the "
                              "box give gains above 1)"),
@@ -79,7 +80,7 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                                "generations: equal env steps): a linear policy learns in few generations, so goals "
                                "that change may teach it to act on the offsets"),
     "linear_relative_per_episode": ({"goals": "per_episode", "episodes": 1, "reevaluate_survivors": False,
-                                     "hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"},
+                                     **LINEAR_RELATIVE},
                                     "the same with a fresh goal for every episode of every individual, survivors "
                                     "keeping their fitness (the authors' goal draw; E 1, 60 generations)"),
     "validation": ({"validation_candidates": 5, "validation_episodes": 20},
@@ -97,8 +98,7 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
     "linear_relative_random_bonus_validation": ({**LINEAR_RELATIVE_RANDOM, "early_success_bonus": 10.0,
                                                  "validation_candidates": 5, "validation_episodes": 10},
                                                 "`linear_relative_random` with both: the bonus and the validation"),
-    "linear_relative_centre": ({"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout",
-                                "init_weight_scale": 0.1},
+    "linear_relative_centre": ({**LINEAR_RELATIVE, "init_weight_scale": 0.1},
                                "`linear_relative_norm` with its initial weights in ± 0.1 (genes near the box centre) "
                                "instead of over the whole box: policies that start near zero, as random search on "
                                "linear policies starts at zero (Mania et al. 2018), so that a gain on an input that "
