@@ -29,13 +29,12 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..settings import NODE_SETTINGS, SPECS, Settings
 from ..transport.names import DEFAULT_DISCOVERY, DEFAULT_DOMAIN_ID
+from ..transport.profiles import DEFAULT_PROFILE
 
 
 def isolation_defaults(env=os.environ) -> tuple[str, str]:
     """Fill in the suite's domain and discovery range (and its Fast DDS profile) where the environment leaves them
     unset; returns domain and range."""
-    from ..orchestration.processes import DEFAULT_PROFILE
-
     env.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY)
     env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(DEFAULT_PROFILE))

@@ -11,10 +11,8 @@ import subprocess
 import time
 from pathlib import Path
 
-SHM_PROFILE = Path(__file__).resolve().parent / "transport" / "fastdds_shm.xml"
-DEFAULT_PROFILE = Path(__file__).resolve().parent / "transport" / "fastdds_default.xml"
-"""Fast DDS's built-in transports with a 100 ms writer heartbeat (see the file); used unless the environment
-names another profile."""
+from ..transport.profiles import DEFAULT_PROFILE, SHM_PROFILE
+
 STOP_GRACE_S = 5.0
 
 

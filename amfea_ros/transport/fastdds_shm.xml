@@ -2,7 +2,7 @@
 <!-- Optional Fast DDS profile: a large shared-memory transport for genotype batches between processes of one host
      (UDPv4 kept for other hosts). Each participant maps a 100 MB segment in /dev/shm. Reliable writers announce
      every 100 ms, as in fastdds_default.xml.
-     Use: FASTRTPS_DEFAULT_PROFILES_FILE=<this file>, or bringup.py --shm. -->
+     Use: FASTRTPS_DEFAULT_PROFILES_FILE=(this file), or the shm flag of bringup.py. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
