@@ -4,6 +4,7 @@
 #   make demo ARGS="--tasks MT50"      # any bringup flags
 #   make test                          # set up .venv (once), then the test suite (what .ci/run runs)
 #   make test PYTEST_ARGS="-k rmp -x"   # pytest's flags
+#   make test-fast                     # the unit tier only (no ROS graph, no Metaworld scene): for every edit
 #   make serve RUN=runs/<run>          # serve a finished run's policies (bringup --serve)
 #
 # Every set-up step leaves a stamp in $(VENV)/.stamps and runs again only when what it depends on changed, so a
@@ -24,7 +25,7 @@ PY := $(VENV)/bin/python
 STAMPS := $(VENV)/.stamps
 INTERFACE_SOURCES := $(shell find msg_schemas -type f 2>/dev/null)
 
-.PHONY: demo test serve setup prerequisites clean-venv
+.PHONY: demo test test-fast serve setup prerequisites clean-venv
 .DEFAULT_GOAL := demo
 
 # One line naming what to install, before a set-up step runs (nothing is checked when every step is done).
@@ -73,6 +74,10 @@ demo: setup
 # The venv's bin first on PATH, as an activated venv has it: the ros2 CLI tests find `ros2` there.
 test: setup $(STAMPS)/ros2-tools
 	PATH="$(abspath $(VENV))/bin:$$PATH" VIRTUAL_ENV="$(abspath $(VENV))" $(PY) -m pytest -q $(PYTEST_ARGS)
+
+# The unit tier (tests/tiers.py): tests that use neither ROS nor Metaworld, guarded so that one that does fails.
+test-fast: setup
+	AMFEA_UNIT_ONLY=1 $(PY) -m pytest -q -m unit $(PYTEST_ARGS)
 
 serve: setup
 	@[ -n "$(RUN)" ] || { echo "make serve: name the run, e.g. make serve RUN=runs/latest" >&2; exit 2; }

@@ -17,7 +17,6 @@ from amfea_ros.orchestration import auth
 from amfea_ros.orchestration.rundir import READY
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
-pytestmark = pytest.mark.slow
 SETTINGS = dict(tasks="reach-v3,window-close-v3", pop_per_task=4, generations=20, steps=60, seed=3,
                 held_out_episodes=0)
 

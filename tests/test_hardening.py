@@ -14,8 +14,6 @@ from ros_helpers import ROOT, Procs, log_generations, read_json, require_ros, ro
 from amfea_ros.core import AMFEA
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
-pytestmark = pytest.mark.slow
-
 SETTINGS = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=20, steps=150, seed=5, held_out_episodes=0)
 """One small run shared by the tests below; its no-ROS reference is computed once."""
 

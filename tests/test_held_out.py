@@ -14,7 +14,6 @@ from amfea_ros.envs.held_out import HeldOutJob, PolicyAgent, evaluate_policy, he
 RUN = Path(__file__).resolve().parents[1] / "docs" / "results" / "levers_demo" / "default_s0"
 """A committed run (the default demo, seed 0)."""
 
-pytestmark = pytest.mark.slow
 
 
 def test_protocol_picks_the_suite_env_for_suites_and_custom_otherwise():

@@ -16,8 +16,6 @@ from amfea_ros.orchestration.processes import Children, ros_environment
 from amfea_ros.orchestration.rundir import READY
 from amfea_ros.runlog import read_records
 
-pytestmark = pytest.mark.slow
-
 
 def ip(*args: str) -> None:
     subprocess.run(["ip", *args], check=True, capture_output=True, timeout=30)

@@ -131,7 +131,6 @@ def reach_config(tmp_path, generations, **kw):
                                    **kw))
 
 
-@pytest.mark.slow
 def test_reach_is_solved_within_budget(tmp_path):
     summary = run(reach_config(tmp_path, 20))
     records = read_records(tmp_path / "run_log.jsonl")
@@ -148,7 +147,6 @@ def strip_timing(records):
     return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in records]
 
 
-@pytest.mark.slow
 def test_same_seed_same_log_and_resume_equals_uninterrupted(tmp_path):
     def cfg(out, generations, resume=False):
         return Settings.from_flat(dict(

@@ -20,8 +20,6 @@ from amfea_ros.orchestration.locks import LOCK_DIR_ENV
 from amfea_ros.orchestration.rundir import READY
 from amfea_ros.runlog import read_records
 
-pytestmark = pytest.mark.slow
-
 TINY = ["--tasks", "reach-v3,window-close-v3", "--pop-per-task", "4", "--steps", "30", "--held-out-episodes", "1",
         "--held-out-every", "0", "--evaluators", "1"]
 

@@ -5,10 +5,10 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+from ros_helpers import Procs, require_ros, wait_for
 
 from amfea_ros.orchestration.processes import ros_environment
 from amfea_ros.transport.profiles import DEFAULT_PROFILE, PROFILES, SHM_PROFILE
-from ros_helpers import Procs, require_ros, wait_for
 
 NS = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 PARTICIPANT = """

@@ -9,8 +9,6 @@ from ros_helpers import Procs, log_generations, read_json, require_ros, ros_env,
 from amfea_ros.envs import EvalSettings, HeldOutJob, TaskEvaluator
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
-pytestmark = pytest.mark.slow
-
 
 @pytest.fixture(autouse=True)
 def _ros():

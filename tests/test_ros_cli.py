@@ -16,8 +16,6 @@ import time
 import pytest
 from ros_helpers import ROOT, Procs, log_generations, read_json, require_ros, ros_env, wait_for
 
-pytestmark = pytest.mark.slow
-
 TASKS = "reach-v3,push-v3"
 
 

@@ -21,7 +21,6 @@ from amfea_ros.orchestration.policyfile import POLICY_FORMAT, load_policies
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.slow
 
 TINY = ["--tasks", "reach-v3,window-close-v3", "--pop-per-task", "4", "--steps", "30", "--held-out-episodes", "1",
         "--held-out-every", "0", "--workers", "1"]

@@ -38,7 +38,6 @@ def test_engine_reproduces_recorded_state(name):
     assert rec.engine_run(name) == expected(f"engine_{name}")
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("variant", rec.VARIANTS)
 @pytest.mark.parametrize("case", sorted(rec.CASES))
 def test_runner_reproduces_recorded_log(tmp_path, case, variant):

@@ -20,7 +20,6 @@ from ros_helpers import PY, ROOT, Procs, read_json, require_ros, ros_env, wait_f
 from amfea_ros.orchestration.policyfile import PolicyFileError, load_policies, load_policy
 from amfea_ros.orchestration.rundir import READY
 
-pytestmark = pytest.mark.slow
 TASKS = "reach-v3,window-close-v3"
 
 
