@@ -348,7 +348,7 @@ _PINNED_OFF = {"mutation_prob": 0.0, "obs_norm": "none", "input_frame": "world",
 """What ``reference`` pins, and with it ``authors`` and ``efficient`` (which turns three of them on): 1/D mutation,
 Table I's networks, and the options beyond the paper off."""
 
-_REFERENCE = {**_AUTHORS_NETWORK, **_PINNED_OFF, "variant": "adaptive", "early_success_bonus": 0.0,
+_REFERENCE = {**_AUTHORS_NETWORK, **_PINNED_OFF, "search": "ga", "variant": "adaptive", "early_success_bonus": 0.0,
               "early_success_bonus_form": "per_step", "reevaluate_survivors": True}
 
 LINEAR_RELATIVE = {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}

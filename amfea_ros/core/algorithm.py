@@ -76,14 +76,20 @@ class AMFEA:
         self.valid = valid_layers(space.depths, space.shared_layers)
         self._spare_genes: np.ndarray | None = None  # a dead offspring gene block, reused for the next one
         if state is None:
-            rng = np.random.Generator(np.random.PCG64(self.seed))
-            state = EngineState(rng, initial_rmp(space.depths, space.shared_layers,
-                                                 self.variant.initial_rmp(self.config)))
-            # Algorithm 1 lines 4-5: P = sum P_k candidates, P_k of every skill factor.
-            skill = np.repeat(np.arange(k), self.config.pop_per_task)
-            state.batch = Offspring.new(self._initial_genes(rng, skill.size), skill, 0, layers=space.shared_layers)
-            state.next_id = skill.size
+            state = self._initial_state(np.random.Generator(np.random.PCG64(self.seed)))
         self.state = state
+
+    def _initial_rmp(self) -> np.ndarray:
+        """Line 6."""
+        return initial_rmp(self.space.depths, self.space.shared_layers, self.variant.initial_rmp(self.config))
+
+    def _initial_state(self, rng: np.random.Generator) -> EngineState:
+        """Algorithm 1 lines 4-6: the RMP tensor, and P = sum P_k candidates, P_k of every skill factor."""
+        state = EngineState(rng, self._initial_rmp())
+        skill = np.repeat(np.arange(self.num_tasks), self.config.pop_per_task)
+        state.batch = Offspring.new(self._initial_genes(rng, skill.size), skill, 0, layers=self.space.shared_layers)
+        state.next_id = skill.size
+        return state
 
     def _initial_genes(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """Genes uniform in the box, or around its centre so that weights start in +-init_weight_scale."""
@@ -278,8 +284,23 @@ class AMFEA:
         space = UnifiedSpace(s["architectures"], shared_layers=s["shared_layers"],
                              gene_bounds=tuple(s["gene_bounds"]), weight_bounds=tuple(s["weight_bounds"]),
                              input_normalisers=s.get("input_normalisers"), input_frames=s.get("input_frames"))
-        return cls(space, AMFEAConfig.from_dict(meta["config"]), seed=meta["seed"], task_names=meta["task_names"],
-                   reevaluate=meta["reevaluate"], state=state)
+        config = AMFEAConfig.from_dict(meta["config"])
+        return engine_class(config)(space, config, seed=meta["seed"], task_names=meta["task_names"],
+                                    reevaluate=meta["reevaluate"], state=state)
+
+
+def engine_class(config: AMFEAConfig) -> type[AMFEA]:
+    """The engine of ``config.search``: the paper's genetic search, or an evolution strategy per task (.es)."""
+    if config.search == "ga":
+        return AMFEA
+    from .es import ESEngine
+
+    return ESEngine
+
+
+def make_engine(space: UnifiedSpace, config: AMFEAConfig, **kwargs) -> AMFEA:
+    """A fresh engine of ``config.search`` (keyword arguments as :class:`AMFEA`'s)."""
+    return engine_class(config)(space, config, **kwargs)
 
 
 def _check_results(ids: np.ndarray, fit: np.ndarray, suc: np.ndarray, stp: np.ndarray) -> None:

@@ -35,6 +35,11 @@ def check_fields(obj) -> None:
             raise ValueError(f"{f.name} must be <= {m['high']}, got {value!r}")
 
 
+SEARCHES = ("ga", "ars")
+"""How offspring are made: ``ga``, the paper's SBX and polynomial mutation; ``ars``, an evolution strategy per task
+inside the multifactorial frame (:mod:`.es`, beyond the paper)."""
+ES_SHAPINGS = ("ars", "centred_rank")
+
 VARIANTS = ("adaptive", "no_transfer", "full_transfer", "mfea", "improved")
 """The variants of :mod:`.variants` (docs/algorithm.md): A-MFEA-RL and the RQ4 baselines."""
 
@@ -78,6 +83,28 @@ class AMFEAConfig:
                                      "paper: a candidate within this root-mean-square gene distance (over its task's "
                                      "genes) of a better one its task keeps survives only where a place would "
                                      "stay empty", low=0.0)
+
+    search: str = setting("ga", "ga: the paper's genetic search (SBX between parents, polynomial mutation) | ars: an "
+                          "evolution strategy per task beyond the paper (antithetic samples around a mean per task, "
+                          "transfer as the RMP-gated layer-wise exchange with other tasks' elites; pop_per_task is "
+                          "then the archive each task deploys from: docs/algorithm.md)", choices=SEARCHES)
+    es_directions: int = setting(8, "ars: antithetic pairs per task and generation (equal shares)", low=1)
+    es_top: int = setting(0, "ars: the best directions of a task its mean moves along (ARS V2-t's b); 0: all",
+                          low=0)
+    es_step: float = setting(0.02, "ars: step size of the mean, in parameter units", low=0.0)
+    es_noise: float = setting(0.03, "ars: standard deviation of the samples around the mean, in parameter units",
+                              low=1e-6)
+    es_shaping: str = setting("ars", "ars: the top directions' return differences over their standard deviation "
+                              "(Mania et al. 2018) | centred_rank: centred ranks of all samples (Salimans et al. "
+                              "2017)", choices=ES_SHAPINGS)
+    es_migrants: int = setting(2, "ars: transfer candidates per task and generation (an RMP-gated layer-wise "
+                               "copy of another task's elite into the task's mean)", low=0)
+    es_solved_success: float = setting(0.0, "ars: 0, equal shares; otherwise a task whose deployed policy "
+                                       "succeeded on this share of the fresh goals of the last es_solved_window "
+                                       "generations keeps es_solved_directions pairs, the rest going to the "
+                                       "unsolved tasks", low=0.0, high=1.0)
+    es_solved_directions: int = setting(2, "ars: pairs a solved task keeps", low=1)
+    es_solved_window: int = setting(5, "ars: generations a task's success is judged over", low=1)
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -108,6 +108,8 @@ class EngineState:
     """The individuals being evaluated (None between a completed generation and the next ask)."""
     deployed: dict[int, int] = field(default_factory=dict)
     """Task -> id of the member chosen by validation as its deployed policy (empty: the best by fitness)."""
+    search: dict[str, np.ndarray] = field(default_factory=dict)
+    """The search distribution's arrays, by name (an evolution strategy's means and bookkeeping; empty for the GA)."""
 
     def save(self, path: str | os.PathLike, meta: dict) -> Path:
         """Write the state and ``meta`` (what rebuilds the engine around it) atomically; returns ``path``."""
@@ -116,6 +118,7 @@ class EngineState:
         for prefix, group in (("pop_", self.population), ("batch_", self.batch)):
             for key, value in (group.arrays() if group is not None else {}).items():
                 arrays[prefix + key] = value
+        arrays.update({"search_" + key: value for key, value in self.search.items()})
         meta = {
             "format": CHECKPOINT_FORMAT, **meta,
             **{key: getattr(self, key) for key in ("generation", "next_id", "env_steps_total", "evaluations_total")},
@@ -143,7 +146,7 @@ class EngineState:
         rng = np.random.Generator(np.random.PCG64())
         rng.bit_generator.state = meta["rng_state"]
         with np.load(path.with_suffix(".npz")) as data:
-            groups = {"pop_": {}, "batch_": {}}
+            groups = {"pop_": {}, "batch_": {}, "search_": {}}
             for name in data.files:
                 if name == META_KEY:
                     continue
@@ -155,6 +158,7 @@ class EngineState:
                                                           "evaluations_total")})
         state.population = Population(**groups["pop_"]) if meta["has_population"] else None
         state.batch = Offspring(**groups["batch_"]) if meta["has_batch"] else None
+        state.search = groups["search_"]
         state.deployed = {int(task): int(individual) for task, individual in meta.get("deployed", {}).items()}
         return state, meta
 

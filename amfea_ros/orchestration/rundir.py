@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import AMFEA, UnifiedSpace, architecture
+from ..core import AMFEA, UnifiedSpace, architecture, make_engine
 from ..core.state import atomic_write
 from ..runlog import RunLog
 from ..settings import RANDOMIZED_GOALS, RUN_SECTIONS, SPECS, Settings
@@ -82,7 +82,7 @@ def new_engine(settings: Settings) -> AMFEA:
                          input_frames=None if frame is None else [frame] * len(tasks))
     ev = settings.evaluation
     reevaluate = ev.goals in RANDOMIZED_GOALS and ev.reevaluate_survivors
-    return AMFEA(space, settings.algorithm, seed=settings.run.seed, task_names=tasks, reevaluate=reevaluate)
+    return make_engine(space, settings.algorithm, seed=settings.run.seed, task_names=tasks, reevaluate=reevaluate)
 
 
 # -- where a run goes ------------------------------------------------------------------------------------------------
