@@ -87,20 +87,36 @@ def node_cmd(module: str, params: dict, namespace: str = "", *, params_file: boo
     return cmd
 
 
-def show_progress(log_path: Path, shown: int, started: float, generations: int) -> int:
-    records = read_records(log_path)
-    for r in records[shown:]:
-        rate = r["env_steps"] / max(r.get("eval_time", 0.0), 1e-9)
-        succ = "".join("#" if s > 0 else "." for s in r["best_success"])
-        elapsed = time.monotonic() - started
-        done = r["generation"] + 1
-        eta = elapsed / done * (generations + 1 - done) if done <= generations else 0.0
-        print(f"[{elapsed:7.1f}s] gen {r['generation']:4d}/{generations}  ETA {eta / 60:5.1f} min  "
-              f"{rate:7.0f} env steps/s  "
-              f"training success {sum(s > 0 for s in r['best_success'])}/{len(r['best_success'])} [{succ}] "
-              f"{sum(r['best_success']) / len(r['best_success']):.2f}"
-              + (f"  held-out success {r['held_out_success']:.2f}" if "held_out_success" in r else ""), flush=True)
-    return len(records)
+class Progress:
+    """bringup's progress lines from the run log, one per generation as it appears. The ETA is estimated from the
+    generations after the initial one (generation 0 also carries the start-up and the first held-out evaluation)."""
+
+    def __init__(self, log_path: Path, generations: int, started: float) -> None:
+        self.log_path, self.generations, self.shown, self.started = log_path, generations, 0, started
+        self.first_seen: float | None = None  # when generation 0's record was first read
+
+    def eta_s(self, generation: int, now: float) -> float | None:
+        if self.first_seen is None or generation < 1:
+            return None
+        return (now - self.first_seen) / generation * max(0, self.generations - generation)
+
+    def show(self) -> None:
+        records = read_records(self.log_path)
+        for r in records[self.shown:]:
+            now = time.monotonic()
+            if r["generation"] == 0 and self.first_seen is None:
+                self.first_seen = now
+            rate = r["env_steps"] / max(r.get("eval_time", 0.0), 1e-9)
+            succ = "".join("#" if s > 0 else "." for s in r["best_success"])
+            eta = self.eta_s(r["generation"], now)
+            solved = sum(s > 0 for s in r["best_success"])
+            print(f"[{now - self.started:7.1f}s] gen {r['generation']:4d}/{self.generations}  "
+                  + ("ETA   ...     " if eta is None else f"ETA {eta / 60:5.1f} min  ")
+                  + f"{rate:7.0f} env steps/s  training success {solved}/{len(r['best_success'])} [{succ}] "
+                  f"{sum(r['best_success']) / len(r['best_success']):.2f}"
+                  + (f"  held-out success {r['held_out_success']:.2f}" if "held_out_success" in r else ""),
+                  flush=True)
+        self.shown = len(records)
 
 
 def tail(text: str, lines: int = 15) -> str:
@@ -303,15 +319,15 @@ def main(argv=None) -> int:
         if new_folder:
             discard_new_folder(out)
         return 2
-    shown, reported = 0, set()
-    generations = settings.algorithm.generations
+    reported = set()
+    progress = Progress(out / "run_log.jsonl", settings.algorithm.generations, started)
     while problem is None and evolver.poll() is None and not interrupted:
         if not a.quiet:
-            shown = show_progress(out / "run_log.jsonl", shown, started, generations)
+            progress.show()
         problem = watch(suite, evaluators, reported)
         time.sleep(0.5)
     if not a.quiet and problem is None:
-        show_progress(out / "run_log.jsonl", shown, started, generations)
+        progress.show()
     stop_started = time.monotonic()
     codes = suite.stop()
     kept = where_it_stands(out)

@@ -17,7 +17,7 @@ from typing import Any
 from ..core.config import VARIANTS
 from ..settings import LINEAR_RELATIVE, PRESETS, RUN_SECTIONS, SPECS, Settings
 from . import analyses, tables
-from .levers import LEVERS, RANDOM, TANH_IMPROVED
+from .levers import ARS, ARS_GENERATIONS, LEVERS, RANDOM, TANH_IMPROVED
 
 
 @dataclass(frozen=True)
@@ -177,6 +177,13 @@ def _generalization_runs() -> tuple[Run, ...]:
     # the faithful algorithm otherwise: what `--preset efficient` became on these three seeds
     runs += [run(f"reference_linear_relative_s{s}", **random, seed=s, preset="reference", **LINEAR_RELATIVE)
              for s in range(3)]
+    # the evolution-strategy search (levers.ARS) with the budget that follows the unsolved tasks, with equal shares,
+    # and without transfer (RQ4 under the new search)
+    ars = {**random, **ARS, "generations": ARS_GENERATIONS["laptop"]}
+    runs += [run(f"ars_solved_s{s}", **ars, seed=s, preset="reference", es_solved_success=0.8) for s in range(3)]
+    runs += [run(f"ars_equal_s{s}", **ars, seed=s, preset="reference") for s in range(3)]
+    runs += [run(f"ars_solved_no_transfer_s{s}", **ars, seed=s, preset="reference", es_solved_success=0.8,
+                 variant="no_transfer") for s in range(3)]
     return tuple(runs)
 
 

@@ -15,7 +15,9 @@ from .runs import execute, markdown_tables, regenerate, report
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
-    sub.add_parser("list")
+    sub.add_parser("list", help="one line per experiment (its runs counted) and the budgets")
+    sub.add_parser("show", help="an experiment's question and the settings of each of its runs").add_argument(
+        "experiment", choices=sorted(EXPERIMENTS))
     t = sub.add_parser("tables", help="print the markdown tables of docs/results.md for one budget, or with --write "
                                       "regenerate every generated block of docs/results.md")
     t.add_argument("--budget", default="smoke", choices=sorted(BUDGETS))
@@ -32,9 +34,18 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.command == "list":
         for e in EXPERIMENTS.values():
-            print(f"{e.name}: {e.question}; runs: {', '.join(r.name for r in e.runs)}")
+            print(f"{e.name} ({len(e.runs)} run{'s' * (len(e.runs) != 1)}): {e.question}")
         for n, b in BUDGETS.items():
             print(f"budget {n}: {vars(b)}")
+        return 0
+    if a.command == "show":
+        e = EXPERIMENTS[a.experiment]
+        print(f"{e.name}: {e.question}")
+        for r in e.runs:
+            extra = [f"preset {r.preset}"] if r.preset else []
+            if r.generations_divisor > 1 and "generations" not in r.settings:
+                extra.append(f"generations / {r.generations_divisor}")
+            print(f"  {r.name}: " + ", ".join(extra + [f"{k}={v!r}" for k, v in sorted(r.settings.items())]))
         return 0
     if a.command == "tables":
         if a.write:

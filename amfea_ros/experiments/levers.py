@@ -116,6 +116,26 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                             "the same with the bonus (`--early-success-bonus 10`)"),
 }
 
+ARS = {"search": "ars", "es_directions": 16, "es_top": 8, "es_step": 0.02, "es_noise": 0.03, "es_migrants": 2,
+       "pop_per_task": 3, "early_success_bonus": 10.0, "validation_candidates": 3, "validation_episodes": 10,
+       **LINEAR_RELATIVE}
+"""The evolution-strategy search (docs/algorithm.md) as ARS V2-t with the quick check's constants (16 antithetic
+pairs, the top 8, step 0.02, noise 0.03, parameter units) on the linear policy of the relative frame, an archive of 3
+per task, the bonus and the validation of its 3: over ``--preset reference`` on randomized goals (E 1); the run
+gives its generations (a generation of a task asks 1 + 2 x 16 + 2 evaluations and its archive again)."""
+ARS_GENERATIONS = {"laptop": 233, "demo": 27}
+"""Generations that keep an ARS run's evaluations at or under the GA run it is compared with, its validation
+included: laptop 35 + 38 x 233 evaluations per task (the GA's 30 + 60 x 150), demo with 8 pairs 19 + 22 x 27
+(the GA's 10 + 20 x 30)."""
+
+_LEVERS.update({
+    "ars": ({**ARS, "goals": "random", "episodes": 1, "es_directions": 8, "generations": ARS_GENERATIONS["demo"]},
+            "the evolution-strategy search (`--search ars`, docs/algorithm.md): ARS V2-t on the linear policy of "
+            "the relative frame, 8 antithetic pairs per task (the top 8: all), an archive of 3 per task, the bonus "
+            "and the validation of the 3, randomized goals, 27 generations (the evaluations of "
+            "`linear_relative_random_bonus_validation`)"),
+})
+
 LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}
 """Each lever's overrides of ``--preset reference``."""
 
@@ -126,7 +146,8 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "linear_relative_random_centre": "linear_relative_random",
                "linear_relative_random_validation": "linear_relative_random",
                "linear_relative_random_bonus": "linear_relative_random",
-               "linear_relative_random_bonus_validation": "linear_relative_random"}
+               "linear_relative_random_bonus_validation": "linear_relative_random",
+               "ars": "linear_relative_random_bonus_validation"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
 if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
     raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
