@@ -58,6 +58,8 @@ class RunSettings:
                            results=False)
     overwrite: bool = setting(False, "replace the run that output_dir holds (its files are deleted first)",
                               results=False)
+    preset: str = setting("demo", "the preset the run was started from (--preset; recorded in config.json, for the "
+                          "reader: a run is defined by its settings, which the preset only filled in)", results=False)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -391,8 +393,8 @@ def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = R
                             help="start from these values: " + "; ".join(f"{k}: {v or 'the defaults'}"
                                                                           for k, v in PRESETS.items()))
     for spec in SPECS.values():
-        if spec.section not in sections and spec.name not in extra:
-            continue
+        if spec.section not in sections and spec.name not in extra or spec.name == "preset" and presets:
+            continue  # (the preset setting is what --preset names)
         kwargs: dict[str, Any] = {"help": f"{spec.help} (default: {spec.default!r})", "default": spec.default}
         if spec.type is bool:
             kwargs["action"] = argparse.BooleanOptionalAction

@@ -282,7 +282,7 @@ def main(argv=None) -> int:
     # The evolver first, holding the locks taken above: it claims the namespace across hosts, before any evaluator
     # joins. It gets only the settings given here (a resumed run takes the others from its config.json).
     given = {name: value for name, value in settings.flat().items()
-             if name in NODE_SETTINGS["evolver"] and (name in a.given or name in ("output_dir", "resume"))}
+             if name in NODE_SETTINGS["evolver"] and (name in a.given or name in ("output_dir", "resume", "preset"))}
     # The run key (its membership): the shell's AMFEA_KEY_FILE, else the run folder's run.key (kept on resume).
     key_file = str(auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
     evolver_env, fds = child_environment([ns_lock, folder_lock], env)

@@ -65,10 +65,14 @@ def test_each_default_run_gets_its_own_folder_and_leaves_the_last_one_unchanged(
 
 def test_latest_points_to_the_newest_run(tmp_path):
     for seed in (0, 1):
-        runner(*TINY, "--generations", "0", "--seed", str(seed), cwd=tmp_path, check=True)
+        preset = ["--preset", "reference"] if seed else []
+        runner(*preset, *TINY, "--generations", "0", "--seed", str(seed), cwd=tmp_path, check=True)
     latest = tmp_path / "runs" / "latest"
     assert latest.is_symlink() and latest.resolve().name.endswith("_s1")
     config = json.loads((latest / "config.json").read_text())
+    assert config["run"]["preset"] == "reference"  # what it was started from, recorded
+    first = next(p for p in (tmp_path / "runs").iterdir() if p.name.endswith("_s0"))
+    assert json.loads((first / "config.json").read_text())["run"]["preset"] == "demo"
     produced = config["identity"]["produced_by"][0]
     assert produced["metaworld"] == "3.1.1" and produced["mujoco"] and produced["python"] and produced["amfea_ros"]
 

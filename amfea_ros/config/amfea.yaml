@@ -8,6 +8,7 @@ evolver:
     checkpoint_every: 10  # checkpoint every N generations (and always at the end and on a stop)
     resume: false  # continue the run in output_dir with the settings recorded in its config.json (given settings must agree, but generations); a folder without a run starts one
     overwrite: false  # replace the run that output_dir holds (its files are deleted first)
+    preset: "demo"  # the preset the run was started from (--preset; recorded in config.json, for the reader: a run is defined by its settings, which the preset only filled in)
     shared_layers: -1  # phi_sh, leading layer positions shared by all tasks; -1: every position
     activation: "relu_linear"  # activations of the policy MLP: relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu (hidden; tanh output)
     hidden_layers: ""  # hidden widths of every task's policy network, comma separated (e.g. 64,64); empty: Table I's by the task's complexity (256,128,128 and one or two more 128s); none: no hidden layer, a linear policy clipped to the action box

@@ -29,7 +29,7 @@ def run_dir(root: Path, experiment: str, budget: str, run: Run) -> Path:
 def settings_of(run: Run, budget: Budget, out: Path, workers: int) -> dict[str, Any]:
     """The settings a run runs with: its preset, then the budget, then its own overrides; then where it is written
     (``out``, resumed if interrupted) and the runner's ``workers``."""
-    values = dict(PRESETS[run.preset]) if run.preset else {}
+    values = {**(PRESETS[run.preset] if run.preset else {}), "preset": run.preset or "demo"}
     goals = run.settings.get("goals", values.get("goals", SPECS["goals"].default))
     values.update(pop_per_task=budget.pop_per_task, generations=budget.generations // run.generations_divisor,
                   steps=budget.steps, episodes=budget.random_episodes if goals in RANDOMIZED_GOALS else budget.episodes,
