@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runlog import read_records
+from .runlog import RunPaths, read_records
 
 FIGURES = ("transfer_bubbles.png", "rmp_final.png", "rmp_generations.png", "success.png")
 DPI = 90
@@ -198,10 +198,11 @@ def success(records: list[dict], path: Path, title: str = "") -> None:
 def render(run_dir: str | Path, out_dir: str | Path | None = None, title: str = "") -> list[Path]:
     """Write every figure of ``run_dir``'s run log; returns the paths. Raises ValueError on an empty log."""
     run_dir = Path(run_dir)
-    records = read_records(run_dir / "run_log.jsonl")
+    log = RunPaths(run_dir).log
+    records = read_records(log)
     if not records:
-        raise ValueError(f"{run_dir / 'run_log.jsonl'} has no generation records")
-    out = Path(out_dir) if out_dir is not None else run_dir / "figures"
+        raise ValueError(f"{log} has no generation records")
+    out = Path(out_dir) if out_dir is not None else RunPaths(run_dir).figures
     out.mkdir(parents=True, exist_ok=True)
     prefix = f"{title}: " if title else ""
     transfer_bubbles(records, out / FIGURES[0], prefix + "successful transfers per layer (diagonal: own task)")

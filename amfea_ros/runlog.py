@@ -17,6 +17,41 @@ DEPLOYMENT_KEYS = TIMING_KEYS + ("faults", "evaluators", "reassigned", "rejected
 """Fields that describe how a run was executed (timing, evaluator processes); every other field of a record is a
 deterministic function of the seed and settings."""
 
+class RunPaths:
+    """The files of a run folder, by what they hold: the one place their names are spelled
+    (:mod:`amfea_ros.orchestration.rundir` says what each holds and when it is written)."""
+
+    CONFIG, LOG, SUMMARY, BEST, FIGURES = "config.json", "run_log.jsonl", "summary.json", "best", "figures"
+    CHECKPOINT = "checkpoint"
+    """The engine state's stem: ``checkpoint.npz`` (the commit point) and ``checkpoint.json`` (a readable copy)."""
+    PIDS, KEY = "pids.json", "run.key"
+    PROCESS_FILES = ("logs", PIDS, "ros_log", KEY)
+    """What bringup's suite writes beside the run: process logs, PIDs, ROS logs, the run's key."""
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        self.root = Path(root)
+
+    config = property(lambda self: self.root / self.CONFIG)
+    log = property(lambda self: self.root / self.LOG)
+    summary = property(lambda self: self.root / self.SUMMARY)
+    best = property(lambda self: self.root / self.BEST)
+    figures = property(lambda self: self.root / self.FIGURES)
+    pids = property(lambda self: self.root / self.PIDS)
+    checkpoint = property(lambda self: self.root / self.CHECKPOINT, doc="the stem; .npz and .json beside")
+    checkpoint_npz = property(lambda self: self.root / f"{self.CHECKPOINT}.npz")
+    checkpoint_json = property(lambda self: self.root / f"{self.CHECKPOINT}.json")
+
+    @classmethod
+    def holding_a_run(cls) -> tuple[str, ...]:
+        """The names whose presence means a folder holds a run."""
+        return (cls.CONFIG, cls.LOG, f"{cls.CHECKPOINT}.json", f"{cls.CHECKPOINT}.npz", cls.SUMMARY)
+
+    @classmethod
+    def all_names(cls) -> tuple[str, ...]:
+        """Everything a run writes into its folder (``--overwrite`` deletes these, and nothing else)."""
+        return (*cls.holding_a_run(), cls.BEST, cls.FIGURES, *cls.PROCESS_FILES)
+
+
 PER_TASK_KEYS = ("best_fitness", "median_fitness", "best_success", "success_rate", "offspring_success_rate")
 
 

@@ -19,6 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from amfea_ros.runlog import RunPaths
+
 from .common import ROOT, machine, median, table, write_json
 
 SIDES = {"defaults": [], "efficient_demo": ["--preset", "efficient_demo"]}
@@ -32,7 +34,7 @@ def timed_run(flags: list[str], out: Path, domain_id: int, seed: int) -> dict:
     start = time.monotonic()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
     wall = time.monotonic() - start
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads(RunPaths(out).summary.read_text())
     return {"wall_s": wall, "held_out_success": summary["held_out_success"],
             "env_steps_total": summary["env_steps_total"],
             "held_out_env_steps_total": summary["held_out_env_steps_total"]}

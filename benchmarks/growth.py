@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amfea_ros.runlog import read_records
+from amfea_ros.runlog import RunPaths, read_records
 
 from .common import ROOT, machine, median, table, write_json
 
@@ -60,7 +60,7 @@ def run_suite(suite: str, args, out: Path) -> list[dict]:
            "--workers", str(args.workers), "--output-dir", str(out), "--checkpoint-every", "1000",
            "--held-out-episodes", "0"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    return [r for r in read_records(out / "run_log.jsonl") if r["generation"] >= 1]
+    return [r for r in read_records(RunPaths(out).log) if r["generation"] >= 1]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from amfea_ros.orchestration.processes import ros_environment
+from amfea_ros.runlog import RunPaths
 
 from .common import ROOT, machine
 
@@ -52,8 +53,8 @@ def complete_run(tmp: Path, domain: int) -> dict:
     started = time.monotonic()
     code = start(out, domain, log).wait(timeout=3600)
     wall = time.monotonic() - started
-    records = [json.loads(line) for line in (out / "run_log.jsonl").read_text().splitlines()]
-    summary = json.loads((out / "summary.json").read_text())
+    records = [json.loads(line) for line in RunPaths(out).log.read_text().splitlines()]
+    summary = json.loads(RunPaths(out).summary.read_text())
     evolver = (out / "logs" / "evolver.log").read_text()
     return {"exit_code": code, "wall_s": wall, "generations": summary["generations"],
             "env_steps_total": summary["env_steps_total"],

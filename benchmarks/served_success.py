@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from amfea_ros.orchestration.processes import Children, ros_environment
+from amfea_ros.runlog import RunPaths
 from amfea_ros.transport.names import find_task
 
 from .common import ROOT, write_json
@@ -86,12 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=1800.0)
     p.add_argument("--json", default="")
     a = p.parse_args(argv)
-    config = json.loads((Path(a.run) / "config.json").read_text())
+    config = json.loads(RunPaths(a.run).config.read_text())
     from amfea_ros.core.tasks import resolve_tasks
 
     tasks = resolve_tasks(config["run"]["tasks"])
     k = find_task(tasks, a.task)
-    policy = next((Path(a.run) / "best").glob(f"{k:02d}_*.npz"))
+    policy = next(RunPaths(a.run).best.glob(f"{k:02d}_*.npz"))
     judged = subprocess.run([sys.executable, "-m", "amfea_ros.evaluate", str(policy), "--episodes",
                              str(a.episodes), "--json"], cwd=ROOT, capture_output=True, text=True, check=True)
     metaworld = json.loads(judged.stdout.strip().splitlines()[-1])["held_out_success"]

@@ -34,8 +34,16 @@ from amfea_ros.orchestration import auth
 from amfea_ros.orchestration.locks import Locked, child_environment, namespace_lock
 from amfea_ros.orchestration.policyfile import PolicyFileError, load_policies
 from amfea_ros.orchestration.processes import Children, ros_environment
-from amfea_ros.orchestration.rundir import READY, RunDirError, claim, discard_new_folder, peek_identity, write_json
-from amfea_ros.runlog import read_records
+from amfea_ros.orchestration.rundir import (
+    READY,
+    RunDirError,
+    checkpoint_generation,
+    claim,
+    discard_new_folder,
+    peek_identity,
+    write_json,
+)
+from amfea_ros.runlog import RunPaths, read_records
 from amfea_ros.settings import (
     NODE_SETTINGS,
     PACKAGE_YAML,
@@ -299,7 +307,7 @@ def main(argv=None) -> int:
             suite.start("policy_server", node_cmd("policy_server", {"key_file": key_file}, ns))
         if a.arm:
             suite.start("arm_sim", node_cmd("arm_sim", arm, ns))
-        write_json(out / "pids.json", {"bringup": os.getpid(), **{n: p.pid for n, p in suite.procs.items()}})
+        write_json(RunPaths(out).pids, {"bringup": os.getpid(), **{n: p.pid for n, p in suite.procs.items()}})
         print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
               f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"
               f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
@@ -320,7 +328,7 @@ def main(argv=None) -> int:
             discard_new_folder(out)
         return 2
     reported = set()
-    progress = Progress(out / "run_log.jsonl", settings.algorithm.generations, started)
+    progress = Progress(RunPaths(out).log, settings.algorithm.generations, started)
     while problem is None and evolver.poll() is None and not interrupted:
         if not a.quiet:
             progress.show()
@@ -339,7 +347,7 @@ def main(argv=None) -> int:
               f"{time.monotonic() - stop_started:.1f} s (exit codes {codes}); {kept}", flush=True)
         return 128 + int(interrupted[0])  # 130 for SIGINT (Ctrl-C), 143 for SIGTERM
     code = codes["evolver"]
-    summary_path = out / "summary.json"
+    summary_path = RunPaths(out).summary
     if code != 0 or not summary_path.exists():
         print(f"the evolver failed (exit {code}); the end of {log_dir / 'evolver.log'}:\n"
               f"{tail(suite.log('evolver'))}", file=sys.stderr)
@@ -368,13 +376,12 @@ def main(argv=None) -> int:
 
 def where_it_stands(out: Path) -> str:
     """What a stopped run left, as the checkpoint on disk says (never a checkpoint that was not written)."""
-    ckpt = out / "checkpoint.npz"
-    if not ckpt.exists():
-        return f"no checkpoint was written in {out}"
     try:
-        generation = json.loads((out / "checkpoint.json").read_text())["generation"]
+        generation = checkpoint_generation(out)
     except (OSError, ValueError, KeyError):
         return f"checkpoint in {out}"
+    if generation is None:
+        return f"no checkpoint was written in {out}"
     return f"checkpoint at generation {generation} in {out}; continue with --resume --output-dir {out}"
 
 

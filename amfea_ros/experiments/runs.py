@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..orchestration.rundir import COMPARED, NOT_COMPARED, setting_differences
-from ..runlog import read_records
+from ..runlog import RunPaths, read_records
 from ..settings import PRESETS, RANDOMIZED_GOALS, RUN_SECTIONS, SPECS, Settings
 from ..tools import docblocks
 from . import analyses, tables
@@ -66,14 +66,15 @@ def differences(config: dict, run: Run, budget: Budget, *, resumable: bool = Fal
 
 def folder_differences(out: Path, run: Run, budget: Budget) -> list[str]:
     """:func:`differences` of the run recorded in ``out`` (none if it holds no run yet)."""
-    config = out / "config.json"
+    config = RunPaths(out).config
     return differences(json.loads(config.read_text()), run, budget, resumable=True) if config.exists() else []
 
 
 def complete(out: Path, run: Run, budget: Budget, differ: list[str] | None = None) -> bool:
     """Whether ``out`` holds ``run`` finished: its generations recorded, with the settings it runs today
     (``differ``: its :func:`folder_differences`, where the caller has them)."""
-    records = read_records(out / "run_log.jsonl") if (out / "run_log.jsonl").exists() else []
+    log = RunPaths(out).log
+    records = read_records(log) if log.exists() else []
     generations = Settings.from_flat(settings_of(run, budget, out, 0)).algorithm.generations
     if differ is None:
         differ = folder_differences(out, run, budget)
@@ -107,11 +108,11 @@ def execute(name: str, budget_name: str, root: Path, workers: int, only: list[st
 
 def run_summary(out: Path) -> dict | None:
     """A run folder's summary for the docs (None while its log holds no generation yet)."""
-    records = read_records(out / "run_log.jsonl")
+    records = read_records(RunPaths(out).log)
     if not records:
         return None
     last = records[-1]
-    config = json.loads((out / "config.json").read_text())
+    config = json.loads(RunPaths(out).config.read_text())
     seconds = np.cumsum([r["eval_time"] + r["train_time"] for r in records])
     return {
         "tasks": last["tasks"], "generations": last["generation"], "env_steps": last["env_steps_total"],
@@ -150,7 +151,7 @@ def report(name: str, budget_name: str, root: Path, docs: Path) -> dict:
         if differ:  # a folder of another run under this name (an earlier definition of it): not this run's result
             print(f"{name}/{budget_name}/{run.name}: {out} was recorded with other settings ({'; '.join(differ)}); "
                   "left out", flush=True)
-        summary = None if differ or not (out / "run_log.jsonl").exists() else run_summary(out)
+        summary = None if differ or not RunPaths(out).log.exists() else run_summary(out)
         if summary is not None and not complete(out, run, budget, differ):
             print(f"{name}/{budget_name}/{run.name}: not finished in {out}; left out", flush=True)
             summary = None

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..runlog import read_records
+from ..runlog import RunPaths, read_records
 
 
 def seed0(run_name: str) -> bool:
@@ -116,7 +116,7 @@ def twin_separation(out: Path) -> dict:
     """Do the twins of RQ1 (task i and task i + K/2 are the same task) find each other? From a run's log: the final
     RMP per layer averaged over twin pairs and over the other off-diagonal pairs, and the share of crossovers that
     improved the child (summed over the run), for twin pairs and for the others."""
-    records = read_records(out / "run_log.jsonl")
+    records = read_records(RunPaths(out).log)
     k = len(records[-1]["tasks"])
     half = k // 2
     twin = np.zeros((k, k), dtype=bool)

@@ -20,7 +20,7 @@ from ..orchestration import auth
 from ..orchestration.locks import Locked, namespace_lock
 from ..orchestration.policyfile import check_policy, load_policies
 from ..policy.mlp import MLPPolicy
-from ..runlog import read_records
+from ..runlog import RunPaths, read_records
 from ..transport import messages, names, qos
 from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
@@ -101,7 +101,7 @@ class PolicyServerNode(SuiteNode):
 
     def publish_final_rmp(self, served) -> None:
         """A served run's last RMP, as during the run: the tensor on amfea/rmp and its picture on amfea/rmp_image."""
-        log = served.run_dir / "run_log.jsonl" if served.run_dir is not None else None
+        log = RunPaths(served.run_dir).log if served.run_dir is not None else None
         records = read_records(log) if log is not None and log.exists() else []
         if not records:
             return

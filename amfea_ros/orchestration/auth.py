@@ -29,8 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..runlog import RunPaths
+
 KEY_ENV = "AMFEA_KEY_FILE"
-KEY_NAME = "run.key"
+KEY_NAME = RunPaths.KEY
 KEY_BYTES = 32
 MAC_BYTES = 32
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..core.tasks import COMPLEXITY, mlp_shape_problem
 from ..policy.mlp import ACTIVATIONS, MLPPolicy, param_count
+from ..runlog import RunPaths
 
 POLICY_FORMAT = 2
 """The version this code writes; it reads every version up to it."""
@@ -126,18 +127,18 @@ def load_policies(path: str | Path) -> Served:
         files = [path]
         run_dir = path.parent.parent if path.parent.name == "best" else None
     else:
-        best = path / "best" if (path / "best").is_dir() else path
+        best = RunPaths(path).best if RunPaths(path).best.is_dir() else path
         files = sorted(best.glob("*.npz"))
-        run_dir = best.parent if best.name == "best" else None
+        run_dir = best.parent if best.name == RunPaths.BEST else None
         if not files:
             raise PolicyFileError(f"{path}: no best-policy files (best/<k>_<task>.npz) in it")
     policies = [load_policy(f) for f in files]
     config = None
-    if run_dir is not None and (run_dir / "config.json").exists():
+    if run_dir is not None and RunPaths(run_dir).config.exists():
         try:
-            config = json.loads((run_dir / "config.json").read_text())
+            config = json.loads(RunPaths(run_dir).config.read_text())
         except (OSError, ValueError) as exc:
-            raise PolicyFileError(f"{run_dir / 'config.json'}: unreadable ({exc})") from None
+            raise PolicyFileError(f"{RunPaths(run_dir).config}: unreadable ({exc})") from None
     tasks = run_tasks(config) if config is not None else None
     if tasks is None:
         if path.is_file():

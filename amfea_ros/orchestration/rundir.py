@@ -32,21 +32,19 @@ from pathlib import Path
 import numpy as np
 
 from ..core import AMFEA, UnifiedSpace, architecture, make_engine
-from ..core.state import atomic_write
-from ..runlog import RunLog
+from ..core.state import EngineState, atomic_write
+from ..runlog import RunLog, RunPaths
 from ..settings import RANDOMIZED_GOALS, RUN_SECTIONS, SPECS, Settings
 from .locks import FileLock, Locked
 from .policyfile import POLICY_FORMAT
 
-CHECKPOINT_NAME = "checkpoint"
 RUNS_ROOT = Path("runs")
 """Where runs go when no output_dir is given (relative to the working directory)."""
 LATEST = "latest"
 """``runs/latest``: a symlink to the newest run folder."""
-RUN_FILES = ("config.json", "run_log.jsonl", "checkpoint.npz", "checkpoint.json", "summary.json", "best", "figures",
-             "logs", "pids.json", "ros_log", "run.key")
+RUN_FILES = RunPaths.all_names()
 """What a run writes into its folder (``--overwrite`` deletes these, and nothing else)."""
-HOLDS_RUN = ("config.json", "run_log.jsonl", "checkpoint.json", "checkpoint.npz", "summary.json")
+HOLDS_RUN = RunPaths.holding_a_run()
 READY = "evolver ready"
 """The evolver's log line once it holds its namespace and folder (bringup starts the evaluators on it)."""
 NOT_COMPARED = frozenset({"generations"})
@@ -146,7 +144,7 @@ def holds_run(path: Path) -> bool:
 
 
 def recorded_settings(path: Path) -> Settings | None:
-    config = path / "config.json"
+    config = RunPaths(path).config
     if not config.exists():
         return None
     try:
@@ -263,14 +261,15 @@ class RunDirectory:
         self.settings = settings
         self.lock = lock
         self.path = Path(settings.run.output_dir)
-        self.log = RunLog(self.path / "run_log.jsonl")
+        self.paths = RunPaths(self.path)
+        self.log = RunLog(self.paths.log)
         self.identity: dict = {}
         self._written_best: dict[int, tuple] = {}
         self._last_logged: int | None = None  # the generation of the log's last record
 
     @property
     def checkpoint_path(self) -> Path:
-        return self.path / CHECKPOINT_NAME
+        return self.paths.checkpoint
 
     @property
     def run_id(self) -> str:
@@ -301,7 +300,7 @@ class RunDirectory:
             "created": previous["created"] if resuming else time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "produced_by": [*(previous["produced_by"] if resuming else []), produced_by()],
         }
-        write_json(self.path / "config.json", {**self.settings.to_dict(), "identity": self.identity})
+        write_json(self.paths.config, {**self.settings.to_dict(), "identity": self.identity})
         if engine is None:
             self.log.truncate(-1)
             return new_engine(self.settings)
@@ -343,7 +342,7 @@ class RunDirectory:
     def write_best_policies(self, engine: AMFEA) -> Path:
         """``best/<k>_<task>.npz`` for every task whose best changed since the last write (each file atomically):
         format version, task, architecture, activation, flat params, fitness, success, generation, run id."""
-        out = self.path / "best"
+        out = self.paths.best
         out.mkdir(parents=True, exist_ok=True)
         for k, task in enumerate(engine.task_names):
             b = engine.best(k)
@@ -363,7 +362,7 @@ class RunDirectory:
         ``interrupted``, ``error: ...``), where a held-out evaluation the stop cut short is missing, never a number.
         Returns the summary."""
         has_population = engine.population is not None
-        best_dir = self.write_best_policies(engine) if has_population else self.path / "best"
+        best_dir = self.write_best_policies(engine) if has_population else self.paths.best
         bests = [engine.best(k) for k in range(engine.num_tasks)] if has_population else []
         records = self.log.records()
         last = records[-1] if records else {}
@@ -390,12 +389,12 @@ class RunDirectory:
             "best_policies": str(best_dir),
             **extra,
         }
-        write_json(self.path / "summary.json", summary)
+        write_json(self.paths.summary, summary)
         return summary
 
     def update_summary(self, **fields) -> None:
         """Replace some fields of the summary already written (the evolver's rejections while it lingered)."""
-        path = self.path / "summary.json"
+        path = self.paths.summary
         write_json(path, {**json.loads(path.read_text()), **fields})
 
     def stop(self, engine: AMFEA, reason: str, **extra) -> dict | None:
@@ -417,9 +416,18 @@ class RunDirectory:
             self.lock.release()
 
 
+def checkpoint_generation(path: Path) -> int | None:
+    """The generation of the checkpoint in run folder ``path``, read from its commit point (the .npz's embedded
+    meta); None where no checkpoint was written."""
+    npz = RunPaths(path).checkpoint_npz
+    if not npz.exists():
+        return None
+    return int(EngineState.load(RunPaths(path).checkpoint)[1]["generation"])
+
+
 def peek_identity(path: Path) -> dict | None:
     """The identity recorded in a run folder's config.json (run id, starts, ...), read only; None without one."""
-    config = path / "config.json"
+    config = RunPaths(path).config
     if not config.exists():
         return None
     try:
