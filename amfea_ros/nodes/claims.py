@@ -3,7 +3,6 @@ evaluators follow it."""
 
 from __future__ import annotations
 
-import os
 import time
 
 import rclpy
@@ -28,7 +27,7 @@ WAY_OUT = ("give this run its own namespace (bringup.py --namespace /run2, or --
 
 def refusal(node, rival: Claim) -> str:
     return (f"another evolver holds namespace {node.get_namespace()} on ROS_DOMAIN_ID="
-            f"{os.environ.get('ROS_DOMAIN_ID', '0')}: {rival.describe()}; {WAY_OUT}")
+            f"{names.domain_id()}: {rival.describe()}; {WAY_OUT}")
 
 
 class ClaimListener:

@@ -86,7 +86,7 @@ class EvolverNode(SuiteNode):
     def take_namespace_and_folder(self, given: frozenset[str]) -> None:
         """The host's lock of this (domain, namespace), the claim across hosts, then the run folder: each refusal a
         ValueError (exit 2) before anything of the run is written."""
-        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        domain = names.domain_id()
         try:
             self.namespace_lock = namespace_lock(domain, self.get_namespace()).acquire(role="evolver")
         except Locked as exc:
@@ -174,7 +174,7 @@ class EvolverNode(SuiteNode):
                 self.last_warning = now
                 self.get_logger().warning(
                     f"no evaluator has been seen for {silent:.0f} s; work is waiting. Start one with "
-                    f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')} python -m amfea_ros.nodes.evaluator")
+                    f"ROS_DOMAIN_ID={names.domain_id()} python -m amfea_ros.nodes.evaluator")
 
     def forget_departed(self) -> None:
         for evaluator_id in [e for e in self.pub_work if e not in self.scheduler.evaluators]:

@@ -8,7 +8,6 @@ Per task: ``/amfea/policy/<task>/observation`` in (std_msgs/Float32MultiArray, 3
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -24,7 +23,7 @@ from ..runlog import RunPaths, read_records
 from ..transport import messages, names, qos
 from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
-from ..transport.names import find_task, task_slug
+from ..transport.names import domain_id, find_task, task_slug
 from .claims import ClaimListener
 from .common import Health, SuiteNode, declare_settings, run_node
 from .rmp_image import RmpImage
@@ -69,7 +68,7 @@ class PolicyServerNode(SuiteNode):
         namespace, which would be a second writer of those topics; the namespace's lock is then held while serving,
         so that no evolver starts in it on this host."""
         served = load_policies(path)
-        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        domain = domain_id()
         way_out = ("serve in another namespace (bringup.py --serve RUN --namespace /served) or stop that run")
         try:
             self.namespace_lock = namespace_lock(domain, self.get_namespace()).acquire(role="policy_server")

@@ -7,6 +7,7 @@ so two runs can share a DDS domain.
 
 from __future__ import annotations
 
+import os
 import re
 import secrets
 from collections.abc import Sequence
@@ -15,6 +16,12 @@ DEFAULT_DOMAIN_ID = 42
 """The ROS_DOMAIN_ID of a node or bringup started without one (and without ``--domain-id``)."""
 DEFAULT_DISCOVERY = "LOCALHOST"
 """The ROS_AUTOMATIC_DISCOVERY_RANGE of a node started without one."""
+
+
+def domain_id(env=os.environ) -> str:
+    """The ROS domain this process is on: ``ROS_DOMAIN_ID``, else the suite's default (nodes set it at start-up)."""
+    return env.get("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID))
+
 
 FITNESS = "amfea/fitness"
 EVALUATOR_STATUS = "amfea/evaluator_status"
