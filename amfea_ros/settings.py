@@ -342,7 +342,7 @@ _AUTHORS_NETWORK = {"activation": "relu_linear", "init_weight_scale": 0.0, "sbx_
 """The authors' network and search: ReLU hidden layers, a linear output clipped to the action box, initial genes
 uniform over this project's gene box, their SBX and their directional RMP update."""
 
-_TANH_NETWORK = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"}
+TANH_NETWORK = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"}
 """The tanh network with initial genes near the box centre (± 0.1) and the symmetric RMP update."""
 
 _PINNED_OFF = {"mutation_prob": 0.0, "obs_norm": "none", "input_frame": "world", "hidden_layers": "",
@@ -365,7 +365,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "efficient": {**_REFERENCE, **LINEAR_RELATIVE},
     "efficient_demo": {**_REFERENCE, **LINEAR_RELATIVE, "goals": "random", "episodes": 1, "generations": 30,
                        "early_success_bonus": 10.0, "validation_candidates": 5, "validation_episodes": 10},
-    "tanh": dict(_TANH_NETWORK),
+    "tanh": dict(TANH_NETWORK),
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
 is Table II's budget (P_k 60, maxGen 1000, E 300; S 200 from the authors' code); ``reference`` is the paper's

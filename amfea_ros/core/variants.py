@@ -10,11 +10,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .config import AMFEAConfig
 from .population import Clearing, elitist_selection
 from .rmp import update_rmp, update_rmp_reference
+
+if TYPE_CHECKING:  # config.py takes the variant names from STRATEGIES
+    from .config import AMFEAConfig
 
 
 class Adaptive:

@@ -14,12 +14,9 @@ complete there is not run again, an interrupted one resumes from its checkpoint.
 summaries (CSV/JSON) into ``docs/results/`` and the figures into ``docs/figures/<experiment>_<budget>/``;
 docs/results.md quotes them.
 
-Budgets (P_k individuals per task, generations, S steps, E episodes):
-
-- ``tiny`` — seconds: what the test suite runs of the ladder;
-- ``smoke`` — minutes on 2 cores: P_k 10, 30 generations, S 150, E 1 (3 with random goals);
-- ``laptop`` — the ≤ 2-hour run: P_k 30, 300 generations, S 200, E 1 (about 30 min per run on 2 cores);
-- ``paper`` — Table II: P_k 60, 1000 generations (600 for RQ1), E 300; S 200 from the authors' code — for a cluster.
+Budgets (P_k, generations, S, E, held-out episodes) are defined once, in :data:`.catalogue.BUDGETS`; ``list``
+prints them. ``tiny`` is what the test suite runs, ``smoke`` minutes on 2 cores, ``demo`` bringup's default run,
+``laptop`` under an hour per run on 2 cores, ``paper`` Table II's budget (for a cluster).
 """
 
 from .catalogue import BUDGETS, EXPERIMENTS, Budget, Experiment, Run, run

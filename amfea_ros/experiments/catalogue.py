@@ -15,7 +15,7 @@ from types import MappingProxyType
 from typing import Any
 
 from ..core.config import VARIANTS
-from ..settings import LINEAR_RELATIVE, PRESETS, RUN_SECTIONS, SPECS, Settings
+from ..settings import LINEAR_RELATIVE, PRESETS, RUN_SECTIONS, SPECS, TANH_NETWORK, Settings
 from . import analyses, tables
 from .levers import ARS, ARS_GENERATIONS, LEVERS, RANDOM, TANH_IMPROVED
 
@@ -91,7 +91,7 @@ class Experiment:
 
 RQ1_TASKS = ["reach-v3", "drawer-close-v3", "button-press-v3", "door-open-v3", "window-close-v3"] * 2
 
-EARLY = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric", "sbx_variant": "independent"}
+EARLY = {**TANH_NETWORK, "sbx_variant": "independent"}
 """What the first experiments ran (the defaults of their time): the tanh network, genes near the box centre, the
 symmetric RMP update, and the SBX that draws one spread per gene for each child (``independent``)."""
 FINAL = {"held_out_every": 0}

@@ -7,7 +7,7 @@ from typing import Any
 
 from ..core import MT10, UnifiedSpace, architecture
 from ..core.tasks import parse_hidden
-from ..settings import LINEAR_RELATIVE
+from ..settings import LINEAR_RELATIVE, TANH_NETWORK
 
 RANDOM = {"goals": "random", "episodes": 1, "generations_divisor": 2}
 """Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
@@ -27,7 +27,7 @@ def _one_gene_reach() -> float:
     return (hi - lo) / min(len(genes) for genes in space.task_genes) ** 0.5
 
 
-TANH_IMPROVED = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric", "variant": "improved"}
+TANH_IMPROVED = {**TANH_NETWORK, "variant": "improved"}
 """The tanh network and search with the improved variant, over ``--preset reference``: what ``--preset efficient`` was
 before the linear policy on the relative frame replaced it."""
 
