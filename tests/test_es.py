@@ -133,3 +133,27 @@ def test_the_ga_checkpoint_holds_no_search_arrays(tmp_path):
     engine.save(tmp_path / "ga")
     with np.load(tmp_path / "ga.npz") as data:
         assert not [name for name in data.files if name.startswith("search_")]
+
+
+def test_an_archive_larger_than_a_first_generation_is_refused_when_configured():
+    with pytest.raises(ValueError, match="pop_per_task 60 is more than the 19 evaluations"):
+        es_config(pop_per_task=60, es_directions=8, es_migrants=2)
+
+
+def test_the_first_generation_crosses_nothing_since_no_task_has_an_elite_yet():
+    space, targets = synthetic()
+    engine = make_engine(space, es_config(es_migrants=3, rmp_init=1.0), seed=0)
+    records = drive(engine, quadratic_fitness(targets), stop_after=0)
+    assert np.sum(records[0]["crossovers"]) == 0
+    np.testing.assert_array_equal(engine.rmp, np.ones_like(engine.rmp))  # no tie counted against transfer
+    engine.ask()
+    assert (engine.batch.helping >= 0).any()  # from generation 1 the candidates cross (rmp 1)
+
+
+def test_centred_ranks_of_equal_returns_do_not_move_the_mean():
+    space, _ = synthetic()
+    engine = make_engine(space, es_config(es_shaping="centred_rank"), seed=0)
+    start = engine.means.copy()
+    requests = engine.ask()
+    engine.tell([r.individual_id for r in requests], [1.0] * len(requests))
+    np.testing.assert_array_equal(engine.means, start)

@@ -33,7 +33,7 @@ evolver:
     clearing_radius: 0.0  # 0: the paper's selection; otherwise clearing (Petrowski 1996), beyond the paper: a candidate within this root-mean-square gene distance (over its task's genes) of a better one its task keeps survives only where a place would stay empty
     search: "ga"  # ga: the paper's genetic search (SBX between parents, polynomial mutation) | ars: an evolution strategy per task beyond the paper (antithetic samples around a mean per task, transfer as the RMP-gated layer-wise exchange with other tasks' elites; pop_per_task is then the archive each task deploys from: docs/algorithm.md)
     es_directions: 8  # ars: antithetic pairs per task and generation (equal shares)
-    es_top: 0  # ars: the best directions of a task its mean moves along (ARS V2-t's b); 0: all
+    es_top: 0  # ars: the best directions of a task its mean moves along (ARS's b); 0: all
     es_step: 0.02  # ars: step size of the mean, in parameter units
     es_noise: 0.03  # ars: standard deviation of the samples around the mean, in parameter units
     es_shaping: "ars"  # ars: the top directions' return differences over their standard deviation (Mania et al. 2018) | centred_rank: centred ranks of all samples (Salimans et al. 2017)

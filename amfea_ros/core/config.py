@@ -90,7 +90,7 @@ class AMFEAConfig:
                           "transfer as the RMP-gated layer-wise exchange with other tasks' elites; pop_per_task is "
                           "then the archive each task deploys from: docs/algorithm.md)", choices=SEARCHES)
     es_directions: int = setting(8, "ars: antithetic pairs per task and generation (equal shares)", low=1)
-    es_top: int = setting(0, "ars: the best directions of a task its mean moves along (ARS V2-t's b); 0: all",
+    es_top: int = setting(0, "ars: the best directions of a task its mean moves along (ARS's b); 0: all",
                           low=0)
     es_step: float = setting(0.02, "ars: step size of the mean, in parameter units", low=0.0)
     es_noise: float = setting(0.03, "ars: standard deviation of the samples around the mean, in parameter units",
@@ -109,6 +109,11 @@ class AMFEAConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
+        asked = 1 + 2 * self.es_directions + self.es_migrants
+        if self.search == "ars" and self.pop_per_task > asked:
+            raise ValueError(f"pop_per_task {self.pop_per_task} is more than the {asked} evaluations a task's first "
+                             "generation asks under search ars (1 + 2 es_directions + es_migrants): pop_per_task is "
+                             "then each task's archive; choose at most that many")
         if self.rmp_min > self.rmp_max:
             raise ValueError(f"need rmp_min <= rmp_max, got {self.rmp_min} > {self.rmp_max}")
 

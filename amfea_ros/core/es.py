@@ -15,7 +15,8 @@ A generation asks, per task (:meth:`ESEngine._es_batch`):
 
 When the generation is complete (:meth:`ESEngine._complete_generation`):
 
-- each mean moves by ARS V2-t (Mania et al. 2018): the ``es_top`` best directions by ``max(r+, r-)``, the step
+- each mean moves by ARS's V1-t update (Mania et al. 2018; inputs are normalised by fixed ranges where ``obs_norm``
+  is ``rollout``, not by ARS V2's running statistics): the ``es_top`` best directions by ``max(r+, r-)``, the step
   ``es_step / (b * sigma_R) * sum (r+ - r-) eps`` with ``sigma_R`` the standard deviation of their 2b returns; or by
   OpenAI-ES with centred ranks (Salimans et al. 2017) with ``es_shaping`` ``centred_rank``;
 - a transfer candidate that beat its task's centre on the same goals counts as C+ for its (helped, helping, layer)
@@ -24,7 +25,8 @@ When the generation is complete (:meth:`ESEngine._complete_generation`):
 - the archive keeps the best P_k of every task from P u Q (lines 28-29), what :meth:`best` deploys;
 - with ``es_solved_success`` > 0, a task whose deployed policy succeeded on that share of the fresh goals of the last
   ``es_solved_window`` generations keeps ``es_solved_directions`` pairs; the pairs it frees go to the tasks still
-  unsolved (dynamic resource allocation: Gong et al., IEEE TEVC 2019).
+  unsolved (dynamic resource allocation: Gong et al., IEEE TEVC 2019). When every task counts as solved, every task
+  keeps its equal share.
 
 Everything random comes from the engine's one generator and the seeds drawn from it; the distribution state is part
 of the checkpoint (``search_*`` arrays), so a resumed run continues bit for bit.
@@ -38,6 +40,7 @@ import numpy as np
 
 from .algorithm import AMFEA
 from .generation import Transfers, apply_reevaluation, select_survivors
+from .population import Clearing
 from .state import EngineState, Offspring, Population
 
 CENTRE, PLUS, MINUS, MIGRANT, REEVALUATION = range(5)
@@ -114,7 +117,7 @@ class ESEngine(AMFEA):
         share = self.directions()
         seed = int(rng.integers(2**63))
         eps = self._noise(seed, int(share.sum()))
-        elite = self._elites()
+        elite = self._elites() if s.population is not None else None
         genes, skill, role, direction, helping, masks, source = [], [], [], [], [], [], []
 
         def add(g, task, r, d=-1, h=-1, m=None, src=-1):
@@ -135,10 +138,12 @@ class ESEngine(AMFEA):
                 add(mean - sigma * eps[i], k, MINUS, i)
             first += int(share[k])
             others = np.delete(np.arange(self.num_tasks), k)
-            for _ in range(cfg.es_migrants if others.size else 0):
-                j = int(others[rng.integers(others.size)])
-                mask, crossed = self.variant.draw_layer_masks(rng, s.rmp, self.valid, np.asarray([k]),
-                                                              np.asarray([j]), cfg)
+            for _ in range(cfg.es_migrants):
+                crossed = np.zeros(1, dtype=bool)
+                if others.size and s.population is not None:  # (no elite before the archive: plain samples)
+                    j = int(others[rng.integers(others.size)])
+                    mask, crossed = self.variant.draw_layer_masks(rng, s.rmp, self.valid, np.asarray([k]),
+                                                                  np.asarray([j]), cfg)
                 if crossed[0]:
                     child = mean.copy()
                     for layer in np.flatnonzero(mask[0]):
@@ -159,9 +164,7 @@ class ESEngine(AMFEA):
                              source_row=np.asarray(source, dtype=np.int64))
 
     def _elites(self) -> np.ndarray:
-        """(K, D) each task's best archive member (its mean before the archive exists)."""
-        if self.population is None:
-            return self.state.search["mean"]
+        """(K, D) each task's best archive member."""
         pop = self.population
         return np.stack([pop.genes[self.ranked(k)[0]] for k in range(self.num_tasks)]).astype(np.float64)
 
@@ -169,6 +172,7 @@ class ESEngine(AMFEA):
         s, batch, cfg = self.state, self.state.batch, self.config
         role, direction = s.search["role"], s.search["direction"]
         first = s.population is None
+        solved = self.solved  # what decided this batch's shares
         judged = self._judged_success(batch, role)
         if not first:
             apply_reevaluation(s.population, batch)
@@ -177,7 +181,10 @@ class ESEngine(AMFEA):
         self._move_means(batch, role, direction, transfers)
         sizes = [cfg.pop_per_task] * self.num_tasks
         if first:
-            keep = self.variant.select(children.skill, children.fitness, children.ids, children.success, sizes)
+            clearing = (Clearing((children.genes,), self.space.task_genes, cfg.clearing_radius)
+                        if cfg.clearing_radius > 0 else None)
+            keep = self.variant.select(children.skill, children.fitness, children.ids, children.success, sizes,
+                                       clearing)
             s.population = Population(**{f.name: getattr(children, f.name)[keep].copy() for f in fields(Population)})
         else:
             select_survivors(s.population, children, self.variant, sizes, cfg.clearing_radius, self.space.task_genes)
@@ -190,7 +197,7 @@ class ESEngine(AMFEA):
         s.batch = None
         record = self._record(batch, children, *transfers.counts(self.num_tasks, self.space.shared_layers))
         record["es_directions"] = [int((role[batch.skill == k] == PLUS).sum()) for k in range(self.num_tasks)]
-        record["es_solved"] = self.solved.tolist()
+        record["es_solved"] = solved.tolist()
         return record
 
     def _judged_success(self, batch: Offspring, role: np.ndarray) -> np.ndarray:
@@ -243,9 +250,12 @@ class ESEngine(AMFEA):
         """The update direction of one task from its antithetic returns (before the step size)."""
         cfg = self.config
         if cfg.es_shaping == "centred_rank":
-            ranks = np.empty(2 * r_plus.size)
-            ranks[np.argsort(np.concatenate([r_plus, r_minus]), kind="stable")] = np.arange(2 * r_plus.size)
-            centred = ranks / max(1, 2 * r_plus.size - 1) - 0.5
+            returns = np.concatenate([r_plus, r_minus])
+            ranks = np.empty(returns.size)
+            ranks[np.argsort(returns, kind="stable")] = np.arange(returns.size)
+            _, tie, counts = np.unique(returns, return_inverse=True, return_counts=True)
+            ranks = (np.bincount(tie, ranks) / counts)[tie]  # equal returns share their average rank
+            centred = ranks / max(1, returns.size - 1) - 0.5
             return (centred[: r_plus.size] - centred[r_plus.size :]) @ eps / r_plus.size
         b = min(cfg.es_top or r_plus.size, r_plus.size)
         top = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:b]

@@ -119,10 +119,11 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
 ARS = {"search": "ars", "es_directions": 16, "es_top": 8, "es_step": 0.02, "es_noise": 0.03, "es_migrants": 2,
        "pop_per_task": 3, "early_success_bonus": 10.0, "validation_candidates": 3, "validation_episodes": 10,
        **LINEAR_RELATIVE}
-"""The evolution-strategy search (docs/algorithm.md) as ARS V2-t with the quick check's constants (16 antithetic
-pairs, the top 8, step 0.02, noise 0.03, parameter units) on the linear policy of the relative frame, an archive of 3
-per task, the bonus and the validation of its 3: over ``--preset reference`` on randomized goals (E 1); the run
-gives its generations (a generation of a task asks 1 + 2 x 16 + 2 evaluations and its archive again)."""
+"""The evolution-strategy search (docs/algorithm.md) as ARS (its V1-t update) with the quick check's constants
+(16 antithetic pairs, the top 8, step 0.02, noise 0.03, parameter units) on the linear policy of the relative frame,
+an archive of 3 per task, the bonus and the validation of its 3: over ``--preset reference`` on randomized goals
+(E 1); the run gives its generations (a generation of a task asks 1 + 2 x 16 + 2 evaluations and its archive
+again)."""
 ARS_GENERATIONS = {"laptop": 233, "demo": 27}
 """Generations that keep an ARS run's evaluations at or under the GA run it is compared with, its validation
 included: laptop 35 + 38 x 233 evaluations per task (the GA's 30 + 60 x 150), demo with 8 pairs 19 + 22 x 27
@@ -130,7 +131,7 @@ included: laptop 35 + 38 x 233 evaluations per task (the GA's 30 + 60 x 150), de
 
 _LEVERS.update({
     "ars": ({**ARS, "goals": "random", "episodes": 1, "es_directions": 8, "generations": ARS_GENERATIONS["demo"]},
-            "the evolution-strategy search (`--search ars`, docs/algorithm.md): ARS V2-t on the linear policy of "
+            "the evolution-strategy search (`--search ars`, docs/algorithm.md): ARS on the linear policy of "
             "the relative frame, 8 antithetic pairs per task (the top 8: all), an archive of 3 per task, the bonus "
             "and the validation of the 3, randomized goals, 27 generations (the evaluations of "
             "`linear_relative_random_bonus_validation`)"),
