@@ -18,7 +18,7 @@ ARGS ?=
 PYTEST_ARGS ?=
 RUN ?=
 TORCH ?= torch==2.13.0
-EXTRAS ?= torch,ros,test
+EXTRAS ?= torch,ros,test,video
 ROS2_TOOLS ?= ../shared/ros2-tools/install
 
 PY := $(VENV)/bin/python

@@ -5,6 +5,7 @@
     python -m amfea_ros.evaluate runs/latest --json               # one JSON line
     python -m amfea_ros.evaluate runs/latest --plot judged.png    # per-task success, and the hand's path to its goal
     python -m amfea_ros.evaluate runs/latest --stock              # on Metaworld's own task classes (same numbers)
+    python -m amfea_ros.evaluate runs/latest --video videos/      # a video per task of held-out episodes
 
 A run folder (or its ``best/``) is judged as its run judged it: each task as env k of Metaworld's vector env of the
 run's task list (``Meta-World/MT10``, ``MT50`` or ``custom-mt-envs``), seeded with the run's ``held_out_seed``,
@@ -134,6 +135,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stock", action="store_true", help="step Metaworld's own task classes instead of the fast "
                         "path (the same numbers, slower)")
     parser.add_argument("--plot", metavar="FILE.png", help="draw per-task success and hand paths into this file")
+    video = parser.add_argument_group("videos (amfea_ros.video): instead of the evaluation, film --episodes "
+                                      "held-out episodes per task (default 1)")
+    video.add_argument("--video", metavar="DIR", help="write the videos into this folder")
+    video.add_argument("--task", action="append", help="only this task (repeatable)")
+    video.add_argument("--format", choices=("mp4", "gif"), default="mp4")
+    video.add_argument("--fps", type=int, default=30)
+    video.add_argument("--size", default="320x240", help="width x height in pixels")
+    video.add_argument("--every", type=int, default=2, help="film every n-th step")
+    video.add_argument("--camera", default="corner", help="Metaworld's camera (corner, topview, behindGripper, ...)")
+    video.add_argument("--max-steps", type=int, default=None, help="cut each episode after this many steps")
     a = parser.parse_args(argv)
     try:
         served = load_policies(a.path)
@@ -142,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     run_seed, run_episodes = defaults(served)
     seed = run_seed if a.seed is None else a.seed
+    if a.video:
+        return film_videos(served, a, seed)
     episodes = run_episodes if a.episodes is None else a.episodes
     if seed < 1 or episodes < 1:
         print(f"error: --seed must be >= 1 and --episodes >= 1, got {seed} and {episodes}", file=sys.stderr)
@@ -164,6 +177,29 @@ def main(argv: list[str] | None = None) -> int:
     for task, success in zip(result["tasks"], result["held_out_success_per_task"]):
         print(f"  {task:32s} {success:.2f}")
     print(f"  held-out success {result['held_out_success']:.3f}" + (f"; plot {result['plot']}" if a.plot else ""))
+    return 0
+
+
+def film_videos(served: Served, a: argparse.Namespace, seed: int) -> int:
+    """``--video``: the videos, one line each; exit 2 with one line saying what is missing or wrong."""
+    from .video import VideoError, VideoSettings, film
+
+    try:
+        width, height = (int(v) for v in a.size.lower().split("x"))
+        settings = VideoSettings(fps=a.fps, width=width, height=height, every=a.every, camera=a.camera,
+                                 format=a.format)
+        episodes = 1 if a.episodes is None else a.episodes
+        if episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {episodes}")
+        videos = film(served, a.video, seed=seed, episodes=episodes, tasks=a.task, settings=settings,
+                      max_steps=a.max_steps,
+                      progress=lambda v: print(f"{v['path']}  ({v['steps']} steps, "
+                                               f"{'success' if v['success'] else 'no success'})", flush=True))
+    except (VideoError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if a.json:
+        print(json.dumps(videos))
     return 0
 
 

@@ -20,6 +20,7 @@ TESTS = str(Path(__file__).resolve().parent)
 ROS_MODULES = ("rclpy", "ros_helpers", "ros_probe", "ros_fuzz", "amfea_ros.nodes", "amfea_ros.transport.messages",
                "amfea_ros.transport.convert", "amfea_ros.tools.build_interfaces", "launch", "ros2cli", "rcl_interfaces")
 METAWORLD_MODULES = ("metaworld", "mujoco", "gymnasium", "amfea_ros.envs", "amfea_ros.runner", "amfea_ros.evaluate",
+                     "amfea_ros.video",
                      "amfea_ros.orchestration.jobs", "amfea_ros.experiments.runs", "amfea_ros.experiments.cli",
                      "amfea_ros.orchestration.rundir")
 METAWORLD_EXACT = ("amfea_ros.experiments",)

@@ -43,10 +43,11 @@ def env_seed(tasks: Sequence[str], index: int, seed: int) -> int:
     return seed if protocol(tasks) != "custom" else seed + index
 
 
-def held_out_env(protocol_name: str, task_name: str, seed: int, *, fast: bool = True):
+def held_out_env(protocol_name: str, task_name: str, seed: int, *, fast: bool = True, render: dict | None = None):
     """One env of Metaworld's vector env of a protocol (``MT10``, ``MT50``, ``custom``), alone, as a one-env vector
     env; ``seed`` is that env's own seed (:func:`env_seed`). ``fast``: the task class with fast stepping
-    (:mod:`.fast`, bit-identical results: ``tests/test_held_out.py``); false: exactly Metaworld's own classes."""
+    (:mod:`.fast`, bit-identical results: ``tests/test_held_out.py``); false: exactly Metaworld's own classes.
+    ``render``: Metaworld's rendering arguments (:mod:`amfea_ros.video`)."""
     import gymnasium as gym
     import metaworld  # noqa: F401  (registers the Meta-World/* ids with gymnasium)
 
@@ -56,9 +57,9 @@ def held_out_env(protocol_name: str, task_name: str, seed: int, *, fast: bool = 
         raise ValueError(f"held-out seed must be >= 1 (Metaworld treats seed 0 as unseeded), got {seed}")
     if protocol_name == "custom":
         # custom-mt-envs seeds env k with seed + k: a one-task list with that seed builds exactly that env.
-        env = custom_task_env(task_name, seed, fast=fast)
+        env = custom_task_env(task_name, seed, fast=fast, render=render)
     elif protocol_name in SUITES:
-        env = suite_task_env(protocol_name, task_name, seed, fast=fast)
+        env = suite_task_env(protocol_name, task_name, seed, fast=fast, render=render)
     else:
         raise ValueError(f"unknown held-out protocol {protocol_name!r}; expected MT10, MT50 or custom")
     return gym.vector.SyncVectorEnv([lambda: env], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)

@@ -106,13 +106,15 @@ def goal_position(env) -> np.ndarray:
 _BENCHMARKS: dict[tuple[str, int], object] = {}
 
 
-def suite_task_env(suite: str, task_name: str, seed: int, *, fast: bool = False):
+def suite_task_env(suite: str, task_name: str, seed: int, *, fast: bool = False, render: dict | None = None):
     """Env ``task_name`` of Metaworld's own ``gym.make_vec("Meta-World/<suite>", seed=seed)`` vector env, built
     alone: the same class, the same 50 pre-generated goals, seed and wrappers (500-step time limit, terminate on
     success, episode statistics, random goal per reset) as the suite's vector env gives it. Metaworld builds these
     only as a whole vector (``metaworld._init_each_env`` per env); building one lets each task run in its own
     process. The suite's goal sets are built once per process and seed (MT10 ~5 s, MT50 ~30 s). ``fast``: the task
-    class with fast stepping (:mod:`.fast`, bit-identical results), the rest as the suite builds it."""
+    class with fast stepping (:mod:`.fast`, bit-identical results), the rest as the suite builds it. ``render``:
+    Metaworld's rendering arguments (``render_mode``, ``camera_name``, ``width``, ``height``; rendering does not change
+    the episodes)."""
     import metaworld
 
     key = (suite, int(seed))
@@ -122,10 +124,11 @@ def suite_task_env(suite: str, task_name: str, seed: int, *, fast: bool = False)
     names = list(bench.train_classes)
     tasks = [t for t in bench.train_tasks if t.env_name == task_name]
     return metaworld._init_each_env(env_cls=_task_class(bench.train_classes[task_name], fast), tasks=tasks,
-                                    seed=int(seed), env_id=names.index(task_name), num_tasks=len(names))
+                                    seed=int(seed), env_id=names.index(task_name), num_tasks=len(names),
+                                    **(render or {}))
 
 
-def custom_task_env(task_name: str, seed: int, *, fast: bool = False):
+def custom_task_env(task_name: str, seed: int, *, fast: bool = False, render: dict | None = None):
     """The env that ``gym.make_vec("Meta-World/custom-mt-envs", envs_list=[task_name], seed=seed)`` holds, built as
     Metaworld's ``make_mt_envs`` builds it (``MT1(task_name, seed)``'s 50 goals, its wrappers); ``fast`` as in
     :func:`suite_task_env`."""
@@ -133,7 +136,8 @@ def custom_task_env(task_name: str, seed: int, *, fast: bool = False):
 
     bench = metaworld.MT1(task_name, seed=int(seed))
     return metaworld._init_each_env(env_cls=_task_class(bench.train_classes[task_name], fast),
-                                    tasks=list(bench.train_tasks), seed=int(seed), num_tasks=1, env_id=0)
+                                    tasks=list(bench.train_tasks), seed=int(seed), num_tasks=1, env_id=0,
+                                    **(render or {}))
 
 
 def _task_class(stock: type, fast: bool) -> type:

@@ -1,0 +1,55 @@
+"""Videos of held-out episodes (amfea_ros.video): real Metaworld scenes rendered offscreen, where GL exists."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from amfea_ros.orchestration.policyfile import load_policies
+from amfea_ros.video import VideoError, VideoSettings, choose_renderer, film
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = ROOT / "docs" / "results" / "generalization_laptop" / "reference_linear_relative_s1"
+
+
+def renderer_or_skip():
+    try:
+        return choose_renderer()
+    except VideoError as exc:
+        pytest.skip(str(exc))
+
+
+@pytest.mark.parametrize("fmt", ["gif", "mp4"])
+def test_a_few_frames_of_a_committed_policy_are_filmed_with_their_caption(tmp_path, fmt):
+    renderer_or_skip()
+    imageio = pytest.importorskip("imageio.v2")
+    if fmt == "mp4":
+        pytest.importorskip("imageio_ffmpeg", reason="MP4 needs imageio-ffmpeg (pip install -e '.[video]')")
+    settings = VideoSettings(width=96, height=64, every=1, format=fmt, fps=10)
+    videos = film(load_policies(RUN), tmp_path, seed=1, tasks=["drawer-close-v3"], settings=settings, max_steps=6)
+    assert len(videos) == 1 and videos[0]["steps"] == 6 and videos[0]["task"] == "drawer-close-v3"
+    path = Path(videos[0]["path"])
+    assert path.name.startswith("05_drawer-close-v3_ep0_") and path.name.endswith(f"_6steps.{fmt}")
+    frames = [np.asarray(f)[..., :3] for f in imageio.get_reader(path)]
+    assert len(frames) == 6 and frames[0].shape == (64, 96, 3)
+    band, scene = frames[0][:14].astype(float), frames[0][20:].astype(float)
+    assert band.mean() < 60 and band.max() > 150  # white caption text on the dark band
+    assert scene.std() > 10  # a scene, not a blank frame
+    assert not list(tmp_path.glob(".*"))  # no temporary file left
+
+
+def test_the_command_films_and_refuses_an_unknown_task_in_one_line(tmp_path):
+    renderer_or_skip()
+    pytest.importorskip("imageio.v2")
+    base = [sys.executable, "-m", "amfea_ros.evaluate", str(RUN), "--video", str(tmp_path), "--format", "gif",
+            "--size", "64x48", "--max-steps", "3", "--json"]
+    ok = subprocess.run(base + ["--task", "reach-v3"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert ok.returncode == 0, ok.stderr
+    videos = json.loads(ok.stdout.strip().splitlines()[-1])
+    assert [v["task"] for v in videos] == ["reach-v3"] and Path(videos[0]["path"]).exists()
+    bad = subprocess.run(base + ["--task", "fly-v3"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().startswith("error: no served policy for ['fly-v3']"), bad.stderr
