@@ -22,6 +22,7 @@ class RunPaths:
     (:mod:`amfea_ros.orchestration.rundir` says what each holds and when it is written)."""
 
     CONFIG, LOG, SUMMARY, BEST, FIGURES = "config.json", "run_log.jsonl", "summary.json", "best", "figures"
+    VIDEOS = "videos"
     CHECKPOINT = "checkpoint"
     """The engine state's stem: ``checkpoint.npz`` (the commit point) and ``checkpoint.json`` (a readable copy)."""
     PIDS, KEY = "pids.json", "run.key"
@@ -36,6 +37,7 @@ class RunPaths:
     summary = property(lambda self: self.root / self.SUMMARY)
     best = property(lambda self: self.root / self.BEST)
     figures = property(lambda self: self.root / self.FIGURES)
+    videos = property(lambda self: self.root / self.VIDEOS)
     pids = property(lambda self: self.root / self.PIDS)
     checkpoint = property(lambda self: self.root / self.CHECKPOINT, doc="the stem; .npz and .json beside")
     checkpoint_npz = property(lambda self: self.root / f"{self.CHECKPOINT}.npz")
@@ -49,7 +51,7 @@ class RunPaths:
     @classmethod
     def all_names(cls) -> tuple[str, ...]:
         """Everything a run writes into its folder (``--overwrite`` deletes these, and nothing else)."""
-        return (*cls.holding_a_run(), cls.BEST, cls.FIGURES, *cls.PROCESS_FILES)
+        return (*cls.holding_a_run(), cls.BEST, cls.FIGURES, cls.VIDEOS, *cls.PROCESS_FILES)
 
 
 PER_TASK_KEYS = ("best_fitness", "median_fitness", "best_success", "success_rate", "offspring_success_rate")

@@ -99,7 +99,10 @@ def evaluate_due(engine, settings: Settings, pool: EvaluatorPool, record: dict) 
 
 
 def parser(description: str = "Run A-MFEA-RL on Metaworld (no ROS).") -> argparse.ArgumentParser:
-    return add_arguments(argparse.ArgumentParser(description=description), RUN_SECTIONS, RUNNER_EXTRA)
+    p = add_arguments(argparse.ArgumentParser(description=description), RUN_SECTIONS, RUNNER_EXTRA)
+    p.add_argument("--videos", action="store_true", help="at the end, film one held-out episode of every task's "
+                   "deployed policy into <run>/videos (amfea_ros.video; needs a GL library and the video extra)")
+    return p
 
 
 def print_progress(record: dict) -> None:
@@ -122,7 +125,7 @@ def _terminate(signum, frame) -> None:
     raise Terminated
 
 
-def run_command(settings: Settings, given: frozenset[str] | None = None) -> int:
+def run_command(settings: Settings, given: frozenset[str] | None = None, videos: bool = False) -> int:
     """:func:`run` as the command line runs it: progress printed, SIGTERM and SIGINT stop the run (checkpointed),
     the summary printed at the end; returns the exit status (0 done, 2 folder refused, 130 / 143 interrupted, 1 a
     failed write), with the reason on stderr."""
@@ -146,12 +149,16 @@ def run_command(settings: Settings, given: frozenset[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, previous)
         signal.signal(signal.SIGINT, previous_int)
     print(json.dumps(summary, indent=1))
+    if videos:
+        from .video import film_run
+
+        print(film_run(summary["output_dir"]), flush=True)
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     settings, args = parse(parser(), argv)
-    return run_command(settings, args.given)
+    return run_command(settings, args.given, args.videos)
 
 
 if __name__ == "__main__":

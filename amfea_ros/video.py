@@ -67,6 +67,23 @@ class VideoSettings:
             raise ValueError(f"fps, width, height and every must be >= 1, got {self}")
 
 
+def film_run(run_dir: str | os.PathLike, episodes: int = 1, settings: VideoSettings | None = None) -> str:
+    """At the end of a run (``--videos``): one held-out episode per task into ``<run>/videos``, with the run's
+    held-out seed. Returns one line saying what was written, or why nothing was (a run never fails for its videos)."""
+    from .evaluate import defaults
+    from .orchestration.policyfile import PolicyFileError, load_policies
+    from .runlog import RunPaths
+
+    out = RunPaths(run_dir).videos
+    try:
+        served = load_policies(run_dir)
+        videos = film(served, out, seed=defaults(served)[0], episodes=episodes, settings=settings)
+    except (VideoError, PolicyFileError, ValueError, OSError) as exc:
+        return f"videos: none written ({exc})"
+    solved = sum(v["success"] for v in videos)
+    return f"videos: {len(videos)} in {out} ({solved} of their episodes succeeded)"
+
+
 def writer(path: Path, settings: VideoSettings):
     """An imageio writer of ``path`` (MP4 through imageio-ffmpeg, GIF through Pillow); VideoError naming the package
     that is missing."""

@@ -79,6 +79,8 @@ def parse_args(argv):
     p.add_argument("--shm", action="store_true",
                    help="use the package's large shared-memory Fast DDS profile (transport/fastdds_shm.xml)")
     p.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
+    p.add_argument("--videos", action="store_true", help="at the end, film one held-out episode of every task's "
+                   "deployed policy into <run>/videos (amfea_ros.video; needs a GL library and the video extra)")
     return parse(p, argv)
 
 
@@ -370,7 +372,12 @@ def main(argv=None) -> int:
         print(f"figures: {', '.join(str(f) for f in figures)}")
     except ImportError:
         print("figures: matplotlib is not installed (pip install -e '.[analysis]'), none written")
-    print(f"results: {out} (run_log.jsonl, checkpoint, best/, summary.json, figures/, logs/)")
+    if a.videos:
+        from amfea_ros.video import film_run
+
+        print(film_run(out), flush=True)
+    print(f"results: {out} (run_log.jsonl, checkpoint, best/, summary.json, figures/, logs/"
+          + (", videos/)" if a.videos else ")"))
     return 0
 
 

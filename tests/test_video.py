@@ -53,3 +53,24 @@ def test_the_command_films_and_refuses_an_unknown_task_in_one_line(tmp_path):
     bad = subprocess.run(base + ["--task", "fly-v3"], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert bad.returncode == 2
     assert bad.stderr.strip().startswith("error: no served policy for ['fly-v3']"), bad.stderr
+
+
+def test_a_finished_run_films_every_task_into_its_folder(tmp_path):
+    """What --videos does at the end of a run: one held-out episode per task into <run>/videos."""
+    renderer_or_skip()
+    pytest.importorskip("imageio.v2")
+    import shutil
+
+    from amfea_ros.video import film_run
+
+    run = tmp_path / "run"
+    shutil.copytree(RUN / "best", run / "best")
+    shutil.copy(RUN / "config.json", run / "config.json")
+    for extra in (run / "best").glob("*.npz"):
+        if not extra.name.startswith(("05_", "09_")):
+            extra.unlink()  # two tasks are enough
+    line = film_run(run, settings=VideoSettings(width=48, height=32, every=25, format="gif"))
+    assert line.startswith(f"videos: 2 in {run / 'videos'}"), line
+    names = sorted(p.name for p in (run / "videos").iterdir())
+    assert [n[:2] for n in names] == ["05", "09"] and all(n.endswith("steps.gif") for n in names)
+    assert film_run(tmp_path / "nothing").startswith("videos: none written")
