@@ -35,6 +35,7 @@ define check_prerequisites
 @$(PYTHON) -c 'import venv, ensurepip' 2>/dev/null || { echo "make: $(PYTHON) lacks venv/ensurepip: install python3-venv (apt-get install python3-venv)" >&2; exit 1; }
 @command -v $(CMAKE) >/dev/null 2>&1 || { echo "make: $(CMAKE) not found: install CMake >= 3.16 (apt-get install cmake)" >&2; exit 1; }
 @command -v $(CC) >/dev/null 2>&1 || { echo "make: no C compiler ($(CC)) found: install one (apt-get install build-essential)" >&2; exit 1; }
+@$(PYTHON) -c 'import ctypes.util as u, sys; sys.exit(0 if u.find_library("EGL") or u.find_library("OSMesa") else 1)' 2>/dev/null || echo "make: optional, for videos only: no GL library for offscreen rendering (apt-get install libegl1 libgl1-mesa-dri, or libosmesa6)" >&2
 endef
 
 prerequisites:
