@@ -54,6 +54,23 @@ class RunPaths:
         return (*cls.holding_a_run(), cls.BEST, cls.FIGURES, cls.VIDEOS, *cls.PROCESS_FILES)
 
 
+def env_steps_per_s(record: dict) -> float:
+    """A generation's evaluation throughput: its env steps over its evaluation phase."""
+    return record["env_steps"] / max(record.get("eval_time", 0.0), 1e-9)
+
+
+def progress_line(record: dict, generations: int | None = None) -> str:
+    """The one line a generation is reported by (the runner, bringup, the evolver's log): its number (of
+    ``generations``), training success per task (``#`` succeeded on the generation's goals), the held-out success
+    where it was measured, and the throughput."""
+    success = record["best_success"]
+    marks = "".join("#" if s > 0 else "." for s in success)
+    of = f"/{generations}" if generations is not None else ""
+    held_out = f"  held-out success {record['held_out_success']:.2f}" if "held_out_success" in record else ""
+    return (f"gen {record['generation']:4d}{of}  training success {sum(s > 0 for s in success)}/{len(success)} "
+            f"[{marks}] {sum(success) / len(success):.2f}{held_out}  {env_steps_per_s(record):.0f} env steps/s")
+
+
 PER_TASK_KEYS = ("best_fitness", "median_fitness", "best_success", "success_rate", "offspring_success_rate")
 
 

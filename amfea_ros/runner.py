@@ -12,11 +12,10 @@ import signal
 import sys
 import time
 
-import numpy as np
-
 from .envs import EvalSettings, EvaluatorPool
 from .orchestration.jobs import add_held_out, add_validation, held_out_due, jobs_for, validation_due
 from .orchestration.rundir import RunDirectory, RunDirError, claim
+from .runlog import progress_line
 from .settings import RUN_SECTIONS, Settings, add_arguments, parse
 
 RUNNER_EXTRA = ("fast_env", "workers")
@@ -110,11 +109,7 @@ def print_progress(record: dict) -> None:
         print(f"run folder: {record['output_dir']}" + (f" (start {record['starts']})" if record["starts"] > 1
                                                       else ""), flush=True)
         return
-    succ = " ".join(f"{s:.0f}" for s in record["best_success"])
-    held_out = (f"  held-out {record['held_out_success']:.2f} ({record['held_out_episodes']} ep/task)"
-                if "held_out_success" in record else "")
-    print(f"gen {record['generation']:4d}  training success {np.mean(record['best_success']):.2f}  [{succ}]"
-          f"{held_out}  eval {record['eval_time']:.1f}s  train {record['train_time']:.2f}s", flush=True)
+    print(f"{progress_line(record)}  eval {record['eval_time']:.1f}s  train {record['train_time']:.2f}s", flush=True)
 
 
 class Terminated(BaseException):

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from amfea_ros.nodes.common import cpu_seconds
-from amfea_ros.runlog import RunPaths, read_records
+from amfea_ros.runlog import RunPaths, env_steps_per_s, read_records
 
 from .common import ROOT, machine, median, table, write_json
 
@@ -40,7 +40,7 @@ def common_args(a, out: Path) -> list[str]:
 
 def throughput(out: Path) -> tuple[list[float], float, list[dict]]:
     records = [r for r in read_records(RunPaths(out).log) if r["generation"] >= 1]
-    rates = [r["env_steps"] / r["eval_time"] for r in records]
+    rates = [env_steps_per_s(r) for r in records]
     whole = sum(r["env_steps"] for r in records) / sum(r["eval_time"] + r["train_time"] for r in records)
     return rates, whole, records
 

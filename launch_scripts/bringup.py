@@ -43,7 +43,7 @@ from amfea_ros.orchestration.rundir import (
     peek_identity,
     write_json,
 )
-from amfea_ros.runlog import RunPaths, read_records
+from amfea_ros.runlog import RunPaths, progress_line, read_records
 from amfea_ros.settings import (
     NODE_SETTINGS,
     PACKAGE_YAML,
@@ -116,16 +116,9 @@ class Progress:
             now = time.monotonic()
             if r["generation"] == 0 and self.first_seen is None:
                 self.first_seen = now
-            rate = r["env_steps"] / max(r.get("eval_time", 0.0), 1e-9)
-            succ = "".join("#" if s > 0 else "." for s in r["best_success"])
             eta = self.eta_s(r["generation"], now)
-            solved = sum(s > 0 for s in r["best_success"])
-            print(f"[{now - self.started:7.1f}s] gen {r['generation']:4d}/{self.generations}  "
-                  + ("ETA   ...     " if eta is None else f"ETA {eta / 60:5.1f} min  ")
-                  + f"{rate:7.0f} env steps/s  training success {solved}/{len(r['best_success'])} [{succ}] "
-                  f"{sum(r['best_success']) / len(r['best_success']):.2f}"
-                  + (f"  held-out success {r['held_out_success']:.2f}" if "held_out_success" in r else ""),
-                  flush=True)
+            print(f"[{now - self.started:7.1f}s] " + ("ETA   ...     " if eta is None else f"ETA {eta / 60:5.1f} min  ")
+                  + progress_line(r, self.generations), flush=True)
         self.shown = len(records)
 
 

@@ -34,6 +34,6 @@ def test_eta_leaves_out_generation_0_which_carries_the_start_up(tmp_path, capsys
     write(1, 2)
     progress.show()
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 3 and "ETA   ..." in lines[0], lines
+    assert len(lines) == 3 and "ETA   ..." in lines[0] and "gen    0/10" in lines[0], lines
     assert "ETA   0.7 min" in lines[2], lines  # (130 - 120) / 2 generations x 8 left = 40 s (from the start: 5.8 min)
     assert "training success 1/2" in lines[2]

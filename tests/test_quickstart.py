@@ -38,7 +38,7 @@ def test_the_set_up_steps_run_in_the_readme_order(tmp_path):
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     steps = [f"{sys.executable} -m venv {venv}", "pip install -q torch==2.13.0",
-             "pip install -q -e '.[torch,ros,test]'", "-m amfea_ros.tools.build_interfaces", "-m pytest -q"]
+             "pip install -q -e '.[torch,ros,test,video]'", "-m amfea_ros.tools.build_interfaces", "-m pytest -q"]
     positions = [out.find(step) for step in steps]
     assert -1 not in positions and positions == sorted(positions), out
 

@@ -14,7 +14,6 @@ import socket
 import time
 from pathlib import Path
 
-import numpy as np
 from std_msgs.msg import Float32MultiArray, String
 
 from ..orchestration import auth
@@ -24,6 +23,7 @@ from ..orchestration.ownership import Claim
 from ..orchestration.rundir import READY, RunDirectory, new_run_id, peek_identity, recorded_settings
 from ..orchestration.rundir import claim as claim_folder
 from ..orchestration.scheduler import Scheduler
+from ..runlog import progress_line
 from ..settings import NODE_SETTINGS, SPECS
 from ..transport import messages, names, qos
 from .claims import WAY_OUT, NamespaceClaim, given_parameters, refusal
@@ -270,10 +270,7 @@ class EvolverNode(SuiteNode):
         g, c = record["generation"], self.scheduler.counters
         self.health.info.update(generation=g, evaluators=evaluators, accepted=c.accepted, reassigned=c.reassigned)
         self.publish_state(record)
-        held_out = f", held-out {record['held_out_success']:.2f}" if "held_out_success" in record else ""
-        self.get_logger().info(
-            f"generation {g}: training success {np.mean(record['best_success']):.2f}{held_out}, "
-            f"{record['env_steps'] / max(record['eval_time'], 1e-9):.0f} env steps/s, {evaluators} evaluators")
+        self.get_logger().info(f"{progress_line(record)}  {evaluators} evaluators")
 
     def publish_state(self, record: dict | None) -> None:
         engine = self.engine

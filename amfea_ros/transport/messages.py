@@ -10,6 +10,7 @@ import importlib
 import numpy as np
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension
 
+from ..runlog import env_steps_per_s
 from .convert import to_field
 
 PACKAGE = "amfea_msgs"
@@ -138,7 +139,7 @@ def generation_stats(msg_types, record: dict, stamp, run_id: str):
     msg.held_out_episodes = int(record.get("held_out_episodes", 0))
     msg.evaluations, msg.env_steps = int(record["evaluations"]), int(record["env_steps"])
     msg.env_steps_total = int(record["env_steps_total"])
-    msg.env_steps_per_s = record["env_steps"] / max(record["eval_time"], 1e-9)
+    msg.env_steps_per_s = env_steps_per_s(record)
     msg.train_time, msg.eval_time = float(record["train_time"]), float(record["eval_time"])
     msg.evaluators, msg.reassigned = int(record.get("evaluators", 0)), int(record.get("reassigned", 0))
     rejected = record.get("rejected", 0)
