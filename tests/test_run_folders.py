@@ -71,6 +71,9 @@ def test_latest_points_to_the_newest_run(tmp_path):
     assert latest.is_symlink() and latest.resolve().name.endswith("_s1")
     config = json.loads((latest / "config.json").read_text())
     assert config["run"]["preset"] == "reference"  # what it was started from, recorded
+    for name in ("config.json", "summary.json"):  # paths relative to the run folder: a folder can be moved, shared
+        assert str(tmp_path) not in (latest / name).read_text(), name
+    assert json.loads((latest / "summary.json").read_text())["best_policies"] == "best"
     first = next(p for p in (tmp_path / "runs").iterdir() if p.name.endswith("_s0"))
     assert json.loads((first / "config.json").read_text())["run"]["preset"] == "demo"
     produced = config["identity"]["produced_by"][0]

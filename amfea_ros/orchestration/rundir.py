@@ -300,7 +300,9 @@ class RunDirectory:
             "created": previous["created"] if resuming else time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "produced_by": [*(previous["produced_by"] if resuming else []), produced_by()],
         }
-        write_json(self.paths.config, {**self.settings.to_dict(), "identity": self.identity})
+        settings = self.settings.to_dict()  # where the run is, relative to its folder: no path of this machine
+        write_json(self.paths.config, {**settings, "run": {**settings["run"], "output_dir": "."},
+                                       "identity": self.identity})
         if engine is None:
             self.log.truncate(-1)
             return new_engine(self.settings)
@@ -384,13 +386,13 @@ class RunDirectory:
             "best_success": [b["success"] for b in bests],
             "env_steps_total": engine.env_steps_total,
             "held_out_env_steps_total": sum(r.get("held_out_env_steps", 0) for r in records),
-            "output_dir": str(self.path),
-            "run_log": str(self.log.path),
-            "best_policies": str(best_dir),
+            "run_log": RunPaths.LOG,  # relative to the run folder
+            "best_policies": str(best_dir.relative_to(self.path)) if best_dir.is_relative_to(self.path)
+            else str(best_dir),
             **extra,
         }
         write_json(self.paths.summary, summary)
-        return summary
+        return {**summary, "output_dir": str(self.path)}
 
     def update_summary(self, **fields) -> None:
         """Replace some fields of the summary already written (the evolver's rejections while it lingered)."""
