@@ -33,7 +33,13 @@ from pathlib import Path
 from amfea_ros.orchestration import auth
 from amfea_ros.orchestration.locks import Locked, child_environment, namespace_lock
 from amfea_ros.orchestration.policyfile import PolicyFileError, load_policies
-from amfea_ros.orchestration.processes import Children, ros_environment
+from amfea_ros.orchestration.processes import (
+    DISCOVERY_SERVER_READY,
+    Children,
+    discovery_server_command,
+    parse_address,
+    ros_environment,
+)
 from amfea_ros.orchestration.rundir import (
     READY,
     RunDirError,
@@ -76,12 +82,44 @@ def parse_args(argv):
                                                    "same domain (topics /run2/amfea/...)")
     p.add_argument("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"],
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE (SUBNET lets evaluators on other hosts join)")
+    p.add_argument("--discovery-server", metavar="HOST:PORT", default=None,
+                   help="start Fast DDS's discovery server on HOST:PORT (a second after ';' is a redundant one) and "
+                        "run every process as its client: discovery without multicast; other hosts join with "
+                        "ROS_DISCOVERY_SERVER=HOST:PORT (docs/cluster.md)")
     p.add_argument("--shm", action="store_true",
                    help="use the package's large shared-memory Fast DDS profile (transport/fastdds_shm.xml)")
     p.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
     p.add_argument("--videos", action="store_true", help="at the end, film one held-out episode of every task's "
                    "deployed policy into <run>/videos (amfea_ros.video; needs a GL library and the video extra)")
     return parse(p, argv)
+
+
+def discovery_exports(servers: str | None, *, cli: bool = False) -> str:
+    """The variables that make a process a client of the run's discovery server(s) (the ros2 CLI as a super
+    client, which sees the whole graph); empty without one."""
+    if not servers:
+        return ""
+    return f" ROS_DISCOVERY_SERVER='{servers}'" + (" ROS_SUPER_CLIENT=TRUE" if cli else "")
+
+
+def start_discovery_servers(suite: Children, servers: str | None, timeout_s: float = 20.0) -> str | None:
+    """Fast DDS's discovery server on each address of ``servers`` (``;``-separated: server i is the i-th, as
+    ``ROS_DISCOVERY_SERVER`` numbers them), each waited for until it listens; what went wrong, or None."""
+    for i, address in enumerate(servers.split(";") if servers else []):
+        name = f"discovery_server_{i}"
+        try:
+            parse_address(address)
+            cmd, extra = discovery_server_command(address, i)
+        except (ValueError, FileNotFoundError) as exc:
+            return f"--discovery-server: {exc}"
+        proc = suite.start(name, cmd, env={**suite.env, **extra})
+        deadline = time.monotonic() + timeout_s
+        while DISCOVERY_SERVER_READY not in suite.log(name):
+            if proc.poll() is not None or time.monotonic() > deadline:
+                return (f"the discovery server on {address} did not start (is the port taken?):\n"
+                        f"{tail(suite.log(name), 5)}")
+            time.sleep(0.1)
+    return None
 
 
 def node_cmd(module: str, params: dict, namespace: str = "", *, params_file: bool = True) -> list[str]:
@@ -192,8 +230,12 @@ def serve(settings, a, domain: int) -> int:
     if ns_lock is None:
         return 2
     work = Path(tempfile.mkdtemp(prefix="amfea_serve_"))
-    env = ros_environment(domain, a.discovery, work / "ros_log", shm=a.shm)
+    env = ros_environment(domain, a.discovery, work / "ros_log", shm=a.shm, discovery_server=a.discovery_server)
     suite = Children(env, work / "logs")
+    if (problem := start_discovery_servers(suite, a.discovery_server)) is not None:
+        print(f"error: {problem}", file=sys.stderr, flush=True)
+        suite.stop()
+        return 1
     interrupted = []
     signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
     signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))
@@ -216,7 +258,8 @@ def serve(settings, a, domain: int) -> int:
     served_slugs = [slugs[p.index] for p in served.policies]
     print(f"serving {len(served.policies)} policies of {a.serve} on ROS_DOMAIN_ID={domain} ({a.discovery})"
           f"{' in namespace ' + ns if ns else ''}; logs in {work / 'logs'}\n"
-          f"from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE={a.discovery}\n"
+          f"from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE={a.discovery}"
+          f"{discovery_exports(a.discovery_server, cli=True)}\n"
           f"  ros2 topic echo {ns}/amfea/best_policy/{served_slugs[0]}\n"
           f"  ros2 service call {ns}/amfea/get_action amfea_msgs/srv/GetAction "
           f"\"{{task: '{served_slugs[0]}', observation: [{', '.join(['0.0'] * 39)}]}}\"", flush=True)
@@ -273,8 +316,12 @@ def main(argv=None) -> int:
     if not available():
         print(f"amfea_msgs is not built in this environment; building it now ({BUILD_HINT}) ...", flush=True)
         build_interfaces.build()
-    env = ros_environment(domain, a.discovery, out / "ros_log", shm=a.shm)
+    env = ros_environment(domain, a.discovery, out / "ros_log", shm=a.shm, discovery_server=a.discovery_server)
     suite = Children(env, log_dir)
+    if (problem := start_discovery_servers(suite, a.discovery_server)) is not None:
+        print(f"error: {problem}", file=sys.stderr, flush=True)
+        suite.stop()
+        return 1
     interrupted = []
     signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
     signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))
@@ -307,9 +354,11 @@ def main(argv=None) -> int:
               f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"
               f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
               f"watch it from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
-              f"{a.discovery}\n  ros2 topic echo {ns}/amfea/generation_stats\n"
+              f"{a.discovery}{discovery_exports(a.discovery_server, cli=True)}\n"
+              f"  ros2 topic echo {ns}/amfea/generation_stats\n"
               f"add an evaluator (the key file is the membership of the run; copy it to other hosts):\n"
-              f"  AMFEA_KEY_FILE={key_file} python -m amfea_ros.nodes.evaluator"
+              f"  {discovery_exports(a.discovery_server).strip()}{' ' if a.discovery_server else ''}"
+              f"AMFEA_KEY_FILE={key_file} python -m amfea_ros.nodes.evaluator"
               f"{' --ros-args -r __ns:=' + ns if ns else ''}", flush=True)
         if a.arm:
             print(f"command the arm's goal (frame world, metres; within the task's goal space) from that shell:\n"

@@ -1,0 +1,61 @@
+"""Discovery without multicast: bringup --discovery-server starts Fast DDS's discovery server and runs every process
+as its client; the ros2 CLI, as a super client of that server, sees the graph, and a participant with simple
+(multicast) discovery sees none of it."""
+
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from ros_helpers import ROOT, Procs, log_generations, require_ros, ros_env, wait_for, wait_until
+
+DOMAIN = 111
+PORT = 11911
+
+
+def node_list(env, server: str | None) -> str:
+    """``ros2 node list`` as a super client of ``server`` (None: a plain participant, simple discovery)."""
+    probe = dict(env, ROS_DISCOVERY_SERVER=server, ROS_SUPER_CLIENT="TRUE") if server else env
+    proc = subprocess.run(["ros2", "node", "list", "--no-daemon", "--spin-time", "5"], env=probe,
+                          capture_output=True, text=True, timeout=60)
+    return proc.stdout
+
+
+def test_a_run_through_a_discovery_server_is_seen_by_its_super_clients(tmp_path):
+    require_ros()
+    if shutil.which("ros2") is None:
+        pytest.skip("the ros2 CLI is not installed (../shared/ros2-tools/install)")
+    env = ros_env(DOMAIN, tmp_path)
+    procs = Procs(env, tmp_path / "logs")
+    out = tmp_path / "run"
+    server = f"127.0.0.1:{PORT}"
+    try:
+        bringup = procs.start("bringup", ["launch_scripts/bringup.py", "--tasks", "reach-v3,window-close-v3",
+                                          "--pop-per-task", "4", "--generations", "300", "--steps", "30",
+                                          "--evaluators", "1", "--held-out-episodes", "1", "--held-out-every", "0",
+                                          "--no-policy-server", "--domain-id", str(DOMAIN), "--quiet",
+                                          "--discovery-server", server, "--output-dir", str(out)])
+        wait_for(lambda: log_generations(out / "run_log.jsonl") >= 2, 120, "generation 1", procs)
+        log = procs.log("bringup")
+        assert f"ROS_DISCOVERY_SERVER='{server}' ROS_SUPER_CLIENT=TRUE" in log
+        assert f"ROS_DISCOVERY_SERVER='{server}' AMFEA_KEY_FILE=" in log
+        seen = wait_until(lambda: "/evolver" in (names := node_list(env, server)) and "/evaluator_" in names
+                          and names, 60)
+        assert seen, node_list(env, server)
+        assert "/evolver" not in node_list(env, None)  # the suite's participants announce only to the server
+        procs.stop(["bringup"], grace_s=20.0)
+        assert bringup.returncode == 130, procs.log("bringup")[-2000:]
+        assert "checkpoint at generation" in procs.log("bringup")
+    finally:
+        procs.stop_all()
+
+
+def test_a_discovery_server_that_cannot_start_is_named_in_one_line(tmp_path):
+    require_ros()
+    env = ros_env(DOMAIN + 1, tmp_path)
+    proc = subprocess.run([sys.executable, "launch_scripts/bringup.py", "--tasks", "reach-v3", "--generations", "1",
+                           "--discovery-server", "nowhere", "--output-dir", str(tmp_path / "run")], env=env,
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert "error: --discovery-server: a discovery server is HOST:PORT" in proc.stderr, proc.stderr
