@@ -166,14 +166,15 @@ def tail(text: str, lines: int = 15) -> str:
 
 def watch(suite: Children, evaluators: list[str], reported: set[str]) -> str | None:
     """Report each evaluator that exited (once, with its log's tail); an error text when none is left or another
-    helper (policy server, arm) died."""
+    helper (policy server, arm) died. A discovery server that exits is reported and the run goes on: the processes
+    that have matched keep their connections (docs/cluster.md); one started later finds no one until it is back."""
     for name, proc in suite.procs.items():
         if name == "evolver" or name in reported or proc.poll() is None:
             continue
         reported.add(name)
         print(f"warning: {name} exited with code {proc.returncode}; the end of {suite.log_dir / (name + '.log')}:\n"
               f"{tail(suite.log(name))}", file=sys.stderr, flush=True)
-        if name not in evaluators:
+        if name not in evaluators and not name.startswith("discovery_server_"):
             return f"{name} exited with code {proc.returncode}"
     if evaluators and all(e in reported for e in evaluators):
         return f"all {len(evaluators)} evaluators exited; nothing is left to evaluate the run"

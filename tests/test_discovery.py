@@ -2,12 +2,14 @@
 as its client; the ros2 CLI, as a super client of that server, sees the graph, and a participant with simple
 (multicast) discovery sees none of it."""
 
+import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
 
 import pytest
-
 from ros_helpers import ROOT, Procs, log_generations, require_ros, ros_env, wait_for, wait_until
 
 DOMAIN = 111
@@ -32,7 +34,7 @@ def test_a_run_through_a_discovery_server_is_seen_by_its_super_clients(tmp_path)
     server = f"127.0.0.1:{PORT}"
     try:
         bringup = procs.start("bringup", ["launch_scripts/bringup.py", "--tasks", "reach-v3,window-close-v3",
-                                          "--pop-per-task", "4", "--generations", "300", "--steps", "30",
+                                          "--pop-per-task", "8", "--generations", "100", "--steps", "150",
                                           "--evaluators", "1", "--held-out-episodes", "1", "--held-out-every", "0",
                                           "--no-policy-server", "--domain-id", str(DOMAIN), "--quiet",
                                           "--discovery-server", server, "--output-dir", str(out)])
@@ -44,9 +46,13 @@ def test_a_run_through_a_discovery_server_is_seen_by_its_super_clients(tmp_path)
                           and names, 60)
         assert seen, node_list(env, server)
         assert "/evolver" not in node_list(env, None)  # the suite's participants announce only to the server
-        procs.stop(["bringup"], grace_s=20.0)
-        assert bringup.returncode == 130, procs.log("bringup")[-2000:]
-        assert "checkpoint at generation" in procs.log("bringup")
+        # the server killed mid-run: the matched evolver and evaluator carry the run to its end (docs/cluster.md)
+        killed_at = log_generations(out / "run_log.jsonl")
+        os.kill(json.loads((out / "pids.json").read_text())["discovery_server_0"], signal.SIGKILL)
+        assert bringup.wait(timeout=300) == 0, procs.log("bringup")[-3000:]
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["complete"] is True and summary["generations"] == 100 and killed_at < 90, (killed_at, summary)
+        assert "warning: discovery_server_0 exited with code -9" in procs.log("bringup")
     finally:
         procs.stop_all()
 
