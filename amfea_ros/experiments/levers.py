@@ -135,6 +135,10 @@ _LEVERS.update({
             "the relative frame, 8 antithetic pairs per task (the top 8: all), an archive of 3 per task, the bonus "
             "and the validation of the 3, randomized goals, 27 generations (the evaluations of "
             "`linear_relative_random_bonus_validation`)"),
+    "ars_no_transfer": ({**ARS, "goals": "random", "episodes": 1, "es_directions": 8,
+                         "generations": ARS_GENERATIONS["demo"], "variant": "no_transfer"},
+                        "`ars` with no exchange between tasks (`--variant no_transfer`: its transfer candidates are "
+                        "plain samples of the task's own distribution, the same evaluations): RQ4 under the search"),
 })
 
 LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}
@@ -148,7 +152,8 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "linear_relative_random_validation": "linear_relative_random",
                "linear_relative_random_bonus": "linear_relative_random",
                "linear_relative_random_bonus_validation": "linear_relative_random",
-               "ars": "linear_relative_random_bonus_validation"}
+               "ars": "linear_relative_random_bonus_validation",
+               "ars_no_transfer": "ars"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
 if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
     raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
