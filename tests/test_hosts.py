@@ -1,6 +1,7 @@
 """Two hosts, simulated with network namespaces (../shared/PLATFORM_NOTES.md): an evaluator on the other host with a
 copy of the run's key joins over SUBNET and does the run's work; one with another key cannot change the run; a
-second evolver on the other host, same domain and namespace, is refused by the claim. Needs root and `ip netns`."""
+second evolver on the other host, same domain and namespace, is refused by the claim; without multicast, only a
+client of Fast DDS's discovery server joins. Needs root and `ip netns`."""
 
 from __future__ import annotations
 
@@ -9,10 +10,15 @@ import shutil
 import subprocess
 
 import pytest
-from ros_helpers import PY, ROOT, read_json, require_ros, wait_for
+from ros_helpers import PY, ROOT, read_json, require_ros, wait_for, wait_until
 
 from amfea_ros.orchestration import auth
-from amfea_ros.orchestration.processes import Children, ros_environment
+from amfea_ros.orchestration.processes import (
+    DISCOVERY_SERVER_READY,
+    Children,
+    discovery_server_command,
+    ros_environment,
+)
 from amfea_ros.orchestration.rundir import READY
 from amfea_ros.runlog import read_records
 
@@ -21,12 +27,12 @@ def ip(*args: str) -> None:
     subprocess.run(["ip", *args], check=True, capture_output=True, timeout=30)
 
 
-@pytest.fixture
-def hosts():
-    """Two network namespaces joined by a veth pair, with multicast routes for DDS discovery; deleted after."""
+def two_hosts(subnet: str, multicast: bool, suffix: str):
+    """Two network namespaces joined by a veth pair (``subnet``.1 and .2), with multicast routes for DDS's simple
+    discovery or without (a cloud network); deleted after."""
     if os.geteuid() != 0 or shutil.which("ip") is None:
         pytest.skip("needs root and iproute2 (ip netns)")
-    tag = str(os.getpid() % 100000)
+    tag = str(os.getpid() % 100000) + suffix
     a, b = f"amfA{tag}", f"amfB{tag}"
     try:
         ip("netns", "add", a)
@@ -37,16 +43,27 @@ def hosts():
         ip("link", "add", f"va{tag}", "type", "veth", "peer", "name", f"vb{tag}")
         ip("link", "set", f"va{tag}", "netns", a)
         ip("link", "set", f"vb{tag}", "netns", b)
-        ip("-n", a, "addr", "add", "10.78.0.1/24", "dev", f"va{tag}")
-        ip("-n", b, "addr", "add", "10.78.0.2/24", "dev", f"vb{tag}")
+        ip("-n", a, "addr", "add", f"{subnet}.1/24", "dev", f"va{tag}")
+        ip("-n", b, "addr", "add", f"{subnet}.2/24", "dev", f"vb{tag}")
         for ns, dev in ((a, f"va{tag}"), (b, f"vb{tag}")):
             ip("-n", ns, "link", "set", "lo", "up")
             ip("-n", ns, "link", "set", dev, "up")
-            ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
+            if multicast:
+                ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
         yield a, b
     finally:
         for ns in (a, b):
             subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=30)
+
+
+@pytest.fixture
+def hosts():
+    yield from two_hosts("10.78.0", True, "")
+
+
+@pytest.fixture
+def hosts_without_multicast():
+    yield from two_hosts("10.79.0", False, "n")
 
 
 def test_a_keyed_evaluator_on_another_host_does_the_work_and_others_cannot_change_the_run(hosts, tmp_path):
@@ -87,3 +104,46 @@ def test_a_keyed_evaluator_on_another_host_does_the_work_and_others_cannot_chang
     assert len(read_records(out / "run_log.jsonl")) == 31
     assert summary["rejected"].get("bad_mac", 0) > 0  # the outsider's heartbeats
     assert "does not verify with this node's run key" in suite.log("outsider")
+
+
+def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_without_multicast, tmp_path):
+    """No multicast route (most clouds): an evaluator on host B with simple discovery never finds the evolver on host
+    A (the control); one that is a client of the discovery server on A does the run's work to its end."""
+    require_ros()
+    host_a, host_b = hosts_without_multicast
+    key = auth.create_key(tmp_path / "run.key")
+    server = "10.79.0.1:11921"
+    base = ros_environment(107, "SUBNET", tmp_path / "ros_log")
+    clients = {**base, "ROS_DISCOVERY_SERVER": server}
+    suite = Children(base, tmp_path / "logs")
+
+    def start(name, host, env, args):
+        return suite.start(name, ["ip", "netns", "exec", host, *args], cwd=ROOT, env=env)
+
+    def node(name, host, env, module, **params):
+        cmd = [PY, "-m", f"amfea_ros.nodes.{module}", "--ros-args"]
+        for k, v in params.items():
+            cmd += ["-p", f"{k}:={v}"]
+        return start(name, host, env, cmd)
+
+    out = tmp_path / "run"
+    try:
+        cmd, extra = discovery_server_command(server)
+        start("server", host_a, {**base, **extra}, cmd)
+        wait_for(lambda: DISCOVERY_SERVER_READY in suite.log("server"), 30, "the discovery server on host A")
+        evolver = node("evolver", host_a, {**clients, "AMFEA_LOCK_DIR": str(tmp_path / "locks_a")}, "evolver",
+                       output_dir=str(out), tasks="reach-v3,window-close-v3", pop_per_task=4, generations=20,
+                       steps=30, held_out_episodes=0, key_file=str(key))
+        wait_for(lambda: READY in suite.log("evolver"), 90, "the evolver on host A")
+        node("simple", host_b, {**base, "AMFEA_LOCK_DIR": str(tmp_path / "locks_b")}, "evaluator",
+             evaluator_id="simple", key_file=str(key))
+        assert wait_until(lambda: (out / "run_log.jsonl").exists() and read_records(out / "run_log.jsonl"),
+                          25) is None, "an evaluator with simple discovery reached host A without multicast"
+        node("client", host_b, {**clients, "AMFEA_LOCK_DIR": str(tmp_path / "locks_b")}, "evaluator",
+             evaluator_id="client", key_file=str(key))
+        assert evolver.wait(timeout=240) == 0, suite.log("evolver")
+    finally:
+        suite.stop()
+    summary = read_json(out / "summary.json")
+    assert summary["complete"] and set(summary["evaluations_by_evaluator"]) == {"client"}, summary
+    assert len(read_records(out / "run_log.jsonl")) == 21
