@@ -38,7 +38,11 @@ class EvolverNode(SuiteNode):
         super().__init__("evolver")
         self.settings = declare_settings(self, "evolver", on_change=self.on_settings)
         self.stop_reason: str | None = None
-        self.rundir = None
+        # what close() reads, set before anything that can fail: a constructor that stops half-way closes cleanly
+        self.rundir = self.engine = self.scheduler = self.rmp_image = None
+        self.waiting: tuple[dict, float, str] | None = None  # a record, since when, and what it waits for
+        self.summary_rejected: dict | None = None  # the rejections the final summary holds, once written
+        self.done_at: float | None = None
         self.take_namespace_and_folder(given_parameters(self, "evolver"))  # before anything of the run is written
         self.engine = self.rundir.open(run_id=self.claim.own.run_id)
         self.run_id = self.claim.own.wire_run_id
@@ -64,10 +68,7 @@ class EvolverNode(SuiteNode):
         # process's heartbeat is refused instead of being taken for a restart
         self.heartbeat_counters: dict[tuple[str, str], int] = {}
         self.generation_started, self.ask_time = time.perf_counter(), 0.0
-        self.finished, self.exit_code, self.done_at = False, 0, None
-        self.summary_rejected: dict | None = None  # the rejections the final summary holds, once written
-        # a record, when its validation or held-out evaluation was queued, and which of the two it waits for
-        self.waiting: tuple[dict, float, str] | None = None
+        self.finished, self.exit_code = False, 0
         self.last_evaluator_seen, self.last_warning = time.monotonic(), 0.0
         self.pub_tasks.publish(String(data=",".join(tasks)))
         if self.engine.population is not None:  # resumed: publish the state we continue from
@@ -297,14 +298,14 @@ class EvolverNode(SuiteNode):
     def close(self) -> None:
         """On a stop request or an error: checkpoint where the run stands, mid-generation included (results already
         in are kept; a resumed run leases only what is still pending), and a summary saying it is not complete."""
-        if self.rundir is None or not hasattr(self, "engine"):
+        if self.rundir is None or self.engine is None:
             return
-        if hasattr(self, "rmp_image"):
+        if self.rmp_image is not None:
             self.rmp_image.close()
         if self.waiting is not None:  # its held-out evaluation cut short: the record goes into the log without it
             self.rundir.record(self.engine, self.waiting[0])
             self.waiting = None
-        summarised = getattr(self, "summary_rejected", None)
+        summarised = self.summary_rejected
         if summarised is not None and dict(self.health.rejected) != summarised:
             # what it refused while it lingered (a forger's messages that came late) goes into the summary too
             try:
@@ -312,9 +313,10 @@ class EvolverNode(SuiteNode):
             except (OSError, ValueError) as exc:  # the summary as written at the end of the run stays
                 self.get_logger().warning(f"summary.json not updated with the rejections since the run ended: {exc}")
         if self.done_at is None:  # stopped before the end (or during the final held-out evaluation)
-            c = self.scheduler.counters
-            self.rundir.stop(self.engine, self.stop_reason or "interrupted", rejected=self.health.rejected,
-                             evaluations_by_evaluator=c.by_evaluator, reassigned=c.reassigned)
+            extra = {} if self.scheduler is None else {
+                "rejected": self.health.rejected, "evaluations_by_evaluator": self.scheduler.counters.by_evaluator,
+                "reassigned": self.scheduler.counters.reassigned}
+            self.rundir.stop(self.engine, self.stop_reason or "interrupted", **extra)
             self.get_logger().info(f"stopped: checkpoint at generation {self.engine.generation} "
                                    f"({len(self.engine.ask())} individuals still pending); summary says complete: "
                                    f"false; continue with --resume --output-dir {self.rundir.path}")
