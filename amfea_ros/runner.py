@@ -17,6 +17,7 @@ from .orchestration.jobs import add_held_out, add_validation, held_out_due, jobs
 from .orchestration.rundir import RunDirectory, RunDirError, claim
 from .runlog import progress_line
 from .settings import RUN_SECTIONS, Settings, add_arguments, parse
+from .video import VIDEOS_HELP
 
 RUNNER_EXTRA = ("fast_env", "workers")
 """Settings of the evaluator section that the runner uses (its pool)."""
@@ -99,8 +100,7 @@ def evaluate_due(engine, settings: Settings, pool: EvaluatorPool, record: dict) 
 
 def parser(description: str = "Run A-MFEA-RL on Metaworld (no ROS).") -> argparse.ArgumentParser:
     p = add_arguments(argparse.ArgumentParser(description=description), RUN_SECTIONS, RUNNER_EXTRA)
-    p.add_argument("--videos", action="store_true", help="at the end, film one held-out episode of every task's "
-                   "deployed policy into <run>/videos (amfea_ros.video; needs a GL library and the video extra)")
+    p.add_argument("--videos", action="store_true", help=VIDEOS_HELP)
     return p
 
 

@@ -26,6 +26,9 @@ import numpy as np
 RENDERERS = {"egl": "libegl1 libgl1-mesa-dri", "osmesa": "libosmesa6"}
 """MuJoCo's offscreen backends in the order they are tried, with the Debian packages each needs."""
 FORMATS = ("mp4", "gif")
+VIDEOS_HELP = ("at the end, film one held-out episode of every task's deployed policy into <run>/videos "
+               "(amfea_ros.video; needs a GL library and the video extra)")
+"""The help of bringup's and the runner's --videos (what :func:`film_run` does)."""
 _PROBE = "import mujoco, sys; ctx = __import__('mujoco.' + sys.argv[1], fromlist=['GLContext']).GLContext(8, 8); " \
          "ctx.make_current(); ctx.free()"
 

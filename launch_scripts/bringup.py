@@ -37,7 +37,6 @@ from amfea_ros.orchestration.processes import (
     DISCOVERY_SERVER_READY,
     Children,
     discovery_server_command,
-    parse_address,
     ros_environment,
 )
 from amfea_ros.orchestration.rundir import (
@@ -61,6 +60,7 @@ from amfea_ros.settings import (
 from amfea_ros.tools import build_interfaces
 from amfea_ros.transport.messages import BUILD_HINT, available
 from amfea_ros.transport.names import DEFAULT_DOMAIN_ID, POLICY, find_task, task_slug
+from amfea_ros.video import VIDEOS_HELP
 
 
 def parse_args(argv):
@@ -89,8 +89,7 @@ def parse_args(argv):
     p.add_argument("--shm", action="store_true",
                    help="use the package's large shared-memory Fast DDS profile (transport/fastdds_shm.xml)")
     p.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
-    p.add_argument("--videos", action="store_true", help="at the end, film one held-out episode of every task's "
-                   "deployed policy into <run>/videos (amfea_ros.video; needs a GL library and the video extra)")
+    p.add_argument("--videos", action="store_true", help=VIDEOS_HELP)
     return parse(p, argv)
 
 
@@ -108,8 +107,7 @@ def start_discovery_servers(suite: Children, servers: str | None, timeout_s: flo
     for i, address in enumerate(servers.split(";") if servers else []):
         name = f"discovery_server_{i}"
         try:
-            parse_address(address)
-            cmd, extra = discovery_server_command(address, i)
+            cmd, extra = discovery_server_command(address, i)  # (ValueError naming a malformed address)
         except (ValueError, FileNotFoundError) as exc:
             return f"--discovery-server: {exc}"
         proc = suite.start(name, cmd, env={**suite.env, **extra})

@@ -62,7 +62,6 @@ class ESEngine(AMFEA):
         state.search = {"mean": np.clip(mean, lo, hi),
                         "judged": np.zeros((self.num_tasks, self.config.es_solved_window)),
                         "judged_count": np.zeros(1, dtype=np.int64)}
-        self.state = state
         return state
 
     @property
@@ -146,9 +145,7 @@ class ESEngine(AMFEA):
                                                                   np.asarray([j]), cfg)
                 if crossed[0]:
                     child = mean.copy()
-                    for layer in np.flatnonzero(mask[0]):
-                        start, stop = space.shared_layer_range(int(layer))
-                        child[start:stop] = elite[j][start:stop]
+                    self._copy_layers(child, elite[j], mask[0])
                     add(child, k, MIGRANT, h=j, m=mask[0].copy())
                 else:
                     add(mean + sigma * rng.standard_normal(space.dim), k, MIGRANT)
@@ -162,6 +159,12 @@ class ESEngine(AMFEA):
                              ref_row=np.full(n, -1, dtype=np.int64), helping=np.asarray(helping, dtype=np.int64),
                              mask=np.asarray(masks, dtype=bool).reshape(n, space.shared_layers),
                              source_row=np.asarray(source, dtype=np.int64))
+
+    def _copy_layers(self, into: np.ndarray, source: np.ndarray, mask: np.ndarray) -> None:
+        """The shared layers ``mask`` selects, from ``source`` into ``into`` (in place)."""
+        for layer in np.flatnonzero(mask):
+            start, stop = self.space.shared_layer_range(int(layer))
+            into[start:stop] = source[start:stop]
 
     def _elites(self) -> np.ndarray:
         """(K, D) each task's best archive member."""
@@ -178,7 +181,7 @@ class ESEngine(AMFEA):
             apply_reevaluation(s.population, batch)
         children = batch.children()
         transfers = self._transfers(batch, role)
-        self._move_means(batch, role, direction, transfers)
+        self._move_means(batch, role, direction)
         sizes = [cfg.pop_per_task] * self.num_tasks
         if first:
             clearing = (Clearing((children.genes,), self.space.task_genes, cfg.clearing_radius)
@@ -226,7 +229,7 @@ class ESEngine(AMFEA):
         diff = batch.fitness[rows] - np.asarray([centre[int(k)] for k in batch.skill[rows]])
         return Transfers(batch.skill[rows], batch.helping[rows], batch.mask[rows], diff)
 
-    def _move_means(self, batch: Offspring, role: np.ndarray, direction: np.ndarray, transfers: Transfers) -> None:
+    def _move_means(self, batch: Offspring, role: np.ndarray, direction: np.ndarray) -> None:
         cfg, search = self.config, self.state.search
         lo, hi = self.space.gene_bounds
         step = cfg.es_step * self._gene_per_param
@@ -241,9 +244,7 @@ class ESEngine(AMFEA):
             better = rows[batch.fitness[rows] > batch.fitness[(batch.skill == k) & (role == CENTRE)][0]]
             if better.size:  # the best candidate that beat the centre gives the centre its masked layers
                 winner = better[np.argmax(batch.fitness[better])]
-                for layer in np.flatnonzero(batch.mask[winner]):
-                    start, stop = self.space.shared_layer_range(int(layer))
-                    search["mean"][k, start:stop] = batch.genes[winner, start:stop]
+                self._copy_layers(search["mean"][k], batch.genes[winner], batch.mask[winner])
             np.clip(search["mean"][k], lo, hi, out=search["mean"][k])
 
     def _direction(self, r_plus: np.ndarray, r_minus: np.ndarray, eps: np.ndarray) -> np.ndarray:

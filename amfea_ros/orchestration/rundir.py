@@ -364,7 +364,8 @@ class RunDirectory:
         ``interrupted``, ``error: ...``), where a held-out evaluation the stop cut short is missing, never a number.
         Returns the summary."""
         has_population = engine.population is not None
-        best_dir = self.write_best_policies(engine) if has_population else self.paths.best
+        if has_population:
+            self.write_best_policies(engine)
         bests = [engine.best(k) for k in range(engine.num_tasks)] if has_population else []
         records = self.log.records()
         last = records[-1] if records else {}
@@ -387,8 +388,7 @@ class RunDirectory:
             "env_steps_total": engine.env_steps_total,
             "held_out_env_steps_total": sum(r.get("held_out_env_steps", 0) for r in records),
             "run_log": RunPaths.LOG,  # relative to the run folder
-            "best_policies": str(best_dir.relative_to(self.path)) if best_dir.is_relative_to(self.path)
-            else str(best_dir),
+            "best_policies": RunPaths.BEST,
             **extra,
         }
         write_json(self.paths.summary, summary)
