@@ -23,6 +23,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
 
 from amfea_ros.orchestration import auth
+from amfea_ros.orchestration.processes import evaluator_workers
 from amfea_ros.orchestration.rundir import new_run_folder
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS, Settings, yaml_value
 
@@ -71,6 +72,8 @@ def nodes(context):
     if serve:
         return served_nodes(context, namespace, serve, LaunchConfiguration("arm").perform(context))
     fast_env = typed("fast_env", LaunchConfiguration("fast_env").perform(context))
+    workers_text = LaunchConfiguration("workers").perform(context)
+    workers = evaluator_workers(n, typed("workers", workers_text) if workers_text else None)
     # Only the arguments given (an empty text is "not given"): a resumed run takes the others from its config.json.
     given = {name: LaunchConfiguration(name).perform(context) for name in NODE_SETTINGS["evolver"]}
     overrides = {name: typed(name, text) for name, text in given.items() if text != ""}
@@ -90,7 +93,7 @@ def nodes(context):
         Node(name="policy_server", exec_name="policy_server", arguments=["-m", "amfea_ros.nodes.policy_server"],
              parameters=[PACKAGE_YAML, {"key_file": key_file}], **python_node),
         *(Node(name=f"evaluator_{i}", exec_name=f"evaluator_{i}", arguments=["-m", "amfea_ros.nodes.evaluator"],
-               parameters=[PACKAGE_YAML, {"evaluator_id": f"{tag}-{i}", "fast_env": fast_env,
+               parameters=[PACKAGE_YAML, {"evaluator_id": f"{tag}-{i}", "fast_env": fast_env, "workers": workers,
                                           "key_file": key_file}], **python_node)
           for i in range(n)),
     ]
@@ -99,8 +102,11 @@ def nodes(context):
 
 
 def generate_launch_description():
-    arguments = [DeclareLaunchArgument("evaluators", default_value=str(os.cpu_count() or 1),
-                                       description="evaluator processes"),
+    arguments = [DeclareLaunchArgument("evaluators", default_value="1", description="evaluator processes (1: one "
+                                       "participant on workers processes, one per core; N > 1 evaluate in their "
+                                       "own processes unless workers is given)"),
+                 DeclareLaunchArgument("workers", default_value="", description=f"{SPECS['workers'].help} (empty: "
+                                       "not given)"),
                  DeclareLaunchArgument("namespace", default_value="", description="namespace of every node, e.g. "
                                        "/run2 (topics /run2/amfea/...)"),
                  DeclareLaunchArgument("fast_env", default_value=launch_text(SPECS["fast_env"].default),

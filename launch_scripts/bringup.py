@@ -37,6 +37,7 @@ from amfea_ros.orchestration.processes import (
     DISCOVERY_SERVER_READY,
     Children,
     discovery_server_command,
+    evaluator_workers,
     ros_environment,
 )
 from amfea_ros.orchestration.rundir import (
@@ -66,8 +67,10 @@ from amfea_ros.video import VIDEOS_HELP
 def parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     # The defaults are a short demo: MT10, 10 individuals per task, 60 generations of 150-step episodes (~5 min).
-    add_arguments(p, (*RUN_SECTIONS, "transport"), ("fast_env",))
-    p.add_argument("--evaluators", type=int, default=os.cpu_count() or 1, help="evaluator processes (default: cores)")
+    add_arguments(p, (*RUN_SECTIONS, "transport"), ("fast_env", "workers"))
+    p.add_argument("--evaluators", type=int, default=1,
+                   help="evaluator processes (default 1: one DDS participant on --workers processes, one per core; "
+                        "N > 1 evaluate in their own processes unless --workers is given)")
     p.add_argument("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy "
                    "(a task of the run: its name, topic slug or index; a twin by its index)")
     p.add_argument("--serve", metavar="RUN_DIR", default=None, help="serve a finished run (its folder, best/ or one "
@@ -339,17 +342,21 @@ def main(argv=None) -> int:
                           env=evolver_env, pass_fds=fds)
     problem = wait_for_evolver(suite, interrupted)
     evaluators = [f"evaluator_{i}" for i in range(a.evaluators)]
+    workers = evaluator_workers(a.evaluators, settings.evaluator.workers if "workers" in a.given else None)
     if problem is None:
         tag = f"{socket.gethostname()}-{os.getpid()}"  # ids unique across runs and hosts sharing the domain
         for i, name in enumerate(evaluators):
             suite.start(name, node_cmd("evaluator", {"evaluator_id": f"{tag}-{i}", "key_file": key_file,
-                                                     "fast_env": settings.evaluator.fast_env}, ns))
+                                                     "fast_env": settings.evaluator.fast_env,
+                                                     "workers": workers}, ns))
         if not a.no_policy_server:
             suite.start("policy_server", node_cmd("policy_server", {"key_file": key_file}, ns))
         if a.arm:
             suite.start("arm_sim", node_cmd("arm_sim", arm, ns))
         write_json(RunPaths(out).pids, {"bringup": os.getpid(), **{n: p.pid for n, p in suite.procs.items()}})
-        print(f"amfea_ros: evolver + {a.evaluators} evaluators{' + policy server' if not a.no_policy_server else ''}"
+        each = "in process" if workers == 0 else f"{os.cpu_count() if workers == -1 else workers} workers"
+        print(f"amfea_ros: evolver + {a.evaluators} evaluator{'s' if a.evaluators > 1 else ''} ({each}"
+              f"{' each' if a.evaluators > 1 else ''}){' + policy server' if not a.no_policy_server else ''}"
               f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"
               f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
               f"watch it from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="

@@ -212,3 +212,61 @@ def test_goals_commanded_over_ros_succeed_as_often_as_metaworld_evaluation_says(
     over_ros = np.mean([e["success"] for e in result["episodes"]])
     offline = HeldOutJob.of(0, ["reach-v3"], 0, 1, (), None, "tanh", 10).run().success  # the scripted expert
     assert abs(over_ros - offline) <= 0.3, (over_ros, offline)  # 10 episodes each: within binomial noise
+
+
+def worker_pids(parent: int) -> list[int]:
+    """The worker processes an evaluator started (its spawned children, found from its own PID)."""
+    from pathlib import Path
+
+    pids = []
+    for task in Path(f"/proc/{parent}/task").glob("*"):
+        for child in (task / "children").read_text().split():
+            cmdline = Path(f"/proc/{child}/cmdline").read_bytes()
+            if b"spawn_main" in cmdline:
+                pids.append(int(child))
+    return pids
+
+
+def running(pid: int) -> bool:
+    """Whether the process is on a CPU or waiting for one (state R): a worker in an episode, not one waiting for
+    a job."""
+    from pathlib import Path
+
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "R"
+    except (FileNotFoundError, IndexError):
+        return False
+
+
+def test_one_evaluator_on_two_workers_gives_the_in_process_run_and_survives_a_worker_killed_mid_episode(tmp_path):
+    import os
+    import signal
+
+    from amfea_ros.runner import run
+    from amfea_ros.settings import Settings
+
+    common = dict(tasks="reach-v3,window-close-v3", pop_per_task=6, generations=5, steps=150, seed=5,
+                  held_out_episodes=2, held_out_every=2)
+    run(Settings.from_flat(dict(common, workers=0, output_dir=str(tmp_path / "runner"))))
+    procs = Procs(ros_env(113, tmp_path), tmp_path / "logs")
+    try:
+        evaluator = procs.node("e0", "evaluator", evaluator_id="e0", workers=2)
+        wait_for(lambda: "2 worker processes" in procs.log("e0"), 60, "the evaluator's workers", procs)
+        evolver = procs.node("evolver", "evolver", output_dir=str(tmp_path / "ros"), **common)
+        wait_for(lambda: log_generations(tmp_path / "ros" / "run_log.jsonl") >= 2, 120, "generation 1", procs)
+        workers = wait_for(lambda: len(worker_pids(evaluator.pid)) == 2 and worker_pids(evaluator.pid), 10,
+                           "two worker processes", procs)
+        victim = wait_for(lambda: next((p for p in workers if running(p)), None), 30, "a worker in an episode",
+                          procs)
+        os.kill(victim, signal.SIGKILL)
+        assert evolver.wait(timeout=180) == 0, procs.log("evolver")
+        assert evaluator.poll() is None and victim not in worker_pids(evaluator.pid)
+        assert len(worker_pids(evaluator.pid)) == 2  # replaced
+    finally:
+        procs.stop_all()
+    log = procs.log("e0")
+    assert "a worker died evaluating lease" in log and "the individual runs again" in log, log[-3000:]
+    runner, ros = (read_records(tmp_path / name / "run_log.jsonl") for name in ("runner", "ros"))
+    assert len(ros) == 6 and strip(ros) == strip(runner)
+    summary = read_json(tmp_path / "ros" / "summary.json")
+    assert summary["evaluations_by_evaluator"] == {"e0": 12 * 6}  # every individual answered exactly once

@@ -68,6 +68,7 @@ evolver:
 evaluator:
   ros__parameters:
     fast_env: true  # step Metaworld through amfea_ros.envs.fast (bit-identical results, faster); false: the stock classes
+    workers: -1  # worker processes the runner or an evaluator node evaluates on (not DDS participants: a host is one evaluator); -1: one per core; 0: in the process itself
     evaluator_id: ""  # evaluator node: its id in leases and heartbeats; empty: <hostname>-<pid>
     heartbeat_period_s: 0.5  # evaluator node: seconds between heartbeats
     max_queue: 64  # evaluator node: most leases it queues; more are rejected

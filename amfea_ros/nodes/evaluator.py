@@ -1,12 +1,18 @@
 """An evaluator node: takes the genotype batches addressed to it, runs them on Metaworld, returns fitness.
 
-    python -m amfea_ros.nodes.evaluator --ros-args -p evaluator_id:=ws2-1
+    python -m amfea_ros.nodes.evaluator --ros-args -p evaluator_id:=ws2-1 -p workers:=16
 
 Any number can run, each its own process, on any host of the DDS domain; they announce themselves by heartbeat and
 the evolver starts leasing them work on the evaluator process's own topic,
 ``amfea/evaluators/<id>/<instance>/genotypes`` (so each evaluator receives only its own leases, and a restarted one
-none meant for its predecessor). The node is named ``evaluator_<id>``, unique on the graph. Envs are built on first
-use per task and kept.
+none meant for its predecessor). The node is named ``evaluator_<id>``, unique on the graph.
+
+One evaluator serves a whole host: with ``workers`` W (default: one per core) its leases' individuals run on W worker
+processes (:mod:`amfea_ros.envs.workers`), which are not DDS participants; it announces W in its heartbeats and the
+evolver leases it work in proportion. The node's own loop only takes leases, hands out jobs and answers, so its
+heartbeats go on while envs are built and every worker is busy; a worker that dies mid-episode is replaced and its
+individual runs again. ``workers`` 0 evaluates in the node's own process, one individual per loop turn. What a lease
+becomes and how its answer is assembled is :class:`amfea_ros.orchestration.intake.LeaseIntake`, without ROS.
 """
 
 from __future__ import annotations
@@ -15,46 +21,20 @@ import os
 import socket
 import sys
 import time
-from collections import deque
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..envs import FAULT_FITNESS, EvalResult, EvalSettings, HeldOutJob, TaskEvaluator
+from ..envs.workers import LocalEvaluators, WorkerProcesses
 from ..orchestration import auth
-from ..orchestration.ownership import run_of
-from ..orchestration.scheduler import validate_lease
-from ..policy.mlp import param_count
+from ..orchestration.intake import LeaseIntake
 from ..transport import names, qos
-from ..transport.convert import from_field, to_field
+from ..transport.convert import to_field
 from ..transport.messages import import_messages
 from . import common
 from .claims import RunBinding
 from .common import Health, Interrupted, SuiteNode, declare_settings, run_node
 
 msg_types, _ = import_messages()
-
-
-@dataclass
-class LeaseInProgress:
-    """The lease being evaluated: one individual per :meth:`EvaluatorNode.step`, its results so far."""
-
-    msg: object
-    """The GenotypeBatch."""
-    evaluator: TaskEvaluator | None
-    """Its run's training evaluator (None for a held-out lease)."""
-    architecture: tuple[int, ...]
-    params: np.ndarray
-    """One row of decoded parameters per individual."""
-    started: float
-    results: list[EvalResult] = field(default_factory=list)
-
-    @property
-    def done(self) -> bool:
-        return len(self.results) == len(self.msg.individual_ids)
-
-    def next_params(self) -> np.ndarray:
-        return self.params[len(self.results)]
 
 
 class EvaluatorNode(SuiteNode):
@@ -66,6 +46,8 @@ class EvaluatorNode(SuiteNode):
         self.key = auth.given_key(p.key_file)  # KeyFileError (a ValueError): exit 2, saying how to give it
         self.fast_env = p.fast_env
         self.evaluator_id = p.evaluator_id or evaluator_id
+        self.pool: WorkerProcesses | None = None
+        self.local = LocalEvaluators(self.fast_env)
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, names.FITNESS, qos.WORK)
         self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, qos.STATUS)
         self.instance = names.new_instance()  # names this process's work topic (a restart gets another)
@@ -73,32 +55,40 @@ class EvaluatorNode(SuiteNode):
                                  self.on_batch, qos.WORK)
         self.create_timer(p.heartbeat_period_s, self.heartbeat)
         self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
-        self.queue: deque = deque()
-        self.current: LeaseInProgress | None = None
-        self.evaluators: dict[tuple, TaskEvaluator] = {}
         self.evaluations = 0
         self.env_steps = 0
-        self.max_queue, self.max_parameters = p.max_queue, p.max_parameters
-        self.run_id = ""
-        self.done_leases: set[tuple[str, int]] = set()  # (run#start, lease id): single use
         self.counter = 0
         self.health = Health(self, f"evaluator/{self.evaluator_id}")
-        self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env)
         self.binding = RunBinding(self, settings.transport.claim_lease_s, self.key, self.health)
+        self.intake = LeaseIntake(self.evaluator_id, p.max_queue, p.max_parameters, bound_run=self.binding.current,
+                                  fast=self.fast_env, on_stale=self.dropped_stale)
+        workers = (os.cpu_count() or 1) if p.workers == -1 else p.workers
+        if workers > 0:  # a completed job wakes the spin loop at once
+            wake = self.create_guard_condition(lambda: None)
+            self.pool = WorkerProcesses(workers, fast=self.fast_env, wake=wake.trigger)
+        self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env, workers=self.workers)
         self.heartbeat()
-        self.get_logger().info(f"evaluator {self.evaluator_id} ready")
+        self.get_logger().info(f"evaluator {self.evaluator_id} ready, "
+                               f"{f'{workers} worker processes' if self.pool else 'evaluating in process'}")
+
+    @property
+    def workers(self) -> int:
+        """Individuals this evaluator runs at once (1 in process)."""
+        return self.pool.count if self.pool is not None else 1
 
     @property
     def busy(self) -> bool:
-        return self.current is not None or bool(self.queue)
+        """In process, work in hand makes the loop poll; with workers it waits, woken by each result."""
+        return self.pool is None and self.intake.busy
 
     def work_in_hand(self) -> bool:
         """Whether a stop now interrupts a lease (exit 130/143) or finds the evaluator idle (exit 0)."""
-        return self.busy
+        return self.intake.busy
 
     def keep_alive(self) -> None:
-        """Called from inside a long evaluation: a heartbeat when one is due (the spin loop is not running), and
-        :class:`Interrupted` when a stop was requested, so that a stop never waits for an evaluation to end."""
+        """Called from inside a long in-process evaluation: a heartbeat when one is due (the spin loop is not
+        running), and :class:`Interrupted` when a stop was requested, so that a stop never waits for an evaluation
+        to end."""
         if common.STOP is not None:
             common.STOP.check()
         now = time.monotonic()
@@ -110,10 +100,12 @@ class EvaluatorNode(SuiteNode):
         msg = msg_types.EvaluatorStatus()
         msg.evaluator_id, msg.hostname, msg.pid = self.evaluator_id, socket.gethostname(), os.getpid()
         msg.instance = self.instance
-        msg.state = "busy" if self.current is not None else "idle"
-        msg.lease_id = self.current.msg.lease_id if self.current is not None else 0
+        msg.state = "busy" if self.intake.active else "idle"
+        msg.lease_id = self.intake.current_lease
         msg.evaluations, msg.env_steps = self.evaluations, self.env_steps
-        msg.cached_envs = sum(e.cached_envs for e in self.evaluators.values())
+        msg.cached_envs = (self.pool or self.local).cached_envs
+        msg.workers = self.workers
+        msg.busy_workers = self.pool.busy if self.pool is not None else int(bool(self.intake.active))
         self.counter += 1
         msg.counter = self.counter
         self.pub_status.publish(auth.sign(msg, self.key))
@@ -121,85 +113,57 @@ class EvaluatorNode(SuiteNode):
     def on_batch(self, msg) -> None:
         if not auth.verify(msg, self.key):
             return self.health.reject("bad_mac", f"lease {msg.lease_id} claiming run {msg.run_id[:80]!r}")
-        if (msg.run_id, msg.lease_id) in self.done_leases:
-            return self.health.reject("replayed", f"lease {msg.lease_id} of run {msg.run_id[:80]!r} was done")
-        if msg.evaluator_id != self.evaluator_id:  # only on a topic shared by two ids with the same slug
-            return self.health.reject("not_addressed_here", f"lease {msg.lease_id} is for {msg.evaluator_id!r}")
-        problem = self.validate(msg)
+        problem = self.intake.offer(msg)
         if problem:
-            return self.health.reject(problem[0], f"lease {msg.lease_id}: {problem[1]}")
-        run = self.binding.current(run_of(msg.run_id))
-        if run_of(msg.run_id) != run:
-            return self.health.reject("foreign_run", f"lease {msg.lease_id} of run {msg.run_id[:80]!r}: this "
-                                                     f"evaluator works for run {run[:80]!r}")
-        if msg.run_id != self.run_id:
-            if self.run_id:
-                stale = [m for m in self.queue if m.run_id != msg.run_id]
-                self.queue = deque(m for m in self.queue if m.run_id == msg.run_id)
-                if stale:
-                    self.health.count("dropped_stale_leases", len(stale))
-                    self.get_logger().warning(f"new run {msg.run_id}: dropped {len(stale)} queued leases of "
-                                              f"run {self.run_id}")
-            self.run_id = msg.run_id
-        if any(m.lease_id == msg.lease_id and m.run_id == msg.run_id for m in self.queue) or (
-                self.current is not None and self.current.msg.lease_id == msg.lease_id
-                and self.current.msg.run_id == msg.run_id):
-            return self.health.reject("duplicate_lease", f"lease {msg.lease_id} is already queued")
-        if len(self.queue) >= self.max_queue:
-            return self.health.reject("queue_full", f"lease {msg.lease_id}: {len(self.queue)} leases queued")
+            return self.health.reject(*problem)
         self.health.count("leases")
-        self.queue.append(msg)
 
-    def validate(self, msg) -> tuple[str, str] | None:
-        return validate_lease(msg, self.max_parameters)
-
-    def evaluator_for(self, msg) -> TaskEvaluator:
-        settings = EvalSettings(
-            episodes=msg.episodes, steps=msg.steps, goals=msg.goals, seed=msg.seed, activation=msg.activation,
-            early_success_bonus=msg.early_success_bonus, early_success_bonus_form=msg.early_success_bonus_form,
-        )
-        key = tuple(sorted(vars(settings).items()))
-        if key not in self.evaluators:
-            self.evaluators[key] = TaskEvaluator(settings, fast=self.fast_env)
-        return self.evaluators[key]
+    def dropped_stale(self, count: int, text: str) -> None:
+        self.health.count("dropped_stale_leases", count)
+        self.get_logger().warning(text)
 
     def step(self) -> None:
-        """Evaluate one individual per call, so heartbeats and new batches are served in between."""
-        if self.current is None:
-            if not self.queue:
-                return
-            msg = self.queue.popleft()
-            arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
-            params = from_field(msg.parameters, np.float32).reshape(len(msg.individual_ids), param_count(arch))
-            evaluator = None if msg.held_out_protocol else self.evaluator_for(msg)
-            self.current = LeaseInProgress(msg, evaluator, arch, params, time.perf_counter())
-        lease = self.current
-        msg, results = lease.msg, lease.results
-        try:
-            if msg.held_out_protocol:
-                result = held_out_result(msg, lease.architecture, lease.next_params(), self.keep_alive, self.fast_env)
-            else:
-                seeds = [int(s) for s in msg.episode_seeds] or None
-                individual = int(msg.individual_ids[len(results)])
-                result = lease.evaluator.evaluate(msg.task, lease.architecture, lease.next_params(), seeds,
-                                                  self.keep_alive, individual)
-        except Interrupted:  # stopping: the lease stays unanswered (the evolver gives it to another evaluator)
-            self.get_logger().info(f"lease {msg.lease_id} interrupted by a stop request")
+        """In process: one individual per call, so heartbeats and new batches are served in between. With workers:
+        take what they finished, give every free worker a job, answer the leases that are complete."""
+        if self.pool is None:
+            job = self.intake.next_job()
+            if job is not None:
+                try:
+                    self.record_result(job.ticket, self.local.run(job, self.keep_alive))
+                except Interrupted:  # stopping: the lease stays unanswered (the evolver gives it to another)
+                    self.intake.give_back(job)
+                    self.get_logger().info(f"lease {job.ticket[1]} interrupted by a stop request")
+                    return
+        else:
+            done, lost = self.pool.collect()
+            for ticket, result in done:
+                self.record_result(ticket, result)
+            for job in lost:
+                self.health.count("worker_restarts")
+                self.get_logger().warning(f"a worker died evaluating lease {job.ticket[1]}, row {job.ticket[2]}: "
+                                          "replaced, and the individual runs again")
+                self.intake.give_back(job)
+            while self.pool.free:
+                job = self.intake.next_job()
+                if job is None or not self.pool.submit(job):
+                    if job is not None:
+                        self.intake.give_back(job)
+                    break
+        for msg, results, seconds in self.intake.completed():
+            self.reply(msg, results, seconds)
+            self.get_logger().info(f"lease {msg.lease_id} (generation {msg.generation}, {msg.task}): "
+                                   f"{len(results)} individuals in {seconds:.2f} s")
+
+    def record_result(self, ticket: tuple, result) -> None:
+        if not self.intake.record(ticket, result):
             return
         if result.error:
             self.health.count("faults")
-            self.get_logger().warning(f"individual {msg.individual_ids[len(results)]} on {msg.task}: "
-                                      f"{result.error}; fitness {result.fitness} (fault)")
-        results.append(result)
+            self.get_logger().warning(f"lease {ticket[1]}, row {ticket[2]}: {result.error}; fitness "
+                                      f"{result.fitness} (fault)")
         self.evaluations += 1
         self.env_steps += result.steps
         self.health.info.update(evaluations=self.evaluations, env_steps=self.env_steps)
-        if lease.done:
-            seconds = time.perf_counter() - lease.started
-            self.reply(msg, results, seconds)
-            self.current = None
-            self.get_logger().info(f"lease {msg.lease_id} (generation {msg.generation}, {msg.task}): "
-                                   f"{len(results)} individuals in {seconds:.2f} s")
 
     def reply(self, msg, results, seconds: float) -> None:
         out = msg_types.FitnessBatch()
@@ -214,19 +178,11 @@ class EvaluatorNode(SuiteNode):
         out.episode_returns = to_field(np.asarray(padded, dtype=np.float64).ravel(), np.float64)
         out.errors = [r.error for r in results]
         out.seconds = seconds
-        self.done_leases.add((msg.run_id, msg.lease_id))
         self.pub_fitness.publish(auth.sign(out, self.key))
 
-
-def held_out_result(msg, arch: tuple[int, ...], params: np.ndarray, tick, fast: bool) -> EvalResult:
-    """A held-out lease's policy judged by Metaworld's own evaluation (fitness: its mean return)."""
-    job = HeldOutJob(int(msg.task_index), msg.held_out_protocol, msg.task, int(msg.seed), arch, params,
-                     msg.activation, int(msg.episodes), fast)
-    try:
-        r = job.run(tick)
-    except Exception as exc:  # a fault of the env must not take the evaluator down
-        return EvalResult(FAULT_FITNESS, 0.0, 0, [], 0.0, f"{type(exc).__name__}: {exc}")
-    return EvalResult(r.mean_return, r.success, r.steps, [], r.seconds)
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
 
 
 def evaluator_id_argument(argv: list[str] | None = None) -> str:

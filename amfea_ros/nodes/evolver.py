@@ -145,7 +145,8 @@ class EvolverNode(SuiteNode):
             return self.health.reject("replayed", f"heartbeat {msg.counter} of {msg.evaluator_id[:80]!r} after "
                                                   f"{last}")
         self.heartbeat_counters[(msg.evaluator_id, msg.instance)] = msg.counter
-        problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id), msg.instance)
+        problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id), msg.instance,
+                                           int(msg.workers))
         if problem:
             return self.health.reject(*problem)
         known = self.pub_work.get(msg.evaluator_id)

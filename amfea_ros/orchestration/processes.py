@@ -18,6 +18,14 @@ from ..transport.profiles import DEFAULT_PROFILE, SHM_PROFILE
 STOP_GRACE_S = 5.0
 
 
+def evaluator_workers(evaluators: int, workers: int | None) -> int:
+    """Each evaluator's worker processes in a suite of ``evaluators``: ``workers`` where given; else one evaluator
+    on every core (-1), or N > 1 evaluators each evaluating in its own process (0: N participants)."""
+    if workers is not None:
+        return workers
+    return -1 if evaluators == 1 else 0
+
+
 DISCOVERY_SERVER_READY = "Server is running"
 """What Fast DDS's discovery server prints once it listens."""
 

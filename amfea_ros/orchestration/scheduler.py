@@ -121,6 +121,10 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
     return None
 
 
+MAX_WORKERS = 4096
+"""The most worker processes one evaluator may announce."""
+
+
 class EvaluatorProcess(NamedTuple):
     """Where an evaluator's heartbeats come from; another one under the same id is a restart."""
 
@@ -146,6 +150,7 @@ class Scheduler:
         self.engine, self.settings, self.run_id, self.log, self.clock = engine, settings, run_id, log, clock
         self.evaluators: dict[str, float] = {}  # id -> last heartbeat
         self.processes: dict[str, EvaluatorProcess] = {}  # id -> the process its heartbeats come from
+        self.workers: dict[str, int] = {}  # id -> the worker processes it announces (its leases scale with them)
         self.leases: dict[int, Lease] = {}
         self.unleased: deque[int] = deque()
         self.finished_leases: deque[int] = deque(maxlen=10_000)  # replies to these again are duplicates
@@ -156,22 +161,28 @@ class Scheduler:
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
     def heartbeat(self, evaluator_id: str, hostname: str, pid: int, lease_id: int = 0,
-                  instance: str = "") -> Problem | None:
-        """An evaluator is alive; ``lease_id`` is the lease it is evaluating (0: idle). While it works on one of
-        ours, none of its leases times out (those queued behind wait their turn). A heartbeat of the same id from
-        another process (host, pid or instance token) is a restart."""
+                  instance: str = "", workers: int = 1) -> Problem | None:
+        """An evaluator is alive; ``lease_id`` is the oldest lease it is evaluating (0: idle), ``workers`` the
+        individuals it runs at once (0, not announced, counts as 1). While it works on one of ours, none of its
+        leases times out (those queued behind wait their turn). A heartbeat of the same id from another process
+        (host, pid or instance token) is a restart."""
         if not evaluator_id or len(evaluator_id) > 256:
             return "bad_heartbeat", f"heartbeat with evaluator id {evaluator_id[:40]!r}"
+        workers = workers or 1
+        if not 1 <= workers <= MAX_WORKERS:
+            return "bad_heartbeat", f"evaluator {evaluator_id[:40]!r} announces {workers} workers"
         process = EvaluatorProcess(hostname, pid, instance)
         known = self.processes.get(evaluator_id)
         if evaluator_id not in self.evaluators:
-            self.log("info", f"evaluator {evaluator_id} joined (pid {pid} on {hostname})")
+            self.log("info", f"evaluator {evaluator_id} joined (pid {pid} on {hostname}, {workers} "
+                             f"worker{'s' if workers > 1 else ''})")
         elif known is not None and known != process:
             # the same id from a new process: whatever the old one held is gone with it
             self.withdraw(evaluator_id, f"restarted (pid {known.pid} -> {pid})")
         now = self.clock()
         self.evaluators[evaluator_id] = now
         self.processes[evaluator_id] = process
+        self.workers[evaluator_id] = workers
         current = self.leases.get(lease_id)
         if current is not None and current.evaluator_id == evaluator_id:
             for lease in self.leases.values():
@@ -227,15 +238,19 @@ class Scheduler:
         """Queue the engine's pending individuals (builds the next offspring)."""
         self.unleased.extend(r.individual_id for r in self.engine.ask())
 
+    def slots(self, evaluator_id: str) -> int:
+        """Leases an evaluator may hold at once: ``leases_per_evaluator`` per worker it announced."""
+        return self.settings.leases_per_evaluator * self.workers.get(evaluator_id, 1)
+
     def assign(self, ready: Callable[[str], bool] = lambda evaluator_id: True) -> list[Lease]:
         """New leases for the least busy evaluators that are ``ready`` (their work topic matched), up to
-        ``leases_per_evaluator`` each."""
+        :meth:`slots` each."""
         out: list[Lease] = []
         busy: dict[str, int] = {}
         for lease in self.leases.values():
             busy[lease.evaluator_id] = busy.get(lease.evaluator_id, 0) + 1
-        for ev in sorted((e for e in self.evaluators if ready(e)), key=lambda e: busy.get(e, 0)):
-            while (self.held_out_queue or self.unleased) and busy.get(ev, 0) < self.settings.leases_per_evaluator:
+        for ev in sorted((e for e in self.evaluators if ready(e)), key=lambda e: busy.get(e, 0) / self.slots(e)):
+            while (self.held_out_queue or self.unleased) and busy.get(ev, 0) < self.slots(ev):
                 out.append(self._held_out_lease(ev) if self.held_out_queue else self._lease(ev))
                 busy[ev] = busy.get(ev, 0) + 1
         return out
@@ -255,7 +270,7 @@ class Scheduler:
         # One task per lease: take queued individuals of that task, keeping the others' order. Leases shrink as the
         # queue drains, so a generation's tail is spread over every evaluator instead of leaving one to finish a
         # full lease while the others idle.
-        slots = max(1, s.leases_per_evaluator * max(1, len(self.evaluators)))
+        slots = max(1, sum(self.slots(e) for e in self.evaluators))
         size = max(1, min(s.lease_size, -(-len(self.unleased) // slots)))
         ids, rest = [], deque()
         while self.unleased and len(ids) < size:

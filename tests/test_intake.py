@@ -1,0 +1,150 @@
+"""An evaluator's side of a lease without ROS: what it refuses, the jobs a lease becomes, answers assembled in lease
+order whoever ran them, and worker processes that survive a kill -9 of one of them mid-episode."""
+
+import os
+import signal
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
+from amfea_ros.envs import EvalSettings, TaskEvaluator
+from amfea_ros.envs.workers import LocalEvaluators, WorkerProcesses
+from amfea_ros.orchestration.intake import LeaseIntake, lease_jobs
+from amfea_ros.orchestration.scheduler import Lease, Scheduler
+from amfea_ros.settings import Settings, TransportSettings
+from amfea_ros.transport.messages import genotype_batch
+
+TASK = "reach-v3"
+MSG_TYPES = SimpleNamespace(GenotypeBatch=lambda: SimpleNamespace(held_out_protocol="", episode_seeds=[]))
+"""GenotypeBatch stand-ins with the message's defaults for the fields a lease leaves unset (the intake reads fields
+only)."""
+
+
+def engine_and_settings(steps=25, goals="random", episodes=2):
+    settings = Settings.from_flat(dict(tasks=TASK, pop_per_task=4, steps=steps, goals=goals, episodes=episodes,
+                                       hidden_layers="8"))
+    space = UnifiedSpace([(39, 8, 4)])
+    engine = AMFEA(space, AMFEAConfig(pop_per_task=4), seed=3, task_names=[TASK])
+    engine.ask()
+    return engine, settings
+
+
+def batch(engine, settings, lease_id=1, run_id="run#1", evaluator="e0", ids=(0, 1, 2, 3)):
+    lease = Lease(lease_id, evaluator, list(ids), 0.0, generation=0, task=0)
+    return genotype_batch(MSG_TYPES, lease, engine, settings, run_id, [11, 12])
+
+
+def direct(engine, settings, ids):
+    ev = TaskEvaluator(EvalSettings.of(settings))
+    arch = tuple(engine.space.architectures[0])
+    return [ev.evaluate(TASK, arch, engine.decode(i), [11, 12], individual=i).fitness for i in ids]
+
+
+def test_a_lease_answers_in_its_order_whatever_order_its_jobs_finish_and_a_given_back_job_runs_again():
+    engine, settings = engine_and_settings()
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6)
+    assert intake.offer(batch(engine, settings)) is None and intake.busy
+    jobs = [intake.next_job() for _ in range(4)]
+    assert intake.next_job() is None and intake.current_lease == 1
+    local = LocalEvaluators(fast=True)
+    intake.give_back(jobs[1])  # its worker died: it is handed out again, first
+    again = intake.next_job()
+    assert again.ticket == jobs[1].ticket
+    for job in [jobs[3], jobs[0], again, jobs[2]]:  # finishing out of order
+        assert intake.completed() == []
+        assert intake.record(job.ticket, local.run(job))
+    assert not intake.record(jobs[2].ticket, local.run(jobs[2]))  # no lease in progress takes a second answer
+    [(msg, results, seconds)] = intake.completed()
+    assert msg.lease_id == 1 and seconds >= 0 and not intake.busy
+    assert [r.fitness for r in results] == direct(engine, settings, [0, 1, 2, 3])
+    assert intake.offer(batch(engine, settings))[0] == "replayed"
+
+
+def test_the_intake_refuses_what_must_not_be_evaluated_and_drops_a_finished_runs_queue():
+    engine, settings = engine_and_settings()
+    stale = []
+    intake = LeaseIntake("e0", max_queue=2, max_parameters=10**6, bound_run=lambda run: "run",
+                         on_stale=lambda n, text: stale.append(n))
+    assert intake.offer(batch(engine, settings, evaluator="e1"))[0] == "not_addressed_here"
+    assert intake.offer(batch(engine, settings, run_id="other#1"))[0] == "foreign_run"
+    bad = batch(engine, settings)
+    bad.parameters = bad.parameters[:-1]
+    assert intake.offer(bad)[0] == "wrong_length"
+    assert intake.offer(batch(engine, settings, 1)) is None
+    assert intake.offer(batch(engine, settings, 1))[0] == "duplicate_lease"
+    assert intake.offer(batch(engine, settings, 2)) is None
+    assert intake.offer(batch(engine, settings, 3))[0] == "queue_full"
+    assert len(intake.queue) == 2 and stale == []
+    assert intake.offer(batch(engine, settings, 4, run_id="run#2")) is None  # the run restarted: its old queue goes
+    assert [m.lease_id for m in intake.queue] == [4] and stale == [2]
+
+
+def test_a_held_out_lease_becomes_one_held_out_job():
+    from amfea_ros.envs import HeldOutJob
+    from amfea_ros.transport.messages import held_out_batch
+
+    engine, settings = engine_and_settings()
+    job = HeldOutJob.of(0, [TASK], 0, 1, engine.space.architectures[0], engine.decode(0), "relu_linear", 2)
+    msg = held_out_batch(MSG_TYPES, Lease(5, "e0", [0], 0.0, held_out=job), "run#1")
+    [work] = lease_jobs(msg, fast=True)
+    assert work.settings is None and work.job.protocol == job.protocol and work.job.seed == job.seed
+    np.testing.assert_array_equal(work.job.params, job.params)
+
+
+def test_the_scheduler_leases_in_proportion_to_the_workers_an_evaluator_announces():
+    engine, settings = engine_and_settings()
+    sched = Scheduler(engine, TransportSettings(lease_size=1, leases_per_evaluator=1), "run#1")
+    assert sched.heartbeat("big", "h", 1, workers=3) is None and sched.heartbeat("small", "h", 2) is None
+    sched.unleased.extend([0, 1, 2, 3])
+    leases = sched.assign()
+    assert sorted(le.evaluator_id for le in leases) == ["big", "big", "big", "small"]
+    assert sched.heartbeat("odd", "h", 3, workers=10**6)[0] == "bad_heartbeat"
+
+
+def wait_until(condition, seconds, what):
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+def test_worker_processes_lose_nothing_when_one_is_killed_mid_episode():
+    engine, settings = engine_and_settings(steps=400, goals="random", episodes=2)
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6)
+    assert intake.offer(batch(engine, settings)) is None
+    woken = []
+    with WorkerProcesses(2, wake=lambda: woken.append(1)) as pool:
+        pids = pool.pids
+        assert len(set(pids)) == 2 and os.getpid() not in pids
+        for _ in range(2):
+            assert pool.submit(intake.next_job())
+        third = intake.next_job()
+        assert not pool.submit(third)  # both workers hold one
+        intake.give_back(third)
+        victim, ticket = next(iter(pool.holding().items()))
+        os.kill(victim, signal.SIGKILL)
+        results, lost = {}, []
+        deadline = time.monotonic() + 120
+        while len(results) < 4:
+            assert time.monotonic() < deadline, (results, lost)
+            done, gone = pool.collect()
+            for t, result in done:
+                assert t not in results
+                results[t] = result
+                intake.record(t, result)
+            for job in gone:
+                lost.append(job.ticket)
+                intake.give_back(job)
+            while pool.free:
+                job = intake.next_job()
+                if job is None:
+                    break
+                assert pool.submit(job)
+            time.sleep(0.01)
+        assert lost == [ticket] and pool.restarts == 1 and victim not in pool.pids and woken
+    [(_, answers, _)] = intake.completed()
+    assert [r.fitness for r in answers] == direct(engine, settings, [0, 1, 2, 3])
