@@ -63,6 +63,33 @@ def test_a_lease_answers_in_its_order_whatever_order_its_jobs_finish_and_a_given
     assert intake.offer(batch(engine, settings))[0] == "replayed"
 
 
+@pytest.mark.parametrize("goals", ["fixed", "random", "per_episode"])
+def test_an_individuals_episodes_cut_in_chunks_across_workers_give_its_one_evaluation(goals):
+    engine, settings = engine_and_settings(goals=goals, episodes=5)
+    msg = batch(engine, settings)
+    if goals != "fixed":
+        msg.episode_seeds = [21, 22, 23, 24, 25]
+    else:
+        msg.episode_seeds = []
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6, split=3)
+    assert intake.offer(msg) is None
+    jobs = []
+    while (job := intake.next_job()) is not None:
+        jobs.append(job)
+    assert len(jobs) == 4 * 3 and sorted({j.job.episodes for j in jobs}) == [(0, 1), (1, 2), (3, 2)]
+    local = LocalEvaluators(fast=True)
+    for job in reversed(jobs):  # chunks finishing in any order, on any worker
+        intake.record(job.ticket, local.run(job))
+    [(_, answers, _)] = intake.completed()
+    whole = TaskEvaluator(EvalSettings.of(settings))
+    arch = tuple(engine.space.architectures[0])
+    seeds = [int(s) for s in msg.episode_seeds] or None
+    for i, answer in enumerate(answers):
+        one = whole.evaluate(TASK, arch, engine.decode(i), seeds, individual=i)
+        assert (answer.fitness, answer.success, answer.steps, answer.returns, answer.successes) == (
+            one.fitness, one.success, one.steps, one.returns, one.successes)
+
+
 def test_the_intake_refuses_what_must_not_be_evaluated_and_drops_a_finished_runs_queue():
     engine, settings = engine_and_settings()
     stale = []
@@ -89,7 +116,7 @@ def test_a_held_out_lease_becomes_one_held_out_job():
     engine, settings = engine_and_settings()
     job = HeldOutJob.of(0, [TASK], 0, 1, engine.space.architectures[0], engine.decode(0), "relu_linear", 2)
     msg = held_out_batch(MSG_TYPES, Lease(5, "e0", [0], 0.0, held_out=job), "run#1")
-    [work] = lease_jobs(msg, fast=True)
+    [[work]] = lease_jobs(msg, fast=True, split=4)
     assert work.settings is None and work.job.protocol == job.protocol and work.job.seed == job.seed
     np.testing.assert_array_equal(work.job.params, job.params)
 

@@ -265,7 +265,7 @@ def test_one_evaluator_on_two_workers_gives_the_in_process_run_and_survives_a_wo
     finally:
         procs.stop_all()
     log = procs.log("e0")
-    assert "a worker died evaluating lease" in log and "the individual runs again" in log, log[-3000:]
+    assert "a worker died evaluating lease" in log and "its episodes run again" in log, log[-3000:]
     runner, ros = (read_records(tmp_path / name / "run_log.jsonl") for name in ("runner", "ros"))
     assert len(ros) == 6 and strip(ros) == strip(runner)
     summary = read_json(tmp_path / "ros" / "summary.json")

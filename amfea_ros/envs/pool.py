@@ -25,6 +25,12 @@ class EvalJob:
     architecture: tuple[int, ...]
     params: np.ndarray
     episode_seeds: tuple[int, ...] | None = None
+    episodes: tuple[int, int] | None = None
+    """``(first, count)``: only these of the E episodes (a chunk); None: all."""
+
+    @property
+    def episode_range(self) -> range | None:
+        return None if self.episodes is None else range(self.episodes[0], self.episodes[0] + self.episodes[1])
 
 
 _worker: TaskEvaluator | None = None

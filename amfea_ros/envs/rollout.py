@@ -77,6 +77,22 @@ class EvalResult:
     returns: list[float] = field(default_factory=list)
     seconds: float = 0.0
     error: str = ""
+    successes: list[bool] = field(default_factory=list)
+    """Whether each episode succeeded (with ``returns``: what :func:`assemble` needs of a chunk of episodes)."""
+
+
+def assemble(chunks: list[EvalResult]) -> EvalResult:
+    """One individual's result from the results of its episode chunks, in episode order (whoever ran them): the
+    median return and the success rate over all their episodes, exactly what one evaluation of every episode gives;
+    a chunk's fault is the individual's (its env steps then count the other chunks' episodes, which one evaluation,
+    ending at the fault, would not have run)."""
+    returns = [r for c in chunks for r in c.returns]
+    successes = [ok for c in chunks for ok in c.successes]
+    steps, seconds = sum(c.steps for c in chunks), sum(c.seconds for c in chunks)
+    fault = next((c for c in chunks if c.error), None)
+    if fault is not None:
+        return EvalResult(FAULT_FITNESS, 0.0, steps, returns, seconds, fault.error, successes)
+    return EvalResult(float(np.median(returns)), float(np.mean(successes)), steps, returns, seconds, "", successes)
 
 
 class TaskEvaluator:
@@ -114,10 +130,13 @@ class TaskEvaluator:
         episode_seeds: list[int] | None = None,
         tick=None,
         individual: int | None = None,
+        episodes: range | None = None,
     ) -> EvalResult:
         """Run E episodes of the decoded network on ``task_name``. Faults give FAULT_FITNESS, never an exception.
         ``tick()`` is called after every episode (an evaluator node keeps its heartbeat going). With randomized
-        goals ``episode_seeds`` are the generation's; ``per_episode`` goals also need the ``individual``'s id."""
+        goals ``episode_seeds`` are the generation's; ``per_episode`` goals also need the ``individual``'s id.
+        ``episodes``: only these of the E (a chunk; :func:`assemble` makes the individual's result of its chunks,
+        the same as one call for all: each episode starts from its own reset and goal)."""
         start = time.perf_counter()
         s = self.settings
         try:
@@ -129,7 +148,7 @@ class TaskEvaluator:
             seeds = self._goal_seeds(episode_seeds, individual)
             real = self.env(task_name)
             env = self._faults.wrap(real)
-            for e in range(s.episodes):
+            for e in range(s.episodes) if episodes is None else episodes:
                 if seeds is not None:
                     self._set_goal(real, task_name, seeds[e])  # on the env itself, not a wrapper
                 ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus, s.early_success_bonus_form)
@@ -141,9 +160,9 @@ class TaskEvaluator:
         except Exception as exc:  # an env fault must not take the evaluator down
             self._envs.pop(task_name, None)
             return EvalResult(FAULT_FITNESS, 0.0, steps, returns, time.perf_counter() - start,
-                              f"{type(exc).__name__}: {exc}")
+                              f"{type(exc).__name__}: {exc}", successes)
         return EvalResult(float(np.median(returns)), float(np.mean(successes)), steps, returns,
-                          time.perf_counter() - start)
+                          time.perf_counter() - start, "", successes)
 
     def _goal_seeds(self, episode_seeds: list[int] | None, individual: int | None) -> list[int] | None:
         """The goal seed of each episode (None: the task's fixed goal)."""

@@ -74,7 +74,7 @@ class LocalEvaluators:
         if evaluator is None:
             evaluator = self.by_settings[work.settings] = TaskEvaluator(work.settings, fast=self.fast)
         seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
-        return evaluator.evaluate(job.task_name, job.architecture, job.params, seeds, tick, job.key)
+        return evaluator.evaluate(job.task_name, job.architecture, job.params, seeds, tick, job.key, job.episode_range)
 
 
 def _worker_main(jobs: Connection, results: Connection, fast: bool, parent: int) -> None:

@@ -60,12 +60,12 @@ class EvaluatorNode(SuiteNode):
         self.counter = 0
         self.health = Health(self, f"evaluator/{self.evaluator_id}")
         self.binding = RunBinding(self, settings.transport.claim_lease_s, self.key, self.health)
-        self.intake = LeaseIntake(self.evaluator_id, p.max_queue, p.max_parameters, bound_run=self.binding.current,
-                                  fast=self.fast_env, on_stale=self.dropped_stale)
         workers = (os.cpu_count() or 1) if p.workers == -1 else p.workers
         if workers > 0:  # a completed job wakes the spin loop at once
             wake = self.create_guard_condition(lambda: None)
             self.pool = WorkerProcesses(workers, fast=self.fast_env, wake=wake.trigger)
+        self.intake = LeaseIntake(self.evaluator_id, p.max_queue, p.max_parameters, bound_run=self.binding.current,
+                                  fast=self.fast_env, split=self.workers, on_stale=self.dropped_stale)
         self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env, workers=self.workers)
         self.heartbeat()
         self.get_logger().info(f"evaluator {self.evaluator_id} ready, "
@@ -140,8 +140,8 @@ class EvaluatorNode(SuiteNode):
                 self.record_result(ticket, result)
             for job in lost:
                 self.health.count("worker_restarts")
-                self.get_logger().warning(f"a worker died evaluating lease {job.ticket[1]}, row {job.ticket[2]}: "
-                                          "replaced, and the individual runs again")
+                self.get_logger().warning(f"a worker died evaluating lease {job.ticket[1]}, row {job.ticket[2]} "
+                                          f"(chunk {job.ticket[3]}): replaced, and its episodes run again")
                 self.intake.give_back(job)
             while self.pool.free:
                 job = self.intake.next_job()

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..envs import EvalJob, EvalResult, EvalSettings, HeldOutJob
+from ..envs.rollout import assemble
 from ..envs.workers import WorkerJob
 from ..policy.mlp import param_count
 from ..transport.convert import from_field
@@ -31,37 +32,50 @@ def eval_settings(msg) -> EvalSettings:
                         early_success_bonus_form=msg.early_success_bonus_form)
 
 
-def lease_jobs(msg, fast: bool) -> list[WorkerJob]:
-    """One job per individual of a (validated) lease, ticketed ``(run_id, lease_id, row)``."""
+def chunks(episodes: int, split: int) -> list[tuple[int, int]]:
+    """``(first, count)`` of each of at most ``split`` near-equal chunks of ``episodes`` episodes."""
+    n = max(1, min(split, episodes))
+    bounds = [episodes * i // n for i in range(n + 1)]
+    return [(bounds[i], bounds[i + 1] - bounds[i]) for i in range(n)]
+
+
+def lease_jobs(msg, fast: bool, split: int = 1) -> list[list[WorkerJob]]:
+    """Per individual of a (validated) lease, its jobs, ticketed ``(run_id, lease_id, row, chunk)``: one, or with
+    ``split`` > 1 its E episodes in up to ``split`` chunks that workers run side by side (a held-out policy is one
+    job)."""
     arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
     params = from_field(msg.parameters, np.float32).reshape(len(msg.individual_ids), param_count(arch))
     jobs = []
     for row, individual in enumerate(int(i) for i in msg.individual_ids):
         ticket = (msg.run_id, int(msg.lease_id), row)
         if msg.held_out_protocol:
-            jobs.append(WorkerJob(ticket, HeldOutJob(int(msg.task_index), msg.held_out_protocol, msg.task,
-                                                     int(msg.seed), arch, params[row], msg.activation,
-                                                     int(msg.episodes), fast)))
-        else:
-            seeds = tuple(int(s) for s in msg.episode_seeds) or None
-            jobs.append(WorkerJob(ticket, EvalJob(individual, msg.task, arch, params[row], seeds), eval_settings(msg)))
+            jobs.append([WorkerJob((*ticket, 0), HeldOutJob(int(msg.task_index), msg.held_out_protocol, msg.task,
+                                                            int(msg.seed), arch, params[row], msg.activation,
+                                                            int(msg.episodes), fast))])
+            continue
+        seeds = tuple(int(s) for s in msg.episode_seeds) or None
+        parts = chunks(int(msg.episodes), split)
+        jobs.append([WorkerJob((*ticket, c), EvalJob(individual, msg.task, arch, params[row], seeds,
+                                                     None if len(parts) == 1 else part), eval_settings(msg))
+                     for c, part in enumerate(parts)])
     return jobs
 
 
 @dataclass
 class LeaseInProgress:
-    """A lease taken from the queue: its jobs, those not yet handed out, and the results so far."""
+    """A lease taken from the queue: its jobs (per individual, per chunk), those not yet handed out, the results so
+    far."""
 
     msg: object
-    jobs: list[WorkerJob]
+    jobs: list[list[WorkerJob]]
     started: float
     pending: deque = field(default_factory=deque)
-    """Rows not handed out (or given back)."""
-    results: list[EvalResult | None] = field(default_factory=list)
+    """``(row, chunk)`` not handed out (or given back)."""
+    results: list[list[EvalResult | None]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.pending = deque(range(len(self.jobs)))
-        self.results = [None] * len(self.jobs)
+        self.pending = deque((row, c) for row, parts in enumerate(self.jobs) for c in range(len(parts)))
+        self.results = [[None] * len(parts) for parts in self.jobs]
 
     @property
     def key(self) -> tuple[str, int]:
@@ -69,7 +83,19 @@ class LeaseInProgress:
 
     @property
     def done(self) -> bool:
-        return all(r is not None for r in self.results)
+        return all(r is not None for parts in self.results for r in parts)
+
+    def take(self) -> WorkerJob:
+        row, chunk = self.pending.popleft()
+        return self.jobs[row][chunk]
+
+    def answers(self) -> list[EvalResult]:
+        """Each individual's result, its chunks assembled (a held-out job or a whole individual is one result)."""
+        out = []
+        for jobs, parts in zip(self.jobs, self.results, strict=True):
+            whole = len(jobs) == 1 and (jobs[0].settings is None or jobs[0].job.episodes is None)
+            out.append(parts[0] if whole else assemble(parts))
+        return out
 
 
 class LeaseIntake:
@@ -81,16 +107,19 @@ class LeaseIntake:
         max_parameters: the largest lease (float32 values) read.
         bound_run: ``bound_run(run)`` the run this evaluator works for, given a lease's run (its claim binding).
         fast: step the envs through :mod:`amfea_ros.envs.fast`.
+        split: the most chunks an individual's episodes are cut into (its evaluator's workers: one individual of
+            many episodes then keeps them all busy).
         on_stale: ``on_stale(count, text)`` when a new run's first lease drops the old run's queued ones.
         clock: seconds, for each lease's evaluation time.
     """
 
     def __init__(self, evaluator_id: str, max_queue: int, max_parameters: int, *,
-                 bound_run: Callable[[str], str] = lambda run: run, fast: bool = True,
+                 bound_run: Callable[[str], str] = lambda run: run, fast: bool = True, split: int = 1,
                  on_stale: Callable[[int, str], None] = lambda count, text: None,
                  clock: Callable[[], float] = time.perf_counter):
         self.evaluator_id, self.max_queue, self.max_parameters = evaluator_id, max_queue, max_parameters
         self.bound_run, self.fast, self.on_stale, self.clock = bound_run, fast, on_stale, clock
+        self.split = split
         self.queue: deque = deque()
         self.active: list[LeaseInProgress] = []
         self.run_id = ""
@@ -143,13 +172,13 @@ class LeaseIntake:
         """The next job to run: rows of the leases in progress first, in lease order; else a queued lease's."""
         for lease in self.active:
             if lease.pending:
-                return lease.jobs[lease.pending.popleft()]
+                return lease.take()
         if not self.queue:
             return None
         msg = self.queue.popleft()
-        lease = LeaseInProgress(msg, lease_jobs(msg, self.fast), self.clock())
+        lease = LeaseInProgress(msg, lease_jobs(msg, self.fast, self.split), self.clock())
         self.active.append(lease)
-        return lease.jobs[lease.pending.popleft()]
+        return lease.take()
 
     def _lease(self, ticket: tuple) -> LeaseInProgress | None:
         return next((a for a in self.active if a.key == ticket[:2]), None)
@@ -157,16 +186,18 @@ class LeaseIntake:
     def record(self, ticket: tuple, result: EvalResult) -> bool:
         """A job's result; False (ignored) for a lease no longer in progress or a row already answered."""
         lease = self._lease(ticket)
-        if lease is None or lease.results[ticket[2]] is not None:
+        row, chunk = ticket[2:]
+        if lease is None or lease.results[row][chunk] is not None:
             return False
-        lease.results[ticket[2]] = result
+        lease.results[row][chunk] = result
         return True
 
     def give_back(self, job: WorkerJob) -> None:
         """A job that did not finish (its worker died, or a stop interrupted it) runs again first."""
         lease = self._lease(job.ticket)
-        if lease is not None and lease.results[job.ticket[2]] is None:
-            lease.pending.appendleft(job.ticket[2])
+        row, chunk = job.ticket[2:]
+        if lease is not None and lease.results[row][chunk] is None:
+            lease.pending.appendleft((row, chunk))
 
     def completed(self) -> list[tuple[object, list[EvalResult], float]]:
         """Leases whose every row has its result, taken out: ``(msg, results, seconds)``, each once."""
@@ -174,5 +205,5 @@ class LeaseIntake:
         for lease in [a for a in self.active if a.done]:
             self.active.remove(lease)
             self.done_leases.add(lease.key)
-            out.append((lease.msg, list(lease.results), self.clock() - lease.started))
+            out.append((lease.msg, lease.answers(), self.clock() - lease.started))
         return out
