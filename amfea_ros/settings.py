@@ -161,6 +161,13 @@ class EvaluatorSettings:
     workers: int = setting(-1, "worker processes the runner or an evaluator node evaluates on (not DDS "
                            "participants: a host is one evaluator); -1: one per core; 0: in the process itself",
                            low=-1)
+    simulated_episode_s: float = setting(0.0, "benchmarks only: > 0 makes an evaluator node's workers threads whose "
+                                         "episodes are waits of this many seconds with a made-up fitness (a fleet's "
+                                         "scheduling and traffic without Metaworld: benchmarks/fleet.py)", low=0.0,
+                                         results=False)
+    simulation_log: str = setting("", "benchmarks only: with simulated_episode_s, the JSON file where the node writes "
+                                  "its workers' busy intervals and the leases it received as it ends",
+                                  results=False)
     evaluator_id: str = setting("", "evaluator node: its id in leases and heartbeats; empty: <hostname>-<pid>")
     key_file: str = setting("", "the run's key file (the membership of the run: docs/ros_api.md, Authentication); "
                             "empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts",
@@ -327,8 +334,8 @@ SPECS: dict[str, Spec] = _specs()
 NODE_SETTINGS: dict[str, tuple[str, ...]] = {
     "evolver": (*(s.name for s in SPECS.values() if s.section in ("run", "space", "algorithm", "evaluation",
                                                                     "transport")), "key_file"),
-    "evaluator": ("fast_env", "workers", "evaluator_id", "heartbeat_period_s", "max_queue", "max_parameters",
-                  "claim_lease_s", "key_file", "idle_wait_s"),
+    "evaluator": ("fast_env", "workers", "simulated_episode_s", "simulation_log", "evaluator_id",
+                  "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s", "key_file", "idle_wait_s"),
     "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s", "key_file", "idle_wait_s"),
     "arm_sim": ("task", "seed", "steps", "max_episodes", "linger_s", "observation_topic", "action_topic",
                 "resend_period_s", "end_on_success", "idle_wait_s"),

@@ -23,6 +23,8 @@ import threading
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 
+import numpy as np
+
 from .held_out import HeldOutJob
 from .pool import EvalJob, _die_with
 from .rollout import FAULT_FITNESS, EvalResult, EvalSettings, TaskEvaluator
@@ -241,3 +243,73 @@ class WorkerProcesses:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class SimulatedWorkers:
+    """:class:`WorkerProcesses`' interface on ``count`` threads whose episodes are waits of ``episode_s`` seconds,
+    with a made-up fitness (minus the squared norm of the parameters: deterministic, cheap). For measuring a
+    fleet's scheduling, traffic and utilisation without Metaworld (``benchmarks/fleet.py``); never for a run's
+    results. Each job's busy interval (wall-clock start and end) is kept in :attr:`intervals`."""
+
+    restarts = 0
+    cached_envs = 0
+
+    def __init__(self, count: int, episode_s: float, *, wake=lambda: None) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        if count < 1 or episode_s <= 0:
+            raise ValueError(f"simulated workers need count >= 1 and episode_s > 0, got {count}, {episode_s}")
+        self.count, self.episode_s, self.wake = count, episode_s, wake
+        self._executor = ThreadPoolExecutor(count, thread_name_prefix="simulated-worker")
+        self._done: queue.SimpleQueue = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self._busy = 0
+        self.intervals: list[tuple[float, float]] = []
+
+    @property
+    def busy(self) -> int:
+        with self._lock:
+            return self._busy
+
+    @property
+    def free(self) -> int:
+        return self.count - self.busy
+
+    def submit(self, work: WorkerJob) -> bool:
+        with self._lock:
+            if self._busy >= self.count:
+                return False
+            self._busy += 1
+        self._executor.submit(self._run, work)
+        return True
+
+    def _run(self, work: WorkerJob) -> None:
+        import time
+
+        job = work.job
+        if isinstance(job, HeldOutJob):
+            episodes, steps, params = job.episodes, 500, job.params
+        else:
+            episodes = job.episodes[1] if job.episodes is not None else work.settings.episodes
+            steps, params = work.settings.steps, job.params
+        start = time.time()
+        time.sleep(self.episode_s * episodes)
+        fitness = -float(np.sum(np.square(params, dtype=np.float64))) if params is not None else 0.0
+        result = EvalResult(fitness, 0.0, steps * episodes, [fitness] * episodes, time.time() - start, "",
+                            [False] * episodes)
+        with self._lock:
+            self._busy -= 1
+            self.intervals.append((start, time.time()))
+        self._done.put(("done", (work.ticket, result)))
+        self.wake()
+
+    def collect(self) -> tuple[list[tuple[tuple, EvalResult]], list[WorkerJob]]:
+        finished = []
+        while True:
+            try:
+                finished.append(self._done.get_nowait()[1])
+            except queue.Empty:
+                return finished, []
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=False, cancel_futures=True)

@@ -17,14 +17,16 @@ becomes and how its answer is assembled is :class:`amfea_ros.orchestration.intak
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from ..envs.workers import LocalEvaluators, WorkerProcesses
+from ..envs.workers import LocalEvaluators, SimulatedWorkers, WorkerProcesses
 from ..orchestration import auth
 from ..orchestration.intake import LeaseIntake
 from ..transport import names, qos
@@ -46,7 +48,7 @@ class EvaluatorNode(SuiteNode):
         self.key = auth.given_key(p.key_file)  # KeyFileError (a ValueError): exit 2, saying how to give it
         self.fast_env = p.fast_env
         self.evaluator_id = p.evaluator_id or evaluator_id
-        self.pool: WorkerProcesses | None = None
+        self.pool: WorkerProcesses | SimulatedWorkers | None = None
         self.local = LocalEvaluators(self.fast_env)
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, names.FITNESS, qos.WORK)
         self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, qos.STATUS)
@@ -61,7 +63,11 @@ class EvaluatorNode(SuiteNode):
         self.health = Health(self, f"evaluator/{self.evaluator_id}")
         self.binding = RunBinding(self, settings.transport.claim_lease_s, self.key, self.health)
         workers = (os.cpu_count() or 1) if p.workers == -1 else p.workers
-        if workers > 0:  # a completed job wakes the spin loop at once
+        self.simulation_log, self.received = p.simulation_log, []  # (benchmarks only)
+        if p.simulated_episode_s > 0:
+            wake = self.create_guard_condition(lambda: None)
+            self.pool = SimulatedWorkers(max(1, workers), p.simulated_episode_s, wake=wake.trigger)
+        elif workers > 0:  # a completed job wakes the spin loop at once
             wake = self.create_guard_condition(lambda: None)
             self.pool = WorkerProcesses(workers, fast=self.fast_env, wake=wake.trigger)
         self.intake = LeaseIntake(self.evaluator_id, p.max_queue, p.max_parameters, bound_run=self.binding.current,
@@ -117,6 +123,8 @@ class EvaluatorNode(SuiteNode):
         if problem:
             return self.health.reject(*problem)
         self.health.count("leases")
+        if self.simulation_log:
+            self.received.append((time.time(), len(msg.parameters) * 4))
 
     def dropped_stale(self, count: int, text: str) -> None:
         self.health.count("dropped_stale_leases", count)
@@ -183,6 +191,10 @@ class EvaluatorNode(SuiteNode):
     def close(self) -> None:
         if self.pool is not None:
             self.pool.close()
+        if self.simulation_log and isinstance(self.pool, SimulatedWorkers):
+            Path(self.simulation_log).write_text(json.dumps({
+                "evaluator_id": self.evaluator_id, "workers": self.pool.count, "intervals": self.pool.intervals,
+                "leases": self.received}))
 
 
 def evaluator_id_argument(argv: list[str] | None = None) -> str:

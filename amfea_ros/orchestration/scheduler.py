@@ -249,10 +249,13 @@ class Scheduler:
         busy: dict[str, int] = {}
         for lease in self.leases.values():
             busy[lease.evaluator_id] = busy.get(lease.evaluator_id, 0) + 1
-        for ev in sorted((e for e in self.evaluators if ready(e)), key=lambda e: busy.get(e, 0) / self.slots(e)):
-            while (self.held_out_queue or self.unleased) and busy.get(ev, 0) < self.slots(ev):
-                out.append(self._held_out_lease(ev) if self.held_out_queue else self._lease(ev))
-                busy[ev] = busy.get(ev, 0) + 1
+        room = [e for e in self.evaluators if ready(e) and busy.get(e, 0) < self.slots(e)]
+        while room and (self.held_out_queue or self.unleased):  # one lease at a time to the least loaded
+            ev = min(room, key=lambda e: busy.get(e, 0) / self.slots(e))
+            out.append(self._held_out_lease(ev) if self.held_out_queue else self._lease(ev))
+            busy[ev] = busy.get(ev, 0) + 1
+            if busy[ev] >= self.slots(ev):
+                room.remove(ev)
         return out
 
     def _held_out_lease(self, evaluator_id: str) -> Lease:

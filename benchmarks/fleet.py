@@ -1,0 +1,213 @@
+"""A fleet of evaluator hosts, simulated on one machine: real ROS processes, the real scheduler and MAC, episodes
+that are waits.
+
+    python -m benchmarks.fleet --hosts 50 --workers-per-host 20 --budget paper --generations 3 \
+        --json docs/results/bench_fleet.json
+
+Starts Fast DDS's discovery server, ``--hosts`` evaluator nodes (each a process and one DDS participant, its
+``--workers-per-host`` workers simulated: ``simulated_episode_s``, the measured length of one of the budget's
+episodes on this machine, with no Metaworld) and the evolver on the budget's population, episodes and steps (MT10,
+randomized goals, the Table I networks), every process a client of the discovery server. It measures, from the
+evolver's log, its /proc CPU times and the evaluators' own records (written as they stop):
+
+- ``join_s``: from an evaluator's start to the evolver's "joined" line for it (the slowest, and the median);
+- ``generation_s``: the wall time of each generation after the first (median);
+- ``utilisation``: the busy worker-seconds over the available ones between the end of generation 0 and the end of
+  the run (the gaps between generations, when the evolver selects and breeds, included);
+- ``lease_latency_s``: from the end of a generation to the first episode its successor starts on each host
+  (median over hosts and generations: the evolver's breeding, decoding, MAC and the leases' delivery);
+- ``evolver_cpu_s_per_generation`` (median over the generations after the first) and
+  ``lease_bytes_per_generation`` (the parameters delivered).
+
+Several ``--hosts`` values give one row each (``--hosts 10 25 50``); rows are appended to an existing ``--json``
+file's rows of other sizes. From the largest row it also prints the wall time of the budget's whole run on that
+many workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from amfea_ros.core.tasks import architecture, resolve_tasks
+from amfea_ros.envs import EvalSettings, TaskEvaluator
+from amfea_ros.experiments import BUDGETS
+from amfea_ros.orchestration import auth
+from amfea_ros.orchestration.processes import (
+    DISCOVERY_SERVER_READY,
+    Children,
+    discovery_server_command,
+    ros_environment,
+)
+from amfea_ros.policy.mlp import param_count
+from amfea_ros.runlog import RunPaths, read_records
+
+from .common import ROOT, machine, table, write_json
+
+DOMAIN_ID, PORT = 121, 11931
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def episode_seconds(steps: int, repeats: int = 2) -> float:
+    """The median wall time of one ``steps``-step episode of an MT10 task with its Table I network (random
+    weights, no early end), measured here."""
+    times = []
+    rng = np.random.default_rng(0)
+    ev = TaskEvaluator(EvalSettings(steps=steps, episodes=1))
+    for task in resolve_tasks("MT10"):
+        arch = architecture(task)
+        params = rng.uniform(-0.5, 0.5, param_count(arch)).astype(np.float32)
+        ev.evaluate(task, arch, params)  # builds the env
+        for _ in range(repeats):
+            start = time.perf_counter()
+            ev.evaluate(task, arch, params)
+            times.append(time.perf_counter() - start)
+    return float(statistics.median(times))
+
+
+def cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def log_times(text: str, pattern: str) -> dict[str, float]:
+    """ROS log lines ``[INFO] [epoch] [node]: ... pattern(group id) ...``: the epoch of the first line per id."""
+    out = {}
+    for line in text.splitlines():
+        stamp = re.search(r"\[(\d+\.\d+)\]", line)
+        found = re.search(pattern, line)
+        if stamp and found and found[1] not in out:
+            out[found[1]] = float(stamp[1])
+    return out
+
+
+def clipped(intervals, start: float, end: float) -> float:
+    return sum(max(0.0, min(b, end) - max(a, start)) for a, b in intervals)
+
+
+def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s: float, tmp: Path) -> dict:
+    b = BUDGETS[budget]
+    episodes = b.random_episodes
+    key = auth.create_key(tmp / "run.key")
+    server = f"127.0.0.1:{PORT}"
+    env = {**ros_environment(DOMAIN_ID, "LOCALHOST", tmp / "ros_log", discovery_server=server),
+           auth.KEY_ENV: str(key)}
+    procs = Children(env, tmp / "logs")
+    out = tmp / "run"
+    try:
+        cmd, extra = discovery_server_command(server)
+        procs.start("discovery_server", cmd, env={**env, **extra})
+        deadline = time.monotonic() + 20
+        while DISCOVERY_SERVER_READY not in procs.log("discovery_server"):
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the discovery server did not start:\n{procs.log('discovery_server')}")
+            time.sleep(0.1)
+        started = {}
+        for i in range(hosts):
+            started[f"host{i}"] = time.time()
+            procs.start(f"host{i}", [sys.executable, "-m", "amfea_ros.nodes.evaluator", "--ros-args",
+                                     "-p", f"evaluator_id:=host{i}", "-p", f"workers:={workers}",
+                                     "-p", f"simulated_episode_s:={episode_s!r}",
+                                     "-p", f"simulation_log:={tmp / f'host{i}.json'}"], cwd=ROOT)
+        evolver = procs.start("evolver", [
+            sys.executable, "-m", "amfea_ros.nodes.evolver", "--ros-args", "-p", "tasks:=MT10",
+            "-p", f"pop_per_task:={b.pop_per_task}", "-p", f"generations:={generations}", "-p", f"steps:={b.steps}",
+            "-p", f"episodes:={episodes}", "-p", "goals:=random", "-p", "held_out_episodes:=0",
+            "-p", "checkpoint_every:=1000", "-p", f"output_dir:={out}", "-p", "linger_s:=0.5"], cwd=ROOT)
+        records_at, cpu_at = [], []
+        log = RunPaths(out).log
+        while evolver.poll() is None:
+            n = len(read_records(log)) if log.exists() else 0
+            if n > len(records_at):
+                records_at += [time.time()] * (n - len(records_at))
+                cpu_at += [cpu_s(evolver.pid)] * (n - len(cpu_at))
+            time.sleep(0.05)
+        if evolver.returncode != 0:
+            raise RuntimeError(f"the evolver failed:\n{procs.log('evolver')[-3000:]}")
+        n = len(read_records(log))
+        records_at += [time.time()] * (n - len(records_at))
+    finally:
+        procs.stop(grace_s=20.0)
+    evolver_log = procs.log("evolver")
+    joined = log_times(evolver_log, r"evaluator (host\d+) joined")
+    join_s = [joined[h] - started[h] for h in started if h in joined]
+    sims = [json.loads((tmp / f"host{i}.json").read_text()) for i in range(hosts) if (tmp / f"host{i}.json").exists()]
+    window = (records_at[0], records_at[-1])  # from the end of generation 0 to the end of the run
+    busy = sum(clipped(s["intervals"], *window) for s in sims)
+    available = sum(s["workers"] for s in sims) * (window[1] - window[0])
+    latencies = []
+    for s in sims:
+        starts = sorted(a for a, _ in s["intervals"])
+        for boundary in records_at[:-1]:
+            first = next((a for a in starts if a >= boundary), None)
+            if first is not None:
+                latencies.append(first - boundary)
+    leases = [t for s in sims for t in s["leases"]]
+    lease_bytes = sum(nbytes for t, nbytes in leases if window[0] <= t <= window[1])
+    gens_after_first = len(records_at) - 1
+    summary = json.loads(RunPaths(out).summary.read_text())
+    return {
+        "budget": budget, "hosts": hosts, "hosts_joined": len(joined), "workers_per_host": workers,
+        "workers": hosts * workers, "generations": generations, "episodes": episodes, "steps": b.steps,
+        "individuals_per_generation": 10 * b.pop_per_task, "episode_s": episode_s,
+        "utilisation": busy / available if available else 0.0,
+        "join_s": max(join_s) if join_s else None, "join_s_median": statistics.median(join_s) if join_s else None,
+        "generation_s": statistics.median(np.diff(records_at)) if gens_after_first else None,
+        "lease_latency_s": statistics.median(latencies) if latencies else None,
+        "evolver_cpu_s_per_generation": statistics.median(np.diff(cpu_at)) if len(cpu_at) > 1 else None,
+        "lease_bytes_per_generation": lease_bytes / gens_after_first if gens_after_first else None,
+        "evaluations_by_evaluator": len(summary.get("evaluations_by_evaluator", {})),
+        "evaluations": sum(summary.get("evaluations_by_evaluator", {}).values()),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--hosts", type=int, nargs="+", default=[50])
+    p.add_argument("--workers-per-host", type=int, default=20)
+    p.add_argument("--budget", choices=["paper", "demo"], default="paper")
+    p.add_argument("--generations", type=int, default=3, help="generations of the run (the first is left out of "
+                   "the per-generation figures: it carries the joins)")
+    p.add_argument("--json", default="")
+    a = p.parse_args(argv)
+    steps = BUDGETS[a.budget].steps
+    episode_s = episode_seconds(steps)
+    print(f"one {steps}-step episode here: {episode_s * 1000:.1f} ms (median over MT10's tasks)", flush=True)
+    rows = []
+    for hosts in a.hosts:
+        with tempfile.TemporaryDirectory(prefix="amfea_fleet_") as tmp:
+            row = run_fleet(hosts, a.workers_per_host, a.budget, a.generations, episode_s, Path(tmp))
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    headers = ["hosts", "joined", "workers", "utilisation", "join s (max)", "generation s", "lease latency s",
+               "evolver CPU s / gen", "MB / gen"]
+    print(table(headers, [[r["hosts"], r["hosts_joined"], r["workers"], r["utilisation"], r["join_s"],
+                           r["generation_s"], r["lease_latency_s"], r["evolver_cpu_s_per_generation"],
+                           (r["lease_bytes_per_generation"] or 0) / 1e6] for r in rows]))
+    big = max(rows, key=lambda r: r["workers"])
+    if big["generation_s"]:
+        total = BUDGETS[a.budget].generations * big["generation_s"]
+        print(f"the {a.budget} budget's {BUDGETS[a.budget].generations} generations on {big['workers']} workers: "
+              f"{total / 3600:.2f} h at {big['generation_s']:.1f} s a generation")
+    if a.json:
+        path = Path(a.json)
+        old = json.loads(path.read_text()).get("rows", []) if path.exists() else []
+        keep = [r for r in old if (r["budget"], r["hosts"], r["workers_per_host"]) not in
+                {(n["budget"], n["hosts"], n["workers_per_host"]) for n in rows}]
+        write_json(a.json, {"command": "python -m benchmarks.fleet " + " ".join(argv or sys.argv[1:]),
+                            "rows": sorted(keep + rows, key=lambda r: (r["budget"], r["workers"])),
+                            "machine_note": machine()})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
