@@ -108,7 +108,8 @@ def test_a_keyed_evaluator_on_another_host_does_the_work_and_others_cannot_chang
 
 def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_without_multicast, tmp_path):
     """No multicast route (most clouds): an evaluator on host B with simple discovery never finds the evolver on host
-    A (the control); one that is a client of the discovery server on A does the run's work to its end."""
+    A (the control); one that is a client of the discovery server on A, one participant on 2 workers, does the
+    run's work to its end."""
     require_ros()
     host_a, host_b = hosts_without_multicast
     key = auth.create_key(tmp_path / "run.key")
@@ -140,10 +141,12 @@ def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_
         assert wait_until(lambda: (out / "run_log.jsonl").exists() and read_records(out / "run_log.jsonl"),
                           25) is None, "an evaluator with simple discovery reached host A without multicast"
         node("client", host_b, {**clients, "AMFEA_LOCK_DIR": str(tmp_path / "locks_b")}, "evaluator",
-             evaluator_id="client", key_file=str(key))
+             evaluator_id="client", key_file=str(key), workers=2)
         assert evolver.wait(timeout=240) == 0, suite.log("evolver")
     finally:
         suite.stop()
     summary = read_json(out / "summary.json")
     assert summary["complete"] and set(summary["evaluations_by_evaluator"]) == {"client"}, summary
     assert len(read_records(out / "run_log.jsonl")) == 21
+    assert "evaluator client joined" in suite.log("evolver") and "2 workers)" in suite.log("evolver")
+    assert "2 worker processes" in suite.log("client")

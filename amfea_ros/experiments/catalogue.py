@@ -17,7 +17,7 @@ from typing import Any
 from ..core.config import VARIANTS
 from ..settings import LINEAR_RELATIVE, PRESETS, RUN_SECTIONS, SPECS, TANH_NETWORK, Settings
 from . import analyses, tables
-from .levers import ARS, ARS_GENERATIONS, LEVERS, RANDOM, TANH_IMPROVED
+from .levers import ARS, ARS_GENERATIONS, ARS_WIDE, LEVERS, RANDOM, TANH_IMPROVED
 
 
 @dataclass(frozen=True)
@@ -184,6 +184,10 @@ def _generalization_runs() -> tuple[Run, ...]:
     runs += [run(f"ars_equal_s{s}", **ars, seed=s, preset="reference") for s in range(3)]
     runs += [run(f"ars_solved_no_transfer_s{s}", **ars, seed=s, preset="reference", es_solved_success=0.8,
                  variant="no_transfer") for s in range(3)]
+    # the same with wider steps: noise 0.1 and step 0.05 (a three-task pilot at 120 updates, push, door-open and
+    # pick-place: 8 %, 0 % and 6 % held-out against 0 % with the quick check's 0.03 and 0.02)
+    runs += [run(f"ars_solved_wide_s{s}", **{**ars, **ARS_WIDE}, seed=s, preset="reference", es_solved_success=0.8)
+             for s in range(3)]
     return tuple(runs)
 
 

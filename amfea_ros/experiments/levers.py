@@ -124,6 +124,9 @@ ARS = {"search": "ars", "es_directions": 16, "es_top": 8, "es_step": 0.02, "es_n
 an archive of 3 per task, the bonus and the validation of its 3: over ``--preset reference`` on randomized goals
 (E 1); the run gives its generations (a generation of a task asks 1 + 2 x 16 + 2 evaluations and its archive
 again)."""
+ARS_WIDE = {"es_noise": 0.1, "es_step": 0.05}
+"""ARS with wider exploration than the quick check's constants (parameter units, inputs normalised)."""
+
 ARS_GENERATIONS = {"laptop": 233, "demo": 27}
 """Generations that keep an ARS run's evaluations at or under the GA run it is compared with, its validation
 included: laptop 35 + 38 x 233 evaluations per task (the GA's 30 + 60 x 150), demo with 8 pairs 19 + 22 x 27
