@@ -173,7 +173,7 @@ class EvaluatorSettings:
                             "empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts",
                             results=False)
     heartbeat_period_s: float = setting(0.5, "evaluator node: seconds between heartbeats", low=0.01, high=60.0)
-    max_queue: int = setting(64, "evaluator node: most leases it queues; more are rejected", low=1)
+    max_queue: int = setting(64, "evaluator node: most leases it queues per worker; more are rejected", low=1)
     max_parameters: int = setting(64 * 1024 * 1024, "evaluator node: most float32 values one lease may carry; "
                                   "larger leases are rejected unread", low=1)
 

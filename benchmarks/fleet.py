@@ -51,9 +51,12 @@ from amfea_ros.orchestration.processes import (
 from amfea_ros.policy.mlp import param_count
 from amfea_ros.runlog import RunPaths, read_records
 
-from .common import ROOT, machine, table, write_json
+from .common import ROOT, table, write_json
 
 DOMAIN_ID, PORT = 121, 11931
+EVALUATOR_TIMEOUT_S = 30.0
+"""The evolver's evaluator timeout here: a fleet's participants crowded on one small machine answer late (with the
+default 5 s, 50 participants on 2 cores were taken for gone and their leases withdrawn)."""
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
@@ -122,7 +125,8 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
             sys.executable, "-m", "amfea_ros.nodes.evolver", "--ros-args", "-p", "tasks:=MT10",
             "-p", f"pop_per_task:={b.pop_per_task}", "-p", f"generations:={generations}", "-p", f"steps:={b.steps}",
             "-p", f"episodes:={episodes}", "-p", "goals:=random", "-p", "held_out_episodes:=0",
-            "-p", "checkpoint_every:=1000", "-p", f"output_dir:={out}", "-p", "linger_s:=0.5"], cwd=ROOT)
+            "-p", "checkpoint_every:=1000", "-p", f"output_dir:={out}", "-p", "linger_s:=0.5",
+            "-p", f"evaluator_timeout_s:={EVALUATOR_TIMEOUT_S!r}"], cwd=ROOT)
         records_at, cpu_at = [], []
         log = RunPaths(out).log
         while evolver.poll() is None:
@@ -159,6 +163,7 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
         "budget": budget, "hosts": hosts, "hosts_joined": len(joined), "workers_per_host": workers,
         "workers": hosts * workers, "generations": generations, "episodes": episodes, "steps": b.steps,
         "individuals_per_generation": 10 * b.pop_per_task, "episode_s": episode_s,
+        "evaluator_timeout_s": EVALUATOR_TIMEOUT_S,
         "utilisation": busy / available if available else 0.0,
         "join_s": max(join_s) if join_s else None, "join_s_median": statistics.median(join_s) if join_s else None,
         "generation_s": statistics.median(np.diff(records_at)) if gens_after_first else None,
@@ -186,6 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     for hosts in a.hosts:
         with tempfile.TemporaryDirectory(prefix="amfea_fleet_") as tmp:
             row = run_fleet(hosts, a.workers_per_host, a.budget, a.generations, episode_s, Path(tmp))
+        row["command"] = (f"python -m benchmarks.fleet --hosts {hosts} --workers-per-host {a.workers_per_host} "
+                          f"--budget {a.budget} --generations {a.generations}")
+        row["loadavg_after"] = os.getloadavg()
         rows.append(row)
         print(json.dumps(row), flush=True)
     headers = ["hosts", "joined", "workers", "utilisation", "join s (max)", "generation s", "lease latency s",
@@ -203,9 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         old = json.loads(path.read_text()).get("rows", []) if path.exists() else []
         keep = [r for r in old if (r["budget"], r["hosts"], r["workers_per_host"]) not in
                 {(n["budget"], n["hosts"], n["workers_per_host"]) for n in rows}]
-        write_json(a.json, {"command": "python -m benchmarks.fleet " + " ".join(argv or sys.argv[1:]),
-                            "rows": sorted(keep + rows, key=lambda r: (r["budget"], r["workers"])),
-                            "machine_note": machine()})
+        write_json(a.json, {"rows": sorted(keep + rows, key=lambda r: (r["budget"], r["workers"]))})
     return 0
 
 

@@ -45,6 +45,7 @@ TARGETS = {
     "policy_latency": Target(2, "<=", " ms"),  # observation -> action over topics, p99
     "mac_cost": Target(1, "<", " %"),  # MAC CPU over episode CPU
     "mac_reject": Target(0.1, "<", " ms"),  # rejecting a forged reply or heartbeat
+    "fleet": Target(0.95, ">="),  # busy worker-seconds over available ones, 1,000 workers, the paper's budget
 }
 
 
@@ -206,6 +207,7 @@ def summary(load) -> str:
     topic = load("policy_latency")["rows"][0]
     g = load("growth")["rows"]
     demo = load("demo_wall")
+    fleet_rows = sorted(load("fleet")["rows"], key=lambda r: r["workers"])
     unit = g[-1]["eval_us_per_unit"] / g[0]["eval_us_per_unit"]
     step, system, evolver, latency = (TARGETS[n] for n in ("env_step", "system_throughput", "evolver_overhead",
                                                            "policy_latency"))
@@ -230,6 +232,9 @@ def summary(load) -> str:
         ("g) the demo, bringup start to exit (2 cores)", TARGETS["demo_wall"].text,
          ", ".join(f"{side} {m['wall_s']:.0f} s" for side, m in demo["median"].items()),
          "; ".join(f"{side} {_verdict(TARGETS['demo_wall'].met(m['wall_s']))}" for side, m in demo["median"].items())),
+        (f"h) fleet utilisation, {fleet_rows[-1]['workers']} simulated workers, the paper's budget",
+         TARGETS["fleet"].text, f"**{fleet_rows[-1]['utilisation']:.2f}** ({fleet_rows[0]['utilisation']:.2f} at "
+         f"{fleet_rows[0]['workers']}), all on 2 cores", _verdict(TARGETS["fleet"].met(fleet_rows[-1]["utilisation"]))),
     ]
     return _table(["", "target", "measured", ""], rows)
 
@@ -266,7 +271,38 @@ def demo_wall(d: dict) -> str:
         _machine(d, f"; seed {d['seed']}, {d['repeats']} repeat(s), sides alternating")])
 
 
-RENDER = {"mac_cost": mac_cost, "genotype_delivery": genotype_delivery, "system_throughput": system_throughput,
+def fleet(d: dict) -> str:
+    target = TARGETS["fleet"]
+    rows = [(r["budget"], r["hosts"], r["hosts_joined"], r["workers"], f"{r['episode_s'] * 1e3:.1f}",
+             f"{r['utilisation']:.3f}",
+             _verdict(target.met(r["utilisation"])), f"{r['join_s']:.1f}", f"{r['generation_s']:.1f}",
+             f"{r['lease_latency_s']:.2f}", f"{r['evolver_cpu_s_per_generation']:.1f}",
+             f"{r['lease_bytes_per_generation'] / 1e6:.0f}") for r in d["rows"]]
+    out = [_table(["budget", "hosts", "joined", "workers", "episode ms (simulated)", "utilisation",
+                   f"utilisation {target.text}",
+                   "join s (slowest)", "generation s (median)", "lease latency s (median)",
+                   "evolver CPU s per generation", "MB of leases per generation"], rows)]
+    by_workers = sorted((r for r in d["rows"] if r["budget"] == "paper"), key=lambda r: r["workers"])
+    if len(by_workers) > 1:
+        a, b = by_workers[0], by_workers[-1]
+        out.append(f"\nEvolver CPU per generation, {b['workers']} against {a['workers']} workers: "
+                   f"{b['evolver_cpu_s_per_generation'] / a['evolver_cpu_s_per_generation']:.2f}× for "
+                   f"{b['workers'] / a['workers']:.0f}× the workers.")
+    if by_workers:
+        big = by_workers[-1]
+        per_generation = (big["evaluations"] - big["individuals_per_generation"]) / big["generations"]  # after gen 0
+        busy_h = 1000 * per_generation * big["episodes"] * big["episode_s"] / big["workers"] / 3600
+        out.append(f"\nTable II's whole budget (1,000 generations) at {big['generation_s']:.1f} s a generation on "
+                   f"{big['workers']} workers: **{1000 * big['generation_s'] / 3600:.1f} h** (its episodes alone, "
+                   f"every worker busy: {busy_h:.1f} h).")
+    out.append(_machine(d, f"; each episode a wait of the time one {d['rows'][0]['steps']}-step MT10 episode took "
+                           f"here at the row's start; evolver evaluator_timeout_s "
+                           f"{d['rows'][0]['evaluator_timeout_s']:g}"))
+    return "\n".join(out)
+
+
+RENDER = {"fleet": fleet, "mac_cost": mac_cost, "genotype_delivery": genotype_delivery,
+          "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
           "idle_cpu": idle_cpu, "demo_wall": demo_wall}

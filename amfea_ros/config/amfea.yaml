@@ -73,7 +73,7 @@ evaluator:
     simulation_log: ""  # benchmarks only: with simulated_episode_s, the JSON file where the node writes its workers' busy intervals and the leases it received as it ends
     evaluator_id: ""  # evaluator node: its id in leases and heartbeats; empty: <hostname>-<pid>
     heartbeat_period_s: 0.5  # evaluator node: seconds between heartbeats
-    max_queue: 64  # evaluator node: most leases it queues; more are rejected
+    max_queue: 64  # evaluator node: most leases it queues per worker; more are rejected
     max_parameters: 67108864  # evaluator node: most float32 values one lease may carry; larger leases are rejected unread
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
     key_file: ""  # the run's key file (the membership of the run: docs/ros_api.md, Authentication); empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts

@@ -103,7 +103,7 @@ class LeaseIntake:
 
     Args:
         evaluator_id: this evaluator's id (a lease for another is refused).
-        max_queue: most leases queued; more are refused.
+        max_queue: most leases queued per worker (``split``); more are refused.
         max_parameters: the largest lease (float32 values) read.
         bound_run: ``bound_run(run)`` the run this evaluator works for, given a lease's run (its claim binding).
         fast: step the envs through :mod:`amfea_ros.envs.fast`.
@@ -144,7 +144,7 @@ class LeaseIntake:
             self._new_run(msg.run_id)
         if any((m.run_id, int(m.lease_id)) == key for m in self.queue) or any(a.key == key for a in self.active):
             return "duplicate_lease", f"lease {msg.lease_id} is already queued"
-        if len(self.queue) >= self.max_queue:
+        if len(self.queue) >= self.max_queue * self.split:
             return "queue_full", f"lease {msg.lease_id}: {len(self.queue)} leases queued"
         self.queue.append(msg)
         return None
