@@ -69,8 +69,8 @@ def test_a_node_without_the_key_cannot_change_the_run_or_the_served_policy(tmp_p
     try:
         procs.start("forge", ["tests/ros_probe.py", "forge", str(tmp_path / "forge.json"), "240"])
         wait_for(lambda: "ready" in procs.log("forge"), 60, "the forger", procs)
-        procs.node("e0", "evaluator", evaluator_id="e0")
-        procs.node("e1", "evaluator", evaluator_id="e1")
+        procs.node("e0", "evaluator", evaluator_id="e0", workers=0)
+        procs.node("e1", "evaluator", evaluator_id="e1", workers=0)
         procs.node("policy_server", "policy_server")
         wait_for(lambda: all(f"watching {e}" in procs.log("forge") for e in ("e0", "e1")), 120,
                  "the forger to hear both evaluators", procs)  # else a short run on a loaded machine can end unheard

@@ -54,8 +54,8 @@ def test_evaluator_killed_mid_generation_run_completes_exactly_once_and_restart_
     out = tmp_path / "run"
     procs = Procs(ros_env(65, tmp_path), tmp_path / "logs")
     try:
-        procs.node("e0", "evaluator", evaluator_id="e0")
-        procs.node("e1", "evaluator", evaluator_id="e1")
+        procs.node("e0", "evaluator", evaluator_id="e0", workers=0)
+        procs.node("e1", "evaluator", evaluator_id="e1", workers=0)
         evolver = procs.node("evolver", "evolver", output_dir=str(out), lease_size=2, evaluator_timeout_s=1.5,
                              **SETTINGS)
         wait_for(lambda: log_generations(out / "run_log.jsonl") >= 2, 120, "generation 1", procs)
@@ -63,7 +63,7 @@ def test_evaluator_killed_mid_generation_run_completes_exactly_once_and_restart_
         procs.procs["e0"].send_signal(signal.SIGKILL)  # mid-generation: leases in flight are lost with it
         procs.procs["e0"].wait()
         wait_for(lambda: "vanished" in procs.log("evolver"), 30, "the evolver to notice", procs)
-        procs.node("e0_restarted", "evaluator", evaluator_id="e0")
+        procs.node("e0_restarted", "evaluator", evaluator_id="e0", workers=0)
         assert evolver.wait(timeout=240) == 0, procs.log("evolver")
         restarted_log = procs.log("e0_restarted")
     finally:
@@ -81,8 +81,8 @@ def test_evolver_killed_resumes_from_checkpoint_and_matches_uninterrupted_run(tm
     out = tmp_path / "run"
     procs = Procs(ros_env(66, tmp_path), tmp_path / "logs")
     try:
-        procs.node("e0", "evaluator", evaluator_id="e0")
-        procs.node("e1", "evaluator", evaluator_id="e1")
+        procs.node("e0", "evaluator", evaluator_id="e0", workers=0)
+        procs.node("e1", "evaluator", evaluator_id="e1", workers=0)
         first = procs.node("evolver", "evolver", output_dir=str(out), checkpoint_every=2, **SETTINGS)
         wait_for(lambda: log_generations(out / "run_log.jsonl") >= 5, 180, "generation 4", procs)
         first.send_signal(signal.SIGKILL)
@@ -147,7 +147,7 @@ def test_episode_faults_get_the_fault_fitness_and_the_evaluator_carries_on(tmp_p
     env = dict(ros_env(68, tmp_path), AMFEA_INJECT_FAULTS="exception@3,nan_obs@5,unstable@7")
     procs = Procs(env, tmp_path / "logs")
     try:
-        procs.node("e0", "evaluator", evaluator_id="e0")
+        procs.node("e0", "evaluator", evaluator_id="e0", workers=0)
         evolver = procs.node("evolver", "evolver", output_dir=str(out), tasks="reach-v3", pop_per_task=4,
                              generations=2, steps=60, seed=1)
         assert evolver.wait(timeout=180) == 0, procs.log("evolver")

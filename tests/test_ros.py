@@ -147,11 +147,11 @@ def test_evaluators_share_work_late_joiner_gets_work_and_result_is_deterministic
         procs = Procs(ros_env(domain, tmp_path / name), tmp_path / name / "logs")
         try:
             for i in range(evaluators):
-                procs.node(f"e{i}", "evaluator", evaluator_id=f"e{i}")
+                procs.node(f"e{i}", "evaluator", evaluator_id=f"e{i}", workers=0)
             evolver = procs.node("evolver", "evolver", output_dir=str(out), **common)
             if name == "many":
                 wait_for(lambda log=out / "run_log.jsonl": log_generations(log) >= 2, 120, "generation 1", procs)
-                procs.node("e2", "evaluator", evaluator_id="e2")
+                procs.node("e2", "evaluator", evaluator_id="e2", workers=0)
             assert evolver.wait(timeout=240) == 0, procs.log("evolver")
         finally:
             procs.stop_all()
