@@ -240,6 +240,13 @@ class ArmSettings:
                                      "less often while one answers and its readers are unchanged: only late)", low=0.01)
     end_on_success: bool = setting(True, "an episode ends at its first success (as in Metaworld's evaluation); "
                                    "false: it always runs `steps` steps")
+    camera_rate_hz: float = setting(5.0, "frames a second on amfea/arm/camera/image_raw and camera_info (rendered "
+                                    "offscreen on a thread of its own: a frame due while one renders is skipped, "
+                                    "the control loop never waits); 0: no camera", low=0.0, high=1000.0)
+    camera_name: str = setting("corner", "the scene's camera (Metaworld's: corner, corner2, corner3, topview, "
+                               "behindGripper, gripperPOV)")
+    camera_width: int = setting(320, "camera image width, pixels", low=8, high=640)
+    camera_height: int = setting(240, "camera image height, pixels", low=8, high=480)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -338,7 +345,8 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
                   "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s", "key_file", "idle_wait_s"),
     "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s", "key_file", "idle_wait_s"),
     "arm_sim": ("task", "seed", "steps", "max_episodes", "linger_s", "observation_topic", "action_topic",
-                "resend_period_s", "end_on_success", "idle_wait_s"),
+                "resend_period_s", "end_on_success", "camera_rate_hz", "camera_name", "camera_width",
+                "camera_height", "idle_wait_s"),
 }
 """The ROS parameters of each node, by setting name."""
 

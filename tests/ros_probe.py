@@ -15,6 +15,9 @@
         # an outside node with ordinary QoS: N RunEpisode actions on drawn goals (feedback, results), one goal from
         # a default-QoS publisher, a best-effort observation publisher answered by the policy server, and every
         # EpisodeResult seen on amfea/arm/episodes
+    python tests/ros_probe.py camera TASK_SLUG N OUT_DIR TIMEOUT
+        # drive the arm with still actions and keep N frames of amfea/arm/camera/image_raw (sensor-data QoS) with
+        # their camera_info: OUT_DIR/camera.json and the last frame as OUT_DIR/frame.npy
 """
 
 import json
@@ -363,6 +366,37 @@ def peer(slug, n, out_path, timeout):
         json.dump(out, f)
 
 
+def camera(slug, n, out_dir, timeout):
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, Image
+
+    node = rclpy.create_node("probe_camera")
+    images, infos, observations = [], [], []
+    action = node.create_publisher(Float32MultiArray, f"/amfea/policy/{slug}/action", qos.STREAM)
+
+    def answer(msg):
+        observations.append(1)
+        action.publish(Float32MultiArray(data=[0.0, 0.0, 0.0, 0.0]))
+
+    node.create_subscription(Float32MultiArray, f"/amfea/policy/{slug}/observation", answer, qos.STREAM)
+    node.create_subscription(Image, "/amfea/arm/camera/image_raw", images.append, qos_profile_sensor_data)
+    node.create_subscription(CameraInfo, "/amfea/arm/camera/camera_info", infos.append, qos_profile_sensor_data)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and (len(images) < n or not infos):
+        rclpy.spin_once(node, timeout_sec=0.1)
+    out = Path(out_dir)
+    if images:
+        last = images[-1]
+        np.save(out / "frame.npy", np.frombuffer(bytes(last.data), np.uint8).reshape(last.height, last.width, 3))
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in images]
+    (out / "camera.json").write_text(json.dumps({
+        "frames": len(images), "stamps": stamps, "observations": len(observations),
+        "images": [{"width": m.width, "height": m.height, "encoding": m.encoding, "step": m.step,
+                    "bytes": len(m.data), "frame_id": m.header.frame_id} for m in images[:3]],
+        "info": None if not infos else {"width": infos[-1].width, "height": infos[-1].height,
+                                        "k": list(infos[-1].k), "frame_id": infos[-1].header.frame_id}}))
+
+
 def goal(timeout):
     """Command a goal on the topic (a default publisher) every half second until the deadline."""
     from geometry_msgs.msg import PointStamped
@@ -398,6 +432,8 @@ if __name__ == "__main__":
             peer(args[0], int(args[1]), args[2], float(args[3]))
         elif mode == "goal":
             goal(float(args[0]))
+        elif mode == "camera":
+            camera(args[0], int(args[1]), args[2], float(args[3]))
         else:
             arm(args[0], float(args[1]))
     finally:

@@ -74,3 +74,63 @@ def test_a_finished_run_films_every_task_into_its_folder(tmp_path):
     names = sorted(p.name for p in (run / "videos").iterdir())
     assert [n[:2] for n in names] == ["05", "09"] and all(n.endswith("steps.gif") for n in names)
     assert film_run(tmp_path / "nothing").startswith("videos: none written")
+
+
+def test_the_scene_camera_renders_the_picture_metaworld_renders(tmp_path):
+    """The arm's camera (its own GL context, on its own thread) gives the frame Metaworld's own renderer gives for
+    the same camera and state, upright as the videos show it."""
+    import threading
+
+    from amfea_ros.envs.camera import SceneCamera
+    from amfea_ros.envs.held_out import held_out_env
+    from amfea_ros.video import upright
+
+    backend = renderer_or_skip()
+    envs = held_out_env("MT10", "window-open-v3", 1, render={"render_mode": "rgb_array", "camera_name": "corner",
+                                                            "width": 160, "height": 120})
+    try:
+        envs.reset()
+        env = envs.envs[0].unwrapped
+        theirs = upright(envs.envs[0].render()).astype(float)
+        got, done = [], threading.Event()
+        camera = SceneCamera(env.model, lambda rgb, stamp: (got.append(rgb), done.set()), backend=backend,
+                             width=160, height=120, rate_hz=10)
+        assert camera.offer(env.data)
+        assert done.wait(60), camera.error
+        camera.close()
+    finally:
+        envs.close()
+    ours = got[0].astype(float)
+    assert ours.shape == theirs.shape == (120, 160, 3) and ours.std() > 20
+    same, flipped = np.abs(ours - theirs).mean(), np.abs(ours[::-1] - theirs).mean()
+    assert same < 3 and flipped > 5 * same, (same, flipped)
+
+
+def test_the_arms_camera_is_seen_by_an_outside_node_and_never_holds_up_the_control_loop(tmp_path):
+    """arm_sim on window-open publishes its corner camera (rgb8, with camera_info) at the rate asked; an outside
+    rclpy process driving the arm receives frames of the real scene, and the arm steps far faster than it renders
+    (a frame due while one renders is skipped, never waited for)."""
+    renderer_or_skip()
+    from ros_helpers import Procs, read_json, require_ros, ros_env, wait_for
+
+    require_ros()
+    procs = Procs(ros_env(115, tmp_path), tmp_path / "logs")
+    try:
+        procs.start("probe", ["tests/ros_probe.py", "camera", "window_open_v3", "6", str(tmp_path), "120"])
+        procs.node("arm", "arm_sim", task="window-open-v3", steps=500, camera_rate_hz=4.0, camera_width=160,
+                   camera_height=120, end_on_success=False)
+        wait_for(lambda: (tmp_path / "camera.json").exists(), 150, "six camera frames", procs)
+    finally:
+        procs.stop_all()
+    got = read_json(tmp_path / "camera.json")
+    assert got["frames"] >= 6, (got, procs.log("arm")[-2000:])
+    assert got["images"][0] == {"width": 160, "height": 120, "encoding": "rgb8", "step": 480, "bytes": 160 * 120 * 3,
+                                "frame_id": "corner"}
+    info = got["info"]
+    assert info["width"] == 160 and info["frame_id"] == "corner" and info["k"][2] == 80 and info["k"][5] == 60
+    assert np.all(np.diff(got["stamps"]) > 0.2)  # at most 4 Hz
+    frame = np.load(tmp_path / "frame.npy")
+    assert frame.shape == (120, 160, 3) and frame.std() > 20  # a scene, not a blank buffer
+    assert "arm camera 'corner' at 4 Hz, 160x120" in procs.log("arm")
+    # the loop stepped on between frames: many observations (one per step) per frame
+    assert got["observations"] >= 10 * got["frames"], got["observations"]

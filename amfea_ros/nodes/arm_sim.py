@@ -17,6 +17,7 @@ whose goal follows from an object, is refused with a log line and a ``rejected.<
 
 from __future__ import annotations
 
+import array
 import math
 import time
 from dataclasses import dataclass
@@ -26,13 +27,14 @@ import numpy as np
 from geometry_msgs.msg import Point, PointStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import GoalEvent
-from rclpy.qos import QoSProfile
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.task import Future
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Bool, Float32MultiArray, Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.tasks import ACT_DIM, canonical_task_name
+from ..envs.camera import SceneCamera, intrinsics
 from ..envs.metaworld_env import (
     command_goal,
     commandable_goal,
@@ -46,6 +48,7 @@ from ..transport import names, qos
 from ..transport.convert import from_field
 from ..transport.messages import OBSERVATION_LAYOUT, import_actions, import_messages, labelled
 from ..transport.names import task_slug
+from ..video import VideoError, choose_renderer
 from .common import Health, SuiteNode, declare_settings, run_node
 
 msg_types, _ = import_messages()
@@ -109,6 +112,7 @@ class ArmSimNode(SuiteNode):
                                           # a whole episode of feedback kept for a client whose reader keeps as
                                           # many (a client's default depth is 10)
                                           feedback_pub_qos_profile=QoSProfile(depth=self.env.max_path_length))
+        self.camera = self.start_camera(p)
         self.create_timer(p.resend_period_s, self.resend)
         self.awaiting = False  # an observation was sent and not yet acted on
         self.last_action = -math.inf  # when an action last arrived
@@ -119,6 +123,48 @@ class ArmSimNode(SuiteNode):
         self.current = Episode("start", self.steps)
         self.reset()
         self.get_logger().info(f"arm on {self.task}: {self.steps}-step episodes; joints {self.joint_names}")
+
+    def start_camera(self, p) -> SceneCamera | None:
+        """The scene's camera on ``amfea/arm/camera/image_raw`` and ``camera_info`` (sensor-data QoS), or None: off
+        (``camera_rate_hz`` 0), or no GL library here (said once in the log; the arm runs on without it)."""
+        if p.camera_rate_hz <= 0:
+            return None
+        try:
+            backend = choose_renderer()
+        except VideoError as exc:
+            self.get_logger().warning(f"no arm camera: {exc}")
+            self.health.count("camera_unavailable")
+            return None
+        self.pub_image = self.create_publisher(Image, f"{names.ARM}/camera/image_raw", qos_profile_sensor_data)
+        self.pub_camera_info = self.create_publisher(CameraInfo, f"{names.ARM}/camera/camera_info",
+                                                     qos_profile_sensor_data)
+        camera = SceneCamera(self.env.model, self.publish_frame, backend=backend, camera=p.camera_name,
+                             width=p.camera_width, height=p.camera_height, rate_hz=p.camera_rate_hz)
+        fx, fy, cx, cy = intrinsics(self.env.model, camera.camera, p.camera_width, p.camera_height)
+        info = CameraInfo(width=p.camera_width, height=p.camera_height, distortion_model="plumb_bob")
+        info.header.frame_id = p.camera_name
+        info.d = [0.0] * 5
+        info.k = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
+        info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+        info.p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+        self.camera_info = info
+        self.get_logger().info(f"arm camera {p.camera_name!r} at {p.camera_rate_hz:g} Hz, {p.camera_width}x"
+                               f"{p.camera_height} ({backend})")
+        return camera
+
+    def publish_frame(self, rgb: np.ndarray, stamp: float) -> None:
+        """On the camera's thread: one rgb8 frame and its camera info, with the time of the state it shows."""
+        msg = Image(height=rgb.shape[0], width=rgb.shape[1], encoding="rgb8", is_bigendian=0, step=rgb.shape[1] * 3)
+        msg.header.frame_id = self.camera_info.header.frame_id
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int((stamp % 1) * 1e9)
+        msg.data = array.array("B", rgb.tobytes())
+        self.camera_info.header.stamp = msg.header.stamp
+        self.pub_image.publish(msg)
+        self.pub_camera_info.publish(self.camera_info)
+
+    def close(self) -> None:
+        if self.camera is not None:
+            self.camera.close()
 
     def on_settings(self, settings) -> None:
         """``linger_s`` may be set at run time (the others are read-only)."""
@@ -198,6 +244,12 @@ class ArmSimNode(SuiteNode):
         js.velocity = qvel[dadr].astype(float).tolist()
         self.pub_joints.publish(js)
         self.pub_markers.publish(self.markers(stamp))
+        if self.camera is not None and self.camera.error:
+            self.get_logger().warning(f"the arm camera stopped: {self.camera.error}")
+            self.health.count("camera_unavailable")
+            self.camera = None
+        if self.camera is not None:
+            self.camera.offer(self.env.data)
 
     def markers(self, stamp) -> MarkerArray:
         """The goal (green sphere), the hand (blue sphere) and the task's objects (orange cubes) in frame world."""
