@@ -344,6 +344,7 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
     "evaluator": ("fast_env", "workers", "simulated_episode_s", "simulation_log", "evaluator_id",
                   "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s", "key_file", "idle_wait_s"),
     "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s", "key_file", "idle_wait_s"),
+    "recorder": ("output_dir", "idle_wait_s"),
     "arm_sim": ("task", "seed", "steps", "max_episodes", "linger_s", "observation_topic", "action_topic",
                 "resend_period_s", "end_on_success", "camera_rate_hz", "camera_name", "camera_width",
                 "camera_height", "idle_wait_s"),

@@ -78,6 +78,8 @@ def parse_args(argv):
     p.add_argument("--arm-steps", type=int, default=None, help="steps per arm episode (default: the run's --steps; "
                    "with --serve 500, Metaworld's evaluation length); episodes end at success")
     p.add_argument("--no-policy-server", action="store_true")
+    p.add_argument("--no-bag", action="store_true", help="do not record the run's topics into <run>/bag (a ROS 2 "
+                   "bag in MCAP: generation stats, RMP, tasks, best policies, arm episodes, diagnostics)")
     p.add_argument("--domain-id", type=int, default=None,
                    help=f"ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, or {DEFAULT_DOMAIN_ID} when it is "
                         "unset)")
@@ -168,14 +170,15 @@ def tail(text: str, lines: int = 15) -> str:
 def watch(suite: Children, evaluators: list[str], reported: set[str]) -> str | None:
     """Report each evaluator that exited (once, with its log's tail); an error text when none is left or another
     helper (policy server, arm) died. A discovery server that exits is reported and the run goes on: the processes
-    that have matched keep their connections (docs/cluster.md); one started later finds no one until it is back."""
+    that have matched keep their connections (docs/cluster.md); one started later finds no one until it is back. A
+    recorder that exits is reported and the run goes on without its bag."""
     for name, proc in suite.procs.items():
         if name == "evolver" or name in reported or proc.poll() is None:
             continue
         reported.add(name)
         print(f"warning: {name} exited with code {proc.returncode}; the end of {suite.log_dir / (name + '.log')}:\n"
               f"{tail(suite.log(name))}", file=sys.stderr, flush=True)
-        if name not in evaluators and not name.startswith("discovery_server_"):
+        if name not in evaluators and name != "recorder" and not name.startswith("discovery_server_"):
             return f"{name} exited with code {proc.returncode}"
     if evaluators and all(e in reported for e in evaluators):
         return f"all {len(evaluators)} evaluators exited; nothing is left to evaluate the run"
@@ -351,6 +354,8 @@ def main(argv=None) -> int:
                                                      "workers": workers}, ns))
         if not a.no_policy_server:
             suite.start("policy_server", node_cmd("policy_server", {"key_file": key_file}, ns))
+        if not a.no_bag:
+            suite.start("recorder", node_cmd("recorder", {"output_dir": str(out)}, ns))
         if a.arm:
             suite.start("arm_sim", node_cmd("arm_sim", arm, ns))
         write_json(RunPaths(out).pids, {"bringup": os.getpid(), **{n: p.pid for n, p in suite.procs.items()}})

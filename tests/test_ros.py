@@ -69,7 +69,28 @@ def test_bringup_end_to_end_with_independent_subscriber(tmp_path):
     from benchmarks.system_throughput import node_cpu
 
     cpu = node_cpu(tmp_path / "run")
-    assert sorted(cpu) == ["evaluator", "evolver", "policy_server"] and all(s > 0 for s in cpu.values()), cpu
+    assert sorted(cpu) == ["evaluator", "evolver", "policy_server", "recorder"] and all(s > 0 for s in cpu.values())
+    assert_bag_reads(tmp_path / "run" / "bag", tasks, log)
+
+
+def assert_bag_reads(bag, tasks, log):
+    """The run's bag, read by an independent reader (rosbags, from metadata.yaml and the MCAP files): every logged
+    generation's stats, the RMP, the task list and every task's best policy, decoded from their definitions."""
+    rosbags = pytest.importorskip("rosbags.highlevel")
+    with rosbags.AnyReader([bag]) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        assert topics["/amfea/generation_stats"] == "amfea_msgs/msg/GenerationStats"
+        assert topics["/diagnostics"] == "diagnostic_msgs/msg/DiagnosticArray"
+        got = {}
+        for connection, _, raw in reader.messages():
+            got.setdefault(connection.topic, []).append(reader.deserialize(raw, connection.msgtype))
+    assert [m.generation for m in got["/amfea/generation_stats"]] == [r["generation"] for r in log]
+    assert got["/amfea/tasks"][-1].data == ",".join(tasks)
+    rmp = got["/amfea/rmp"][-1]
+    assert len(rmp.data) == len(tasks) ** 2 * 6 and rmp.layout.dim[0].label.startswith("task")
+    assert sorted({m.task for m in got["/amfea/best_policy"]}) == sorted(tasks)
+    assert any(s.name == "amfea/evolver" for m in got["/diagnostics"] for s in m.status)
+    assert not any(t.endswith("genotypes") or t.endswith("fitness") for t in topics)  # the work stays out
 
 
 def test_per_episode_goals_and_validation_over_ros_give_the_runners_run(tmp_path):
@@ -270,3 +291,37 @@ def test_one_evaluator_on_two_workers_gives_the_in_process_run_and_survives_a_wo
     assert len(ros) == 6 and strip(ros) == strip(runner)
     summary = read_json(tmp_path / "ros" / "summary.json")
     assert summary["evaluations_by_evaluator"] == {"e0": 12 * 6}  # every individual answered exactly once
+
+
+def test_a_resumed_runs_second_bag_file_joins_the_first_in_one_bag(tmp_path):
+    """Each start of a run records its own MCAP file into <run>/bag; metadata.yaml, rebuilt from every file,
+    makes them one bag for a reader, and a file cut short (a killed recorder) keeps what came before its end."""
+    from mcap.writer import Writer
+
+    from amfea_ros.nodes.recorder import message_definition, write_metadata
+
+    rosbags = pytest.importorskip("rosbags.highlevel")
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    String = store.types["std_msgs/msg/String"]
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    for start, words in ((1, ["a", "b"]), (2, ["c"])):
+        with (bag / f"start_{start}.mcap").open("wb") as f:
+            writer = Writer(f)
+            writer.start(profile="ros2", library="test")
+            schema = writer.register_schema("std_msgs/msg/String", "ros2msg",
+                                            message_definition("std_msgs/msg/String").encode())
+            channel = writer.register_channel("/amfea/tasks", "cdr", schema, {"type": "std_msgs/msg/String"})
+            for i, word in enumerate(words):
+                data = store.serialize_cdr(String(data=word), "std_msgs/msg/String")
+                writer.add_message(channel, log_time=(start * 10 + i) * 10**9, data=data, publish_time=0)
+            writer.finish()
+    cut = (bag / "start_2.mcap").read_bytes()
+    assert write_metadata(bag) == {"/amfea/tasks": 3}
+    with rosbags.AnyReader([bag]) as reader:
+        words = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()]
+    assert words == ["a", "b", "c"]
+    (bag / "start_2.mcap").write_bytes(cut[: len(cut) // 2])  # no summary, no footer
+    assert write_metadata(bag)["/amfea/tasks"] >= 2

@@ -86,6 +86,10 @@ policy_server:
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this
     key_file: ""  # the run's key file (the membership of the run: docs/ros_api.md, Authentication); empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts
     idle_wait_s: 0.25  # every node: how long an idle node waits for events before its own upkeep (a message or a timer wakes it at once; each wait costs rclpy CPU that evaluators on the same cores would have: benchmarks/idle_cpu.py); a stop request is seen within it
+recorder:
+  ros__parameters:
+    output_dir: ""  # output directory: config, run log, checkpoints, best policies, summary; empty: a new folder runs/<time>_<tasks>_s<seed> (runs/latest points to the newest); a folder that holds a run is refused unless resume or overwrite is set
+    idle_wait_s: 0.25  # every node: how long an idle node waits for events before its own upkeep (a message or a timer wakes it at once; each wait costs rclpy CPU that evaluators on the same cores would have: benchmarks/idle_cpu.py); a stop request is seen within it
 arm_sim:
   ros__parameters:
     task: "reach-v3"  # the Metaworld task of the scene

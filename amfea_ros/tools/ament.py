@@ -6,7 +6,7 @@
 It writes what an ament_python build installs: the package's marker in the ament index
 (``share/ament_index/resource_index/packages/amfea_ros``), ``share/amfea_ros/package.xml``, the launch file and the
 parameter file under ``share/amfea_ros/``, and one executable per node in ``lib/amfea_ros/`` (``evolver``,
-``evaluator``, ``policy_server``, ``arm_sim``) that runs the node with this interpreter. Then, with the prefix on
+``evaluator``, ``policy_server``, ``arm_sim``, ``recorder``) that runs the node with this interpreter. Then, with the prefix on
 ``AMENT_PREFIX_PATH`` (``export AMENT_PREFIX_PATH=$VIRTUAL_ENV`` in a venv; ``source DIR/local_setup.bash`` is not
 needed, the variable is all ros2 reads):
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "amfea_ros"
-NODES = ("evolver", "evaluator", "policy_server", "arm_sim")
+NODES = ("evolver", "evaluator", "policy_server", "arm_sim", "recorder")
 
 
 def register(prefix: str | Path = sys.prefix, python: str = sys.executable) -> list[Path]:
