@@ -7,8 +7,8 @@ It writes what an ament_python build installs: the package's marker in the ament
 (``share/ament_index/resource_index/packages/amfea_ros``), ``share/amfea_ros/package.xml``, the launch file and the
 parameter file under ``share/amfea_ros/``, and one executable per node in ``lib/amfea_ros/`` (``evolver``,
 ``evaluator``, ``policy_server``, ``arm_sim``, ``recorder``) that runs the node with this interpreter. Then, with
-the prefix on ``AMENT_PREFIX_PATH`` (``export AMENT_PREFIX_PATH=$VIRTUAL_ENV`` in a venv; ``source DIR/local_setup.bash`` is not
-needed, the variable is all ros2 reads):
+the prefix on ``AMENT_PREFIX_PATH`` (``export AMENT_PREFIX_PATH=$VIRTUAL_ENV`` in a venv; ``source
+DIR/local_setup.bash`` is not needed, the variable is all ros2 reads):
 
     ros2 run amfea_ros evaluator --ros-args -p evaluator_id:=ws2-1
     ros2 launch amfea_ros amfea.launch.py evaluators:=2 generations:=20
