@@ -92,6 +92,9 @@ def nodes(context):
         evolver,
         Node(name="policy_server", exec_name="policy_server", arguments=["-m", "amfea_ros.nodes.policy_server"],
              parameters=[PACKAGE_YAML, {"key_file": key_file}], **python_node),
+        *([Node(name="recorder", exec_name="recorder", arguments=["-m", "amfea_ros.nodes.recorder"],
+                parameters=[PACKAGE_YAML, {"output_dir": str(out.resolve())}], **python_node)]
+          if LaunchConfiguration("bag").perform(context).lower() == "true" else []),
         *(Node(name=f"evaluator_{i}", exec_name=f"evaluator_{i}", arguments=["-m", "amfea_ros.nodes.evaluator"],
                parameters=[PACKAGE_YAML, {"evaluator_id": f"{tag}-{i}", "fast_env": fast_env, "workers": workers,
                                           "key_file": key_file}], **python_node)
@@ -107,6 +110,8 @@ def generate_launch_description():
                                        "own processes unless workers is given)"),
                  DeclareLaunchArgument("workers", default_value="", description=f"{SPECS['workers'].help} (empty: "
                                        "not given)"),
+                 DeclareLaunchArgument("bag", default_value="true", description="record the run's topics into "
+                                       "<run>/bag (a ROS 2 bag in MCAP); false: no bag"),
                  DeclareLaunchArgument("namespace", default_value="", description="namespace of every node, e.g. "
                                        "/run2 (topics /run2/amfea/...)"),
                  DeclareLaunchArgument("fast_env", default_value=launch_text(SPECS["fast_env"].default),
