@@ -402,6 +402,12 @@ network with genes near the box centre (± 0.1) and the symmetric RMP update, wh
 measured against ``reference`` (docs/results.md)."""
 
 
+SECTION_TITLES = {"run": "run (what and where)", "space": "algorithm: the search space and the policy networks",
+                  "algorithm": "algorithm", "evaluation": "evaluation", "evaluator": "evaluation processes",
+                  "transport": "transport (leases, timeouts, heartbeats)"}
+"""The ``--help`` group of each settings section."""
+
+
 def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = RUN_SECTIONS,
                   extra: tuple[str, ...] = (), *, presets: bool = True) -> argparse.ArgumentParser:
     """A flag per setting of ``sections`` (and the settings named in ``extra``), plus ``--preset``."""
@@ -409,9 +415,12 @@ def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = R
         parser.add_argument("--preset", choices=sorted(PRESETS), default="demo",
                             help="start from these values: " + "; ".join(f"{k}: {v or 'the defaults'}"
                                                                           for k, v in PRESETS.items()))
+    groups: dict[str, argparse._ArgumentGroup] = {}
     for spec in SPECS.values():
         if spec.section not in sections and spec.name not in extra or spec.name == "preset" and presets:
             continue  # (the preset setting is what --preset names)
+        if spec.section not in groups:
+            groups[spec.section] = parser.add_argument_group(SECTION_TITLES.get(spec.section, spec.section))
         kwargs: dict[str, Any] = {"help": f"{spec.help} (default: {spec.default!r})", "default": spec.default}
         if spec.type is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
@@ -419,7 +428,7 @@ def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = R
             kwargs["type"] = spec.type
             if spec.choices:
                 kwargs["choices"] = spec.choices
-        parser.add_argument(spec.flag, dest=spec.name, **kwargs)
+        groups[spec.section].add_argument(spec.flag, dest=spec.name, **kwargs)
     return parser
 
 

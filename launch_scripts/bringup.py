@@ -68,33 +68,34 @@ def parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     # The defaults are a short demo: MT10, 10 individuals per task, 60 generations of 150-step episodes (~5 min).
     add_arguments(p, (*RUN_SECTIONS, "transport"), ("fast_env", "workers"))
-    p.add_argument("--evaluators", type=int, default=1,
+    add = p.add_argument_group("suite (the processes, the graph, what is shown)").add_argument
+    add("--evaluators", type=int, default=1,
                    help="evaluator processes (default 1: one DDS participant on --workers processes, one per core; "
                         "N > 1 evaluate in their own processes unless --workers is given)")
-    p.add_argument("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy "
+    add("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy "
                    "(a task of the run: its name, topic slug or index; a twin by its index)")
-    p.add_argument("--serve", metavar="RUN_DIR", default=None, help="serve a finished run (its folder, best/ or one "
+    add("--serve", metavar="RUN_DIR", default=None, help="serve a finished run (its folder, best/ or one "
                    ".npz): the policy server (and --arm) without evolver or evaluators, until Ctrl-C")
-    p.add_argument("--arm-steps", type=int, default=None, help="steps per arm episode (default: the run's --steps; "
+    add("--arm-steps", type=int, default=None, help="steps per arm episode (default: the run's --steps; "
                    "with --serve 500, Metaworld's evaluation length); episodes end at success")
-    p.add_argument("--no-policy-server", action="store_true")
-    p.add_argument("--no-bag", action="store_true", help="do not record the run's topics into <run>/bag (a ROS 2 "
+    add("--no-policy-server", action="store_true")
+    add("--no-bag", action="store_true", help="do not record the run's topics into <run>/bag (a ROS 2 "
                    "bag in MCAP: generation stats, RMP, tasks, best policies, arm episodes, diagnostics)")
-    p.add_argument("--domain-id", type=int, default=None,
+    add("--domain-id", type=int, default=None,
                    help=f"ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, or {DEFAULT_DOMAIN_ID} when it is "
                         "unset)")
-    p.add_argument("--namespace", default="", help="ROS namespace of every node, e.g. /run2: a second run on the "
+    add("--namespace", default="", help="ROS namespace of every node, e.g. /run2: a second run on the "
                                                    "same domain (topics /run2/amfea/...)")
-    p.add_argument("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"],
+    add("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET", "SYSTEM_DEFAULT", "OFF"],
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE (SUBNET lets evaluators on other hosts join)")
-    p.add_argument("--discovery-server", metavar="HOST:PORT", default=None,
+    add("--discovery-server", metavar="HOST:PORT", default=None,
                    help="start Fast DDS's discovery server on HOST:PORT (a second after ';' is a redundant one) and "
                         "run every process as its client: discovery without multicast; other hosts join with "
                         "ROS_DISCOVERY_SERVER=HOST:PORT (docs/cluster.md)")
-    p.add_argument("--shm", action="store_true",
+    add("--shm", action="store_true",
                    help="use the package's large shared-memory Fast DDS profile (transport/fastdds_shm.xml)")
-    p.add_argument("--quiet", action="store_true", help="no per-generation progress lines")
-    p.add_argument("--videos", action="store_true", help=VIDEOS_HELP)
+    add("--quiet", action="store_true", help="no per-generation progress lines")
+    add("--videos", action="store_true", help=VIDEOS_HELP)
     return parse(p, argv)
 
 
