@@ -49,16 +49,6 @@ class LocalEvaluators:
         self.by_settings: dict[EvalSettings, TaskEvaluator] = {}
 
     @property
-    def pids(self) -> list[int]:
-        """The worker processes' ids, in worker order."""
-        return [w.process.pid for w in self._workers]
-
-    def holding(self) -> dict[int, tuple]:
-        """Worker pid -> the ticket of the job it holds."""
-        with self._lock:
-            return {w.process.pid: w.job.ticket for w in self._workers if w.job is not None}
-
-    @property
     def cached_envs(self) -> int:
         return sum(e.cached_envs for e in self.by_settings.values())
 
