@@ -240,7 +240,7 @@ class ArmSettings:
                                      "less often while one answers and its readers are unchanged: only late)", low=0.01)
     end_on_success: bool = setting(True, "an episode ends at its first success (as in Metaworld's evaluation); "
                                    "false: it always runs `steps` steps")
-    camera_rate_hz: float = setting(5.0, "frames a second on amfea/arm/camera/image_raw and camera_info (rendered "
+    camera_rate_hz: float = setting(3.0, "frames a second on amfea/arm/camera/image_raw and camera_info (rendered "
                                     "offscreen on a thread of its own: a frame due while one renders is skipped, "
                                     "the control loop never waits); 0: no camera", low=0.0, high=1000.0)
     camera_name: str = setting("corner", "the scene's camera (Metaworld's: corner, corner2, corner3, topview, "

@@ -101,7 +101,7 @@ arm_sim:
     action_topic: ""  # empty: amfea/policy/<task>/action
     resend_period_s: 0.5  # repeat the observation this often until a controller answers (ten times less often while one answers and its readers are unchanged: only late)
     end_on_success: true  # an episode ends at its first success (as in Metaworld's evaluation); false: it always runs `steps` steps
-    camera_rate_hz: 5.0  # frames a second on amfea/arm/camera/image_raw and camera_info (rendered offscreen on a thread of its own: a frame due while one renders is skipped, the control loop never waits); 0: no camera
+    camera_rate_hz: 3.0  # frames a second on amfea/arm/camera/image_raw and camera_info (rendered offscreen on a thread of its own: a frame due while one renders is skipped, the control loop never waits); 0: no camera
     camera_name: "corner"  # the scene's camera (Metaworld's: corner, corner2, corner3, topview, behindGripper, gripperPOV)
     camera_width: 320  # camera image width, pixels
     camera_height: 240  # camera image height, pixels

@@ -3,7 +3,8 @@
 :class:`SceneCamera` renders one of the scene's fixed cameras (Metaworld's ``corner`` by default) at most ``rate_hz``
 times a second: :meth:`SceneCamera.offer` copies the simulation state (:data:`STATE`, microseconds) when a frame is
 due and the render thread is free, and the thread renders the copy and hands the RGB frame to ``deliver``. A frame
-due while the previous one is still rendering is skipped, never waited for.
+due while the previous one is still rendering is skipped, never waited for. Rendering releases the GIL, and the
+thread runs at a lower CPU priority than the rest of the process (:data:`RENDER_NICE`).
 
 The GL backend is chosen as for videos (:func:`amfea_ros.video.choose_renderer`: ``MUJOCO_GL`` where it names egl
 or osmesa, else EGL, then OSMesa, probed in a child process); the context is made here, on the render thread,
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -24,6 +26,11 @@ import numpy as np
 STATE = ("qpos", "qvel", "act", "mocap_pos", "mocap_quat")
 """What a frame is rendered from: the simulation state, copied (numpy, microseconds), its poses recomputed on the
 render thread."""
+
+
+RENDER_NICE = 10
+"""The render thread's nice value: MuJoCo renders with the GIL released, so the thread competes for CPU only, and
+loses where both want the same core."""
 
 
 def gl_context_class(backend: str):
@@ -80,6 +87,10 @@ class SceneCamera:
         return True
 
     def _run(self) -> None:
+        try:  # below the control loop when they compete for a core (Linux: a thread's own nice value)
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), RENDER_NICE)
+        except (AttributeError, OSError):
+            pass
         try:
             context = gl_context_class(self.backend)(self.width, self.height)
             context.make_current()
