@@ -142,6 +142,9 @@ _LEVERS.update({
                          "generations": ARS_GENERATIONS["demo"], "variant": "no_transfer"},
                         "`ars` with no exchange between tasks (`--variant no_transfer`: its transfer candidates are "
                         "plain samples of the task's own distribution, the same evaluations): RQ4 under the search"),
+    "ars_wide": ({**ARS, **ARS_WIDE, "goals": "random", "episodes": 1, "es_directions": 8,
+                  "generations": ARS_GENERATIONS["demo"]},
+                 "`ars` with wider steps: noise 0.1 and step 0.05 in parameter units (0.03 and 0.02 in `ars`)"),
 })
 
 LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}
@@ -156,7 +159,7 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "linear_relative_random_bonus": "linear_relative_random",
                "linear_relative_random_bonus_validation": "linear_relative_random",
                "ars": "linear_relative_random_bonus_validation",
-               "ars_no_transfer": "ars"}
+               "ars_no_transfer": "ars", "ars_wide": "ars"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
 if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
     raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
