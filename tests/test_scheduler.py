@@ -232,3 +232,17 @@ def run_to_end_of_generation_zero(s):
     while s.engine.population is None:
         for lease in s.sched.assign():
             s.sched.accept(reply(s, lease))
+
+
+def test_a_stall_of_the_evolvers_own_loop_is_not_the_evaluators_silence(setup):
+    s = setup
+    assert s.sched.heartbeat("e0", "h", 1) is None
+    s.sched.refill()
+    [lease, *_] = s.sched.assign()
+    s.clock.t = 30.0  # the evolver's loop was busy (breeding) or starved for 30 s: no heartbeat was read meanwhile
+    s.sched.stalled(30.0)
+    s.sched.expire()
+    assert "e0" in s.sched.evaluators and lease.lease_id in s.sched.leases
+    s.clock.t = 36.0  # then truly silent past evaluator_timeout_s (5 s): gone, its leases back in the queue
+    s.sched.expire()
+    assert "e0" not in s.sched.evaluators and lease.lease_id not in s.sched.leases

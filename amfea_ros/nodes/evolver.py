@@ -31,6 +31,8 @@ from .common import Health, SuiteNode, declare_settings, run_node
 from .rmp_image import RmpImage
 
 msg_types, _ = messages.import_messages()
+STALL_S = 1.0
+"""A gap between two turns of the evolver's loop longer than this is a stall of its own (Scheduler.stalled)."""
 
 
 class EvolverNode(SuiteNode):
@@ -41,6 +43,7 @@ class EvolverNode(SuiteNode):
         # what close() reads, set before anything that can fail: a constructor that stops half-way closes cleanly
         self.rundir = self.engine = self.scheduler = self.rmp_image = None
         self.waiting: tuple[dict, float, str] | None = None  # a record, since when, and what it waits for
+        self.last_step = time.monotonic()  # the loop's last turn (a longer gap is a stall: Scheduler.stalled)
         self.summary_rejected: dict | None = None  # the rejections the final summary holds, once written
         self.done_at: float | None = None
         self.take_namespace_and_folder(given_parameters(self, "evolver"))  # before anything of the run is written
@@ -222,6 +225,10 @@ class EvolverNode(SuiteNode):
                 self.log_record(record)
         if self.engine.done and self.waiting is None:
             return self.finish()
+        now = time.monotonic()
+        if now - self.last_step > STALL_S:  # this loop did not listen meanwhile: that is not the evaluators' silence
+            sched.stalled(now - self.last_step)
+        self.last_step = now
         sched.expire()
         self.rmp_image.poll()
         self.forget_departed()

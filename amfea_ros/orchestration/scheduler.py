@@ -206,6 +206,16 @@ class Scheduler:
         self.counters.reassigned += len(back)
         self.log("warning", f"lease {lease.lease_id} {why}: {len(back)} individuals back in the queue")
 
+    def stalled(self, seconds: float) -> None:
+        """This process was not listening for ``seconds`` (a long breeding step, a starved CPU): the heartbeats of
+        that time may still wait unread, so silence is counted from where it was when the stall began. Without
+        this, every evaluator would look gone after any stall longer than ``evaluator_timeout_s``."""
+        now = self.clock()
+        for ev, seen in self.evaluators.items():
+            self.evaluators[ev] = min(now, seen + seconds)
+        for lease in self.leases.values():
+            lease.active_at = min(now, max(lease.sent_at, lease.active_at) + seconds)
+
     def expire(self) -> None:
         """Take work back from evaluators that went silent and from leases that ran past their timeout."""
         now, s = self.clock(), self.settings
