@@ -301,7 +301,17 @@ def fleet(d: dict) -> str:
     return "\n".join(out)
 
 
-RENDER = {"fleet": fleet, "mac_cost": mac_cost, "genotype_delivery": genotype_delivery,
+def workers(d: dict) -> str:
+    rows = [(side, " ".join(d["sides"][side]), f"{wall:.1f}", ", ".join(f"{w:.1f}" for w in d["walls"][side]))
+            for side, wall in d["median_wall_s"].items()]
+    return "\n".join([
+        _table(["side", "bringup flags", "wall s (median)", "wall s (each repeat)"], rows),
+        f"\nRun logs identical: **{d['run_logs_identical']}**; wall time, one evaluator on 2 workers over two "
+        f"in-process evaluators: **{d['ratio']:.2f}×**.",
+        _machine(d, f"; {d['repeats']} repeats, sides alternating")])
+
+
+RENDER = {"fleet": fleet, "workers": workers, "mac_cost": mac_cost, "genotype_delivery": genotype_delivery,
           "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,

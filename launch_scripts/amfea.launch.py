@@ -105,9 +105,9 @@ def nodes(context):
 
 
 def generate_launch_description():
-    arguments = [DeclareLaunchArgument("evaluators", default_value="1", description="evaluator processes (1: one "
-                                       "participant on workers processes, one per core; N > 1 evaluate in their "
-                                       "own processes unless workers is given)"),
+    arguments = [DeclareLaunchArgument("evaluators", default_value=str(os.cpu_count() or 1),
+                                       description="evaluator processes (default: one per core), each evaluating "
+                                       "in its own process unless workers is given"),
                  DeclareLaunchArgument("workers", default_value="", description=f"{SPECS['workers'].help} (empty: "
                                        "not given)"),
                  DeclareLaunchArgument("bag", default_value="true", description="record the run's topics into "

@@ -69,9 +69,9 @@ def parse_args(argv):
     # The defaults are a short demo: MT10, 10 individuals per task, 60 generations of 150-step episodes (~5 min).
     add_arguments(p, (*RUN_SECTIONS, "transport"), ("fast_env", "workers"))
     add = p.add_argument_group("suite (the processes, the graph, what is shown)").add_argument
-    add("--evaluators", type=int, default=1,
-                   help="evaluator processes (default 1: one DDS participant on --workers processes, one per core; "
-                        "N > 1 evaluate in their own processes unless --workers is given)")
+    add("--evaluators", type=int, default=os.cpu_count() or 1,
+        help="evaluator processes (default: one per core), each evaluating in its own process unless --workers is "
+             "given (--evaluators 1 --workers N: one DDS participant on N worker processes)")
     add("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy "
                    "(a task of the run: its name, topic slug or index; a twin by its index)")
     add("--serve", metavar="RUN_DIR", default=None, help="serve a finished run (its folder, best/ or one "

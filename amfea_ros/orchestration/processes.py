@@ -19,11 +19,11 @@ STOP_GRACE_S = 5.0
 
 
 def evaluator_workers(evaluators: int, workers: int | None) -> int:
-    """Each evaluator's worker processes in a suite of ``evaluators``: ``workers`` where given; else one evaluator
-    on every core (-1), or N > 1 evaluators each evaluating in its own process (0: N participants)."""
-    if workers is not None:
-        return workers
-    return -1 if evaluators == 1 else 0
+    """Each evaluator's worker processes in a suite started on one host: ``workers`` where given, else 0 (each
+    evaluator evaluates in its own process). On one 2-core machine one evaluator on 2 workers took 1.43x the wall
+    time of two in-process evaluators for the same run (docs/performance.md, i), so a suite on one host keeps one
+    in-process evaluator per core; a host that joins a cluster runs one evaluator on its workers (docs/cluster.md)."""
+    return 0 if workers is None else workers
 
 
 DISCOVERY_SERVER_READY = "Server is running"
