@@ -24,6 +24,7 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float32MultiArray, String
 
+from ..core.state import atomic_write
 from ..runlog import RunPaths
 from ..transport import names, qos
 from ..transport.messages import import_messages
@@ -123,7 +124,8 @@ def write_metadata(bag: Path) -> dict:
         lines += [f"    - path: {name}", f"      starting_time:\n        nanoseconds_since_epoch: {first}",
                   f"      duration:\n        nanoseconds: {duration}", f"      message_count: {count}"]
     lines += ["  custom_data: ~", "  ros_distro: jazzy"]
-    (bag / "metadata.yaml").write_text("\n".join(lines) + "\n")
+    text = ("\n".join(lines) + "\n").encode()
+    atomic_write(bag / "metadata.yaml", lambda f: f.write(text))  # a kill mid-write leaves the previous one whole
     return {topic: entry["count"] for topic, entry in topics.items()}
 
 
