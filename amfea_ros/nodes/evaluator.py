@@ -64,12 +64,10 @@ class EvaluatorNode(SuiteNode):
         self.binding = RunBinding(self, settings.transport.claim_lease_s, self.key, self.health)
         workers = (os.cpu_count() or 1) if p.workers == -1 else p.workers
         self.simulation_log, self.received = p.simulation_log, []  # (benchmarks only)
-        if p.simulated_episode_s > 0:
-            wake = self.create_guard_condition(lambda: None)
-            self.pool = SimulatedWorkers(max(1, workers), p.simulated_episode_s, wake=wake.trigger)
-        elif workers > 0:  # a completed job wakes the spin loop at once
-            wake = self.create_guard_condition(lambda: None)
-            self.pool = WorkerProcesses(workers, fast=self.fast_env, wake=wake.trigger)
+        if p.simulated_episode_s > 0 or workers > 0:  # a completed job wakes the spin loop at once
+            wake = self.create_guard_condition(lambda: None).trigger
+            self.pool = (SimulatedWorkers(max(1, workers), p.simulated_episode_s, wake=wake)
+                         if p.simulated_episode_s > 0 else WorkerProcesses(workers, fast=self.fast_env, wake=wake))
         self.intake = LeaseIntake(self.evaluator_id, p.max_queue, p.max_parameters, bound_run=self.binding.current,
                                   fast=self.fast_env, split=self.workers, on_stale=self.dropped_stale)
         self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env, workers=self.workers)
