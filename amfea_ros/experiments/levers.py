@@ -146,6 +146,21 @@ _LEVERS.update({
                   "generations": ARS_GENERATIONS["demo"]},
                  "`ars` with wider steps: noise 0.1 and step 0.05 in parameter units (0.03 and 0.02 in `ars`)"),
 })
+_ARS_WIDE_DEMO = _LEVERS["ars_wide"][0]
+_LEVERS.update({
+    "ars_wide_solved": ({**_ARS_WIDE_DEMO, "es_solved_success": 0.8},
+                        "`ars_wide` with the budget that follows the unsolved tasks (`--es-solved-success 0.8`: a "
+                        "task whose deployed policy succeeded on 80 % of the fresh goals of the last 5 generations "
+                        "keeps 2 pairs, the rest go to the unsolved tasks; Gong et al., IEEE TEVC 2019)"),
+    "ars_wide_no_transfer": ({**_ARS_WIDE_DEMO, "variant": "no_transfer"},
+                             "`ars_wide` with no exchange between tasks (`--variant no_transfer`)"),
+    "ars_wide_rank": ({**_ARS_WIDE_DEMO, "es_shaping": "centred_rank"},
+                      "`ars_wide` moving its means by OpenAI-ES's centred ranks of all samples (Salimans et al. "
+                      "2017; `--es-shaping centred_rank`) instead of ARS's top directions over their return spread"),
+    "ars_wide_h32": ({**_ARS_WIDE_DEMO, "hidden_layers": "32", "activation": "tanh", "init_weight_scale": 0.1},
+                     f"`ars_wide` on a small nonlinear policy: one tanh hidden layer of 32 on the relative frame "
+                     f"({_genes('32'):,} genes), its initial weights in +- 0.1"),
+})
 
 LEVERS = {name: overrides for name, (overrides, _) in _LEVERS.items()}
 """Each lever's overrides of ``--preset reference``."""
@@ -159,7 +174,8 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "linear_relative_random_bonus": "linear_relative_random",
                "linear_relative_random_bonus_validation": "linear_relative_random",
                "ars": "linear_relative_random_bonus_validation",
-               "ars_no_transfer": "ars", "ars_wide": "ars"}
+               "ars_no_transfer": "ars", "ars_wide": "ars", "ars_wide_solved": "ars_wide",
+               "ars_wide_no_transfer": "ars_wide", "ars_wide_rank": "ars_wide", "ars_wide_h32": "ars_wide"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
 if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
     raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
