@@ -31,11 +31,11 @@ evolver:
     init_weight_scale: 0.0  # 0: initial genes uniform over the whole box, as in the authors' code; otherwise initial parameters uniform in +-this (genes near the box centre)
     improved_mutation_genes: 4.0  # improved variant only: expected genes mutated per child (per-gene probability this / D), crossed children too
     clearing_radius: 0.0  # 0: the paper's selection; otherwise clearing (Petrowski 1996), beyond the paper: a candidate within this root-mean-square gene distance (over its task's genes) of a better one its task keeps survives only where a place would stay empty
-    search: "ga"  # ga: the paper's genetic search (SBX between parents, polynomial mutation) | ars: an evolution strategy per task beyond the paper (antithetic samples around a mean per task, transfer as the RMP-gated layer-wise exchange with other tasks' elites; pop_per_task is then the archive each task deploys from: docs/algorithm.md)
-    es_directions: 8  # ars: antithetic pairs per task and generation (equal shares)
+    search: "ga"  # ga: the paper's genetic search (SBX between parents, polynomial mutation) | ars: an evolution strategy per task beyond the paper (antithetic samples around a mean per task, transfer as the RMP-gated layer-wise exchange with other tasks' elites; pop_per_task is then the archive each task deploys from: docs/algorithm.md) | cma: the same frame with a separable CMA-ES of pycma per task (2 es_directions samples, step es_noise)
+    es_directions: 8  # ars: antithetic pairs per task and generation (equal shares); cma: half the samples per task and generation
     es_top: 0  # ars: the best directions of a task its mean moves along (ARS's b); 0: all
     es_step: 0.02  # ars: step size of the mean, in parameter units
-    es_noise: 0.03  # ars: standard deviation of the samples around the mean, in parameter units
+    es_noise: 0.03  # ars: standard deviation of the samples around the mean, in parameter units (cma: the initial step size)
     es_shaping: "ars"  # ars: the top directions' return differences over their standard deviation (Mania et al. 2018) | centred_rank: centred ranks of all samples (Salimans et al. 2017)
     es_migrants: 2  # ars: transfer candidates per task and generation (an RMP-gated layer-wise copy of another task's elite into the task's mean)
     es_solved_success: 0.0  # ars: 0, equal shares; otherwise a task whose deployed policy succeeded on this share of the fresh goals of the last es_solved_window generations keeps es_solved_directions pairs, the rest going to the unsolved tasks

@@ -290,9 +290,13 @@ class AMFEA:
 
 
 def engine_class(config: AMFEAConfig) -> type[AMFEA]:
-    """The engine of ``config.search``: the paper's genetic search, or an evolution strategy per task (.es)."""
+    """The engine of ``config.search``: the paper's genetic search, or an evolution strategy per task (.es, .cma_es)."""
     if config.search == "ga":
         return AMFEA
+    if config.search == "cma":
+        from .cma_es import CMAEngine
+
+        return CMAEngine
     from .es import ESEngine
 
     return ESEngine

@@ -36,7 +36,7 @@ def check_fields(obj) -> None:
             raise ValueError(f"{f.name} must be <= {m['high']}, got {value!r}")
 
 
-SEARCHES = ("ga", "ars")
+SEARCHES = ("ga", "ars", "cma")
 """How offspring are made: ``ga``, the paper's SBX and polynomial mutation; ``ars``, an evolution strategy per task
 inside the multifactorial frame (:mod:`.es`, beyond the paper)."""
 ES_SHAPINGS = ("ars", "centred_rank")
@@ -88,12 +88,16 @@ class AMFEAConfig:
     search: str = setting("ga", "ga: the paper's genetic search (SBX between parents, polynomial mutation) | ars: an "
                           "evolution strategy per task beyond the paper (antithetic samples around a mean per task, "
                           "transfer as the RMP-gated layer-wise exchange with other tasks' elites; pop_per_task is "
-                          "then the archive each task deploys from: docs/algorithm.md)", choices=SEARCHES)
-    es_directions: int = setting(8, "ars: antithetic pairs per task and generation (equal shares)", low=1)
+                          "then the archive each task deploys from: docs/algorithm.md) | cma: the same frame with "
+                          "a separable CMA-ES of pycma per task (2 es_directions samples, step es_noise)",
+                          choices=SEARCHES)
+    es_directions: int = setting(8, "ars: antithetic pairs per task and generation (equal shares); cma: half "
+                                 "the samples per task and generation", low=1)
     es_top: int = setting(0, "ars: the best directions of a task its mean moves along (ARS's b); 0: all",
                           low=0)
     es_step: float = setting(0.02, "ars: step size of the mean, in parameter units", low=0.0)
-    es_noise: float = setting(0.03, "ars: standard deviation of the samples around the mean, in parameter units",
+    es_noise: float = setting(0.03, "ars: standard deviation of the samples around the mean, in parameter units "
+                              "(cma: the initial step size)",
                               low=1e-6)
     es_shaping: str = setting("ars", "ars: the top directions' return differences over their standard deviation "
                               "(Mania et al. 2018) | centred_rank: centred ranks of all samples (Salimans et al. "
@@ -110,10 +114,13 @@ class AMFEAConfig:
     def __post_init__(self) -> None:
         check_fields(self)
         asked = 1 + 2 * self.es_directions + self.es_migrants
-        if self.search == "ars" and self.pop_per_task > asked:
+        if self.search != "ga" and self.pop_per_task > asked:
             raise ValueError(f"pop_per_task {self.pop_per_task} is more than the {asked} evaluations a task's first "
-                             "generation asks under search ars (1 + 2 es_directions + es_migrants): pop_per_task is "
-                             "then each task's archive; choose at most that many")
+                             f"generation asks under search {self.search} (1 + 2 es_directions + es_migrants): "
+                             "pop_per_task is then each task's archive; choose at most that many")
+        if self.search == "cma" and self.es_solved_success > 0:
+            raise ValueError("es_solved_success needs search ars: a CMA-ES keeps the population it started with "
+                             "(2 es_directions samples), so its tasks' shares cannot move")
         if self.rmp_min > self.rmp_max:
             raise ValueError(f"need rmp_min <= rmp_max, got {self.rmp_min} > {self.rmp_max}")
 

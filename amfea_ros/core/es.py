@@ -132,9 +132,8 @@ class ESEngine(AMFEA):
         for k in range(self.num_tasks):
             mean = s.search["mean"][k]
             add(mean, k, CENTRE)
-            for i in range(first, first + int(share[k])):
-                add(mean + sigma * eps[i], k, PLUS, i)
-                add(mean - sigma * eps[i], k, MINUS, i)
+            for genes_, role_, direction_ in self._samples(k, mean, sigma * eps[first: first + int(share[k])], first):
+                add(genes_, k, role_, direction_)
             first += int(share[k])
             others = np.delete(np.arange(self.num_tasks), k)
             for _ in range(cfg.es_migrants):
@@ -159,6 +158,14 @@ class ESEngine(AMFEA):
                              ref_row=np.full(n, -1, dtype=np.int64), helping=np.asarray(helping, dtype=np.int64),
                              mask=np.asarray(masks, dtype=bool).reshape(n, space.shared_layers),
                              source_row=np.asarray(source, dtype=np.int64))
+
+    def _samples(self, task: int, mean: np.ndarray, steps: np.ndarray, first: int):
+        """Task ``task``'s samples of this batch as (genes, role, direction): ``mean +- step`` for each of its
+        antithetic ``steps`` (sigma times its noise rows, the first of them row ``first`` of the batch's noise)."""
+        del task
+        for i, step in enumerate(steps, start=first):
+            yield mean + step, PLUS, i
+            yield mean - step, MINUS, i
 
     def _copy_layers(self, into: np.ndarray, source: np.ndarray, mask: np.ndarray) -> None:
         """The shared layers ``mask`` selects, from ``source`` into ``into`` (in place)."""
@@ -229,9 +236,9 @@ class ESEngine(AMFEA):
         diff = batch.fitness[rows] - np.asarray([centre[int(k)] for k in batch.skill[rows]])
         return Transfers(batch.skill[rows], batch.helping[rows], batch.mask[rows], diff)
 
-    def _move_means(self, batch: Offspring, role: np.ndarray, direction: np.ndarray) -> None:
+    def _update_distributions(self, batch: Offspring, role: np.ndarray, direction: np.ndarray) -> None:
+        """Every task's mean moved by its samples' returns (ARS V1-t, or centred ranks)."""
         cfg, search = self.config, self.state.search
-        lo, hi = self.space.gene_bounds
         step = cfg.es_step * self._gene_per_param
         eps = self._noise(int(search["noise_seed"][0]), int(direction.max()) + 1 if direction.size else 0)
         for k in range(self.num_tasks):
@@ -240,6 +247,12 @@ class ESEngine(AMFEA):
             if plus.size:  # pairs in direction order: plus[i] and minus[i] share direction[plus[i]]
                 search["mean"][k] += step * self._direction(batch.fitness[plus], batch.fitness[minus],
                                                             eps[direction[plus]])
+
+    def _move_means(self, batch: Offspring, role: np.ndarray, direction: np.ndarray) -> None:
+        search = self.state.search
+        lo, hi = self.space.gene_bounds
+        self._update_distributions(batch, role, direction)
+        for k in range(self.num_tasks):
             rows = np.flatnonzero((role == MIGRANT) & (batch.skill == k) & (batch.helping >= 0))
             better = rows[batch.fitness[rows] > batch.fitness[(batch.skill == k) & (role == CENTRE)][0]]
             if better.size:  # the best candidate that beat the centre gives the centre its masked layers
