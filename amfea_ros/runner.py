@@ -13,6 +13,7 @@ import sys
 import time
 
 from .envs import EvalSettings, EvaluatorPool
+from .envs.engines import new_engine
 from .orchestration.jobs import add_held_out, add_validation, held_out_due, jobs_for, validation_due
 from .orchestration.rundir import RunDirectory, RunDirError, claim
 from .runlog import progress_line
@@ -32,6 +33,8 @@ def run(settings: Settings, *, progress=None, given: frozenset[str] | None = Non
     rundir = RunDirectory(settings, lock)
     try:
         engine = rundir.open()
+        if engine is None:
+            engine = new_engine(settings)
         if progress is not None:
             progress({"output_dir": str(rundir.path), "starts": rundir.start})
         try:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from std_msgs.msg import Float32MultiArray, String
 
+from ..envs.engines import new_engine
 from ..orchestration import auth
 from ..orchestration.jobs import add_held_out, add_validation, held_out_due, training_seeds, validation_due
 from ..orchestration.locks import Locked, namespace_lock
@@ -48,6 +49,8 @@ class EvolverNode(SuiteNode):
         self.done_at: float | None = None
         self.take_namespace_and_folder(given_parameters(self, "evolver"))  # before anything of the run is written
         self.engine = self.rundir.open(run_id=self.claim.own.run_id)
+        if self.engine is None:
+            self.engine = new_engine(self.rundir.settings)
         self.run_id = self.claim.own.wire_run_id
         self.health = Health(self, "evolver")
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log)

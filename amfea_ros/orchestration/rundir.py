@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import AMFEA, UnifiedSpace, architecture, make_engine
+from ..core import AMFEA
 from ..core.state import EngineState, atomic_write
 from ..runlog import RunLog, RunPaths
-from ..settings import RANDOMIZED_GOALS, RUN_SECTIONS, SPECS, Settings
+from ..settings import RUN_SECTIONS, SPECS, Settings
 from .locks import FileLock, Locked
 from .policyfile import POLICY_FORMAT
 
@@ -61,26 +61,6 @@ def setting_differences(recorded: dict, now: dict, names, verb: str) -> list[str
 
 class RunDirError(ValueError):
     """This process may not run in the folder (or cannot write it): the message says why and what to do."""
-
-
-def new_engine(settings: Settings) -> AMFEA:
-    """The engine of a fresh run of ``settings``. With randomized goals the survivors are evaluated again with every
-    generation's offspring, on the same goals (common random numbers; docs/algorithm.md), unless
-    ``reevaluate_survivors`` is off."""
-    from ..envs.normaliser import relative_frame, rollout_normaliser
-
-    tasks = settings.run.task_list
-    frame = relative_frame() if settings.space.input_frame == "relative" else None
-    normalisers = None
-    if settings.space.obs_norm == "rollout":
-        by_name = {t: rollout_normaliser(t, settings.evaluation.steps, settings.run.seed, frame) for t in set(tasks)}
-        normalisers = [by_name[t] for t in tasks]  # twins share a task's ranges: measured once
-    architectures = [architecture(t, settings.space.hidden) for t in tasks]
-    space = UnifiedSpace(architectures, shared_layers=settings.space.shared_layers, input_normalisers=normalisers,
-                         input_frames=None if frame is None else [frame] * len(tasks))
-    ev = settings.evaluation
-    reevaluate = ev.goals in RANDOMIZED_GOALS and ev.reevaluate_survivors
-    return make_engine(space, settings.algorithm, seed=settings.run.seed, task_names=tasks, reevaluate=reevaluate)
 
 
 # -- where a run goes ------------------------------------------------------------------------------------------------
@@ -279,10 +259,11 @@ class RunDirectory:
     def start(self) -> int:
         return self.identity["starts"]
 
-    def open(self, run_id: str | None = None) -> AMFEA:
-        """Record the settings and identity, and return a fresh engine or, with ``resume``, the checkpointed one (the
-        run log is cut back to the checkpoint's generation). The folder must have been claimed (:func:`claim`).
-        ``run_id``: a fresh run's id (default: a new one); a resumed run keeps its own."""
+    def open(self, run_id: str | None = None) -> AMFEA | None:
+        """Record the settings and identity, and return, with ``resume``, the checkpointed engine (the run log is
+        cut back to the checkpoint's generation), or None for a fresh run, whose engine the caller builds
+        (:func:`.envs.engines.new_engine`). The folder must have been claimed (:func:`claim`). ``run_id``: a fresh
+        run's id (default: a new one); a resumed run keeps its own."""
         self.path.mkdir(parents=True, exist_ok=True)
         previous = peek_identity(self.path)
         resuming = self.settings.run.resume and previous is not None
@@ -305,7 +286,7 @@ class RunDirectory:
                                        "identity": self.identity})
         if engine is None:
             self.log.truncate(-1)
-            return new_engine(self.settings)
+            return None
         self.log.truncate(engine.generation if engine.population is not None else -1)
         records = self.log.records()
         self._last_logged = records[-1]["generation"] if records else None
