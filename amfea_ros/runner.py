@@ -14,7 +14,7 @@ import time
 
 from .envs import EvalSettings, EvaluatorPool
 from .envs.engines import new_engine
-from .orchestration.jobs import add_held_out, add_validation, held_out_due, jobs_for, validation_due
+from .orchestration.jobs import AfterGeneration, jobs_for
 from .orchestration.rundir import RunDirectory, RunDirError, claim
 from .runlog import progress_line
 from .settings import RUN_SECTIONS, Settings, add_arguments, parse
@@ -87,18 +87,13 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
 
 
 def evaluate_due(engine, settings: Settings, pool: EvaluatorPool, record: dict) -> None:
-    """The evaluations due after the generation of ``record``, into it: the validation that chooses the deployed
-    policies after the last generation, then a held-out evaluation."""
-    validation = validation_due(engine, settings)
-    if validation:
+    """The evaluations due after the generation of ``record`` (:class:`.orchestration.jobs.AfterGeneration`), into
+    it, on the pool."""
+    after = AfterGeneration(engine, settings, record)
+    while not after.done:
         t = time.perf_counter()
-        results = dict(pool.imap(validation))
-        add_validation(record, engine, settings, results, time.perf_counter() - t)
-    held_out = held_out_due(engine, settings, record)
-    if held_out:
-        t = time.perf_counter()
-        results = dict(pool.imap(held_out))
-        add_held_out(record, engine, results, time.perf_counter() - t)
+        results = dict(pool.imap(after.jobs))
+        after.deliver(results, time.perf_counter() - t)
 
 
 def parser(description: str = "Run A-MFEA-RL on Metaworld (no ROS).") -> argparse.ArgumentParser:

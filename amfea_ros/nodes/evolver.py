@@ -18,7 +18,7 @@ from std_msgs.msg import Float32MultiArray, String
 
 from ..envs.engines import new_engine
 from ..orchestration import auth
-from ..orchestration.jobs import add_held_out, add_validation, held_out_due, training_seeds, validation_due
+from ..orchestration.jobs import AfterGeneration, training_seeds
 from ..orchestration.locks import Locked, namespace_lock
 from ..orchestration.ownership import Claim
 from ..orchestration.rundir import READY, RunDirectory, new_run_id, peek_identity, recorded_settings
@@ -43,7 +43,8 @@ class EvolverNode(SuiteNode):
         self.stop_reason: str | None = None
         # what close() reads, set before anything that can fail: a constructor that stops half-way closes cleanly
         self.rundir = self.engine = self.scheduler = self.rmp_image = None
-        self.waiting: tuple[dict, float, str] | None = None  # a record, since when, and what it waits for
+        self.after: AfterGeneration | None = None  # the evaluations a generation's record waits for
+        self.after_started = 0.0  # when its current phase was queued
         self.last_step = time.monotonic()  # the loop's last turn (a longer gap is a stall: Scheduler.stalled)
         self.summary_rejected: dict | None = None  # the rejections the final summary holds, once written
         self.done_at: float | None = None
@@ -216,17 +217,10 @@ class EvolverNode(SuiteNode):
             self.finished, self.exit_code = True, 2
             return
         sched = self.scheduler
-        if self.waiting is not None and sched.held_out_done:
-            record, started, phase = self.waiting
-            self.waiting = None
-            if phase == "validation":
-                add_validation(record, self.engine, self.settings, sched.held_out_results,
-                               time.perf_counter() - started)
-                self.held_out(record)
-            else:
-                add_held_out(record, self.engine, sched.held_out_results, time.perf_counter() - started)
-                self.log_record(record)
-        if self.engine.done and self.waiting is None:
+        if self.after is not None and sched.held_out_done:
+            self.after.deliver(sched.held_out_results, time.perf_counter() - self.after_started)
+            self.queue_due()
+        if self.engine.done and self.after is None:
             return self.finish()
         now = time.monotonic()
         if now - self.last_step > STALL_S:  # this loop did not listen meanwhile: that is not the evaluators' silence
@@ -236,7 +230,7 @@ class EvolverNode(SuiteNode):
         self.rmp_image.poll()
         self.forget_departed()
         self.watch_evaluators()
-        if sched.idle and self.waiting is None and not self.engine.done:
+        if sched.idle and self.after is None and not self.engine.done:
             t0 = time.perf_counter()
             sched.refill()  # builds the next offspring (operators)
             self.ask_time = time.perf_counter() - t0
@@ -259,22 +253,18 @@ class EvolverNode(SuiteNode):
         self.evaluate_then_log(record)
 
     def evaluate_then_log(self, record: dict) -> None:
-        """The evaluations due after the record's generation (validation after the last, then held-out), queued
-        for the evaluators before anything else; the record goes into the log when they are in."""
-        validation = validation_due(self.engine, self.settings)
-        if validation:  # the choice of the deployed policies comes before their held-out evaluation
-            self.scheduler.queue_held_out(validation)
-            self.waiting = (record, time.perf_counter(), "validation")
-            return
-        self.held_out(record)
+        """The evaluations due after the record's generation (AfterGeneration), queued for the evaluators before
+        anything else; the record goes into the log when they are in."""
+        self.after = AfterGeneration(self.engine, self.settings, record)
+        self.queue_due()
 
-    def held_out(self, record: dict) -> None:
-        held_out = held_out_due(self.engine, self.settings, record)
-        if held_out:  # Metaworld's evaluation of the best policies, by the evaluators, before anything else
-            self.scheduler.queue_held_out(held_out)
-            self.waiting = (record, time.perf_counter(), "held_out")
+    def queue_due(self) -> None:
+        if self.after.done:
+            record, self.after = self.after.record, None
+            self.log_record(record)
             return
-        self.log_record(record)
+        self.scheduler.queue_held_out(self.after.jobs)
+        self.after_started = time.perf_counter()
 
     def log_record(self, record: dict) -> None:
         evaluators = len(self.scheduler.evaluators)
@@ -313,9 +303,9 @@ class EvolverNode(SuiteNode):
             return
         if self.rmp_image is not None:
             self.rmp_image.close()
-        if self.waiting is not None:  # its held-out evaluation cut short: the record goes into the log without it
-            self.rundir.record(self.engine, self.waiting[0])
-            self.waiting = None
+        if self.after is not None:  # its held-out evaluation cut short: the record goes into the log without it
+            self.rundir.record(self.engine, self.after.record)
+            self.after = None
         summarised = self.summary_rejected
         if summarised is not None and dict(self.health.rejected) != summarised:
             # what it refused while it lingered (a forger's messages that came late) goes into the summary too

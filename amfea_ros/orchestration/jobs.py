@@ -119,3 +119,39 @@ def add_validation(record: dict, engine: AMFEA, settings: Settings, results: dic
     record.update(validation_rank=ranks, validation_success=success, validation_env_steps=steps,
                   validation_time=seconds, env_steps_total=engine.env_steps_total + steps)
     engine.deploy(chosen, steps)
+
+
+class AfterGeneration:
+    """The evaluations due after a generation, in their order, for the runner and the evolver alike: the validation
+    that chooses the deployed policies (after the last generation), then a held-out evaluation. ``jobs`` is what to
+    evaluate now (None: ``record`` holds everything and may be logged); :meth:`deliver` folds the results of those
+    jobs into the record and moves on to the next phase."""
+
+    def __init__(self, engine: AMFEA, settings: Settings, record: dict) -> None:
+        self.record = record
+        self._phases = self._sequence(engine, settings, record)
+        self.jobs: list[HeldOutJob] | None = next(self._phases, None)
+
+    @staticmethod
+    def _sequence(engine: AMFEA, settings: Settings, record: dict):
+        validation = validation_due(engine, settings)
+        if validation:  # the choice of the deployed policies comes before their held-out evaluation
+            results, seconds = yield validation
+            add_validation(record, engine, settings, results, seconds)
+        held_out = held_out_due(engine, settings, record)
+        if held_out:
+            results, seconds = yield held_out
+            add_held_out(record, engine, results, seconds)
+
+    @property
+    def done(self) -> bool:
+        return self.jobs is None
+
+    def deliver(self, results: dict[int, HeldOutResult], seconds: float) -> None:
+        """The results of ``jobs`` (by job key), evaluated in ``seconds``."""
+        if self.jobs is None:
+            raise RuntimeError("no evaluation is due: the record is complete")
+        try:
+            self.jobs = self._phases.send((results, seconds))
+        except StopIteration:
+            self.jobs = None
