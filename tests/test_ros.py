@@ -125,19 +125,20 @@ def test_evolver_resuming_a_run_stopped_during_its_final_evaluations_does_them(t
     # a runner's run stopped once its final validation is in, resumed by the evolver: its evaluators do the held-out
     # evaluation of the deployed policies, and the run is the uninterrupted one
     from amfea_ros import runner
+    from amfea_ros.orchestration import jobs
     from amfea_ros.settings import Settings
 
     flat = dict(tasks="reach-v3,window-close-v3", pop_per_task=4, generations=2, steps=30, workers=0,
                 held_out_episodes=2, held_out_every=0, validation_candidates=2, validation_episodes=1)
     whole = runner.run(Settings.from_flat(dict(flat, output_dir=str(tmp_path / "whole"))))
-    real = runner.add_held_out
+    real = jobs.add_held_out
 
     def stop_at_the_end(record, engine, *args):
         if engine.done:
             raise KeyboardInterrupt
         return real(record, engine, *args)
 
-    monkeypatch.setattr(runner, "add_held_out", stop_at_the_end)
+    monkeypatch.setattr(jobs, "add_held_out", stop_at_the_end)
     with pytest.raises(KeyboardInterrupt):
         runner.run(Settings.from_flat(dict(flat, output_dir=str(tmp_path / "cut"))))
     procs = Procs(ros_env(87, tmp_path), tmp_path / "logs")

@@ -233,6 +233,7 @@ def test_kill_9_at_random_moments_then_resume_gives_the_uninterrupted_run(tmp_pa
 def test_a_stop_during_the_final_evaluations_loses_nothing_and_a_resume_does_them(tmp_path, monkeypatch, cuts):
     # each start but the last is stopped (Ctrl-C) in one of the final evaluations, once its episodes are in
     from amfea_ros import runner as runner_module
+    from amfea_ros.orchestration import jobs
     from amfea_ros.settings import Settings
 
     flat = dict(tasks="reach-v3,window-close-v3", pop_per_task=4, generations=3, steps=30, workers=0,
@@ -240,18 +241,18 @@ def test_a_stop_during_the_final_evaluations_loses_nothing_and_a_resume_does_the
     whole = runner_module.run(Settings.from_flat(dict(flat, output_dir=str(tmp_path / "whole"))))
     out = tmp_path / "cut"
     for start, cut in enumerate(cuts):
-        real = getattr(runner_module, cut)
+        real = getattr(jobs, cut)
 
         def stop_at_the_end(record, engine, *args, real=real):
             if engine.done:
                 raise KeyboardInterrupt
             return real(record, engine, *args)
 
-        monkeypatch.setattr(runner_module, cut, stop_at_the_end)
+        monkeypatch.setattr(jobs, cut, stop_at_the_end)
         settings = dict(flat, output_dir=str(out)) if start == 0 else dict(output_dir=str(out), resume=True)
         with pytest.raises(KeyboardInterrupt):
             runner_module.run(Settings.from_flat(settings), given=frozenset(settings))
-        monkeypatch.setattr(runner_module, cut, real)
+        monkeypatch.setattr(jobs, cut, real)
         assert json.loads((out / "summary.json").read_text())["complete"] is False
         records = read_records(out / "run_log.jsonl")
         assert [r["generation"] for r in records] == [0, 1, 2, 3] and "held_out_success" not in records[-1]

@@ -3,12 +3,21 @@ evaluators follow it."""
 
 from __future__ import annotations
 
+import os
+import secrets
+import socket
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 import rclpy
 from std_msgs.msg import String
 
+from ..orchestration import auth
+from ..orchestration.locks import Locked, namespace_lock
 from ..orchestration.ownership import BadMac, Claim, Claims
+from ..orchestration.rundir import RunDirectory, new_run_id, peek_identity, recorded_settings
+from ..orchestration.rundir import claim as claim_folder
 from ..settings import NODE_SETTINGS
 from ..transport import names, qos
 
@@ -134,3 +143,51 @@ class RunBinding(ClaimListener):
         if run != self.run:
             self.node.get_logger().info(f"following run {run}")
             self.run = run
+
+
+@dataclass
+class ClaimedRun:
+    """What an evolver holds before it writes anything of its run: the host's lock of its (domain, namespace), the
+    namespace claim across hosts, the run key and the claimed run folder (its settings as the folder decided)."""
+
+    namespace_lock: object
+    claim: NamespaceClaim
+    key: bytes
+    settings: object
+    rundir: RunDirectory
+
+
+def claim_run(node, settings, given: frozenset[str]) -> ClaimedRun:
+    """The host's lock of this (domain, namespace), the claim across hosts, then the run folder: each refusal a
+    ValueError (exit 2) before anything of the run is written; a new run's key is written into its folder."""
+    try:
+        lock = namespace_lock(names.domain_id(), node.get_namespace()).acquire(role="evolver")
+    except Locked as exc:
+        raise ValueError(f"{exc}: another evolver runs in this namespace; {WAY_OUT}") from None
+    run, t = settings.run, settings.transport
+    out = Path(run.output_dir) if run.output_dir else None
+    previous = peek_identity(out) if run.resume and out is not None else None
+    run_id = previous["run_id"] if previous else new_run_id(settings)
+    start = previous["starts"] + 1 if previous else 1
+    tasks = (recorded_settings(out) if previous else settings).run.task_list
+    key = run_key(settings, out if previous else None)
+    own = Claim(run_id=run_id, start=start, claimed_at=time.time(), host=socket.gethostname(), pid=os.getpid(),
+                token=secrets.token_hex(8), tasks=tuple(tasks))
+    claim = NamespaceClaim(node, own, t.claim_lease_s, key)
+    claim.settle(t.peer_check_s)
+    settings, folder_lock = claim_folder(settings, given)
+    rundir = RunDirectory(settings, folder_lock)
+    if auth.key_path(settings.evaluator.key_file) is None:  # the run's own key, in its folder (0600)
+        auth.create_key(rundir.path / auth.KEY_NAME, key)
+    return ClaimedRun(lock, claim, key, settings, rundir)
+
+
+def run_key(settings, resumed: Path | None) -> bytes:
+    """The key given (``key_file``, ``AMFEA_KEY_FILE``), else a resumed run's ``run.key``, else a new one (written
+    into the run folder once it is claimed)."""
+    given = auth.key_path(settings.evaluator.key_file)
+    if given is not None:
+        return auth.load_key(given)
+    if resumed is not None and (resumed / auth.KEY_NAME).exists():
+        return auth.load_key(resumed / auth.KEY_NAME)
+    return auth.new_key()

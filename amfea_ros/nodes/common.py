@@ -113,6 +113,14 @@ class Health:
     def count(self, key: str, n: int = 1) -> None:
         self.counts[key] = self.counts.get(key, 0) + n
 
+    def faulted(self, errors, where: str) -> None:
+        """Count the faults among a batch's per-individual ``errors`` (empty: none) and log the first, once."""
+        faults = sum(1 for e in errors if e)
+        if faults:
+            self.count("faults", faults)
+            self.node.get_logger().warning(f"{where}: {faults} individuals faulted "
+                                           f"({next(e for e in errors if e)[:200]}); they keep the fault fitness")
+
     def reject(self, reason: str, text: str) -> None:
         key = f"rejected.{reason}"
         self.count(key)
@@ -193,6 +201,13 @@ class SuiteNode(Node):
 
     def close(self) -> None:
         """Called once before the node is destroyed, however the loop ended (checkpoints, summaries)."""
+
+    def log_line(self, level: str, text: str) -> None:
+        """A line in the node's log at ``level`` (``warning`` or ``info``): the log callback of ROS-free parts."""
+        if level == "warning":  # one call site per severity: rclpy refuses a second severity from one line
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
 
 
 def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) -> int:

@@ -8,6 +8,8 @@ directory (:meth:`amfea_ros.orchestration.rundir.RunDirectory.record`)."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..core import AMFEA
@@ -131,6 +133,7 @@ class AfterGeneration:
         self.record = record
         self._phases = self._sequence(engine, settings, record)
         self.jobs: list[HeldOutJob] | None = next(self._phases, None)
+        self.since = time.perf_counter()  # when ``jobs`` became due
 
     @staticmethod
     def _sequence(engine: AMFEA, settings: Settings, record: dict):
@@ -155,3 +158,4 @@ class AfterGeneration:
             self.jobs = self._phases.send((results, seconds))
         except StopIteration:
             self.jobs = None
+        self.since = time.perf_counter()

@@ -375,10 +375,15 @@ class RunDirectory:
         write_json(self.paths.summary, summary)
         return {**summary, "output_dir": str(self.path)}
 
-    def update_summary(self, **fields) -> None:
-        """Replace some fields of the summary already written (the evolver's rejections while it lingered)."""
+    def update_summary(self, **fields) -> str | None:
+        """Replace some fields of the summary already written (the evolver's rejections while it lingered); what
+        went wrong, if the summary could not be read or written (it then stays as it was)."""
         path = self.paths.summary
-        write_json(path, {**json.loads(path.read_text()), **fields})
+        try:
+            write_json(path, {**json.loads(path.read_text()), **fields})
+        except (OSError, ValueError) as exc:
+            return str(exc)
+        return None
 
     def stop(self, engine: AMFEA, reason: str, **extra) -> dict | None:
         """On a stop before the end: checkpoint where the run stands and write a summary saying so (each step

@@ -124,6 +124,9 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
 MAX_WORKERS = 4096
 """The most worker processes one evaluator may announce."""
 
+STALL_S = 1.0
+"""A gap between two turns of the owner's loop longer than this is a stall of its own (:meth:`Scheduler.turn`)."""
+
 
 class EvaluatorProcess(NamedTuple):
     """Where an evaluator's heartbeats come from; another one under the same id is a restart."""
@@ -158,6 +161,7 @@ class Scheduler:
         self.counters = Counters()
         self.held_out_queue: deque[HeldOutJob] = deque()
         self.held_out_results: dict[int, HeldOutResult] = {}
+        self.last_turn = clock()  # the owner's loop's last turn (:meth:`turn`)
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
     def heartbeat(self, evaluator_id: str, hostname: str, pid: int, lease_id: int = 0,
@@ -215,6 +219,15 @@ class Scheduler:
             self.evaluators[ev] = min(now, seen + seconds)
         for lease in self.leases.values():
             lease.active_at = min(now, max(lease.sent_at, lease.active_at) + seconds)
+
+    def turn(self) -> None:
+        """A turn of the owner's loop: a gap since the last turn (or since this scheduler was made) longer than
+        ``STALL_S`` is the owner's own stall (:meth:`stalled`), not its evaluators' silence; then :meth:`expire`."""
+        now = self.clock()
+        if now - self.last_turn > STALL_S:
+            self.stalled(now - self.last_turn)
+        self.last_turn = now
+        self.expire()
 
     def expire(self) -> None:
         """Take work back from evaluators that went silent and from leases that ran past their timeout."""

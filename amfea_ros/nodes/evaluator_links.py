@@ -1,0 +1,86 @@
+"""The evolver's side of its evaluators: their heartbeats checked (MAC, replays, the scheduler's view), a work topic
+per evaluator process, readiness before a lease is sent, and the warning while work waits with no one to do it."""
+
+from __future__ import annotations
+
+import time
+
+from ..orchestration import auth
+from ..orchestration.jobs import training_seeds
+from ..transport import messages, names, qos
+
+msg_types, _ = messages.import_messages()
+
+
+class EvaluatorLinks:
+    """Heartbeats in, leases out, for one evolver node (``node``: create/destroy publishers, the logger)."""
+
+    def __init__(self, node, scheduler, health, key: bytes) -> None:
+        self.node, self.scheduler, self.health, self.key = node, scheduler, health, key
+        # evaluator id -> the instance token of its process and the publisher of that process's work topic
+        self.work: dict[str, tuple[str, object]] = {}
+        # (evaluator id, instance) -> the last counter; kept for departed processes too, so that a replay of an old
+        # process's heartbeat is refused instead of being taken for a restart
+        self.counters: dict[tuple[str, str], int] = {}
+        self.last_seen, self.last_warning = time.monotonic(), 0.0
+        node.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status, qos.STATUS)
+
+    def on_status(self, msg) -> None:
+        if not auth.verify(msg, self.key):
+            return self.health.reject("bad_mac", f"heartbeat claiming evaluator {msg.evaluator_id[:80]!r} "
+                                                 f"(pid {msg.pid} on {msg.hostname[:80]!r})")
+        try:
+            topic = names.genotypes(msg.evaluator_id, msg.instance)
+        except ValueError as exc:
+            return self.health.reject("bad_heartbeat", str(exc))
+        last = self.counters.get((msg.evaluator_id, msg.instance))
+        if last is not None and msg.counter <= last:
+            return self.health.reject("replayed", f"heartbeat {msg.counter} of {msg.evaluator_id[:80]!r} after "
+                                                  f"{last}")
+        self.counters[(msg.evaluator_id, msg.instance)] = msg.counter
+        problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id), msg.instance,
+                                           int(msg.workers))
+        if problem:
+            return self.health.reject(*problem)
+        known = self.work.get(msg.evaluator_id)
+        if known is None or known[0] != msg.instance:  # a new evaluator, or a restart: the new process's topic
+            if known is not None:
+                self.node.destroy_publisher(known[1])
+            self.work[msg.evaluator_id] = (msg.instance,
+                                           self.node.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK))
+
+    def ready(self, evaluator_id: str) -> bool:
+        """An evaluator gets leases once the work topic of its process has matched its subscription (a lease sent
+        before would be lost: work topics are volatile)."""
+        known = self.work.get(evaluator_id)
+        return known is not None and known[1].get_subscription_count() > 0
+
+    def send(self, lease, engine, settings, run_id: str) -> None:
+        """A lease, signed, on the work topic of its evaluator's process: training work with its genotypes, or
+        held-out work (validation included) with the policies to judge."""
+        if lease.held_out is not None:
+            msg = messages.held_out_batch(msg_types, lease, run_id)
+        else:
+            seeds = training_seeds(settings, lease.generation) or ()
+            msg = messages.genotype_batch(msg_types, lease, engine, settings, run_id, list(seeds))
+        self.work[lease.evaluator_id][1].publish(auth.sign(msg, self.key))
+
+    def forget_departed(self) -> None:
+        for evaluator_id in [e for e in self.work if e not in self.scheduler.evaluators]:
+            self.node.destroy_publisher(self.work.pop(evaluator_id)[1])
+
+    def watch(self, limit: float, work_waits: bool) -> None:
+        """A warning, in the log every ``limit`` seconds and as a standing WARN on /diagnostics, while work waits
+        and no evaluator is there to do it."""
+        now = time.monotonic()
+        if self.scheduler.evaluators or not work_waits:
+            self.last_seen, self.health.warning = now, None
+            return
+        silent = now - self.last_seen
+        if silent >= limit:
+            self.health.warning = f"no evaluator for {silent:.0f} s: work is waiting"
+            if now - self.last_warning >= limit:
+                self.last_warning = now
+                self.node.get_logger().warning(
+                    f"no evaluator has been seen for {silent:.0f} s; work is waiting. Start one with "
+                    f"ROS_DOMAIN_ID={names.domain_id()} python -m amfea_ros.nodes.evaluator")
