@@ -421,14 +421,27 @@ def add_arguments(parser: argparse.ArgumentParser, sections: tuple[str, ...] = R
             continue  # (the preset setting is what --preset names)
         if spec.section not in groups:
             groups[spec.section] = parser.add_argument_group(SECTION_TITLES.get(spec.section, spec.section))
-        kwargs: dict[str, Any] = {"help": f"{spec.help} (default: {spec.default!r})", "default": spec.default}
-        if spec.type is bool:
-            kwargs["action"] = argparse.BooleanOptionalAction
-        else:
-            kwargs["type"] = spec.type
-            if spec.choices:
-                kwargs["choices"] = spec.choices
-        groups[spec.section].add_argument(spec.flag, dest=spec.name, **kwargs)
+        _add_flag(groups[spec.section], spec, spec.default, f"{spec.help} (default: {spec.default!r})")
+    return parser
+
+
+def _add_flag(parser, spec, default, text: str) -> None:
+    kwargs: dict[str, Any] = {"help": text, "default": default}
+    if spec.type is bool:
+        kwargs["action"] = argparse.BooleanOptionalAction
+    else:
+        kwargs["type"] = spec.type
+        if spec.choices:
+            kwargs["choices"] = spec.choices
+    parser.add_argument(spec.flag, dest=spec.name, **kwargs)
+
+
+def add_setting_flags(parser: argparse.ArgumentParser, defaults: dict[str, Any]) -> argparse.ArgumentParser:
+    """The flags of the settings named in ``defaults`` (a benchmark's, an analysis's), each with the setting's name,
+    type, choices and help, and the default given here."""
+    for name, default in defaults.items():
+        spec = SPECS[name]
+        _add_flag(parser, spec, default, f"{spec.help} (default here: {default!r}; the run's: {spec.default!r})")
     return parser
 
 

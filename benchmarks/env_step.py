@@ -21,6 +21,7 @@ import numpy as np
 from amfea_ros.core import UnifiedSpace, architecture, resolve_tasks
 from amfea_ros.envs import EvalSettings, TaskEvaluator
 from amfea_ros.policy.mlp import MLPPolicy
+from amfea_ros.settings import add_setting_flags
 
 from .common import machine, median, table, timed, write_json
 
@@ -56,9 +57,7 @@ def physics_floor(env, steps: int) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tasks", default="MT10")
-    p.add_argument("--steps", type=int, default=150, help="S")
-    p.add_argument("--episodes", type=int, default=4, help="episodes per timing")
+    add_setting_flags(p, {"tasks": "MT10", "steps": 150, "episodes": 4})
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     args = p.parse_args(argv)

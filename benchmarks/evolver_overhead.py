@@ -23,6 +23,7 @@ from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace, architecture, resol
 from amfea_ros.envs import EvalSettings, TaskEvaluator
 from amfea_ros.envs.rollout import run_episode
 from amfea_ros.policy.mlp import MLPPolicy
+from amfea_ros.settings import add_setting_flags
 
 from .common import machine, median, table, timed, write_json
 
@@ -66,8 +67,7 @@ def step_times(tasks: list[str], steps: int, episodes: int) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--suites", default="MT10,MT50")
-    p.add_argument("--pop-per-task", type=int, default=60)
-    p.add_argument("--generations", type=int, default=4)
+    add_setting_flags(p, {"pop_per_task": 60, "generations": 4})
     p.add_argument("--cores", type=int, default=os.cpu_count() or 1, help="evaluation cores assumed")
     p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     args = p.parse_args(argv)

@@ -31,6 +31,7 @@ import numpy as np
 from amfea_ros.core import MT10, architecture
 from amfea_ros.orchestration.processes import Children, ros_environment
 from amfea_ros.policy.mlp import param_count
+from amfea_ros.settings import add_setting_flags
 
 from .common import ROOT, machine, median, table, write_json
 
@@ -174,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--shared", action="store_true", help="(internal) the one-shared-topic design")
     p.add_argument("--shm", action="store_true", help="also measure with the package's large SHM profile")
     p.add_argument("--rounds", type=int, default=5)
-    p.add_argument("--pop-per-task", type=int, default=60)
+    add_setting_flags(p, {"pop_per_task": 60})
     p.add_argument("--result", default="")
     p.add_argument("--json", default="", help="also write the rows to this JSON file")
     p.add_argument("--domain-id", type=int, default=88)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from amfea_ros.runlog import RunPaths, read_records
+from amfea_ros.settings import add_setting_flags
 
 from .common import ROOT, machine, median, table, write_json
 
@@ -66,10 +67,7 @@ def run_suite(suite: str, args, out: Path) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--role", choices=["main", "memory"], default="main")
-    p.add_argument("--pop-per-task", type=int, default=4)
-    p.add_argument("--generations", type=int, default=4)
-    p.add_argument("--steps", type=int, default=100)
-    p.add_argument("--workers", type=int, default=2)
+    add_setting_flags(p, {"pop_per_task": 4, "generations": 4, "steps": 100, "workers": 2})
     p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     a = p.parse_args(argv)
     if a.role == "memory":

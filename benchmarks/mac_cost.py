@@ -20,6 +20,7 @@ import numpy as np
 from amfea_ros.core.tasks import MT10, architecture
 from amfea_ros.orchestration import auth
 from amfea_ros.policy.mlp import param_count
+from amfea_ros.settings import add_setting_flags
 from amfea_ros.transport.convert import to_field
 from amfea_ros.transport.messages import import_messages
 
@@ -90,10 +91,7 @@ def evaluation_seconds(steps: int, individuals: int, sample: int) -> float:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--pop-per-task", type=int, default=60)
-    p.add_argument("--lease-size", type=int, default=8)
-    p.add_argument("--steps", type=int, default=150)
-    p.add_argument("--workers", type=int, default=2)
+    add_setting_flags(p, {"pop_per_task": 60, "lease_size": 8, "steps": 150, "workers": 2})
     p.add_argument("--sample", type=int, default=20, help="evaluations measured for the evaluation time")
     p.add_argument("--json", default="")
     a = p.parse_args(argv)

@@ -14,13 +14,12 @@ import numpy as np
 
 from amfea_ros.core import resolve_tasks
 from amfea_ros.envs import EvalSettings, TaskEvaluator
+from amfea_ros.settings import add_setting_flags
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tasks", default="MT10")
-    p.add_argument("--steps", type=int, default=150)
-    p.add_argument("--episodes", type=int, default=3)
+    add_setting_flags(p, {"tasks": "MT10", "steps": 150, "episodes": 3})
     p.add_argument("--top", type=int, default=20)
     a = p.parse_args(argv)
     tasks = resolve_tasks(a.tasks)

@@ -28,6 +28,7 @@ import numpy as np
 
 from amfea_ros.nodes.common import cpu_seconds
 from amfea_ros.runlog import RunPaths, env_steps_per_s, read_records
+from amfea_ros.settings import add_setting_flags
 
 from .common import ROOT, machine, median, table, write_json
 
@@ -70,10 +71,7 @@ def node_cpu(out: Path) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tasks", default="MT10")
-    p.add_argument("--pop-per-task", type=int, default=10)
-    p.add_argument("--generations", type=int, default=8)
-    p.add_argument("--steps", type=int, default=150)
+    add_setting_flags(p, {"tasks": "MT10", "pop_per_task": 10, "generations": 8, "steps": 150})
     p.add_argument("--evaluators", type=int, default=os.cpu_count() or 1)
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)

@@ -11,7 +11,6 @@ Nodes are named ``evolver``, ``policy_server`` and ``evaluator_<i>``; the launch
 """
 
 import os
-import socket
 import sys
 from pathlib import Path
 
@@ -25,6 +24,14 @@ from launch_ros.actions import Node, PushRosNamespace
 from amfea_ros.orchestration import auth
 from amfea_ros.orchestration.processes import evaluator_workers
 from amfea_ros.orchestration.rundir import new_run_folder
+from amfea_ros.orchestration.suite import (
+    SERVE_STEPS,
+    NodeSpec,
+    arm_parameters,
+    evaluator_tag,
+    run_suite,
+    served_suite,
+)
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS, Settings, yaml_value
 
 
@@ -43,26 +50,29 @@ def launch_text(value) -> str:
     return value if isinstance(value, str) else yaml_value(value)
 
 
-def served_nodes(context, namespace: str, run: str, arm: str):
+def rendered(spec: NodeSpec):
+    """One node of the suite description (amfea_ros.orchestration.suite) as a launch_ros node."""
+    parameters = [PACKAGE_YAML, spec.parameters] if spec.params_file else [spec.parameters]
+    return Node(name=spec.name, exec_name=spec.name, arguments=["-m", f"amfea_ros.nodes.{spec.module}"],
+                parameters=parameters, executable=sys.executable, output="screen")
+
+
+def launched(specs: list[NodeSpec], namespace: str):
+    """The suite's nodes in one group; the launch shuts down when the first of them (evolver, or the policy
+    server of a served run) exits."""
+    nodes = [rendered(spec) for spec in specs]
+    return [GroupAction([*([PushRosNamespace(namespace)] if namespace else []), *nodes]),
+            RegisterEventHandler(OnProcessExit(target_action=nodes[0], on_exit=[EmitEvent(event=Shutdown())]))]
+
+
+def served_nodes(namespace: str, run: str, arm: str):
     """``serve:=RUN_DIR``: the policy server on a finished run (every file checked first) and, with ``arm:=TASK``,
-    the arm on that task's topics; the launch shuts down when the server exits."""
+    the arm on that task's topics."""
     from amfea_ros.orchestration.policyfile import load_policies
-    from amfea_ros.transport.names import POLICY, find_task, task_slug
 
     served = load_policies(run)  # a bad file: an error naming it, before any node starts
-    python_node = dict(executable=sys.executable, output="screen")
-    server = Node(name="policy_server", exec_name="policy_server", arguments=["-m", "amfea_ros.nodes.policy_server"],
-                  parameters=[PACKAGE_YAML, {"policies": os.path.abspath(run)}], **python_node)
-    group = [*([PushRosNamespace(namespace)] if namespace else []), server]
-    if arm:
-        k = find_task(served.tasks, arm)
-        token = task_slug(served.tasks[k], k, served.tasks.count(served.tasks[k]) > 1)
-        group.append(Node(name="arm_sim", exec_name="arm_sim", arguments=["-m", "amfea_ros.nodes.arm_sim"],
-                          parameters=[PACKAGE_YAML, {"task": served.tasks[k], "steps": 500,
-                                                     "observation_topic": f"{POLICY}/{token}/observation",
-                                                     "action_topic": f"{POLICY}/{token}/action"}], **python_node))
-    return [GroupAction(group),
-            RegisterEventHandler(OnProcessExit(target_action=server, on_exit=[EmitEvent(event=Shutdown())]))]
+    arm_spec = arm_parameters(served.tasks, arm, Settings().run.seed, SERVE_STEPS) if arm else None
+    return launched(served_suite(os.path.abspath(run), arm_spec), namespace)
 
 
 def nodes(context):
@@ -70,7 +80,7 @@ def nodes(context):
     namespace = LaunchConfiguration("namespace").perform(context)
     serve = LaunchConfiguration("serve").perform(context)
     if serve:
-        return served_nodes(context, namespace, serve, LaunchConfiguration("arm").perform(context))
+        return served_nodes(namespace, serve, LaunchConfiguration("arm").perform(context))
     fast_env = typed("fast_env", LaunchConfiguration("fast_env").perform(context))
     workers_text = LaunchConfiguration("workers").perform(context)
     workers = evaluator_workers(n, typed("workers", workers_text) if workers_text else None)
@@ -81,27 +91,11 @@ def nodes(context):
     out = Path(overrides.get("output_dir") or new_run_folder(Settings().updated(
         **{k: v for k, v in overrides.items() if k in ("tasks", "seed")})))
     out.mkdir(parents=True, exist_ok=True)
-    key_file = str(overrides.get("key_file") or auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
-    overrides.update(output_dir=str(out.resolve()), key_file=key_file)
-    python_node = dict(executable=sys.executable, output="screen")
-    evolver = Node(name="evolver", exec_name="evolver", arguments=["-m", "amfea_ros.nodes.evolver"],
-                   parameters=[overrides], **python_node)
-    tag = f"{socket.gethostname()}-{os.getpid()}"  # evaluator ids unique across launches sharing the domain
-    group = [
-        *([PushRosNamespace(namespace)] if namespace else []),
-        evolver,
-        Node(name="policy_server", exec_name="policy_server", arguments=["-m", "amfea_ros.nodes.policy_server"],
-             parameters=[PACKAGE_YAML, {"key_file": key_file}], **python_node),
-        *([Node(name="recorder", exec_name="recorder", arguments=["-m", "amfea_ros.nodes.recorder"],
-                parameters=[PACKAGE_YAML, {"output_dir": str(out.resolve())}], **python_node)]
-          if LaunchConfiguration("bag").perform(context).lower() == "true" else []),
-        *(Node(name=f"evaluator_{i}", exec_name=f"evaluator_{i}", arguments=["-m", "amfea_ros.nodes.evaluator"],
-               parameters=[PACKAGE_YAML, {"evaluator_id": f"{tag}-{i}", "fast_env": fast_env, "workers": workers,
-                                          "key_file": key_file}], **python_node)
-          for i in range(n)),
-    ]
-    return [GroupAction(group),
-            RegisterEventHandler(OnProcessExit(target_action=evolver, on_exit=[EmitEvent(event=Shutdown())]))]
+    key_file = str(overrides.pop("key_file", "") or auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
+    overrides["output_dir"] = str(out.resolve())
+    bag = LaunchConfiguration("bag").perform(context).lower() == "true"
+    return launched(run_suite(overrides, key_file, str(out.resolve()), evaluators=n, workers=workers,
+                              fast_env=fast_env, tag=evaluator_tag(), bag=bag), namespace)
 
 
 def generate_launch_description():

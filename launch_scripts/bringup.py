@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import sys
 import tempfile
 import time
@@ -49,6 +48,14 @@ from amfea_ros.orchestration.rundir import (
     peek_identity,
     write_json,
 )
+from amfea_ros.orchestration.suite import (
+    SERVE_STEPS,
+    NodeSpec,
+    arm_parameters,
+    evaluator_tag,
+    run_suite,
+    served_suite,
+)
 from amfea_ros.runlog import RunPaths, progress_line, read_records
 from amfea_ros.settings import (
     NODE_SETTINGS,
@@ -60,7 +67,7 @@ from amfea_ros.settings import (
 )
 from amfea_ros.tools import build_interfaces
 from amfea_ros.transport.messages import BUILD_HINT, available
-from amfea_ros.transport.names import DEFAULT_DOMAIN_ID, POLICY, find_task, task_slug
+from amfea_ros.transport.names import DEFAULT_DOMAIN_ID, task_slug
 from amfea_ros.video import VIDEOS_HELP
 
 
@@ -205,15 +212,6 @@ def wait_for_evolver(suite: Children, interrupted: list, timeout_s: float = 120.
     return None if interrupted else f"the evolver was not ready within {timeout_s:.0f} s"
 
 
-def arm_params(task_list: list[str], text: str, seed: int, steps: int) -> dict:
-    """The arm's parameters for the task ``text`` names in ``task_list`` (ValueError naming the choices): its scene,
-    and the topics of that task's index (a twin's own), so it never waits on a topic nobody serves."""
-    k = find_task(task_list, text)
-    token = task_slug(task_list[k], k, task_list.count(task_list[k]) > 1)
-    return {"task": task_list[k], "seed": seed, "steps": steps, "observation_topic": f"{POLICY}/{token}/observation",
-            "action_topic": f"{POLICY}/{token}/action"}
-
-
 def hold_namespace(domain: int, namespace: str, role: str, why: str):
     """This host's lock of (domain, namespace), or None after printing the one-line refusal (``why``: what to do)."""
     try:
@@ -223,11 +221,32 @@ def hold_namespace(domain: int, namespace: str, role: str, why: str):
         return None
 
 
+def open_suite(domain: int, a, log_dir: Path, ros_log: Path):
+    """The suite's process group on its graph, its discovery servers started, and SIGINT/SIGTERM noted in the list
+    returned beside it (the loops stop on them); an exit code instead when a discovery server did not start."""
+    env = ros_environment(domain, a.discovery, ros_log, shm=a.shm, discovery_server=a.discovery_server)
+    suite = Children(env, log_dir)
+    if (problem := start_discovery_servers(suite, a.discovery_server)) is not None:
+        print(f"error: {problem}", file=sys.stderr, flush=True)
+        suite.stop()
+        return 1
+    interrupted = []
+    signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
+    signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))
+    return suite, interrupted
+
+
+def start(suite: Children, spec: NodeSpec, namespace: str, **kw):
+    """One node of the suite description as a child process."""
+    return suite.start(spec.name, node_cmd(spec.module, spec.parameters, namespace, params_file=spec.params_file),
+                       **kw)
+
+
 def serve(settings, a, domain: int) -> int:
     """``--serve RUN_DIR``: the policy server on a finished run's policies (and the arm), until Ctrl-C."""
     try:
         served = load_policies(a.serve)
-        arm = arm_params(served.tasks, a.arm, settings.run.seed, a.arm_steps or 500) if a.arm else None
+        arm = arm_parameters(served.tasks, a.arm, settings.run.seed, a.arm_steps or SERVE_STEPS) if a.arm else None
     except (PolicyFileError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return 2
@@ -236,19 +255,13 @@ def serve(settings, a, domain: int) -> int:
     if ns_lock is None:
         return 2
     work = Path(tempfile.mkdtemp(prefix="amfea_serve_"))
-    env = ros_environment(domain, a.discovery, work / "ros_log", shm=a.shm, discovery_server=a.discovery_server)
-    suite = Children(env, work / "logs")
-    if (problem := start_discovery_servers(suite, a.discovery_server)) is not None:
-        print(f"error: {problem}", file=sys.stderr, flush=True)
-        suite.stop()
-        return 1
-    interrupted = []
-    signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
-    signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))
-    ns = a.namespace
-    server_env, fds = child_environment([ns_lock], env)
-    server = suite.start("policy_server", node_cmd("policy_server", {"policies": str(Path(a.serve).resolve())}, ns),
-                         env=server_env, pass_fds=fds)
+    opened = open_suite(domain, a, work / "logs", work / "ros_log")
+    if isinstance(opened, int):
+        return opened
+    suite, interrupted = opened
+    server_spec, *others = served_suite(str(Path(a.serve).resolve()), arm)
+    server_env, fds = child_environment([ns_lock], suite.env)
+    server = start(suite, server_spec, a.namespace, env=server_env, pass_fds=fds)
     deadline = time.monotonic() + 60
     while "serving" not in suite.log("policy_server") and server.poll() is None and time.monotonic() < deadline \
             and not interrupted:
@@ -258,23 +271,9 @@ def serve(settings, a, domain: int) -> int:
         print(f"error: the policy server refused to serve:\n{tail(suite.log('policy_server'), 3)}",
               file=sys.stderr, flush=True)
         return 2 if server.returncode == 2 else 1
-    if arm is not None:
-        suite.start("arm_sim", node_cmd("arm_sim", arm, ns))
-    slugs = [task_slug(t, k, served.tasks.count(t) > 1) for k, t in enumerate(served.tasks)]
-    served_slugs = [slugs[p.index] for p in served.policies]
-    print(f"serving {len(served.policies)} policies of {a.serve} on ROS_DOMAIN_ID={domain} ({a.discovery})"
-          f"{' in namespace ' + ns if ns else ''}; logs in {work / 'logs'}\n"
-          f"from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE={a.discovery}"
-          f"{discovery_exports(a.discovery_server, cli=True)}\n"
-          f"  ros2 topic echo {ns}/amfea/best_policy/{served_slugs[0]}\n"
-          f"  ros2 service call {ns}/amfea/get_action amfea_msgs/srv/GetAction "
-          f"\"{{task: '{served_slugs[0]}', observation: [{', '.join(['0.0'] * 39)}]}}\"", flush=True)
-    if arm is not None:
-        print(f"the arm runs {arm['task']} ({arm['steps']}-step episodes, ending at success); command a goal:\n"
-              f"  ros2 action send_goal {ns}/amfea/arm/run_episode amfea_msgs/action/RunEpisode "
-              f"\"{{target: {{header: {{frame_id: ''}}}}}}\" --feedback      # a goal drawn from the goal space\n"
-              f"  ros2 topic pub --once {ns}/amfea/arm/goal geometry_msgs/msg/PointStamped "
-              f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
+    for spec in others:
+        start(suite, spec, a.namespace)
+    print_serving(served, a, domain, arm, work / "logs")
     problem = None
     while not interrupted and problem is None:
         for name, proc in suite.procs.items():
@@ -290,20 +289,31 @@ def serve(settings, a, domain: int) -> int:
     return 128 + int(interrupted[0])
 
 
-def main(argv=None) -> int:
-    settings, a = parse_args(argv)
-    domain = graph_domain(a.domain_id)
-    if a.serve:
-        return serve(settings, a, domain)
-    if a.arm:
-        try:
-            arm = arm_params(settings.run.task_list, a.arm, settings.run.seed, a.arm_steps or settings.evaluation.steps)
-        except ValueError as exc:
-            print(f"error: --arm: {exc}", file=sys.stderr, flush=True)
-            return 2
-    new_folder = not settings.run.output_dir
-    # Before anything is written: this host's lock of the namespace, then the run folder (a new one by default;
-    # one that holds a run only with --resume or --overwrite; never one another process runs in).
+def print_serving(served, a, domain: int, arm: dict | None, log_dir: Path) -> None:
+    """What a served run answers, and what to type in another shell."""
+    ns = a.namespace
+    slugs = [task_slug(t, k, served.tasks.count(t) > 1) for k, t in enumerate(served.tasks)]
+    served_slugs = [slugs[p.index] for p in served.policies]
+    print(f"serving {len(served.policies)} policies of {a.serve} on ROS_DOMAIN_ID={domain} ({a.discovery})"
+          f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
+          f"from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE={a.discovery}"
+          f"{discovery_exports(a.discovery_server, cli=True)}\n"
+          f"  ros2 topic echo {ns}/amfea/best_policy/{served_slugs[0]}\n"
+          f"  ros2 service call {ns}/amfea/get_action amfea_msgs/srv/GetAction "
+          f"\"{{task: '{served_slugs[0]}', observation: [{', '.join(['0.0'] * 39)}]}}\"", flush=True)
+    if arm is not None:
+        print(f"the arm runs {arm['task']} ({arm['steps']}-step episodes, ending at success); command a goal:\n"
+              f"  ros2 action send_goal {ns}/amfea/arm/run_episode amfea_msgs/action/RunEpisode "
+              f"\"{{target: {{header: {{frame_id: ''}}}}}}\" --feedback      # a goal drawn from the goal space\n"
+              f"  ros2 topic pub --once {ns}/amfea/arm/goal geometry_msgs/msg/PointStamped "
+              f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
+
+
+def claim_run(settings, a, domain: int):
+    """Before anything is written: this host's lock of the namespace, then the run folder (a new one by default;
+    one that holds a run only with --resume or --overwrite; never one another process runs in). Returns the
+    settings as the folder decided, the two locks and the folder's earlier identity (on a resume), or an exit
+    code after printing why not."""
     ns_lock = hold_namespace(domain, a.namespace, "bringup", "another run owns it; give this one its own "
                              "--namespace (e.g. /run2) or --domain-id")
     if ns_lock is None:
@@ -313,85 +323,117 @@ def main(argv=None) -> int:
     except RunDirError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return 2
-    out = Path(settings.run.output_dir)
-    previous = peek_identity(out) if settings.run.resume else None
+    previous = peek_identity(Path(settings.run.output_dir)) if settings.run.resume else None
+    return settings, ns_lock, folder_lock, previous
+
+
+def log_folder(out: Path, previous: dict | None) -> Path:
+    """The run folder's logs/ for this start: the logs of an earlier start stay beside it as logs.start<n>."""
     log_dir = out / "logs"
-    if previous is not None and log_dir.exists():  # the logs of the earlier start stay beside the new ones
+    if previous is not None and log_dir.exists():
         log_dir.rename(out / f"logs.start{previous['starts']}")
     log_dir.mkdir(exist_ok=True)
+    return log_dir
+
+
+def main(argv=None) -> int:
+    settings, a = parse_args(argv)
+    domain = graph_domain(a.domain_id)
+    if a.serve:
+        return serve(settings, a, domain)
+    steps = a.arm_steps or settings.evaluation.steps
+    try:
+        arm = arm_parameters(settings.run.task_list, a.arm, settings.run.seed, steps) if a.arm else None
+    except ValueError as exc:
+        print(f"error: --arm: {exc}", file=sys.stderr, flush=True)
+        return 2
+    new_folder = not settings.run.output_dir
+    claimed = claim_run(settings, a, domain)
+    if isinstance(claimed, int):
+        return claimed
+    settings, ns_lock, folder_lock, previous = claimed
+    out = Path(settings.run.output_dir)
+    log_dir = log_folder(out, previous)
     if not available():
         print(f"amfea_msgs is not built in this environment; building it now ({BUILD_HINT}) ...", flush=True)
         build_interfaces.build()
-    env = ros_environment(domain, a.discovery, out / "ros_log", shm=a.shm, discovery_server=a.discovery_server)
-    suite = Children(env, log_dir)
-    if (problem := start_discovery_servers(suite, a.discovery_server)) is not None:
-        print(f"error: {problem}", file=sys.stderr, flush=True)
-        suite.stop()
-        return 1
-    interrupted = []
-    signal.signal(signal.SIGINT, lambda *_: interrupted.append(signal.SIGINT))
-    signal.signal(signal.SIGTERM, lambda *_: interrupted.append(signal.SIGTERM))
-
+    opened = open_suite(domain, a, log_dir, out / "ros_log")
+    if isinstance(opened, int):
+        return opened
+    suite, interrupted = opened
     started = time.monotonic()
-    ns = a.namespace
     print(f"run folder: {out}" + (f" (resumed: start {previous['starts'] + 1})" if previous else ""), flush=True)
-    # The evolver first, holding the locks taken above: it claims the namespace across hosts, before any evaluator
-    # joins. It gets only the settings given here (a resumed run takes the others from its config.json).
+    # The evolver gets only the settings given here (a resumed run takes the others from its config.json).
     given = {name: value for name, value in settings.flat().items()
              if name in NODE_SETTINGS["evolver"] and (name in a.given or name in ("output_dir", "resume", "preset"))}
     # The run key (its membership): the shell's AMFEA_KEY_FILE, else the run folder's run.key (kept on resume).
     key_file = str(auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
-    evolver_env, fds = child_environment([ns_lock, folder_lock], env)
-    evolver = suite.start("evolver", node_cmd("evolver", {**given, "key_file": key_file}, ns, params_file=False),
-                          env=evolver_env, pass_fds=fds)
-    problem = wait_for_evolver(suite, interrupted)
-    evaluators = [f"evaluator_{i}" for i in range(a.evaluators)]
     workers = evaluator_workers(a.evaluators, settings.evaluator.workers if "workers" in a.given else None)
+    evolver_spec, *others = run_suite(given, key_file, str(out), evaluators=a.evaluators, workers=workers,
+                                      fast_env=settings.evaluator.fast_env, tag=evaluator_tag(),
+                                      policy_server=not a.no_policy_server, bag=not a.no_bag, arm=arm)
+    # The evolver first, holding the locks taken above: it claims the namespace across hosts, before any evaluator
+    # joins.
+    evolver_env, fds = child_environment([ns_lock, folder_lock], suite.env)
+    evolver = start(suite, evolver_spec, a.namespace, env=evolver_env, pass_fds=fds)
+    problem = wait_for_evolver(suite, interrupted)
+    evaluators = [spec.name for spec in others if spec.module == "evaluator"]
     if problem is None:
-        tag = f"{socket.gethostname()}-{os.getpid()}"  # ids unique across runs and hosts sharing the domain
-        for i, name in enumerate(evaluators):
-            suite.start(name, node_cmd("evaluator", {"evaluator_id": f"{tag}-{i}", "key_file": key_file,
-                                                     "fast_env": settings.evaluator.fast_env,
-                                                     "workers": workers}, ns))
-        if not a.no_policy_server:
-            suite.start("policy_server", node_cmd("policy_server", {"key_file": key_file}, ns))
-        if not a.no_bag:
-            suite.start("recorder", node_cmd("recorder", {"output_dir": str(out)}, ns))
-        if a.arm:
-            suite.start("arm_sim", node_cmd("arm_sim", arm, ns))
+        for spec in others:
+            start(suite, spec, a.namespace)
         write_json(RunPaths(out).pids, {"bringup": os.getpid(), **{n: p.pid for n, p in suite.procs.items()}})
-        each = "in process" if workers == 0 else f"{os.cpu_count() if workers == -1 else workers} workers"
-        print(f"amfea_ros: evolver + {a.evaluators} evaluator{'s' if a.evaluators > 1 else ''} ({each}"
-              f"{' each' if a.evaluators > 1 else ''}){' + policy server' if not a.no_policy_server else ''}"
-              f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"
-              f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
-              f"watch it from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
-              f"{a.discovery}{discovery_exports(a.discovery_server, cli=True)}\n"
-              f"  ros2 topic echo {ns}/amfea/generation_stats\n"
-              f"add an evaluator (the key file is the membership of the run; copy it to other hosts):\n"
-              f"  {discovery_exports(a.discovery_server).strip()}{' ' if a.discovery_server else ''}"
-              f"AMFEA_KEY_FILE={key_file} python -m amfea_ros.nodes.evaluator"
-              f"{' --ros-args -r __ns:=' + ns if ns else ''}", flush=True)
-        if a.arm:
-            print(f"command the arm's goal (frame world, metres; within the task's goal space) from that shell:\n"
-                  f"  ros2 topic pub --once --qos-durability transient_local --qos-reliability reliable "
-                  f"{ns}/amfea/arm/goal geometry_msgs/msg/PointStamped "
-                  f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
+        print_watching(a, domain, workers, key_file, log_dir)
     elif evolver.poll() == 2:  # refused (another evolver owns the namespace, settings disagree): nothing written
         suite.stop()
         print(f"error: the evolver refused to start:\n{tail(suite.log('evolver'), 3)}", file=sys.stderr, flush=True)
         if new_folder:
             discard_new_folder(out)
         return 2
+    problem = follow(suite, evaluators, problem, interrupted, a.quiet,
+                     Progress(RunPaths(out).log, settings.algorithm.generations, started))
+    return finish(suite, out, problem, interrupted, a.videos, started)
+
+
+def print_watching(a, domain: int, workers: int, key_file: str, log_dir: Path) -> None:
+    """What runs, where, and what to type in another shell to watch it or to add an evaluator."""
+    ns = a.namespace
+    each = "in process" if workers == 0 else f"{os.cpu_count() if workers == -1 else workers} workers"
+    print(f"amfea_ros: evolver + {a.evaluators} evaluator{'s' if a.evaluators > 1 else ''} ({each}"
+          f"{' each' if a.evaluators > 1 else ''}){' + policy server' if not a.no_policy_server else ''}"
+          f"{' + arm on ' + a.arm if a.arm else ''} on ROS_DOMAIN_ID={domain} ({a.discovery})"
+          f"{' in namespace ' + ns if ns else ''}; logs in {log_dir}\n"
+          f"watch it from another shell:\n  export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
+          f"{a.discovery}{discovery_exports(a.discovery_server, cli=True)}\n"
+          f"  ros2 topic echo {ns}/amfea/generation_stats\n"
+          f"add an evaluator (the key file is the membership of the run; copy it to other hosts):\n"
+          f"  {discovery_exports(a.discovery_server).strip()}{' ' if a.discovery_server else ''}"
+          f"AMFEA_KEY_FILE={key_file} python -m amfea_ros.nodes.evaluator"
+          f"{' --ros-args -r __ns:=' + ns if ns else ''}", flush=True)
+    if a.arm:
+        print(f"command the arm's goal (frame world, metres; within the task's goal space) from that shell:\n"
+              f"  ros2 topic pub --once --qos-durability transient_local --qos-reliability reliable "
+              f"{ns}/amfea/arm/goal geometry_msgs/msg/PointStamped "
+              f"'{{header: {{frame_id: world}}, point: {{x: 0.05, y: 0.85, z: 0.2}}}}'", flush=True)
+
+
+def follow(suite: Children, evaluators: list[str], problem: str | None, interrupted: list, quiet: bool,
+           progress: Progress) -> str | None:
+    """Progress lines while the evolver runs and every helper lives; what went wrong, if anything."""
     reported = set()
-    progress = Progress(RunPaths(out).log, settings.algorithm.generations, started)
+    evolver = suite.procs["evolver"]
     while problem is None and evolver.poll() is None and not interrupted:
-        if not a.quiet:
+        if not quiet:
             progress.show()
         problem = watch(suite, evaluators, reported)
         time.sleep(0.5)
-    if not a.quiet and problem is None:
+    if not quiet and problem is None:
         progress.show()
+    return problem
+
+
+def finish(suite: Children, out: Path, problem: str | None, interrupted: list, videos: bool,
+           started: float) -> int:
+    """Every process stopped, then the exit code and what the run left: its summary, figures and videos."""
     stop_started = time.monotonic()
     codes = suite.stop()
     kept = where_it_stands(out)
@@ -405,10 +447,27 @@ def main(argv=None) -> int:
     code = codes["evolver"]
     summary_path = RunPaths(out).summary
     if code != 0 or not summary_path.exists():
-        print(f"the evolver failed (exit {code}); the end of {log_dir / 'evolver.log'}:\n"
+        print(f"the evolver failed (exit {code}); the end of {suite.log_dir / 'evolver.log'}:\n"
               f"{tail(suite.log('evolver'))}", file=sys.stderr)
         return code or 1
-    summary = json.loads(summary_path.read_text())
+    print_summary(json.loads(summary_path.read_text()), time.monotonic() - started)
+    try:
+        from amfea_ros.figures import render
+
+        figures = render(out)
+        print(f"figures: {', '.join(str(f) for f in figures)}")
+    except ImportError:
+        print("figures: matplotlib is not installed (pip install -e '.[analysis]'), none written")
+    if videos:
+        from amfea_ros.video import film_run
+
+        print(film_run(out), flush=True)
+    print(f"results: {out} (run_log.jsonl, checkpoint, best/, summary.json, figures/, logs/"
+          + (", videos/)" if videos else ")"))
+    return 0
+
+
+def print_summary(summary: dict, seconds: float) -> None:
     held = summary.get("held_out_success_per_task") or [None] * len(summary["tasks"])
     print(f"\nsummary: training success (training goals) and held-out success (Metaworld's own evaluation, "
           f"{summary.get('held_out_episodes', 0)} episodes per task on goals training never used)")
@@ -418,21 +477,7 @@ def main(argv=None) -> int:
     held_out = summary.get("held_out_success")
     print(f"  training success {summary['training_success']:.2f}, held-out success "
           f"{'—' if held_out is None else f'{held_out:.2f}'} after {summary['generations']} generations, "
-          f"{summary['env_steps_total']} env steps, {time.monotonic() - started:.0f} s")
-    try:
-        from amfea_ros.figures import render
-
-        figures = render(out)
-        print(f"figures: {', '.join(str(f) for f in figures)}")
-    except ImportError:
-        print("figures: matplotlib is not installed (pip install -e '.[analysis]'), none written")
-    if a.videos:
-        from amfea_ros.video import film_run
-
-        print(film_run(out), flush=True)
-    print(f"results: {out} (run_log.jsonl, checkpoint, best/, summary.json, figures/, logs/"
-          + (", videos/)" if a.videos else ")"))
-    return 0
+          f"{summary['env_steps_total']} env steps, {seconds:.0f} s")
 
 
 def where_it_stands(out: Path) -> str:

@@ -7,6 +7,7 @@ import os
 import secrets
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,6 +76,27 @@ class ClaimListener:
             if self.health is not None:
                 self.health.reject("bad_claim", msg.data[:120])
 
+    def settle(self, watch_s: float, refused: Callable[[], str | None], own_token: str = "") -> None:
+        """Spin until the namespace's claims are known: at least ``watch_s``, and up to a lease longer while the
+        graph lists more evolvers in the namespace than claims were heard (another host's claim may be on its way;
+        ``own_token``: this node's own claim, not counted). ValueError with ``refused()``'s text as soon as it
+        names one (a claim this node may not live beside)."""
+        node, started = self.node, time.monotonic()
+        while True:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            why = refused()
+            if why is not None:
+                raise ValueError(why)
+            waited = time.monotonic() - started
+            if waited < watch_s:
+                continue
+            listed = sum(1 for n, ns in node.get_node_names_and_namespaces()
+                         if n == "evolver" and ns == node.get_namespace()) - (1 if own_token else 0)
+            heard = sum(1 for c in self.claims.alive() + self.unverified.alive() if c.token != own_token)
+            if listed > heard and waited < watch_s + self.claims.lease_s:
+                continue
+            return
+
 
 class NamespaceClaim(ClaimListener):
     """The evolver's claim: published at start, republished every second, and defended: :meth:`settle` waits until
@@ -100,22 +122,8 @@ class NamespaceClaim(ClaimListener):
     def settle(self, watch_s: float) -> None:
         """Spin until this evolver may own the namespace; ValueError (the refusal, naming the owner) if another
         does. An evolver listed on the graph whose claim has not arrived is waited for, at most a lease."""
-        started = time.monotonic()
-        node = self.node
-        while True:
-            rclpy.spin_once(node, timeout_sec=0.05)
-            rival = self.rival()
-            if rival is not None:
-                raise ValueError(refusal(node, rival))
-            waited = time.monotonic() - started
-            if waited < watch_s:
-                continue
-            listed = sum(1 for n, ns in node.get_node_names_and_namespaces()
-                         if n == node.get_name() and ns == node.get_namespace()) - 1
-            heard = sum(1 for c in self.claims.alive() + self.unverified.alive() if c.token != self.own.token)
-            if listed > heard and waited < watch_s + self.claims.lease_s:
-                continue
-            return
+        super().settle(watch_s, lambda: None if (rival := self.rival()) is None else refusal(self.node, rival),
+                       own_token=self.own.token)
 
 
 class RunBinding(ClaimListener):

@@ -8,16 +8,13 @@ Per task: ``/amfea/policy/<task>/observation`` in (std_msgs/Float32MultiArray, 3
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
-import rclpy
 from std_msgs.msg import Float32MultiArray, String
 
-from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM, mlp_shape_problem
+from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..orchestration import auth
 from ..orchestration.locks import Locked, namespace_lock
-from ..orchestration.policyfile import check_policy, load_policies
+from ..orchestration.policyfile import load_policies, policy_problem
 from ..policy.mlp import MLPPolicy
 from ..runlog import RunPaths, read_records
 from ..transport import messages, names, qos
@@ -79,24 +76,18 @@ class PolicyServerNode(SuiteNode):
         own = served.run_dir / auth.KEY_NAME if served.run_dir is not None else None
         self.key = auth.load_key(given) if given else auth.load_key(own) if own and own.exists() else auth.new_key()
         listener = ClaimListener(self, transport.claim_lease_s, self.key)
-        # listen peer_check_s for a live evolver's claim, and up to a lease longer while an evolver is listed in the
-        # namespace (another host's: its claim may not have arrived yet)
-        started = time.monotonic()
-        while (waited := time.monotonic() - started) < transport.peer_check_s or (
-                waited < transport.peer_check_s + transport.claim_lease_s and self.evolver_listed()):
-            rclpy.spin_once(self, timeout_sec=0.05)
+
+        def live_evolver() -> str | None:
             alive = listener.claims.alive() + listener.unverified.alive()
-            if alive:
-                raise ValueError(f"an evolver is live in namespace {self.get_namespace()} "
-                                 f"({alive[0].describe()}); {way_out}")
+            return (f"an evolver is live in namespace {self.get_namespace()} ({alive[0].describe()}); {way_out}"
+                    if alive else None)
+
+        listener.settle(transport.peer_check_s, live_evolver)  # (an evolver listed but not heard: a lease longer)
         self.destroy_subscription(listener.sub)
         self.publish_run(served)
         self.publish_final_rmp(served)
         self.get_logger().info(f"serving {len(served.policies)} policies of {path}: "
                                + ", ".join(f"{p.index}:{p.task} (generation {p.generation})" for p in served.policies))
-
-    def evolver_listed(self) -> bool:
-        return any(n == "evolver" and ns == self.get_namespace() for n, ns in self.get_node_names_and_namespaces())
 
     def publish_final_rmp(self, served) -> None:
         """A served run's last RMP, as during the run: the tensor on amfea/rmp and its picture on amfea/rmp_image."""
@@ -157,14 +148,11 @@ class PolicyServerNode(SuiteNode):
         arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
         if self.tasks and (msg.task_index >= len(self.tasks) or self.tasks[msg.task_index] != msg.task):
             return self.health.reject("unknown_task", f"{where}: not in the task list {self.tasks}")
-        if mlp_shape_problem(arch):
-            return self.health.reject("bad_architecture", f"{where}: architecture {list(arch)[:10]}")
         params = from_field(msg.parameters, np.float32)
-        if not np.all(np.isfinite(params)):
-            return self.health.reject("non_finite", f"{where}: NaN/Inf parameters")
-        problem = check_policy(msg.task, arch, params, msg.activation)
-        if problem:
-            return self.health.reject("bad_parameters", f"{where}: {problem}")
+        problem = policy_problem(msg.task, arch, params, msg.activation)
+        if problem is not None:  # a wrong count or activation: the parameters do not make the policy
+            reason = "bad_parameters" if problem[0] in ("wrong_length", "bad_activation") else problem[0]
+            return self.health.reject(reason, f"{where}: {problem[1]}")
         policy = MLPPolicy(arch, params, msg.activation)
         old = self.policies.get(msg.task_index)
         if old is not None and old[1].generation > msg.generation:  # replayed, or an older one arriving late

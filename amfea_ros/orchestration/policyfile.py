@@ -51,21 +51,34 @@ class PolicyFile:
         return MLPPolicy(self.architecture, self.params, self.activation)
 
 
-def check_policy(task: str, arch: tuple[int, ...], params: np.ndarray, activation: str) -> str | None:
-    """What is wrong with a policy (None: nothing): a known task, a Metaworld policy MLP (Table I's or the widths
-    of a run's ``hidden_layers``), the parameter count, finite values, a known activation."""
+def policy_problem(task: str, arch, params: np.ndarray, activation: str,
+                   individuals: int = 1) -> tuple[str, str] | None:
+    """The one check of policies, wherever they come from (a lease's individuals, a best-policy message, a policy
+    file): a known task, a Metaworld policy MLP (Table I's or the widths of a run's ``hidden_layers``), the parameter
+    count of ``individuals`` such policies, finite values, a known activation. What is wrong, as a reason
+    (``unknown_task``, ``bad_architecture``, ``wrong_length``, ``non_finite``, ``bad_activation``) and a text; None
+    when nothing is."""
     if task not in COMPLEXITY:
-        return f"unknown task {task[:80]!r}"
+        return "unknown_task", f"unknown task {task[:80]!r}"
+    arch = tuple(int(a) for a in arch)
     shape = mlp_shape_problem(arch)
-    if shape:
-        return shape
-    if params.ndim != 1 or params.size != param_count(arch):
-        return f"{params.size} parameters, architecture {list(arch)} needs {param_count(arch)}"
+    if shape or individuals < 1:
+        return "bad_architecture", shape or "no individuals"
+    need = individuals * param_count(arch)
+    if params.ndim != 1 or params.size != need:
+        return "wrong_length", (f"{params.size} parameters, architecture {list(arch)} needs {need}"
+                                + (f" for {individuals} individuals" if individuals > 1 else ""))
     if not np.all(np.isfinite(params)):
-        return "NaN or Inf parameters"
+        return "non_finite", "NaN or Inf parameters"
     if activation not in ACTIVATIONS:
-        return f"unknown activation {activation!r} (known: {', '.join(ACTIVATIONS)})"
+        return "bad_activation", f"unknown activation {activation[:20]!r} (known: {', '.join(ACTIVATIONS)})"
     return None
+
+
+def check_policy(task: str, arch: tuple[int, ...], params: np.ndarray, activation: str) -> str | None:
+    """What is wrong with one policy, in words (None: nothing): :func:`policy_problem`'s text."""
+    problem = policy_problem(task, arch, params, activation)
+    return None if problem is None else problem[1]
 
 
 def load_policy(path: str | Path, index: int | None = None) -> PolicyFile:

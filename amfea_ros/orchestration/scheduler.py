@@ -21,11 +21,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core import AMFEA, TellError
-from ..core.tasks import COMPLEXITY, mlp_shape_problem
 from ..envs.held_out import SUITES, HeldOutJob, HeldOutResult
-from ..policy.mlp import ACTIVATIONS, param_count
 from ..settings import BONUS_FORMS, GOAL_MODES, RANDOMIZED_GOALS, SPECS, TransportSettings
 from ..transport.convert import from_field
+from .policyfile import policy_problem
 
 Problem = tuple[str, str]
 """``(reason, explanation)`` of a rejected input; the reason is a counter name on /diagnostics."""
@@ -88,21 +87,13 @@ def check_reply(msg, run_id: str, leases: dict[int, Lease], evaluators, finished
 
 def validate_lease(msg, max_parameters: int) -> Problem | None:
     """Why a GenotypeBatch cannot be evaluated, or None. Never raises."""
-    arch = from_field(msg.architecture, np.uint32)
-    n = len(msg.individual_ids)
     episodes, steps = SPECS["episodes"], SPECS["steps"]
-    if msg.task not in COMPLEXITY:
-        return "unknown_task", f"unknown task {msg.task[:80]!r}"
-    if mlp_shape_problem(arch) or n == 0:
-        return "bad_architecture", f"architecture {arch.tolist()[:10]} or no individuals"
     if len(msg.parameters) > max_parameters:
         return "oversized", f"{len(msg.parameters)} parameters (limit {max_parameters})"
-    if len(msg.parameters) != n * param_count(arch):
-        return "wrong_length", f"{len(msg.parameters)} parameters for {n} x {param_count(arch)}"
-    if not np.all(np.isfinite(from_field(msg.parameters, np.float32))):
-        return "non_finite", "NaN or Inf parameters"
-    if msg.activation not in ACTIVATIONS:
-        return "bad_settings", f"unknown activation {msg.activation[:20]!r}"
+    problem = policy_problem(msg.task, from_field(msg.architecture, np.uint32), from_field(msg.parameters, np.float32),
+                             msg.activation, len(msg.individual_ids))
+    if problem is not None:  # an unknown activation is a setting of the lease
+        return ("bad_settings" if problem[0] == "bad_activation" else problem[0]), problem[1]
     if msg.held_out_protocol:
         if msg.held_out_protocol not in (*SUITES, "custom") or not 1 <= msg.episodes <= episodes.high \
                 or msg.seed < 1:
