@@ -175,3 +175,13 @@ def test_worker_processes_lose_nothing_when_one_is_killed_mid_episode():
         assert lost == [ticket] and pool.restarts == 1 and victim not in pool.pids and woken
     [(_, answers, _)] = intake.completed()
     assert [r.fitness for r in answers] == direct(engine, settings, [0, 1, 2, 3])
+
+
+def test_evaluation_settings_go_onto_a_lease_and_back_unchanged():
+    sent = EvalSettings(episodes=3, steps=77, goals="per_episode", seed=5, activation="tanh", early_success_bonus=2.5,
+                        early_success_bonus_form="authors")
+    msg = SimpleNamespace()
+    sent.to_message(msg)
+    assert vars(msg) == {"episodes": 3, "steps": 77, "goals": "per_episode", "seed": 5, "activation": "tanh",
+                         "early_success_bonus": 2.5, "early_success_bonus_form": "authors"}
+    assert EvalSettings.from_message(msg) == sent

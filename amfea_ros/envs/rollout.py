@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import mujoco
 import numpy as np
@@ -55,6 +55,16 @@ class EvalSettings:
         return cls(episodes=ev.episodes, steps=ev.steps, goals=ev.goals, seed=settings.run.seed,
                    activation=settings.space.activation, early_success_bonus=ev.early_success_bonus,
                    early_success_bonus_form=ev.early_success_bonus_form)
+
+    def to_message(self, msg) -> None:
+        """Into a lease message (a GenotypeBatch: its fields of these names), the one way onto the wire."""
+        for f in fields(self):
+            setattr(msg, f.name, getattr(self, f.name))
+
+    @classmethod
+    def from_message(cls, msg) -> EvalSettings:
+        """From a (validated) lease message: the one way back."""
+        return cls(**{f.name: getattr(msg, f.name) for f in fields(cls)})
 
     def __post_init__(self) -> None:
         if self.goals not in GOAL_MODES:

@@ -25,13 +25,6 @@ from .ownership import run_of
 from .scheduler import Problem, validate_lease
 
 
-def eval_settings(msg) -> EvalSettings:
-    """The evaluation settings a training lease carries."""
-    return EvalSettings(episodes=msg.episodes, steps=msg.steps, goals=msg.goals, seed=msg.seed,
-                        activation=msg.activation, early_success_bonus=msg.early_success_bonus,
-                        early_success_bonus_form=msg.early_success_bonus_form)
-
-
 def chunks(episodes: int, split: int) -> list[tuple[int, int]]:
     """``(first, count)`` of each of at most ``split`` near-equal chunks of ``episodes`` episodes."""
     n = max(1, min(split, episodes))
@@ -56,7 +49,7 @@ def lease_jobs(msg, fast: bool, split: int = 1) -> list[list[WorkerJob]]:
         seeds = tuple(int(s) for s in msg.episode_seeds) or None
         parts = chunks(int(msg.episodes), split)
         jobs.append([WorkerJob((*ticket, c), EvalJob(individual, msg.task, arch, params[row], seeds,
-                                                     None if len(parts) == 1 else part), eval_settings(msg))
+                                                     None if len(parts) == 1 else part), EvalSettings.from_message(msg))
                      for c, part in enumerate(parts)])
     return jobs
 

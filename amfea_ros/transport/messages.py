@@ -77,19 +77,18 @@ def import_messages():
 
 def genotype_batch(msg_types, lease, engine, settings, run_id: str, episode_seeds: list[int]):
     """A GenotypeBatch carrying ``lease``'s individuals, decoded for their task, with the run's evaluation."""
-    ev, task = settings.evaluation, lease.task
+    from ..envs.rollout import EvalSettings  # (MuJoCo with it: only the evolver packs leases)
+
+    task = lease.task
     msg = msg_types.GenotypeBatch()
     msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = run_id, lease.generation, lease.lease_id, \
         lease.evaluator_id
     msg.task_index, msg.task = task, engine.task_names[task]
     msg.architecture = to_field(engine.space.architectures[task], np.uint32)
-    msg.activation = settings.space.activation
     msg.individual_ids = to_field(lease.individual_ids, np.uint64)
     msg.parameters = to_field(np.concatenate([engine.decode(i) for i in lease.individual_ids]), np.float32)
-    msg.episodes, msg.steps, msg.goals, msg.seed = ev.episodes, ev.steps, ev.goals, settings.run.seed
+    EvalSettings.of(settings).to_message(msg)  # episodes, steps, goals, seed, activation, the bonus
     msg.episode_seeds = to_field(episode_seeds, np.uint64)
-    msg.early_success_bonus = float(ev.early_success_bonus)
-    msg.early_success_bonus_form = ev.early_success_bonus_form
     return msg
 
 
