@@ -192,6 +192,10 @@ class SuiteNode(Node):
         """Work in hand: the loop polls for events instead of waiting a slice for them."""
         return False
 
+    def configure(self) -> None:
+        """Called once after the constructor, before the loop: what may spin or wait on the graph (a claim settled,
+        a run folder opened). The constructor only declares; a ValueError here is a refusal (exit 2)."""
+
     def step(self) -> None:
         """Called after every spin slice: a slice of the node's own work (an evaluation, a generation's upkeep)."""
 
@@ -225,7 +229,8 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
     try:
         try:
             node = make_node()
-        except ValueError as exc:  # a setting refused: say which and why, no traceback
+            node.configure()
+        except ValueError as exc:  # a setting or a claim refused: say which and why, no traceback
             print(f"error: {exc}", file=sys.stderr, flush=True)
             return 2
         node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")

@@ -30,17 +30,18 @@ class EvolverNode(SuiteNode):
     def __init__(self) -> None:
         super().__init__("evolver")
         self.settings = declare_settings(self, "evolver", on_change=self.on_settings)
-        # what close() reads, set before anything that can fail: a constructor that stops half-way closes cleanly
+        # what close() reads, set before anything that can fail: a start that stops half-way closes cleanly
         self.rundir = self.engine = self.scheduler = self.state = None
         self.after: AfterGeneration | None = None  # the evaluations a generation's record waits for
         self.summary_rejected: dict | None = None  # the rejections the final summary holds, once written
-        self.done_at: float | None = None
+        self.done_at: float | None = None  # when the run ended (it lingers linger_s after)
+
+    def configure(self) -> None:
+        """The namespace and the run folder claimed (spinning while the claim settles), then the run opened."""
         run = claim_run(self, self.settings, given_parameters(self, "evolver"))  # before anything is written
         self.namespace_lock, self.claim, self.key, self.settings, self.rundir = (
             run.namespace_lock, run.claim, run.key, run.settings, run.rundir)
-        self.engine = self.rundir.open(run_id=self.claim.own.run_id)
-        if self.engine is None:
-            self.engine = new_engine(self.settings)
+        self.engine = self.rundir.open(run_id=self.claim.own.run_id) or new_engine(self.settings)
         self.run_id = self.claim.own.wire_run_id
         self.health = Health(self, "evolver")
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log_line)

@@ -45,6 +45,12 @@ class PolicyServerNode(SuiteNode):
         self.streams: dict[int, tuple] = {}
         self.health = Health(self, "policy_server")
         self.serving = settings.policy_server.policies
+        self.settings = settings
+
+    def configure(self) -> None:
+        """A finished run's files served (after listening for a live evolver), or the live run's policies
+        subscribed to."""
+        settings = self.settings
         if self.serving:
             self.serve_files(self.serving, settings.transport, settings.evaluator.key_file)
         else:
