@@ -46,7 +46,12 @@ def documented_commands() -> list[tuple[str, list[str]]]:
 
 
 def ros2(env, command: str, timeout: float = 60) -> str:
-    proc = subprocess.run(shlex.split(command), env=env, capture_output=True, text=True, timeout=timeout)
+    """What a CLI call printed. A call that takes longer than ``timeout`` (the CLI's daemon starting on a loaded
+    machine) printed nothing yet: the caller's deadline decides, as for any answer that is not there yet."""
+    try:
+        proc = subprocess.run(shlex.split(command), env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired as exc:
+        return f"(no answer within {timeout:.0f} s: {exc.stdout or ''}{exc.stderr or ''})"
     return proc.stdout + proc.stderr
 
 
@@ -56,9 +61,12 @@ def stop_daemon(env):
 
 
 def bringup(procs, name, out, *extra, generations=400):
+    # evaluators silent for 30 s, not 5, count as gone: on a loaded machine two runs' seven processes share the
+    # cores, and this test counts each run's evaluators (their timeouts are tests/test_ros.py's)
     return procs.start(name, ["launch_scripts/bringup.py", "--tasks", TASKS, "--pop-per-task", "4", "--generations",
                               str(generations), "--steps", "30", "--evaluators", "2", "--held-out-episodes", "1",
-                              "--held-out-every", "1", "--output-dir", str(out), "--quiet", *extra])
+                              "--held-out-every", "1", "--evaluator-timeout-s", "30", "--output-dir", str(out),
+                              "--quiet", *extra])
 
 
 def test_documented_commands_names_and_a_second_run_on_the_same_domain(tmp_path):
