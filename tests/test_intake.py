@@ -4,6 +4,7 @@ order whoever ran them, and worker processes that survive a kill -9 of one of th
 import os
 import signal
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -185,3 +186,13 @@ def test_evaluation_settings_go_onto_a_lease_and_back_unchanged():
     assert vars(msg) == {"episodes": 3, "steps": 77, "goals": "per_episode", "seed": 5, "activation": "tanh",
                          "early_success_bonus": 2.5, "early_success_bonus_form": "authors"}
     assert EvalSettings.from_message(msg) == sent
+
+
+def test_worker_processes_start_with_one_blas_thread_each():
+    """Their numpy reads OMP_NUM_THREADS / OPENBLAS_NUM_THREADS at import, before any code of theirs runs: the
+    parent sets them for its children (a worker is one core's work)."""
+    with WorkerProcesses(1, fast=True) as pool:
+        environ = dict(line.split("=", 1) for line in
+                       Path(f"/proc/{pool.pids[0]}/environ").read_text().split("\0") if "=" in line)
+    assert environ.get("OMP_NUM_THREADS") == environ.get("OPENBLAS_NUM_THREADS") == "1", \
+        {k: v for k, v in environ.items() if "THREADS" in k}

@@ -39,8 +39,15 @@ _worker: TaskEvaluator | None = None
 def _init_worker(settings: EvalSettings, fast: bool, parent: int | None = None) -> None:
     global _worker
     _die_with(parent)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     _worker = TaskEvaluator(settings, fast=fast)
+
+
+def one_thread_per_worker() -> None:
+    """BLAS at one thread in the worker processes this process starts (a worker is one core's work): spawned
+    children inherit the environment, and their numpy reads it at import, before any code of theirs runs, so it is
+    set here, in the parent (where it was not set by the user; the parent's own numpy is already initialised)."""
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
 
 
 def _die_with(parent: int | None) -> None:
@@ -82,6 +89,7 @@ class EvaluatorPool:
         self._local = TaskEvaluator(settings, fast=fast) if self.workers == 0 else None
         self._executor = None
         if self.workers > 0:
+            one_thread_per_worker()
             self._executor = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
                                                  initializer=_init_worker, initargs=(settings, fast, os.getpid()))
 

@@ -26,7 +26,7 @@ from multiprocessing.connection import Connection, wait
 import numpy as np
 
 from .held_out import HeldOutJob
-from .pool import EvalJob, _die_with
+from .pool import EvalJob, _die_with, one_thread_per_worker
 from .rollout import FAULT_FITNESS, EvalResult, EvalSettings, TaskEvaluator
 
 
@@ -72,7 +72,6 @@ class LocalEvaluators:
 def _worker_main(jobs: Connection, results: Connection, fast: bool, parent: int) -> None:
     _die_with(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     local = LocalEvaluators(fast)
     while True:
         try:
@@ -100,6 +99,7 @@ class WorkerProcesses:
             raise ValueError(f"a worker pool needs at least one worker, got {count}")
         self.fast, self.wake = fast, wake
         self._ctx = mp.get_context("spawn")
+        one_thread_per_worker()
         self._done: queue.SimpleQueue = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._closed = False
