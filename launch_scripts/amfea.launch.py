@@ -22,16 +22,9 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node, PushRosNamespace
 
 from amfea_ros.orchestration import auth
+from amfea_ros.orchestration import suite as described
 from amfea_ros.orchestration.processes import evaluator_workers
 from amfea_ros.orchestration.rundir import new_run_folder
-from amfea_ros.orchestration.suite import (
-    SERVE_STEPS,
-    NodeSpec,
-    arm_parameters,
-    evaluator_tag,
-    run_suite,
-    served_suite,
-)
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS, Settings, yaml_value
 
 
@@ -50,14 +43,14 @@ def launch_text(value) -> str:
     return value if isinstance(value, str) else yaml_value(value)
 
 
-def rendered(spec: NodeSpec):
+def rendered(spec: described.NodeSpec):
     """One node of the suite description (amfea_ros.orchestration.suite) as a launch_ros node."""
     parameters = [PACKAGE_YAML, spec.parameters] if spec.params_file else [spec.parameters]
     return Node(name=spec.name, exec_name=spec.name, arguments=["-m", f"amfea_ros.nodes.{spec.module}"],
                 parameters=parameters, executable=sys.executable, output="screen")
 
 
-def launched(specs: list[NodeSpec], namespace: str):
+def launched(specs: list[described.NodeSpec], namespace: str):
     """The suite's nodes in one group; the launch shuts down when the first of them (evolver, or the policy
     server of a served run) exits."""
     nodes = [rendered(spec) for spec in specs]
@@ -71,8 +64,9 @@ def served_nodes(namespace: str, run: str, arm: str):
     from amfea_ros.orchestration.policyfile import load_policies
 
     served = load_policies(run)  # a bad file: an error naming it, before any node starts
-    arm_spec = arm_parameters(served.tasks, arm, Settings().run.seed, SERVE_STEPS) if arm else None
-    return launched(served_suite(os.path.abspath(run), arm_spec), namespace)
+    steps, seed = described.SERVE_STEPS, Settings().run.seed
+    arm_spec = described.arm_parameters(served.tasks, arm, seed, steps) if arm else None
+    return launched(described.served_suite(os.path.abspath(run), arm_spec), namespace)
 
 
 def nodes(context):
@@ -94,8 +88,9 @@ def nodes(context):
     key_file = str(overrides.pop("key_file", "") or auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
     overrides["output_dir"] = str(out.resolve())
     bag = LaunchConfiguration("bag").perform(context).lower() == "true"
-    return launched(run_suite(overrides, key_file, str(out.resolve()), evaluators=n, workers=workers,
-                              fast_env=fast_env, tag=evaluator_tag(), bag=bag), namespace)
+    nodes = described.run_suite(overrides, key_file, str(out.resolve()), evaluators=n, workers=workers,
+                                fast_env=fast_env, tag=described.evaluator_tag(), bag=bag)
+    return launched(nodes, namespace)
 
 
 def generate_launch_description():

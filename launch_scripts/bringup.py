@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 from amfea_ros.orchestration import auth
+from amfea_ros.orchestration import suite as described
 from amfea_ros.orchestration.locks import Locked, child_environment, namespace_lock
 from amfea_ros.orchestration.policyfile import PolicyFileError, load_policies
 from amfea_ros.orchestration.processes import (
@@ -47,14 +48,6 @@ from amfea_ros.orchestration.rundir import (
     discard_new_folder,
     peek_identity,
     write_json,
-)
-from amfea_ros.orchestration.suite import (
-    SERVE_STEPS,
-    NodeSpec,
-    arm_parameters,
-    evaluator_tag,
-    run_suite,
-    served_suite,
 )
 from amfea_ros.runlog import RunPaths, progress_line, read_records
 from amfea_ros.settings import (
@@ -236,7 +229,7 @@ def open_suite(domain: int, a, log_dir: Path, ros_log: Path):
     return suite, interrupted
 
 
-def start(suite: Children, spec: NodeSpec, namespace: str, **kw):
+def start(suite: Children, spec: described.NodeSpec, namespace: str, **kw):
     """One node of the suite description as a child process."""
     return suite.start(spec.name, node_cmd(spec.module, spec.parameters, namespace, params_file=spec.params_file),
                        **kw)
@@ -246,7 +239,8 @@ def serve(settings, a, domain: int) -> int:
     """``--serve RUN_DIR``: the policy server on a finished run's policies (and the arm), until Ctrl-C."""
     try:
         served = load_policies(a.serve)
-        arm = arm_parameters(served.tasks, a.arm, settings.run.seed, a.arm_steps or SERVE_STEPS) if a.arm else None
+        steps = a.arm_steps or described.SERVE_STEPS
+        arm = described.arm_parameters(served.tasks, a.arm, settings.run.seed, steps) if a.arm else None
     except (PolicyFileError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return 2
@@ -259,7 +253,7 @@ def serve(settings, a, domain: int) -> int:
     if isinstance(opened, int):
         return opened
     suite, interrupted = opened
-    server_spec, *others = served_suite(str(Path(a.serve).resolve()), arm)
+    server_spec, *others = described.served_suite(str(Path(a.serve).resolve()), arm)
     server_env, fds = child_environment([ns_lock], suite.env)
     server = start(suite, server_spec, a.namespace, env=server_env, pass_fds=fds)
     deadline = time.monotonic() + 60
@@ -343,7 +337,7 @@ def main(argv=None) -> int:
         return serve(settings, a, domain)
     steps = a.arm_steps or settings.evaluation.steps
     try:
-        arm = arm_parameters(settings.run.task_list, a.arm, settings.run.seed, steps) if a.arm else None
+        arm = described.arm_parameters(settings.run.task_list, a.arm, settings.run.seed, steps) if a.arm else None
     except ValueError as exc:
         print(f"error: --arm: {exc}", file=sys.stderr, flush=True)
         return 2
@@ -369,9 +363,9 @@ def main(argv=None) -> int:
     # The run key (its membership): the shell's AMFEA_KEY_FILE, else the run folder's run.key (kept on resume).
     key_file = str(auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
     workers = evaluator_workers(a.evaluators, settings.evaluator.workers if "workers" in a.given else None)
-    evolver_spec, *others = run_suite(given, key_file, str(out), evaluators=a.evaluators, workers=workers,
-                                      fast_env=settings.evaluator.fast_env, tag=evaluator_tag(),
-                                      policy_server=not a.no_policy_server, bag=not a.no_bag, arm=arm)
+    evolver_spec, *others = described.run_suite(
+        given, key_file, str(out), evaluators=a.evaluators, workers=workers, fast_env=settings.evaluator.fast_env,
+        tag=described.evaluator_tag(), policy_server=not a.no_policy_server, bag=not a.no_bag, arm=arm)
     # The evolver first, holding the locks taken above: it claims the namespace across hosts, before any evaluator
     # joins.
     evolver_env, fds = child_environment([ns_lock, folder_lock], suite.env)

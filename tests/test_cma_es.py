@@ -6,9 +6,9 @@ import pickle
 import numpy as np
 import pytest
 from helpers import drive, quadratic_fitness
-from test_es import assert_same, snapshot, synthetic
+from test_es import any_order_and_a_resume_give_the_same_run, synthetic, twins_learn_more_transfer_than_strangers
 
-from amfea_ros.core import AMFEA, AMFEAConfig, make_engine
+from amfea_ros.core import AMFEAConfig, make_engine
 from amfea_ros.core.cma_es import CMAEngine, _dump, _load
 from amfea_ros.core.es import CENTRE, MIGRANT, PLUS
 
@@ -43,41 +43,11 @@ def test_a_batch_holds_the_strategies_samples_around_the_centre():
 
 
 def test_results_in_any_order_and_a_resumed_checkpoint_give_the_same_run(tmp_path):
-    space, targets = synthetic()
-    fit = quadratic_fitness(targets)
-    runs = []
-    for shuffle, chunk in ((None, None), (3, 4)):
-        np.random.seed(shuffle or 0)  # numpy's global generator plays no part
-        engine = make_engine(space, cma_config(generations=8), seed=4, reevaluate=True)
-        runs.append((drive(engine, fit, shuffle_seed=shuffle, chunk=chunk), snapshot(engine)))
-    assert runs[0][0] == runs[1][0]
-    assert_same(runs[0][1], runs[1][1])
-
-    part = make_engine(space, cma_config(generations=8), seed=4, reevaluate=True)
-    records = drive(part, fit, stop_after=3)
-    requests = part.ask()[:7]  # part of generation 4 told before the checkpoint
-    part.tell([r.individual_id for r in requests], [fit(part, r) for r in requests])
-    part.save(tmp_path / "ckpt")
-    resumed = AMFEA.load(tmp_path / "ckpt")
-    assert isinstance(resumed, CMAEngine)
-    records += drive(resumed, fit)
-    assert records == runs[0][0]
-    assert_same(snapshot(resumed), runs[0][1])
+    any_order_and_a_resume_give_the_same_run(cma_config(generations=8), CMAEngine, tmp_path)
 
 
 def test_transfer_is_learned_between_twins():
-    """As under ars: tasks 0 and 1 share an optimum, task 2 has another; the RMP between the twins ends higher."""
-    space, _ = synthetic()
-    twins, others = [], []
-    for seed in range(3):
-        rng = np.random.default_rng(50 + seed)
-        twin, other = rng.uniform(-0.5, 0.5, (2, space.task_param_count(0)))
-        engine = make_engine(space, cma_config(generations=40, es_migrants=4, rmp_update="symmetric"), seed=seed)
-        drive(engine, quadratic_fitness([twin, twin, other]))
-        r = engine.rmp.mean(axis=2)
-        twins.append((r[0, 1] + r[1, 0]) / 2)
-        others.append((r[0, 2] + r[2, 0] + r[1, 2] + r[2, 1]) / 4)
-    assert np.mean(twins) > np.mean(others) + 0.1, (twins, others)
+    twins_learn_more_transfer_than_strangers(cma_config(generations=40, es_migrants=4, rmp_update="symmetric"))
 
 
 def test_a_budget_that_moves_between_tasks_is_refused_under_cma():

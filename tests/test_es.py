@@ -66,42 +66,54 @@ def test_a_batch_has_centre_pairs_candidates_and_the_archive_again():
     np.testing.assert_allclose((plus + minus) / 2, np.broadcast_to(centre, plus.shape), atol=1e-6)  # antithetic
 
 
-def test_results_in_any_order_and_a_resumed_checkpoint_give_the_same_run(tmp_path):
+def any_order_and_a_resume_give_the_same_run(config, engine_class, tmp_path):
+    """Results in shuffled chunks, and a checkpoint mid-batch resumed, give the run of results in order."""
     space, targets = synthetic()
     fit = quadratic_fitness(targets)
     runs = []
     for shuffle, chunk in ((None, None), (3, 4)):
-        engine = make_engine(space, es_config(generations=8), seed=4, reevaluate=True)
+        np.random.seed(shuffle or 0)  # numpy's global generator plays no part
+        engine = make_engine(space, config, seed=4, reevaluate=True)
         runs.append((drive(engine, fit, shuffle_seed=shuffle, chunk=chunk), snapshot(engine)))
     assert runs[0][0] == runs[1][0]
     assert_same(runs[0][1], runs[1][1])
 
-    part = make_engine(space, es_config(generations=8), seed=4, reevaluate=True)
+    part = make_engine(space, config, seed=4, reevaluate=True)
     records = drive(part, fit, stop_after=3)
     requests = part.ask()[:7]  # part of generation 4 told before the checkpoint
     part.tell([r.individual_id for r in requests], [fit(part, r) for r in requests])
     part.save(tmp_path / "ckpt")
     resumed = AMFEA.load(tmp_path / "ckpt")
-    assert isinstance(resumed, ESEngine)
+    assert isinstance(resumed, engine_class)
     records += drive(resumed, fit)
     assert records == runs[0][0]
     assert_same(snapshot(resumed), runs[0][1])
 
 
-def test_transfer_is_learned_between_twins_and_not_with_no_transfer():
+def test_results_in_any_order_and_a_resumed_checkpoint_give_the_same_run(tmp_path):
+    any_order_and_a_resume_give_the_same_run(es_config(generations=8), ESEngine, tmp_path)
+
+
+def twins_learn_more_transfer_than_strangers(config):
     """Tasks 0 and 1 share an optimum, task 2 has another: the candidates from the twin succeed more often, so the
-    RMP between the twins ends above the RMP with task 2; with no_transfer no candidate is ever crossed."""
+    RMP between the twins ends above the RMP with task 2 (three seeds); returns the last twin and stranger."""
     space = UnifiedSpace([(4, 6, 2)] * 3)
     twins, others = [], []
     for seed in range(3):
         rng = np.random.default_rng(50 + seed)
         twin, other = rng.uniform(-0.5, 0.5, (2, space.task_param_count(0)))
-        engine = make_engine(space, es_config(generations=40, es_migrants=4, rmp_update="symmetric"), seed=seed)
+        engine = make_engine(space, config, seed=seed)
         drive(engine, quadratic_fitness([twin, twin, other]))
         r = engine.rmp.mean(axis=2)
         twins.append((r[0, 1] + r[1, 0]) / 2)
         others.append((r[0, 2] + r[2, 0] + r[1, 2] + r[2, 1]) / 4)
     assert np.mean(twins) > np.mean(others) + 0.1, (twins, others)
+    return space, twin, other
+
+
+def test_transfer_is_learned_between_twins_and_not_with_no_transfer():
+    space, twin, other = twins_learn_more_transfer_than_strangers(
+        es_config(generations=40, es_migrants=4, rmp_update="symmetric"))
     engine = make_engine(space, es_config(variant="no_transfer", generations=5), seed=0)
     records = drive(engine, quadratic_fitness([twin, twin, other]))
     assert all(np.sum(r["crossovers"]) == 0 for r in records)
