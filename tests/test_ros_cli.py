@@ -157,3 +157,50 @@ def test_ros2_launch_of_a_tiny_run_ends_by_itself_with_exit_0(tmp_path):
         assert re.search(rf"\[{name}-\d+\]: process has finished cleanly", text), (name, text[-3000:])
     assert "process has died" not in text
     assert time.monotonic() - started < 240
+
+
+def test_an_evaluator_deactivated_with_ros2_lifecycle_leaves_the_run_and_comes_back(tmp_path):
+    from amfea_ros.runlog import read_records
+
+    env = cli_env(127, tmp_path)
+    procs = Procs(env, tmp_path / "logs")
+    log = tmp_path / "run" / "run_log.jsonl"
+
+    def evaluators_in(n: int, after: int):  # a generation logged after ``after`` with n evaluators at work
+        records = read_records(log) if log.exists() else []
+        return len(records) > after and records[-1]["evaluators"] == n
+
+    def lifecycle(node: str, transition: str, state: str) -> None:
+        """The transition asked until the node is in ``state`` (a --no-daemon call that has not discovered the node
+        yet says "Node not found": it is asked again; a transition taken already is not)."""
+        def reached() -> bool:
+            if state in ros2(env, f"ros2 lifecycle get {node} --no-daemon"):
+                return True
+            ros2(env, f"ros2 lifecycle set {node} {transition} --no-daemon")
+            return state in ros2(env, f"ros2 lifecycle get {node} --no-daemon")
+
+        wait_for(reached, 90, f"{node} {state}", procs)
+
+    try:
+        run = bringup(procs, "run", tmp_path / "run")
+        wait_for(lambda: log_generations(log) >= 2, 120, "generation 1", procs)
+        nodes = wait_for(lambda: [n for n in ros2(env, "ros2 node list --no-daemon").split()
+                                  if n.startswith("/evaluator_")][:2] or None, 60, "the evaluators", procs)
+        wait_for(lambda: "active [3]" in ros2(env, f"ros2 lifecycle get {nodes[0]} --no-daemon"), 60,
+                 "an active evaluator", procs)
+        lifecycle(nodes[0], "deactivate", "inactive [2]")
+        seen = log_generations(log)  # the run goes on without it, on the other evaluator alone
+        wait_for(lambda: evaluators_in(1, seen + 1), 180, "generations with one evaluator", procs)
+        lifecycle(nodes[0], "activate", "active [3]")
+        seen = log_generations(log)
+        wait_for(lambda: evaluators_in(2, seen), 180, "the evaluator back in the run", procs)
+        assert run.poll() is None
+        run.send_signal(signal.SIGINT)
+        assert run.wait(timeout=30) == 130
+    finally:
+        procs.stop_all()
+        stop_daemon(env)
+    assert "inactive: " in procs.log("run") or any("inactive: " in p.read_text()
+                                                   for p in (tmp_path / "run" / "logs").glob("evaluator_*.log"))
+    records = read_records(log)
+    assert not any(r.get("rejected") for r in records), records[-1]  # no reply of a dropped lease reached the run

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
 
 from ..envs.workers import LocalEvaluators, SimulatedWorkers, WorkerProcesses
 from ..orchestration import auth
@@ -39,10 +40,16 @@ from .common import Health, Interrupted, SuiteNode, declare_settings, run_node
 msg_types, _ = import_messages()
 
 
-class EvaluatorNode(SuiteNode):
+class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
+    """A managed (lifecycle) node: active, it beats and takes leases; ``ros2 lifecycle set <node> deactivate`` takes
+    it out of the run (its leases dropped, its heartbeats stopped: the evolver leases the work again once it counts
+    it gone), ``activate`` brings it back. It configures and activates itself at start."""
+
     def __init__(self) -> None:
         evaluator_id = evaluator_id_argument() or f"{socket.gethostname()}-{os.getpid()}"
-        super().__init__(f"evaluator_{names.slug(evaluator_id)}")
+        SuiteNode.__init__(self, f"evaluator_{names.slug(evaluator_id)}")  # rclpy's Node
+        LifecycleNodeMixin.__init__(self)
+        self.taking = False  # active: heartbeats and leases
         settings = declare_settings(self, "evaluator")
         p = settings.evaluator
         self.key = auth.given_key(p.key_file)  # KeyFileError (a ValueError): exit 2, saying how to give it
@@ -71,9 +78,28 @@ class EvaluatorNode(SuiteNode):
         self.intake = LeaseIntake(self.evaluator_id, p.max_queue, p.max_parameters, bound_run=self.binding.current,
                                   fast=self.fast_env, split=self.workers, on_stale=self.dropped_stale)
         self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env, workers=self.workers)
-        self.heartbeat()
         self.get_logger().info(f"evaluator {self.evaluator_id} ready, "
                                f"{f'{workers} worker processes' if self.pool else 'evaluating in process'}")
+
+    def configure(self) -> None:
+        """Through the lifecycle's configure and activate transitions at start, as a launch would."""
+        for transition in (self.trigger_configure, self.trigger_activate):
+            if transition() != TransitionCallbackReturn.SUCCESS:
+                raise RuntimeError(f"lifecycle transition {transition.__name__} failed")
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self.taking = True
+        self.heartbeat()
+        self.get_logger().info("active: beating, open to work")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self.taking = False
+        dropped = self.intake.withdraw()
+        self.health.count("withdrawn_leases", dropped)
+        self.get_logger().info(f"inactive: {dropped} leases dropped and no heartbeat, so the evolver leases their "
+                               "work again once it counts this evaluator gone; activate to come back")
+        return super().on_deactivate(state)
 
     @property
     def workers(self) -> int:
@@ -100,6 +126,8 @@ class EvaluatorNode(SuiteNode):
             self.heartbeat()
 
     def heartbeat(self) -> None:
+        if not self.taking:  # inactive: silent, so the evolver counts it gone
+            return
         self.last_beat = time.monotonic()
         msg = msg_types.EvaluatorStatus()
         msg.evaluator_id, msg.hostname, msg.pid = self.evaluator_id, socket.gethostname(), os.getpid()
@@ -117,6 +145,8 @@ class EvaluatorNode(SuiteNode):
     def on_batch(self, msg) -> None:
         if not auth.verify(msg, self.key):
             return self.health.reject("bad_mac", f"lease {msg.lease_id} claiming run {msg.run_id[:80]!r}")
+        if not self.taking:
+            return self.health.reject("inactive", f"lease {msg.lease_id}: this evaluator is not active")
         problem = self.intake.offer(msg)
         if problem:
             return self.health.reject(*problem)

@@ -192,6 +192,15 @@ class LeaseIntake:
         if lease is not None and lease.results[row][chunk] is None:
             lease.pending.appendleft((row, chunk))
 
+    def withdraw(self) -> int:
+        """Every lease queued or in progress dropped, never answered (the evaluator leaves its run: the evolver
+        leases their individuals again once it counts this evaluator gone); returns how many."""
+        dropped = [*self.queue, *(a.msg for a in self.active)]
+        self.done_leases.update((m.run_id, int(m.lease_id)) for m in dropped)  # a replay of one is refused
+        self.queue.clear()
+        self.active.clear()
+        return len(dropped)
+
     def completed(self) -> list[tuple[object, list[EvalResult], float]]:
         """Leases whose every row has its result, taken out: ``(msg, results, seconds)``, each once."""
         out = []
