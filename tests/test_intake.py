@@ -115,11 +115,16 @@ def test_a_held_out_lease_becomes_one_held_out_job():
     from amfea_ros.transport.messages import held_out_batch
 
     engine, settings = engine_and_settings()
-    job = HeldOutJob.of(0, [TASK], 0, 1, engine.space.architectures[0], engine.decode(0), "relu_linear", 2)
-    msg = held_out_batch(MSG_TYPES, Lease(5, "e0", [0], 0.0, held_out=job), "run#1")
+    # a validation candidate's key (task x candidates + rank): the lease names the task, the key is its one id
+    job = HeldOutJob.of(7, [TASK], 0, 1, engine.space.architectures[0], engine.decode(0), "relu_linear", 2)
+    msg = held_out_batch(MSG_TYPES, Lease(5, "e0", [7], 0.0, held_out=job), "run#1")
+    assert msg.task_index == 0 and list(msg.individual_ids) == [7]
     [[work]] = lease_jobs(msg, fast=True, split=4)
-    assert work.settings is None and work.job.protocol == job.protocol and work.job.seed == job.seed
+    assert work.settings is None
+    assert (work.job.key, work.job.index, work.job.protocol, work.job.seed) == (7, 0, job.protocol, job.seed)
     np.testing.assert_array_equal(work.job.params, job.params)
+    msg.individual_ids, msg.parameters = [7, 8], [*msg.parameters, *msg.parameters]
+    assert LeaseIntake("e0", 4, 10**6).offer(msg)[0] == "bad_settings"  # held-out work: one policy a lease
 
 
 def test_the_scheduler_leases_in_proportion_to_the_workers_an_evaluator_announces():

@@ -134,13 +134,15 @@ class HeldOutJob:
     episodes: int
     fast: bool = True
     """Step the env through :mod:`.fast` (bit-identical results); false: Metaworld's own classes."""
+    index: int = 0
+    """The task's index in the run's task list (what a lease says it is about; ``key`` is the job's own)."""
 
     @classmethod
     def of(cls, key: int, tasks: Sequence[str], index: int, seed: int, architecture, params, activation: str,
            episodes: int, *, fast: bool = True) -> HeldOutJob:
         """Task ``index`` of the list ``tasks`` judged as env ``index`` of Metaworld's vector env of the list."""
         return cls(key, protocol(tasks), tasks[index], env_seed(tasks, index, seed), tuple(architecture), params,
-                   activation, episodes, fast)
+                   activation, episodes, fast, index)
 
     def run(self, tick=None) -> HeldOutResult:
         policy = (scripted_policy(self.task) if self.params is None

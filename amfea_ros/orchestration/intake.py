@@ -42,9 +42,9 @@ def lease_jobs(msg, fast: bool, split: int = 1) -> list[list[WorkerJob]]:
     for row, individual in enumerate(int(i) for i in msg.individual_ids):
         ticket = (msg.run_id, int(msg.lease_id), row)
         if msg.held_out_protocol:
-            jobs.append([WorkerJob((*ticket, 0), HeldOutJob(int(msg.task_index), msg.held_out_protocol, msg.task,
+            jobs.append([WorkerJob((*ticket, 0), HeldOutJob(individual, msg.held_out_protocol, msg.task,
                                                             int(msg.seed), arch, params[row], msg.activation,
-                                                            int(msg.episodes), fast))])
+                                                            int(msg.episodes), fast, int(msg.task_index)))])
             continue
         seeds = tuple(int(s) for s in msg.episode_seeds) or None
         parts = chunks(int(msg.episodes), split)

@@ -95,6 +95,8 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
     if problem is not None:  # an unknown activation is a setting of the lease
         return ("bad_settings" if problem[0] == "bad_activation" else problem[0]), problem[1]
     if msg.held_out_protocol:
+        if len(msg.individual_ids) != 1:  # held-out work: one policy, its job's key as its id
+            return "bad_settings", f"a held-out lease of {len(msg.individual_ids)} policies (one per lease)"
         if msg.held_out_protocol not in (*SUITES, "custom") or not 1 <= msg.episodes <= episodes.high \
                 or msg.seed < 1:
             return "bad_settings", (f"held-out protocol {msg.held_out_protocol[:20]!r}, episodes {msg.episodes}, "

@@ -93,12 +93,13 @@ def genotype_batch(msg_types, lease, engine, settings, run_id: str, episode_seed
 
 
 def held_out_batch(msg_types, lease, run_id: str):
-    """A GenotypeBatch asking for the held-out evaluation of ``lease.held_out`` (one task's best policy)."""
+    """A GenotypeBatch asking for the held-out evaluation of ``lease.held_out`` (one policy of one task, a validation
+    candidate or a deployed policy): the task as in a training lease, the job's key as its one individual id."""
     job = lease.held_out
     msg = msg_types.GenotypeBatch()
     msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = run_id, lease.generation, lease.lease_id, \
         lease.evaluator_id
-    msg.task_index, msg.task = job.key, job.task
+    msg.task_index, msg.task = job.index, job.task
     msg.architecture = to_field(job.architecture, np.uint32)
     msg.activation = job.activation
     msg.individual_ids = to_field([job.key], np.uint64)

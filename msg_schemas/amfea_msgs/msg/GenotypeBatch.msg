@@ -23,7 +23,8 @@ string early_success_bonus_form  # per_step | authors (bonus x the env's target_
 
 # A held-out evaluation instead (Metaworld's own protocol: its goal sets, 500-step episodes ending at success):
 string held_out_protocol       # "" for training; MT10 | MT50 (the suite's env) | custom (custom-mt-envs)
-                               # episodes = episodes per policy; seed = the env's seed; one policy per individual
+                               # episodes = episodes per policy; seed = the env's seed; one policy (task_index its
+                               # task), its one individual id the job's key (a validation candidate, a deployed policy)
 
 # HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.orchestration.auth.canonical)
 uint8[] mac
