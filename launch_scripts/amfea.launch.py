@@ -85,7 +85,7 @@ def nodes(context):
     out = Path(overrides.get("output_dir") or new_run_folder(Settings().updated(
         **{k: v for k, v in overrides.items() if k in ("tasks", "seed")})))
     out.mkdir(parents=True, exist_ok=True)
-    key_file = str(overrides.pop("key_file", "") or auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
+    key_file = str(auth.run_key_file(overrides.pop("key_file", ""), out))
     overrides["output_dir"] = str(out.resolve())
     bag = LaunchConfiguration("bag").perform(context).lower() == "true"
     nodes = described.run_suite(overrides, key_file, str(out.resolve()), evaluators=n, workers=workers,

@@ -361,7 +361,7 @@ def main(argv=None) -> int:
     given = {name: value for name, value in settings.flat().items()
              if name in NODE_SETTINGS["evolver"] and (name in a.given or name in ("output_dir", "resume", "preset"))}
     # The run key (its membership): the shell's AMFEA_KEY_FILE, else the run folder's run.key (kept on resume).
-    key_file = str(auth.key_path("") or auth.create_key(out / auth.KEY_NAME))
+    key_file = str(auth.run_key_file("", out))
     workers = evaluator_workers(a.evaluators, settings.evaluator.workers if "workers" in a.given else None)
     evolver_spec, *others = described.run_suite(
         given, key_file, str(out), evaluators=a.evaluators, workers=workers, fast_env=settings.evaluator.fast_env,

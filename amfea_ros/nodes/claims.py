@@ -178,7 +178,7 @@ def claim_run(node, settings, given: frozenset[str]) -> ClaimedRun:
     run_id = previous["run_id"] if previous else new_run_id(settings)
     start = previous["starts"] + 1 if previous else 1
     tasks = (recorded_settings(out) if previous else settings).run.task_list
-    key = run_key(settings, out if previous else None)
+    key = auth.run_key(settings.evaluator.key_file, out if previous else None)
     own = Claim(run_id=run_id, start=start, claimed_at=time.time(), host=socket.gethostname(), pid=os.getpid(),
                 token=secrets.token_hex(8), tasks=tuple(tasks))
     claim = NamespaceClaim(node, own, t.claim_lease_s, key)
@@ -188,14 +188,3 @@ def claim_run(node, settings, given: frozenset[str]) -> ClaimedRun:
     if auth.key_path(settings.evaluator.key_file) is None:  # the run's own key, in its folder (0600)
         auth.create_key(rundir.path / auth.KEY_NAME, key)
     return ClaimedRun(lock, claim, key, settings, rundir)
-
-
-def run_key(settings, resumed: Path | None) -> bytes:
-    """The key given (``key_file``, ``AMFEA_KEY_FILE``), else a resumed run's ``run.key``, else a new one (written
-    into the run folder once it is claimed)."""
-    given = auth.key_path(settings.evaluator.key_file)
-    if given is not None:
-        return auth.load_key(given)
-    if resumed is not None and (resumed / auth.KEY_NAME).exists():
-        return auth.load_key(resumed / auth.KEY_NAME)
-    return auth.new_key()

@@ -78,9 +78,7 @@ class PolicyServerNode(SuiteNode):
         except Locked as exc:
             raise ValueError(f"{exc}: an evolver is live there; {way_out}") from None
         # Signed with the run's key where there is one (consumers can check what they get), else a key of its own.
-        given = auth.key_path(key_file)
-        own = served.run_dir / auth.KEY_NAME if served.run_dir is not None else None
-        self.key = auth.load_key(given) if given else auth.load_key(own) if own and own.exists() else auth.new_key()
+        self.key = auth.run_key(key_file, served.run_dir)
         listener = ClaimListener(self, transport.claim_lease_s, self.key)
 
         def live_evolver() -> str | None:

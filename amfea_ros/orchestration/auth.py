@@ -90,6 +90,24 @@ def key_path(setting: str, env=os.environ) -> Path | None:
     return Path(given) if given else None
 
 
+def run_key(setting: str, folder: Path | None) -> bytes:
+    """A run's key, chosen one way by every node that may hold a run's own: the key file given (``key_file``, else
+    ``AMFEA_KEY_FILE``), else the run folder's ``run.key`` where it has one, else a new key (which the caller keeps
+    where the run does: :func:`create_key`)."""
+    given = key_path(setting)
+    if given is not None:
+        return load_key(given)
+    if folder is not None and (Path(folder) / KEY_NAME).exists():
+        return load_key(Path(folder) / KEY_NAME)
+    return new_key()
+
+
+def run_key_file(setting: str, folder: Path) -> Path:
+    """The key file a launcher gives every node of a run: the one given, else the run folder's ``run.key`` (made
+    there when it is absent, kept on a resume)."""
+    return key_path(setting) or create_key(Path(folder) / KEY_NAME)
+
+
 def given_key(setting: str) -> bytes:
     """The key of a node that must be given one (an evaluator, a live policy server): KeyFileError saying how."""
     path = key_path(setting)
