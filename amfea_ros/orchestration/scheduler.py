@@ -277,7 +277,7 @@ class Scheduler:
     def _held_out_lease(self, evaluator_id: str) -> Lease:
         job = self.held_out_queue.popleft()
         engine = self.engine
-        lease = Lease(self.next_lease, evaluator_id, [job.key], self.clock(), engine.generation, job.key,
+        lease = Lease(self.next_lease, evaluator_id, [job.key], self.clock(), engine.generation, job.index,
                       held_out=job)  # of the generation just completed
         self.leases[lease.lease_id] = lease
         self.next_lease += 1
