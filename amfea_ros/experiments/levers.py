@@ -160,6 +160,8 @@ _LEVERS.update({
     "ars_wide_h32": ({**_ARS_WIDE_DEMO, "hidden_layers": "32", "activation": "tanh", "init_weight_scale": 0.1},
                      f"`ars_wide` on a small nonlinear policy: one tanh hidden layer of 32 on the relative frame "
                      f"({_genes('32'):,} genes), its initial weights in +- 0.1"),
+    "ars_wide_rank_no_transfer": ({**_ARS_WIDE_DEMO, "es_shaping": "centred_rank", "variant": "no_transfer"},
+                                  "`ars_wide_rank` with no exchange between tasks (`--variant no_transfer`)"),
     "cma_wide": ({**_ARS_WIDE_DEMO, "search": "cma"},
                  "`ars_wide`'s frame with a separable CMA-ES of pycma per task in place of ARS (`--search cma`: "
                  "16 samples a generation, the evaluations of 8 pairs, initial step 0.1; Ros and Hansen 2008)"),
@@ -179,7 +181,7 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "ars": "linear_relative_random_bonus_validation",
                "ars_no_transfer": "ars", "ars_wide": "ars", "ars_wide_solved": "ars_wide",
                "ars_wide_no_transfer": "ars_wide", "ars_wide_rank": "ars_wide", "ars_wide_h32": "ars_wide",
-               "cma_wide": "ars_wide"}
+               "cma_wide": "ars_wide", "ars_wide_rank_no_transfer": "ars_wide_rank"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
 if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
     raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
