@@ -6,6 +6,7 @@ import shutil
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -165,9 +166,26 @@ def test_episode_faults_get_the_fault_fitness_and_the_evaluator_carries_on(tmp_p
     assert summary["generations"] == 2 and sum(summary["evaluations_by_evaluator"].values()) == 12
 
 
+def shm_files_of(pids) -> set[str]:
+    """The files of /dev/shm these processes map or hold open: the Fast DDS segments (and their lock files) that
+    they made or joined. Tests of other domains run side by side, so a leak is judged on these alone."""
+    names = set()
+    for pid in pids:
+        try:
+            for line in Path(f"/proc/{pid}/maps").read_text().splitlines():
+                if "/dev/shm/" in line:
+                    names.add(line.split("/dev/shm/", 1)[1].split()[0])
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                target = os.readlink(fd)
+                if target.startswith("/dev/shm/"):
+                    names.add(target[len("/dev/shm/"):].split()[0])
+        except OSError:  # it exited meanwhile
+            continue
+    return names
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_bringup_within_5_s_without_orphans_or_shm_leaks(tmp_path, sig):
-    shm_before = set(os.listdir("/dev/shm"))
     out = tmp_path / "run"
     domain = 69 if sig == signal.SIGINT else 70
     procs = Procs(ros_env(domain, tmp_path), tmp_path / "logs")
@@ -179,6 +197,7 @@ def test_signal_stops_bringup_within_5_s_without_orphans_or_shm_leaks(tmp_path, 
         ])
         wait_for(lambda: log_generations(out / "run_log.jsonl") >= 2, 120, "generation 1", procs)
         pids = read_json(out / "pids.json")
+        shm = shm_files_of(pids.values())
         logged = log_generations(out / "run_log.jsonl")
         sent = time.monotonic()
         bringup.send_signal(sig)
@@ -193,9 +212,10 @@ def test_signal_stops_bringup_within_5_s_without_orphans_or_shm_leaks(tmp_path, 
     for name, pid in children.items():
         assert not os.path.exists(f"/proc/{pid}"), f"{name} (pid {pid}) still exists"
     # Fast DDS keeps one small lock file per port (fastrtps_port<N>, reused by the next participant on that port,
-    # also after a clean exit); what a dirty exit leaks are the memory segments: none may be left.
-    new = set(os.listdir("/dev/shm")) - shm_before
-    leaked = [f for f in new if ("fastrtps_" in f and "fastrtps_port" not in f) or "fast_datasharing" in f]
+    # also after a clean exit); what a dirty exit leaks are the memory segments: none of the suite's may be left.
+    assert any("fastrtps_" in f for f in shm), shm  # (--shm: the suite's participants had segments)
+    leaked = [f for f in shm if (("fastrtps_" in f and "fastrtps_port" not in f) or "fast_datasharing" in f)
+              and os.path.exists(f"/dev/shm/{f}")]
     assert not leaked, leaked
     engine = AMFEA.load(out / "checkpoint")  # flushed on stop, although checkpoint_every is 1000
     assert engine.generation >= logged - 1
