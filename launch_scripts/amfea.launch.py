@@ -1,4 +1,5 @@
-"""ros2 launch file: the same suite as bringup.py (evolver, N evaluators, policy server), for ``ros2 launch``.
+"""ros2 launch file: the same suite as bringup.py (evolver, N evaluators, policy server, recorder), rendered from the
+one suite description (amfea_ros.orchestration.suite), for ``ros2 launch``.
 
     ros2 launch launch_scripts/amfea.launch.py evaluators:=4 tasks:=MT10 generations:=200
     ros2 launch amfea_ros amfea.launch.py namespace:=/run2      # once registered (python -m amfea_ros.tools.ament)
@@ -7,7 +8,8 @@
 Every setting of the evolver (amfea_ros/settings.py) is a launch argument of the same name (left empty, it is not
 given: the evolver's default, or on a resume the run's recorded value), as are ``evaluators``, ``fast_env`` (the
 evaluators') and ``namespace`` (of every node). Without ``output_dir`` a run goes into a new folder under runs/.
-Nodes are named ``evolver``, ``policy_server`` and ``evaluator_<i>``; the launch shuts down when the evolver exits.
+Nodes are named ``evolver``, ``policy_server``, ``recorder`` (``bag:=false``: none) and ``evaluator_<i>``; the launch
+shuts down when the evolver exits.
 """
 
 import os

@@ -5,6 +5,7 @@ modules or load it from its file. And the line the evolver prints when it is rea
 
 The searched texts are built from pieces so that this file does not contain them itself."""
 
+import ast
 import re
 from pathlib import Path
 
@@ -44,3 +45,16 @@ def test_the_ready_line_is_spelled_only_in_rundir():
     assert READY_TEXT in files[READY_HOME] and READY == READY_TEXT, "the ready line moved: update this test"
     spelled = [name for name, text in files.items() if name != READY_HOME and READY_TEXT in text]
     assert not spelled, f"import amfea_ros.orchestration.rundir.READY instead of spelling the ready line: {spelled}"
+
+
+def test_the_adapters_stay_thin():
+    """EvolverNode is a thin adapter between messages and the library (at most 150 lines), and bringup's functions
+    read in one screen (at most 60 lines each)."""
+    def lengths(path: Path) -> dict[str, int]:
+        tree = ast.parse(path.read_text())
+        return {node.name: node.end_lineno - node.lineno + 1 for node in ast.walk(tree)
+                if isinstance(node, ast.ClassDef | ast.FunctionDef)}
+
+    assert lengths(ROOT / "amfea_ros" / "nodes" / "evolver.py")["EvolverNode"] <= 150
+    long = {name: n for name, n in lengths(ROOT / "launch_scripts" / "bringup.py").items() if n > 60}
+    assert not long, long

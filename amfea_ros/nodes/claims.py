@@ -90,8 +90,9 @@ class ClaimListener:
             waited = time.monotonic() - started
             if waited < watch_s:
                 continue
+            evolver = node.get_name() if own_token else "evolver"  # (an evolver counts its own name's nodes)
             listed = sum(1 for n, ns in node.get_node_names_and_namespaces()
-                         if n == "evolver" and ns == node.get_namespace()) - (1 if own_token else 0)
+                         if n == evolver and ns == node.get_namespace()) - (1 if own_token else 0)
             heard = sum(1 for c in self.claims.alive() + self.unverified.alive() if c.token != own_token)
             if listed > heard and waited < watch_s + self.claims.lease_s:
                 continue

@@ -232,6 +232,8 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
             node.configure()
         except ValueError as exc:  # a setting or a claim refused: say which and why, no traceback
             print(f"error: {exc}", file=sys.stderr, flush=True)
+            if node is not None:  # (refused in configure: what close() records says so)
+                node.stop_reason = f"error: refused: {exc}"
             return 2
         node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")
         while rclpy.ok() and not stopper.requested and not node.finished:

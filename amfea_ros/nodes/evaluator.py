@@ -59,9 +59,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         self.local = LocalEvaluators(self.fast_env)
         self.pub_fitness = self.create_publisher(msg_types.FitnessBatch, names.FITNESS, qos.WORK)
         self.pub_status = self.create_publisher(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, qos.STATUS)
-        self.instance = names.new_instance()  # names this process's work topic (a restart gets another)
-        self.create_subscription(msg_types.GenotypeBatch, names.genotypes(self.evaluator_id, self.instance),
-                                 self.on_batch, qos.WORK)
+        self.instance, self.sub_work = "", None  # the work topic, made on activation (open_work_topic)
         self.create_timer(p.heartbeat_period_s, self.heartbeat)
         self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
         self.evaluations = 0
@@ -87,19 +85,41 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
             if transition() != TransitionCallbackReturn.SUCCESS:
                 raise RuntimeError(f"lifecycle transition {transition.__name__} failed")
 
+    def open_work_topic(self) -> None:
+        """A work topic of a new instance token (a restart's, as the evolver sees it: the leases it sent to the
+        previous one go back to its queue at once, even when this evaluator comes back within its timeout)."""
+        if self.sub_work is not None:
+            self.destroy_subscription(self.sub_work)
+        self.instance = names.new_instance()
+        self.sub_work = self.create_subscription(msg_types.GenotypeBatch,
+                                                 names.genotypes(self.evaluator_id, self.instance), self.on_batch,
+                                                 qos.WORK)
+
     def on_activate(self, state) -> TransitionCallbackReturn:
+        self.open_work_topic()
         self.taking = True
         self.heartbeat()
         self.get_logger().info("active: beating, open to work")
         return super().on_activate(state)
 
-    def on_deactivate(self, state) -> TransitionCallbackReturn:
+    def leave(self) -> int:
+        """Out of the run: no heartbeat, no lease taken, the leases held dropped unanswered (how many)."""
         self.taking = False
         dropped = self.intake.withdraw()
         self.health.count("withdrawn_leases", dropped)
+        return dropped
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        dropped = self.leave()
         self.get_logger().info(f"inactive: {dropped} leases dropped and no heartbeat, so the evolver leases their "
                                "work again once it counts this evaluator gone; activate to come back")
         return super().on_deactivate(state)
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        """``ros2 lifecycle set <node> shutdown`` (from any state): out of the run, and the process ends."""
+        self.leave()
+        self.finished = True
+        return super().on_shutdown(state)
 
     @property
     def workers(self) -> int:

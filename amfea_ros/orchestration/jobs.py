@@ -1,10 +1,11 @@
 """What a run asks to be evaluated, for the runner and the evolver node alike: a generation's individuals (training
 goals) and, on the run's cadence, the best policy of every task on held-out goals (Metaworld's own protocol).
 
-After a generation completes, both follow one sequence: :func:`held_out_due` gives the held-out jobs due (none,
-mostly); whoever evaluates them (the runner's pool at once, the evolver's evaluators over leases) hands the results
-to :func:`add_held_out`, which puts them into the generation's record; then the record goes into the run
-directory (:meth:`amfea_ros.orchestration.rundir.RunDirectory.record`)."""
+After a generation completes, both follow one sequence, :class:`AfterGeneration`: the validation that chooses the
+deployed policies (after the last generation, :func:`validation_due` / :func:`add_validation`), then the held-out
+evaluation (:func:`held_out_due` / :func:`add_held_out`; none, mostly). Whoever evaluates the jobs (the runner's
+pool at once, the evolver's evaluators over leases) delivers their results, which go into the generation's record;
+then the record goes into the run directory (:meth:`amfea_ros.orchestration.rundir.RunDirectory.record`)."""
 
 from __future__ import annotations
 

@@ -23,8 +23,6 @@ from ..runlog import RunPaths
 
 POLICY_FORMAT = 2
 """The version this code writes; it reads every version up to it."""
-"""The widest layer a policy may ask for (a forged message or file cannot exhaust memory); the stricter of the
-bounds once kept by the scheduler and the policy server."""
 REQUIRED = ("task", "architecture", "activation", "params")
 
 
