@@ -77,7 +77,6 @@ def _load(data: np.ndarray) -> list:
 class CMAEngine(ESEngine):
     """:class:`ESEngine` with a separable CMA-ES of pycma per task in place of ARS's antithetic pairs and update."""
 
-
     def _initial_state(self, rng: np.random.Generator) -> EngineState:
         import cma
 
