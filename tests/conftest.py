@@ -22,9 +22,16 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
+    heaviest: dict[str, int] = {}  # file -> the index in TIERS of its heaviest test
     for item in items:
-        if hasattr(item, "function") and hasattr(item, "module"):
-            item.add_marker(getattr(pytest.mark, tiers.tier_of(item)))
+        tier = tiers.tier_of(item) if hasattr(item, "function") and hasattr(item, "module") else "unit"
+        item.add_marker(getattr(pytest.mark, tier))
+        path = item.nodeid.split("::", 1)[0]
+        heaviest[path] = max(heaviest.get(path, 0), tiers.TIERS.index(tier))
+    # Files with ROS tests first, then those with Metaworld scenes, each file's own order kept: under pytest-xdist
+    # (make test: whole files per worker, handed out in this order) a long file started last would run alone at the
+    # end while the other worker idles.
+    items.sort(key=lambda item: -heaviest[item.nodeid.split("::", 1)[0]])
 
 
 @pytest.hookimpl(wrapper=True)

@@ -1,7 +1,8 @@
 """Two hosts, simulated with network namespaces (../shared/PLATFORM_NOTES.md): an evaluator on the other host with a
 copy of the run's key joins over SUBNET and does the run's work; one with another key cannot change the run; a
 second evolver on the other host, same domain and namespace, is refused by the claim; without multicast, only a
-client of Fast DDS's discovery server joins. Needs root and `ip netns`."""
+client of Fast DDS's discovery servers joins, through the second of a redundant pair while the first is dead, and
+the run outlives both servers. Needs root and `ip netns`."""
 
 from __future__ import annotations
 
@@ -108,14 +109,16 @@ def test_a_keyed_evaluator_on_another_host_does_the_work_and_others_cannot_chang
 
 def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_without_multicast, tmp_path):
     """No multicast route (most clouds): an evaluator on host B with simple discovery never finds the evolver on host
-    A (the control); one that is a client of the discovery server on A, one participant on 2 workers, does the
-    run's work to its end."""
+    A (the control); one that is a client of a redundant pair of discovery servers on A, one participant on 2
+    workers, joins through the second server while the first is dead and does the run's work to its end, with both
+    servers killed mid-run. A process started while no server runs finds no one, and joins once a server is back
+    on the same address (docs/cluster.md)."""
     require_ros()
     host_a, host_b = hosts_without_multicast
     key = auth.create_key(tmp_path / "run.key")
-    server = "10.79.0.1:11921"
+    addresses = ["10.79.0.1:11921", "10.79.0.1:11922"]
     base = ros_environment(107, "SUBNET", tmp_path / "ros_log")
-    clients = {**base, "ROS_DISCOVERY_SERVER": server}
+    clients = {**base, "ROS_DISCOVERY_SERVER": ";".join(addresses)}
     suite = Children(base, tmp_path / "logs")
 
     def start(name, host, env, args):
@@ -127,26 +130,48 @@ def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_
             cmd += ["-p", f"{k}:={v}"]
         return start(name, host, env, cmd)
 
-    out = tmp_path / "run"
+    def server(i: int, name: str):
+        cmd, extra = discovery_server_command(addresses[i], i)
+        proc = start(name, host_a, {**base, **extra}, cmd)
+        wait_for(lambda: DISCOVERY_SERVER_READY in suite.log(name), 30, f"discovery server {name} on host A")
+        return proc
+
+    def evaluator(name, env, **params):
+        node(name, host_b, {**env, "AMFEA_LOCK_DIR": str(tmp_path / "locks_b")}, "evaluator", evaluator_id=name,
+             key_file=str(key), **params)
+        wait_for(lambda: f"evaluator {name} ready" in suite.log(name), 60, f"evaluator {name} on host B")
+
+    out, log = tmp_path / "run", tmp_path / "run" / "run_log.jsonl"
+    generations = lambda: len(read_records(log)) if log.exists() else 0  # noqa: E731
+    joined = lambda name: f"evaluator {name} joined" in suite.log("evolver")  # noqa: E731
     try:
-        cmd, extra = discovery_server_command(server)
-        start("server", host_a, {**base, **extra}, cmd)
-        wait_for(lambda: DISCOVERY_SERVER_READY in suite.log("server"), 30, "the discovery server on host A")
+        servers = [server(0, "server0"), server(1, "server1")]
         evolver = node("evolver", host_a, {**clients, "AMFEA_LOCK_DIR": str(tmp_path / "locks_a")}, "evolver",
-                       output_dir=str(out), tasks="reach-v3,window-close-v3", pop_per_task=4, generations=20,
-                       steps=30, held_out_episodes=0, key_file=str(key))
+                       output_dir=str(out), tasks="reach-v3,window-close-v3", pop_per_task=4, generations=100,
+                       steps=150, held_out_episodes=0, key_file=str(key))
         wait_for(lambda: READY in suite.log("evolver"), 90, "the evolver on host A")
-        node("simple", host_b, {**base, "AMFEA_LOCK_DIR": str(tmp_path / "locks_b")}, "evaluator",
-             evaluator_id="simple", key_file=str(key))
-        assert wait_until(lambda: (out / "run_log.jsonl").exists() and read_records(out / "run_log.jsonl"),
-                          25) is None, "an evaluator with simple discovery reached host A without multicast"
-        node("client", host_b, {**clients, "AMFEA_LOCK_DIR": str(tmp_path / "locks_b")}, "evaluator",
-             evaluator_id="client", key_file=str(key), workers=2)
-        assert evolver.wait(timeout=240) == 0, suite.log("evolver")
+        evaluator("simple", base)
+        assert wait_until(lambda: generations() or joined("simple"), 20) is None, \
+            "an evaluator with simple discovery reached host A without multicast"
+        servers[0].kill()  # SIGKILL: the first server of the pair is gone before the client starts
+        servers[0].wait(timeout=30)
+        evaluator("client", clients, workers=2)
+        wait_for(lambda: generations() >= 3, 120, "generation 2, through the second server")
+        servers[1].kill()  # and the second, mid-run
+        servers[1].wait(timeout=30)
+        killed_at = generations()
+        evaluator("late", clients)
+        assert wait_until(lambda: joined("late"), 15) is None, "an evaluator joined with no discovery server running"
+        server(1, "server1_again")
+        wait_for(lambda: joined("late"), 60, "the late evaluator, once a server is back on its address")
+        returned_at = generations()
+        assert evolver.wait(timeout=300) == 0, suite.log("evolver")
     finally:
         suite.stop()
     summary = read_json(out / "summary.json")
-    assert summary["complete"] and set(summary["evaluations_by_evaluator"]) == {"client"}, summary
-    assert len(read_records(out / "run_log.jsonl")) == 21
-    assert "evaluator client joined" in suite.log("evolver") and "2 workers)" in suite.log("evolver")
+    assert summary["complete"] and len(read_records(log)) == 101, summary
+    assert killed_at < returned_at < 100, (killed_at, returned_at)  # both kills and the return came mid-run
+    assert set(summary["evaluations_by_evaluator"]) <= {"client", "late"} and "client" in \
+        summary["evaluations_by_evaluator"], summary
+    assert not joined("simple") and "2 workers)" in suite.log("evolver")
     assert "2 worker processes" in suite.log("client")

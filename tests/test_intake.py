@@ -64,6 +64,19 @@ def test_a_lease_answers_in_its_order_whatever_order_its_jobs_finish_and_a_given
     assert intake.offer(batch(engine, settings))[0] == "replayed"
 
 
+def hand_out(intake) -> list:
+    jobs = []
+    while (job := intake.next_job()) is not None:
+        jobs.append(job)
+    return jobs
+
+
+def episodes_of(job, episodes: int) -> list[tuple[int, int]]:
+    """``(row, episode)`` of each episode a job runs."""
+    first, count = job.job.episodes or (0, episodes)
+    return [(job.ticket[2], e) for e in range(first, first + count)]
+
+
 @pytest.mark.parametrize("goals", ["fixed", "random", "per_episode"])
 def test_an_individuals_episodes_cut_in_chunks_across_workers_give_its_one_evaluation(goals):
     engine, settings = engine_and_settings(goals=goals, episodes=5)
@@ -72,15 +85,22 @@ def test_an_individuals_episodes_cut_in_chunks_across_workers_give_its_one_evalu
         msg.episode_seeds = [21, 22, 23, 24, 25]
     else:
         msg.episode_seeds = []
-    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6, split=3)
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6, workers=3)
     assert intake.offer(msg) is None
-    jobs = []
-    while (job := intake.next_job()) is not None:
-        jobs.append(job)
-    assert len(jobs) == 4 * 3 and sorted({j.job.episodes for j in jobs}) == [(0, 1), (1, 2), (3, 2)]
+    jobs = hand_out(intake)
+    # 20 episodes over 3 workers: the first two individuals whole (7 and 5 left per worker), then chunks of the
+    # episodes left over the workers, down to one episode, each episode handed out once
+    assert [j.job.episodes for j in jobs] == [None, None, (0, 4), (4, 1), (0, 2), (2, 1), (3, 1), (4, 1)]
+    assert sorted(e for j in jobs for e in episodes_of(j, 5)) == [(r, e) for r in range(4) for e in range(5)]
     local = LocalEvaluators(fast=True)
+    lost = jobs[4]
+    intake.give_back(lost)  # its worker died: its episodes go out again (cut as the episodes left say)
+    again = hand_out(intake)
+    assert sorted(e for j in again for e in episodes_of(j, 5)) == episodes_of(lost, 5)
+    jobs = [j for j in jobs if j is not lost] + again
     for job in reversed(jobs):  # chunks finishing in any order, on any worker
-        intake.record(job.ticket, local.run(job))
+        assert intake.record(job.ticket, local.run(job))
+    assert not intake.record(jobs[0].ticket, local.run(jobs[0]))  # answered once
     [(_, answers, _)] = intake.completed()
     whole = TaskEvaluator(EvalSettings.of(settings))
     arch = tuple(engine.space.architectures[0])
@@ -89,6 +109,26 @@ def test_an_individuals_episodes_cut_in_chunks_across_workers_give_its_one_evalu
         one = whole.evaluate(TASK, arch, engine.decode(i), seeds, individual=i)
         assert (answer.fitness, answer.success, answer.steps, answer.returns, answer.successes) == (
             one.fitness, one.success, one.steps, one.returns, one.successes)
+
+
+@pytest.mark.parametrize("individuals", [160, 60])
+def test_a_host_cuts_individuals_only_as_far_as_its_workers_need(individuals):
+    """The paper's E = 300 on 100 workers. Holding 160 individuals, a host hands out whole ones while they cover
+    its workers and cuts only the tail; holding 60 (a 1,000-worker fleet's share), it cuts each into a few chunks of
+    at most the episodes left over the workers, ever smaller: a few jobs an individual, not one per worker."""
+    engine, settings = engine_and_settings(episodes=300)
+    intake = LeaseIntake("e0", max_queue=1, max_parameters=10**6, workers=100)
+    for lease in range(individuals // 4):
+        msg = batch(engine, settings, lease_id=lease + 1)
+        msg.episode_seeds = list(range(300))
+        assert intake.offer(msg) is None
+    jobs = hand_out(intake)
+    sizes = [(j.job.episodes or (0, 300))[1] for j in jobs]
+    assert sum(sizes) == individuals * 300 and sizes[-1] == 1
+    if individuals > 100:
+        assert sizes[:60] == [300] * 60 and len(jobs) < 5 * individuals, (sizes[:70], len(jobs))
+    else:
+        assert max(sizes) <= individuals * 300 // 100 and len(jobs) < 12 * individuals, (max(sizes), len(jobs))
 
 
 def test_the_intake_refuses_what_must_not_be_evaluated_and_drops_a_finished_runs_queue():
@@ -119,7 +159,7 @@ def test_a_held_out_lease_becomes_one_held_out_job():
     job = HeldOutJob.of(7, [TASK], 0, 1, engine.space.architectures[0], engine.decode(0), "relu_linear", 2)
     msg = held_out_batch(MSG_TYPES, Lease(5, "e0", [7], 0.0, held_out=job), "run#1")
     assert msg.task_index == 0 and list(msg.individual_ids) == [7]
-    [[work]] = lease_jobs(msg, fast=True, split=4)
+    [work] = lease_jobs(msg, fast=True)
     assert work.settings is None
     assert (work.job.key, work.job.index, work.job.protocol, work.job.seed) == (7, 0, job.protocol, job.seed)
     np.testing.assert_array_equal(work.job.params, job.params)

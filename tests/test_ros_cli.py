@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 from ros_helpers import ROOT, Procs, log_generations, read_json, require_ros, ros_env, wait_for
@@ -77,9 +78,11 @@ def test_documented_commands_names_and_a_second_run_on_the_same_domain(tmp_path)
         first = bringup(procs, "first", tmp_path / "first")  # no --domain-id: the shell's ROS_DOMAIN_ID is used
         wait_for(lambda: log_generations(tmp_path / "first" / "run_log.jsonl") >= 2, 120, "generation 1", procs)
         assert f"export ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in procs.log("first")
-        for command, gives in documented_commands():
-            wait_for(lambda c=command, g=gives: all(x in ros2(env, c) for x in g), 90, f"{command!r} to give {gives}",
-                     procs)
+        with ThreadPoolExecutor(3) as pool:  # the commands query one graph, each waiting on its own answer
+            waits = [pool.submit(wait_for, lambda c=command, g=gives: all(x in ros2(env, c) for x in g), 90,
+                                 f"{command!r} to give {gives}", procs) for command, gives in documented_commands()]
+            for done in waits:
+                done.result()
 
         def whole_graph(out):  # a --no-daemon call may list the graph before discovery is complete
             names = out.split()
@@ -182,7 +185,9 @@ def test_an_evaluator_deactivated_with_ros2_lifecycle_leaves_the_run_and_comes_b
         wait_for(reached, 90, f"{node} {state}", procs)
 
     try:
-        run = bringup(procs, "run", tmp_path / "run")
+        # one run here: an evaluator silent for 10 s counts as gone (the run goes on without it 20 s sooner than
+        # with the two-run test's 30 s)
+        run = bringup(procs, "run", tmp_path / "run", "--evaluator-timeout-s", "10")
         wait_for(lambda: log_generations(log) >= 2, 120, "generation 1", procs)
         nodes = wait_for(lambda: [n for n in ros2(env, "ros2 node list --no-daemon").split()
                                   if n.startswith("/evaluator_")][:2] or None, 60, "the evaluators", procs)

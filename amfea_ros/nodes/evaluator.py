@@ -74,7 +74,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
             self.pool = (SimulatedWorkers(max(1, workers), p.simulated_episode_s, wake=wake)
                          if p.simulated_episode_s > 0 else WorkerProcesses(workers, fast=self.fast_env, wake=wake))
         self.intake = LeaseIntake(self.evaluator_id, p.max_queue, p.max_parameters, bound_run=self.binding.current,
-                                  fast=self.fast_env, split=self.workers, on_stale=self.dropped_stale)
+                                  fast=self.fast_env, workers=self.workers, on_stale=self.dropped_stale)
         self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env, workers=self.workers)
         self.get_logger().info(f"evaluator {self.evaluator_id} ready, "
                                f"{f'{workers} worker processes' if self.pool else 'evaluating in process'}")
@@ -197,7 +197,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
             for job in lost:
                 self.health.count("worker_restarts")
                 self.get_logger().warning(f"a worker died evaluating lease {job.ticket[1]}, row {job.ticket[2]} "
-                                          f"(chunk {job.ticket[3]}): replaced, and its episodes run again")
+                                          f"(episodes from {job.ticket[3]}): replaced, and its episodes run again")
                 self.intake.give_back(job)
             while self.pool.free:
                 job = self.intake.next_job()

@@ -1,9 +1,10 @@
 """The evaluator's side of a lease, without ROS: which leases it takes, the jobs they become, the replies they give.
 
 :class:`LeaseIntake` refuses what must not be evaluated (replays, leases for another evaluator or another run,
-malformed ones, duplicates, a full queue), queues the rest, cuts each lease into one job per individual (or per
-held-out policy) and assembles the results in the lease's order, whoever ran them and in whatever order they came
-back. A job given back (its worker died) runs again; a result arrives for each row exactly once. Messages are read
+malformed ones, duplicates, a full queue), queues the rest, hands out its individuals (or held-out policies) as jobs
+of whole individuals or, when fewer episodes are left than the workers need, of chunks of their episodes, and
+assembles the results in the lease's order, whoever ran them and in whatever order they came back. A job given back
+(its worker died) runs again; each episode's result is taken exactly once. Messages are read
 by their fields only, as in :mod:`.scheduler`, so all of this is tested without rclpy.
 """
 
@@ -12,7 +13,7 @@ from __future__ import annotations
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -25,50 +26,93 @@ from .ownership import run_of
 from .scheduler import Problem, validate_lease
 
 
-def chunks(episodes: int, split: int) -> list[tuple[int, int]]:
-    """``(first, count)`` of each of at most ``split`` near-equal chunks of ``episodes`` episodes."""
-    n = max(1, min(split, episodes))
-    bounds = [episodes * i // n for i in range(n + 1)]
-    return [(bounds[i], bounds[i + 1] - bounds[i]) for i in range(n)]
-
-
-def lease_jobs(msg, fast: bool, split: int = 1) -> list[list[WorkerJob]]:
-    """Per individual of a (validated) lease, its jobs, ticketed ``(run_id, lease_id, row, chunk)``: one, or with
-    ``split`` > 1 its E episodes in up to ``split`` chunks that workers run side by side (a held-out policy is one
-    job)."""
+def lease_jobs(msg, fast: bool) -> list[WorkerJob]:
+    """Per individual of a (validated) lease, the job of all its episodes (or its held-out policy), ticketed
+    ``(run_id, lease_id, row, 0)``."""
     arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
     params = from_field(msg.parameters, np.float32).reshape(len(msg.individual_ids), param_count(arch))
     jobs = []
     for row, individual in enumerate(int(i) for i in msg.individual_ids):
-        ticket = (msg.run_id, int(msg.lease_id), row)
+        ticket = (msg.run_id, int(msg.lease_id), row, 0)
         if msg.held_out_protocol:
-            jobs.append([WorkerJob((*ticket, 0), HeldOutJob(individual, msg.held_out_protocol, msg.task,
-                                                            int(msg.seed), arch, params[row], msg.activation,
-                                                            int(msg.episodes), fast, int(msg.task_index)))])
+            jobs.append(WorkerJob(ticket, HeldOutJob(individual, msg.held_out_protocol, msg.task, int(msg.seed), arch,
+                                                     params[row], msg.activation, int(msg.episodes), fast,
+                                                     int(msg.task_index))))
             continue
         seeds = tuple(int(s) for s in msg.episode_seeds) or None
-        parts = chunks(int(msg.episodes), split)
-        jobs.append([WorkerJob((*ticket, c), EvalJob(individual, msg.task, arch, params[row], seeds,
-                                                     None if len(parts) == 1 else part), EvalSettings.from_message(msg))
-                     for c, part in enumerate(parts)])
+        jobs.append(WorkerJob(ticket, EvalJob(individual, msg.task, arch, params[row], seeds),
+                              EvalSettings.from_message(msg)))
     return jobs
 
 
 @dataclass
-class LeaseInProgress:
-    """A lease taken from the queue: its jobs (per individual, per chunk), those not yet handed out, the results so
-    far."""
+class _Row:
+    """One individual of a lease in progress: its whole job, the episode ranges not handed out, those out, and the
+    results that came back (by first episode)."""
 
-    msg: object
-    jobs: list[list[WorkerJob]]
-    started: float
-    pending: deque = field(default_factory=deque)
-    """``(row, chunk)`` not handed out (or given back)."""
-    results: list[list[EvalResult | None]] = field(default_factory=list)
+    whole: WorkerJob
+    episodes: int
+    unassigned: deque = field(default_factory=deque)
+    out: dict[int, tuple[int, bool]] = field(default_factory=dict)
+    """first episode -> (count, whether it went out as the whole job)."""
+    results: dict[int, EvalResult] = field(default_factory=dict)
+    whole_result: bool = False
 
     def __post_init__(self) -> None:
-        self.pending = deque((row, c) for row, parts in enumerate(self.jobs) for c in range(len(parts)))
-        self.results = [[None] * len(parts) for parts in self.jobs]
+        self.unassigned = deque([(0, self.episodes)])
+
+    @property
+    def cuttable(self) -> bool:
+        return self.whole.settings is not None and self.episodes > 1  # a held-out policy runs as one job
+
+    @property
+    def left(self) -> int:
+        """Episodes not handed out."""
+        return sum(count for _, count in self.unassigned)
+
+    @property
+    def done(self) -> bool:
+        return not self.unassigned and not self.out
+
+    def take(self, size: int) -> WorkerJob:
+        """The next ``size`` episodes (at least one; the whole job when that is all of them, untouched)."""
+        first, count = self.unassigned.popleft()
+        if (first, count) == (0, self.episodes) and (size >= count or not self.cuttable):
+            self.out[0] = (count, True)
+            return self.whole
+        n = min(size, count)
+        if n < count:
+            self.unassigned.appendleft((first + n, count - n))
+        self.out[first] = (n, False)
+        return WorkerJob((*self.whole.ticket[:3], first), replace(self.whole.job, episodes=(first, n)),
+                         self.whole.settings)
+
+    def record(self, first: int, result: EvalResult) -> bool:
+        if first not in self.out:
+            return False
+        _, whole = self.out.pop(first)
+        self.results[first], self.whole_result = result, whole
+        return True
+
+    def give_back(self, first: int) -> None:
+        if first in self.out:
+            count, _ = self.out.pop(first)
+            self.unassigned.appendleft((first, count))
+
+    def answer(self) -> EvalResult:
+        """Its result: the whole job's, or its chunks' assembled in episode order."""
+        if self.whole_result and len(self.results) == 1:
+            return self.results[0]
+        return assemble([self.results[first] for first in sorted(self.results)])
+
+
+@dataclass
+class LeaseInProgress:
+    """A lease taken from the queue: per individual, what is handed out and what came back."""
+
+    msg: object
+    rows: list[_Row]
+    started: float
 
     @property
     def key(self) -> tuple[str, int]:
@@ -76,19 +120,18 @@ class LeaseInProgress:
 
     @property
     def done(self) -> bool:
-        return all(r is not None for parts in self.results for r in parts)
+        return all(row.done for row in self.rows)
 
-    def take(self) -> WorkerJob:
-        row, chunk = self.pending.popleft()
-        return self.jobs[row][chunk]
+    @property
+    def left(self) -> int:
+        return sum(row.left for row in self.rows)
+
+    def take(self, size: int) -> WorkerJob | None:
+        row = next((r for r in self.rows if r.unassigned), None)
+        return None if row is None else row.take(size)
 
     def answers(self) -> list[EvalResult]:
-        """Each individual's result, its chunks assembled (a held-out job or a whole individual is one result)."""
-        out = []
-        for jobs, parts in zip(self.jobs, self.results, strict=True):
-            whole = len(jobs) == 1 and (jobs[0].settings is None or jobs[0].job.episodes is None)
-            out.append(parts[0] if whole else assemble(parts))
-        return out
+        return [row.answer() for row in self.rows]
 
 
 class LeaseIntake:
@@ -96,23 +139,25 @@ class LeaseIntake:
 
     Args:
         evaluator_id: this evaluator's id (a lease for another is refused).
-        max_queue: most leases queued per worker (``split``); more are refused.
+        max_queue: most leases queued per worker; more are refused.
         max_parameters: the largest lease (float32 values) read.
         bound_run: ``bound_run(run)`` the run this evaluator works for, given a lease's run (its claim binding).
         fast: step the envs through :mod:`amfea_ros.envs.fast`.
-        split: the most chunks an individual's episodes are cut into (its evaluator's workers: one individual of
-            many episodes then keeps them all busy).
+        workers: the evaluator's workers. While there are fewer episodes left to hand out than ``workers`` whole
+            individuals hold, individuals are cut into chunks of episodes, each of the episodes left over the
+            workers (guided self-scheduling, Polychronopoulos & Kuck 1987): a host's workers stay busy to the end
+            of a generation, however few individuals it holds, with few jobs while it holds many.
         on_stale: ``on_stale(count, text)`` when a new run's first lease drops the old run's queued ones.
         clock: seconds, for each lease's evaluation time.
     """
 
     def __init__(self, evaluator_id: str, max_queue: int, max_parameters: int, *,
-                 bound_run: Callable[[str], str] = lambda run: run, fast: bool = True, split: int = 1,
+                 bound_run: Callable[[str], str] = lambda run: run, fast: bool = True, workers: int = 1,
                  on_stale: Callable[[int, str], None] = lambda count, text: None,
                  clock: Callable[[], float] = time.perf_counter):
         self.evaluator_id, self.max_queue, self.max_parameters = evaluator_id, max_queue, max_parameters
         self.bound_run, self.fast, self.on_stale, self.clock = bound_run, fast, on_stale, clock
-        self.split = split
+        self.workers = workers
         self.queue: deque = deque()
         self.active: list[LeaseInProgress] = []
         self.run_id = ""
@@ -137,7 +182,7 @@ class LeaseIntake:
             self._new_run(msg.run_id)
         if any((m.run_id, int(m.lease_id)) == key for m in self.queue) or any(a.key == key for a in self.active):
             return "duplicate_lease", f"lease {msg.lease_id} is already queued"
-        if len(self.queue) >= self.max_queue * self.split:
+        if len(self.queue) >= self.max_queue * self.workers:
             return "queue_full", f"lease {msg.lease_id}: {len(self.queue)} leases queued"
         self.queue.append(msg)
         return None
@@ -162,35 +207,44 @@ class LeaseIntake:
         return int(self.active[0].msg.lease_id) if self.active else 0
 
     def next_job(self) -> WorkerJob | None:
-        """The next job to run: rows of the leases in progress first, in lease order; else a queued lease's."""
+        """The next job to run: rows of the leases in progress first, in lease order; else a queued lease's. Its
+        size is the episodes left to hand out (queued leases included) over the workers, at least one episode; a
+        whole individual when that covers it."""
+        size = max(1, -(-self.episodes_left // self.workers))
         for lease in self.active:
-            if lease.pending:
-                return lease.take()
+            job = lease.take(size)
+            if job is not None:
+                return job
         if not self.queue:
             return None
         msg = self.queue.popleft()
-        lease = LeaseInProgress(msg, lease_jobs(msg, self.fast, self.split), self.clock())
+        rows = [_Row(job, int(msg.episodes) if job.settings is not None else 1) for job in lease_jobs(msg, self.fast)]
+        lease = LeaseInProgress(msg, rows, self.clock())
         self.active.append(lease)
-        return lease.take()
+        return lease.take(size)
+
+    @property
+    def episodes_left(self) -> int:
+        """Episodes not handed out yet, of the leases in progress and those queued (a held-out policy counts as one)."""
+        queued = sum(len(m.individual_ids) * (1 if m.held_out_protocol else int(m.episodes)) for m in self.queue)
+        return queued + sum(lease.left for lease in self.active)
 
     def _lease(self, ticket: tuple) -> LeaseInProgress | None:
         return next((a for a in self.active if a.key == ticket[:2]), None)
 
     def record(self, ticket: tuple, result: EvalResult) -> bool:
-        """A job's result; False (ignored) for a lease no longer in progress or a row already answered."""
+        """A job's result; False (ignored) for a lease no longer in progress or episodes not out (answered
+        already, or given back)."""
         lease = self._lease(ticket)
-        row, chunk = ticket[2:]
-        if lease is None or lease.results[row][chunk] is not None:
-            return False
-        lease.results[row][chunk] = result
-        return True
+        row, first = ticket[2:]
+        return lease is not None and lease.rows[row].record(first, result)
 
     def give_back(self, job: WorkerJob) -> None:
         """A job that did not finish (its worker died, or a stop interrupted it) runs again first."""
         lease = self._lease(job.ticket)
-        row, chunk = job.ticket[2:]
-        if lease is not None and lease.results[row][chunk] is None:
-            lease.pending.appendleft((row, chunk))
+        if lease is not None:
+            row, first = job.ticket[2:]
+            lease.rows[row].give_back(first)
 
     def withdraw(self) -> int:
         """Every lease queued or in progress dropped, never answered (the evaluator leaves its run: the evolver
