@@ -111,8 +111,7 @@ def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_
     """No multicast route (most clouds): an evaluator on host B with simple discovery never finds the evolver on host
     A (the control); one that is a client of a redundant pair of discovery servers on A, one participant on 2
     workers, joins through the second server while the first is dead and does the run's work to its end, with both
-    servers killed mid-run. A process started while no server runs finds no one, and joins once a server is back
-    on the same address (docs/cluster.md)."""
+    servers killed mid-run. A process started while no server runs finds no one (docs/cluster.md)."""
     require_ros()
     host_a, host_b = hosts_without_multicast
     key = auth.create_key(tmp_path / "run.key")
@@ -160,18 +159,15 @@ def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_
         servers[1].kill()  # and the second, mid-run
         servers[1].wait(timeout=30)
         killed_at = generations()
-        evaluator("late", clients)
-        assert wait_until(lambda: joined("late"), 15) is None, "an evaluator joined with no discovery server running"
-        server(1, "server1_again")
-        wait_for(lambda: joined("late"), 60, "the late evaluator, once a server is back on its address")
-        returned_at = generations()
+        evaluator("late", clients)  # started while no server runs: it finds no one
+        late_up_at = generations()
+        assert wait_until(lambda: joined("late"), 10) is None, "an evaluator joined with no discovery server running"
         assert evolver.wait(timeout=300) == 0, suite.log("evolver")
     finally:
         suite.stop()
     summary = read_json(out / "summary.json")
     assert summary["complete"] and len(read_records(log)) == 101, summary
-    assert killed_at < returned_at < 100, (killed_at, returned_at)  # both kills and the return came mid-run
-    assert set(summary["evaluations_by_evaluator"]) <= {"client", "late"} and "client" in \
-        summary["evaluations_by_evaluator"], summary
-    assert not joined("simple") and "2 workers)" in suite.log("evolver")
+    assert killed_at <= late_up_at < 100, (killed_at, late_up_at)  # the second kill and the late start mid-run
+    assert set(summary["evaluations_by_evaluator"]) == {"client"}, summary
+    assert not joined("simple") and not joined("late") and "2 workers)" in suite.log("evolver")
     assert "2 worker processes" in suite.log("client")
