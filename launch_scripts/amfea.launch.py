@@ -25,7 +25,7 @@ from launch_ros.actions import Node, PushRosNamespace
 
 from amfea_ros.orchestration import auth
 from amfea_ros.orchestration import suite as described
-from amfea_ros.orchestration.processes import evaluator_workers
+from amfea_ros.orchestration.processes import suite_evaluators
 from amfea_ros.orchestration.rundir import new_run_folder
 from amfea_ros.settings import NODE_SETTINGS, PACKAGE_YAML, SPECS, Settings, yaml_value
 
@@ -72,14 +72,15 @@ def served_nodes(namespace: str, run: str, arm: str):
 
 
 def nodes(context):
-    n = int(LaunchConfiguration("evaluators").perform(context))
+    evaluators_text = LaunchConfiguration("evaluators").perform(context)
     namespace = LaunchConfiguration("namespace").perform(context)
     serve = LaunchConfiguration("serve").perform(context)
     if serve:
         return served_nodes(namespace, serve, LaunchConfiguration("arm").perform(context))
     fast_env = typed("fast_env", LaunchConfiguration("fast_env").perform(context))
     workers_text = LaunchConfiguration("workers").perform(context)
-    workers = evaluator_workers(n, typed("workers", workers_text) if workers_text else None)
+    n, workers = suite_evaluators(int(evaluators_text) if evaluators_text else None,
+                                  typed("workers", workers_text) if workers_text else None)
     # Only the arguments given (an empty text is "not given"): a resumed run takes the others from its config.json.
     given = {name: LaunchConfiguration(name).perform(context) for name in NODE_SETTINGS["evolver"]}
     overrides = {name: typed(name, text) for name, text in given.items() if text != ""}
@@ -96,9 +97,9 @@ def nodes(context):
 
 
 def generate_launch_description():
-    arguments = [DeclareLaunchArgument("evaluators", default_value=str(os.cpu_count() or 1),
-                                       description="evaluator processes (default: one per core), each evaluating "
-                                       "in its own process unless workers is given"),
+    arguments = [DeclareLaunchArgument("evaluators", default_value="",
+                                       description="evaluator processes, each evaluating in its own process unless "
+                                       "workers is given (empty: one evaluator on a worker process per core)"),
                  DeclareLaunchArgument("workers", default_value="", description=f"{SPECS['workers'].help} (empty: "
                                        "not given)"),
                  DeclareLaunchArgument("bag", default_value="true", description="record the run's topics into "

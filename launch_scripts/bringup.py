@@ -37,8 +37,8 @@ from amfea_ros.orchestration.processes import (
     DISCOVERY_SERVER_READY,
     Children,
     discovery_server_command,
-    evaluator_workers,
     ros_environment,
+    suite_evaluators,
 )
 from amfea_ros.orchestration.rundir import (
     READY,
@@ -69,9 +69,9 @@ def parse_args(argv):
     # The defaults are a short demo: MT10, 10 individuals per task, 60 generations of 150-step episodes (~5 min).
     add_arguments(p, (*RUN_SECTIONS, "transport"), ("fast_env", "workers"))
     add = p.add_argument_group("suite (the processes, the graph, what is shown)").add_argument
-    add("--evaluators", type=int, default=os.cpu_count() or 1,
-        help="evaluator processes (default: one per core), each evaluating in its own process unless --workers is "
-             "given (--evaluators 1 --workers N: one DDS participant on N worker processes)")
+    add("--evaluators", type=int, default=None,
+        help="evaluator processes, each evaluating in its own process unless --workers is given (default: one "
+             "evaluator, one DDS participant, on a worker process per core)")
     add("--arm", metavar="TASK", default=None, help="start a simulated arm on TASK driven by the policy "
                    "(a task of the run: its name, topic slug or index; a twin by its index)")
     add("--serve", metavar="RUN_DIR", default=None, help="serve a finished run (its folder, best/ or one "
@@ -362,7 +362,8 @@ def main(argv=None) -> int:
              if name in NODE_SETTINGS["evolver"] and (name in a.given or name in ("output_dir", "resume", "preset"))}
     # The run key (its membership): the shell's AMFEA_KEY_FILE, else the run folder's run.key (kept on resume).
     key_file = str(auth.run_key_file("", out))
-    workers = evaluator_workers(a.evaluators, settings.evaluator.workers if "workers" in a.given else None)
+    a.evaluators, workers = suite_evaluators(a.evaluators,
+                                             settings.evaluator.workers if "workers" in a.given else None)
     evolver_spec, *others = described.run_suite(
         given, key_file, str(out), evaluators=a.evaluators, workers=workers, fast_env=settings.evaluator.fast_env,
         tag=described.evaluator_tag(), policy_server=not a.no_policy_server, bag=not a.no_bag, arm=arm)

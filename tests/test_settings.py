@@ -280,3 +280,12 @@ def test_the_demo_preset_runs_what_the_levers_experiment_measured():
         assert not differ, differ
         assert measured["seed"] == seed
     assert preset["generations"] == 30 and preset["goals"] == "random" and preset["hidden_layers"] == "none"
+
+
+def test_a_suite_on_one_host_is_one_evaluator_on_a_worker_per_core_unless_told_otherwise():
+    from amfea_ros.orchestration.processes import suite_evaluators
+
+    assert suite_evaluators(None, None) == (1, -1)  # bringup's and the launch file's default: one DDS participant
+    assert suite_evaluators(3, None) == (3, 0)  # --evaluators N: N processes, each evaluating in its own
+    assert suite_evaluators(None, 4) == (1, 4)
+    assert suite_evaluators(2, 2) == (2, 2)

@@ -18,12 +18,15 @@ from ..transport.profiles import DEFAULT_PROFILE, SHM_PROFILE
 STOP_GRACE_S = 5.0
 
 
-def evaluator_workers(evaluators: int, workers: int | None) -> int:
-    """Each evaluator's worker processes in a suite started on one host: ``workers`` where given, else 0 (each
-    evaluator evaluates in its own process). On one 2-core machine one evaluator on 2 workers took 1.43x the wall
-    time of two in-process evaluators for the same run (docs/performance.md, i), so a suite on one host keeps one
-    in-process evaluator per core; a host that joins a cluster runs one evaluator on its workers (docs/cluster.md)."""
-    return 0 if workers is None else workers
+def suite_evaluators(evaluators: int | None, workers: int | None) -> tuple[int, int]:
+    """How many evaluator processes a suite on one host starts, and each one's worker processes (-1: one per core;
+    0: it evaluates in its own process), from what was given. Neither: one evaluator on a worker per core (a host
+    is one DDS participant; on one 2-core machine it took 1.06x the wall time of two in-process evaluators for the
+    same run, docs/performance.md, i). ``evaluators`` alone: that many, each evaluating in its own process.
+    ``workers``: each of the evaluators (one unless given) on that many."""
+    if workers is not None:
+        return (1 if evaluators is None else evaluators), workers
+    return (1, -1) if evaluators is None else (evaluators, 0)
 
 
 DISCOVERY_SERVER_READY = "Server is running"
