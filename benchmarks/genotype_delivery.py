@@ -75,7 +75,7 @@ def subscriber(index: int, shared: bool) -> int:
             ack.publish(String(data=json.dumps({"index": index, "round": msg.generation, "t": time.time(),
                                                 "floats": floats[msg.generation]})))
 
-    topic = "/bench/genotypes" if shared else "/bench/" + genotypes(f"e{index}", index)
+    topic = "/bench/genotypes" if shared else "/bench/" + genotypes(f"e{index}", f"i{index:016x}")
     node.create_subscription(msgs.GenotypeBatch, topic, on_batch, qos.WORK)
     try:
         while rclpy.ok():
@@ -101,7 +101,7 @@ def publisher(subscribers: int, shared: bool, rounds: int, pop_per_task: int, re
     if shared:
         pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/genotypes", qos.WORK)] * subscribers
     else:
-        pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/" + genotypes(f"e{i}", i), qos.WORK)
+        pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/" + genotypes(f"e{i}", f"i{i:016x}"), qos.WORK)
                 for i in range(subscribers)]
     acks: list[dict] = []
     node.create_subscription(String, "/bench/ack", lambda m: acks.append(json.loads(m.data)), qos.WORK)
