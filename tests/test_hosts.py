@@ -146,7 +146,7 @@ def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_
     try:
         servers = [server(0, "server0"), server(1, "server1")]
         evolver = node("evolver", host_a, {**clients, "AMFEA_LOCK_DIR": str(tmp_path / "locks_a")}, "evolver",
-                       output_dir=str(out), tasks="reach-v3,window-close-v3", pop_per_task=4, generations=100,
+                       output_dir=str(out), tasks="reach-v3,window-close-v3", pop_per_task=4, generations=120,
                        steps=150, held_out_episodes=0, key_file=str(key))
         wait_for(lambda: READY in suite.log("evolver"), 90, "the evolver on host A")
         evaluator("simple", base)
@@ -159,15 +159,15 @@ def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_
         servers[1].kill()  # and the second, mid-run
         servers[1].wait(timeout=30)
         killed_at = generations()
-        evaluator("late", clients)  # started while no server runs: it finds no one
+        evaluator("late", clients, workers=0)  # started while no server runs: it finds no one
         late_up_at = generations()
         assert wait_until(lambda: joined("late"), 10) is None, "an evaluator joined with no discovery server running"
         assert evolver.wait(timeout=300) == 0, suite.log("evolver")
     finally:
         suite.stop()
     summary = read_json(out / "summary.json")
-    assert summary["complete"] and len(read_records(log)) == 101, summary
-    assert killed_at <= late_up_at < 100, (killed_at, late_up_at)  # the second kill and the late start mid-run
+    assert summary["complete"] and len(read_records(log)) == 121, summary
+    assert late_up_at < 110, (killed_at, late_up_at)  # the late evaluator was up with generations left to join
     assert set(summary["evaluations_by_evaluator"]) == {"client"}, summary
     assert not joined("simple") and not joined("late") and "2 workers)" in suite.log("evolver")
     assert "2 worker processes" in suite.log("client")

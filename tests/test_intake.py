@@ -93,10 +93,12 @@ def test_an_individuals_episodes_cut_in_chunks_across_workers_give_its_one_evalu
     assert [j.job.episodes for j in jobs] == [None, None, (0, 4), (4, 1), (0, 2), (2, 1), (3, 1), (4, 1)]
     assert sorted(e for j in jobs for e in episodes_of(j, 5)) == [(r, e) for r in range(4) for e in range(5)]
     local = LocalEvaluators(fast=True)
-    lost = jobs[4]
+    lost = jobs[4]  # (0, 2) of the last individual
     intake.give_back(lost)  # its worker died: its episodes go out again (cut as the episodes left say)
     again = hand_out(intake)
     assert sorted(e for j in again for e in episodes_of(j, 5)) == episodes_of(lost, 5)
+    assert len(again) > 1 and again[0].ticket[3] == lost.ticket[3]  # re-cut, its first chunk starting where it did
+    assert not intake.record(lost.ticket, local.run(lost))  # the old ticket names episodes no longer out
     jobs = [j for j in jobs if j is not lost] + again
     for job in reversed(jobs):  # chunks finishing in any order, on any worker
         assert intake.record(job.ticket, local.run(job))
@@ -114,8 +116,8 @@ def test_an_individuals_episodes_cut_in_chunks_across_workers_give_its_one_evalu
 @pytest.mark.parametrize("individuals", [160, 60])
 def test_a_host_cuts_individuals_only_as_far_as_its_workers_need(individuals):
     """The paper's E = 300 on 100 workers. Holding 160 individuals, a host hands out whole ones while they cover
-    its workers and cuts only the tail; holding 60 (a 1,000-worker fleet's share), it cuts each into a few chunks of
-    at most the episodes left over the workers, ever smaller: a few jobs an individual, not one per worker."""
+    its workers and cuts only the tail; holding 60 (a 1,000-worker fleet's share), it cuts each into chunks of at
+    most the episodes left over the workers: about ten jobs an individual, not one per worker (100)."""
     engine, settings = engine_and_settings(episodes=300)
     intake = LeaseIntake("e0", max_queue=1, max_parameters=10**6, workers=100)
     for lease in range(individuals // 4):
@@ -124,7 +126,9 @@ def test_a_host_cuts_individuals_only_as_far_as_its_workers_need(individuals):
         assert intake.offer(msg) is None
     jobs = hand_out(intake)
     sizes = [(j.job.episodes or (0, 300))[1] for j in jobs]
-    assert sum(sizes) == individuals * 300 and sizes[-1] == 1
+    covered = sorted((j.ticket[1], e) for j in jobs for e in episodes_of(j, 300))
+    assert covered == sorted((lease, (row, e)) for lease in range(1, individuals // 4 + 1) for row in range(4)
+                             for e in range(300)) and sizes[-1] == 1  # each episode once, down to single ones
     if individuals > 100:
         assert sizes[:60] == [300] * 60 and len(jobs) < 5 * individuals, (sizes[:70], len(jobs))
     else:

@@ -197,7 +197,8 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
             for job in lost:
                 self.health.count("worker_restarts")
                 self.get_logger().warning(f"a worker died evaluating lease {job.ticket[1]}, row {job.ticket[2]} "
-                                          f"(episodes from {job.ticket[3]}): replaced, and its episodes run again")
+                                          f"({job.ticket[4]} episodes from {job.ticket[3]}): replaced, and its "
+                                          "episodes run again")
                 self.intake.give_back(job)
             while self.pool.free:
                 job = self.intake.next_job()
@@ -206,6 +207,8 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
                         self.intake.give_back(job)
                     break
         for msg, results, seconds in self.intake.completed():
+            self.evaluations += len(results)  # individuals (a job may be a chunk of one's episodes)
+            self.health.info.update(evaluations=self.evaluations)
             self.reply(msg, results, seconds)
             self.get_logger().info(f"lease {msg.lease_id} (generation {msg.generation}, {msg.task}): "
                                    f"{len(results)} individuals in {seconds:.2f} s")
@@ -217,9 +220,8 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
             self.health.count("faults")
             self.get_logger().warning(f"lease {ticket[1]}, row {ticket[2]}: {result.error}; fitness "
                                       f"{result.fitness} (fault)")
-        self.evaluations += 1
         self.env_steps += result.steps
-        self.health.info.update(evaluations=self.evaluations, env_steps=self.env_steps)
+        self.health.info.update(env_steps=self.env_steps)
 
     def reply(self, msg, results, seconds: float) -> None:
         out = msg_types.FitnessBatch()

@@ -28,12 +28,12 @@ from .scheduler import Problem, validate_lease
 
 def lease_jobs(msg, fast: bool) -> list[WorkerJob]:
     """Per individual of a (validated) lease, the job of all its episodes (or its held-out policy), ticketed
-    ``(run_id, lease_id, row, 0)``."""
+    ``(run_id, lease_id, row, first episode, episodes)``."""
     arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
     params = from_field(msg.parameters, np.float32).reshape(len(msg.individual_ids), param_count(arch))
     jobs = []
     for row, individual in enumerate(int(i) for i in msg.individual_ids):
-        ticket = (msg.run_id, int(msg.lease_id), row, 0)
+        ticket = (msg.run_id, int(msg.lease_id), row, 0, 1 if msg.held_out_protocol else int(msg.episodes))
         if msg.held_out_protocol:
             jobs.append(WorkerJob(ticket, HeldOutJob(individual, msg.held_out_protocol, msg.task, int(msg.seed), arch,
                                                      params[row], msg.activation, int(msg.episodes), fast,
@@ -84,19 +84,24 @@ class _Row:
         if n < count:
             self.unassigned.appendleft((first + n, count - n))
         self.out[first] = (n, False)
-        return WorkerJob((*self.whole.ticket[:3], first), replace(self.whole.job, episodes=(first, n)),
+        return WorkerJob((*self.whole.ticket[:3], first, n), replace(self.whole.job, episodes=(first, n)),
                          self.whole.settings)
 
-    def record(self, first: int, result: EvalResult) -> bool:
-        if first not in self.out:
+    def _outstanding(self, first: int, count: int) -> bool:
+        """Whether exactly these episodes are out (a range given back and handed out again, cut otherwise, is not
+        the one its old ticket names)."""
+        return first in self.out and self.out[first][0] == count
+
+    def record(self, first: int, count: int, result: EvalResult) -> bool:
+        if not self._outstanding(first, count):
             return False
         _, whole = self.out.pop(first)
         self.results[first], self.whole_result = result, whole
         return True
 
-    def give_back(self, first: int) -> None:
-        if first in self.out:
-            count, _ = self.out.pop(first)
+    def give_back(self, first: int, count: int) -> None:
+        if self._outstanding(first, count):
+            self.out.pop(first)
             self.unassigned.appendleft((first, count))
 
     def answer(self) -> EvalResult:
@@ -236,15 +241,15 @@ class LeaseIntake:
         """A job's result; False (ignored) for a lease no longer in progress or episodes not out (answered
         already, or given back)."""
         lease = self._lease(ticket)
-        row, first = ticket[2:]
-        return lease is not None and lease.rows[row].record(first, result)
+        row, first, count = ticket[2:]
+        return lease is not None and lease.rows[row].record(first, count, result)
 
     def give_back(self, job: WorkerJob) -> None:
         """A job that did not finish (its worker died, or a stop interrupted it) runs again first."""
         lease = self._lease(job.ticket)
         if lease is not None:
-            row, first = job.ticket[2:]
-            lease.rows[row].give_back(first)
+            row, first, count = job.ticket[2:]
+            lease.rows[row].give_back(first, count)
 
     def withdraw(self) -> int:
         """Every lease queued or in progress dropped, never answered (the evaluator leaves its run: the evolver
