@@ -53,10 +53,9 @@ class _Row:
     whole: WorkerJob
     episodes: int
     unassigned: deque = field(default_factory=deque)
-    out: dict[int, tuple[int, bool]] = field(default_factory=dict)
-    """first episode -> (count, whether it went out as the whole job)."""
+    out: dict[int, int] = field(default_factory=dict)
+    """first episode -> episodes handed out from there."""
     results: dict[int, EvalResult] = field(default_factory=dict)
-    whole_result: bool = False
 
     def __post_init__(self) -> None:
         self.unassigned = deque([(0, self.episodes)])
@@ -78,25 +77,25 @@ class _Row:
         """The next ``size`` episodes (at least one; the whole job when that is all of them, untouched)."""
         first, count = self.unassigned.popleft()
         if (first, count) == (0, self.episodes) and (size >= count or not self.cuttable):
-            self.out[0] = (count, True)
+            self.out[0] = count
             return self.whole
         n = min(size, count)
         if n < count:
             self.unassigned.appendleft((first + n, count - n))
-        self.out[first] = (n, False)
+        self.out[first] = n
         return WorkerJob((*self.whole.ticket[:3], first, n), replace(self.whole.job, episodes=(first, n)),
                          self.whole.settings)
 
     def _outstanding(self, first: int, count: int) -> bool:
         """Whether exactly these episodes are out (a range given back and handed out again, cut otherwise, is not
         the one its old ticket names)."""
-        return first in self.out and self.out[first][0] == count
+        return self.out.get(first) == count
 
     def record(self, first: int, count: int, result: EvalResult) -> bool:
         if not self._outstanding(first, count):
             return False
-        _, whole = self.out.pop(first)
-        self.results[first], self.whole_result = result, whole
+        del self.out[first]
+        self.results[first] = result
         return True
 
     def give_back(self, first: int, count: int) -> None:
@@ -105,8 +104,9 @@ class _Row:
             self.unassigned.appendleft((first, count))
 
     def answer(self) -> EvalResult:
-        """Its result: the whole job's, or its chunks' assembled in episode order."""
-        if self.whole_result and len(self.results) == 1:
+        """Its result: the whole job's (the one result that covers every episode is the whole job's: a chunk is
+        always fewer), or its chunks' assembled in episode order."""
+        if len(self.results) == 1:
             return self.results[0]
         return assemble([self.results[first] for first in sorted(self.results)])
 
