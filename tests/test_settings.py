@@ -246,40 +246,50 @@ def test_docs_parameter_tables_are_the_generated_ones():
 def test_presets_pin_what_they_say():
     """``reference`` pins the defaults it was measured with (the fixtures hold its runs bit for bit); ``authors``
     and ``efficient`` are ``reference`` with only their documented changes (``efficient``: a linear policy on the
-    relative input frame with normalised inputs); every preset parses to valid settings."""
-    from amfea_ros.settings import PRESETS, SPECS, Settings
+    relative input frame with normalised inputs, under the evolution-strategy search at the laptop budget); every
+    preset parses to valid settings."""
+    from amfea_ros.settings import EVOLUTION_STRATEGY, LAPTOP_BUDGET, LINEAR_RELATIVE, PRESETS, SPECS, Settings
 
     for values in PRESETS.values():
         Settings.from_flat(dict(values))
     assert all(SPECS[k].default == v for k, v in PRESETS["reference"].items())
-    changed = {name: {k for k, v in PRESETS[name].items() if PRESETS["reference"].get(k) != v}
+    changed = {name: {k for k, v in PRESETS[name].items() if PRESETS["reference"].get(k, SPECS[k].default) != v}
                for name in ("authors", "efficient")}
-    assert changed == {"authors": {"early_success_bonus", "early_success_bonus_form", "reevaluate_survivors"},
-                       "efficient": {"hidden_layers", "input_frame", "obs_norm"}}
-    assert {k: PRESETS["efficient"][k] for k in ("hidden_layers", "input_frame", "obs_norm")} == \
-        {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
-    assert set(PRESETS["authors"]) == set(PRESETS["efficient"]) == set(PRESETS["reference"])
+    assert changed["authors"] == {"early_success_bonus", "early_success_bonus_form", "reevaluate_survivors"}
+    assert changed["efficient"] == {"hidden_layers", "input_frame", "obs_norm", "search", "es_directions", "es_top",
+                                    "es_step", "es_noise", "es_solved_success", "pop_per_task",
+                                    "early_success_bonus", "validation_candidates", "validation_episodes", "goals",
+                                    "steps", "generations"}
+    assert PRESETS["efficient"] == {**PRESETS["reference"], **LINEAR_RELATIVE, **EVOLUTION_STRATEGY, **LAPTOP_BUDGET}
+    assert {k: PRESETS["efficient"][k] for k in ("hidden_layers", "input_frame", "obs_norm", "search")} == \
+        {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout", "search": "ars"}
+    assert set(PRESETS["authors"]) == set(PRESETS["reference"]) <= set(PRESETS["efficient"])
 
 
-def test_the_demo_preset_runs_what_the_levers_experiment_measured():
-    """``--preset efficient_demo`` with no other flag (bringup's demo budget) is, setting for setting, the levers
-    experiment's ``linear_relative_random_bonus_validation`` runs at the demo budget, seed aside: its five seeds are
-    the preset's measurement."""
+@pytest.mark.parametrize("preset, experiment, runs, budget", [
+    ("efficient_demo", "levers", "linear_relative_random_bonus_validation", "demo"),
+    ("efficient", "generalization", "ars_solved_wide", "laptop"),
+])
+def test_a_preset_alone_runs_what_its_experiment_measured(preset, experiment, runs, budget):
+    """``--preset P`` with no other flag is, setting for setting, the runs of the experiment that measured it at its
+    budget, seed aside: their seeds are the preset's measurement (``efficient_demo``: the levers experiment's five
+    seeds at bringup's demo budget; ``efficient``: the generalization experiment's three at the laptop budget, which
+    the preset carries)."""
     from amfea_ros.experiments import BUDGETS, EXPERIMENTS
     from amfea_ros.experiments.runs import settings_of
     from amfea_ros.settings import RUN_SECTIONS, SPECS
 
-    settings, _ = load_script("bringup").parse_args(["--preset", "efficient_demo"])
-    preset = {k: v for k, v in settings.flat().items() if SPECS[k].section in RUN_SECTIONS and SPECS[k].results}
-    runs = {r.name: r for r in EXPERIMENTS["levers"].runs}
-    for seed in range(5):
-        measured = Settings.from_flat({k: v for k, v in settings_of(
-            runs[f"linear_relative_random_bonus_validation_s{seed}"], BUDGETS["demo"], Path("unused"), 2).items()
-            if k in SPECS and SPECS[k].section in RUN_SECTIONS}).flat()
-        differ = {k: (v, measured[k]) for k, v in preset.items() if k != "seed" and measured[k] != v}
-        assert not differ, differ
-        assert measured["seed"] == seed
-    assert preset["generations"] == 30 and preset["goals"] == "random" and preset["hidden_layers"] == "none"
+    settings, _ = load_script("bringup").parse_args(["--preset", preset])
+    chosen = {k: v for k, v in settings.flat().items() if SPECS[k].section in RUN_SECTIONS and SPECS[k].results}
+    measured_runs = [r for r in EXPERIMENTS[experiment].runs if r.name.rsplit("_s", 1)[0] == runs]
+    assert len(measured_runs) >= 3
+    for r in measured_runs:
+        measured = Settings.from_flat({k: v for k, v in settings_of(r, BUDGETS[budget], Path("unused"), 2).items()
+                                       if k in SPECS and SPECS[k].section in RUN_SECTIONS}).flat()
+        differ = {k: (v, measured[k]) for k, v in chosen.items() if k != "seed" and measured[k] != v}
+        assert not differ, (r.name, differ)
+        assert r.name == f"{runs}_s{measured['seed']}"
+    assert chosen["goals"] == "random" and chosen["hidden_layers"] == "none"
 
 
 def test_a_suite_on_one_host_is_one_evaluator_on_a_worker_per_core_unless_told_otherwise():

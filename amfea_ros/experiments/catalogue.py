@@ -181,14 +181,14 @@ def _generalization_runs() -> tuple[Run, ...]:
     # the evolution-strategy search (levers.ARS) with the budget that follows the unsolved tasks, with equal shares,
     # and without transfer (RQ4 under the new search)
     ars = {**random, **ARS, "generations": ARS_GENERATIONS["laptop"]}
-    runs += [run(f"ars_solved_s{s}", **ars, seed=s, preset="reference", es_solved_success=0.8) for s in range(3)]
+    solved = {**ars, "es_solved_success": 0.8}
+    runs += [run(f"ars_solved_s{s}", **solved, seed=s, preset="reference") for s in range(3)]
     runs += [run(f"ars_equal_s{s}", **ars, seed=s, preset="reference") for s in range(3)]
-    runs += [run(f"ars_solved_no_transfer_s{s}", **ars, seed=s, preset="reference", es_solved_success=0.8,
-                 variant="no_transfer") for s in range(3)]
+    runs += [run(f"ars_solved_no_transfer_s{s}", **solved, seed=s, preset="reference", variant="no_transfer")
+             for s in range(3)]
     # the same with wider steps: noise 0.1 and step 0.05 (a three-task pilot at 120 updates, push, door-open and
     # pick-place: 8 %, 0 % and 6 % held-out against 0 % with the quick check's 0.03 and 0.02)
-    runs += [run(f"ars_solved_wide_s{s}", **{**ars, **ARS_WIDE}, seed=s, preset="reference", es_solved_success=0.8)
-             for s in range(3)]
+    runs += [run(f"ars_solved_wide_s{s}", **{**solved, **ARS_WIDE}, seed=s, preset="reference") for s in range(3)]
     return tuple(runs)
 
 

@@ -7,7 +7,7 @@ from typing import Any
 
 from ..core import MT10, UnifiedSpace, architecture
 from ..core.tasks import parse_hidden
-from ..settings import LINEAR_RELATIVE, TANH_NETWORK
+from ..settings import EVOLUTION_STRATEGY, LAPTOP_BUDGET, LINEAR_RELATIVE, TANH_NETWORK
 
 RANDOM = {"goals": "random", "episodes": 1, "generations_divisor": 2}
 """Randomized goals at the env-step budget of a fixed-goal run: survivors are re-evaluated with the offspring
@@ -116,18 +116,17 @@ _LEVERS: dict[str, tuple[dict[str, Any], str]] = {
                             "the same with the bonus (`--early-success-bonus 10`)"),
 }
 
-ARS = {"search": "ars", "es_directions": 16, "es_top": 8, "es_step": 0.02, "es_noise": 0.03, "es_migrants": 2,
-       "pop_per_task": 3, "early_success_bonus": 10.0, "validation_candidates": 3, "validation_episodes": 10,
-       **LINEAR_RELATIVE}
+ARS = {**EVOLUTION_STRATEGY, "es_step": 0.02, "es_noise": 0.03, "es_solved_success": 0.0, **LINEAR_RELATIVE}
 """The evolution-strategy search (docs/algorithm.md) as ARS (its V1-t update) with the quick check's constants
 (16 antithetic pairs, the top 8, step 0.02, noise 0.03, parameter units) on the linear policy of the relative frame,
-an archive of 3 per task, the bonus and the validation of its 3: over ``--preset reference`` on randomized goals
-(E 1); the run gives its generations (a generation of a task asks 1 + 2 x 16 + 2 evaluations and its archive
-again)."""
-ARS_WIDE = {"es_noise": 0.1, "es_step": 0.05}
+an archive of 3 per task, the bonus and the validation of its 3, equal shares: ``--preset efficient``'s search
+(:data:`amfea_ros.settings.EVOLUTION_STRATEGY`) with narrower steps and without the budget that follows the
+unsolved tasks, over ``--preset reference`` on randomized goals (E 1); the run gives its generations (a generation
+of a task asks 1 + 2 x 16 + 2 evaluations and its archive again)."""
+ARS_WIDE = {k: EVOLUTION_STRATEGY[k] for k in ("es_noise", "es_step")}
 """ARS with wider exploration than the quick check's constants (parameter units, inputs normalised)."""
 
-ARS_GENERATIONS = {"laptop": 233, "demo": 27}
+ARS_GENERATIONS = {"laptop": LAPTOP_BUDGET["generations"], "demo": 27}
 """Generations that keep an ARS run's evaluations at or under the GA run it is compared with, its validation
 included: laptop 35 + 38 x 233 evaluations per task (the GA's 30 + 60 x 150), demo with 8 pairs 19 + 22 x 27
 (the GA's 10 + 20 x 30)."""
