@@ -366,6 +366,18 @@ def generalization(payload: dict, budget: str, load) -> str:
         for name, s in seed0.items():
             out.append(f"| {name} | " + " | ".join(_pct(v) for v in s["held_out_success_per_task"]) + " |")
         out.append("")
+        seeded = {name: np.array([r["held_out_success_per_task"] for r in group_runs])
+                  for name, group_runs in stats.by_group(runs).items()
+                  if len(group_runs) >= 3 and all(r.get("held_out_success_per_task") for r in group_runs)}
+        if seeded:
+            out.append("Held-out success per task over seeds (groups of three seeds or more: the mean, and the "
+                       "lowest–highest seed):\n")
+            out.append("| runs | seeds | " + " | ".join(t.removesuffix("-v3") for t in tasks) + " |")
+            out.append("|---|---|" + "---|" * len(tasks))
+            for name, per_task in seeded.items():
+                out.append(f"| {name} | {len(per_task)} | " + " | ".join(
+                    f"{_pct(col.mean())} ({_pct(col.min())}–{_pct(col.max())})" for col in per_task.T) + " |")
+            out.append("")
     out.append("Over seeds (a run without `_s<k>` is seed 0):\n")
     out.append("| runs | seeds | held-out success mean ± std | min–max | training success mean |")
     out.append("|---|---|---|---|---|")
