@@ -73,9 +73,10 @@ demo: setup
 	$(PY) launch_scripts/bringup.py $(ARGS)
 
 # The venv's bin first on PATH, as an activated venv has it: the ros2 CLI tests find `ros2` there.
-# Two pytest workers (pytest-xdist), each taking whole test files (a file's module fixtures run once): every ROS
-# test owns its domain id, so files run side by side; TEST_WORKERS=0 runs the suite in one process.
-TEST_WORKERS ?= 2
+# Three pytest workers (pytest-xdist), each taking whole test files (a file's module fixtures run once): every ROS
+# test owns its domain id, so files run side by side, and a third worker keeps 2 cores busy while ROS tests wait on
+# discovery and deadlines; TEST_WORKERS=0 runs the suite in one process.
+TEST_WORKERS ?= 3
 test: setup $(STAMPS)/ros2-tools
 	PATH="$(abspath $(VENV))/bin:$$PATH" VIRTUAL_ENV="$(abspath $(VENV))" $(PY) -m pytest -q \
 		$(if $(filter-out 0,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile) $(PYTEST_ARGS)

@@ -2,8 +2,10 @@
 
 No tolerance: observations, rewards, every ``info`` value and the truncation flag must be bit-identical, because the
 fast path performs the same floating-point operations in the same order (see ``amfea_ros/envs/fast.py``). Each task is
-driven by three policies of 200 steps — Metaworld's scripted expert, uniform random actions, a random tanh MLP — under
-a fixed goal and under randomized goals (a goal seen again later, so cached resets are exercised too).
+driven for 200 steps by each of three policies — Metaworld's scripted expert, uniform random actions, a random tanh
+MLP — under randomized goals (the third episode returns to the first goal, so cached resets are exercised too), and by
+the expert and the MLP under the task's fixed goal (the reset path without a goal set, the second episode from the
+cached reset; random actions take the same steps under either goal mode).
 """
 
 import multiprocessing as mp
@@ -64,7 +66,8 @@ def drive(task: str, goals: str, fast: bool) -> list:
     env = evaluator.env(task)
     goal_seeds = [11, 12, 11]  # randomized mode: the third episode returns to the first goal
     traces = []
-    for (name, policy), seed in zip(policies(task), goal_seeds):
+    drivers = policies(task) if goals == "random" else policies(task)[::2]  # fixed: the expert and the MLP
+    for (name, policy), seed in zip(drivers, goal_seeds):
         if goals == "random":
             evaluator._set_goal(env, task, seed)
         traces.append((name, rollout(env, policy)))

@@ -3,6 +3,7 @@ evaluation, Metaworld's scripted experts score as they should through the worker
 held-out ones, and a run reports what a replay of its best policies measures."""
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,36 @@ def test_each_task_alone_equals_metaworld_vector_evaluation_of_the_list():
     for k, task in enumerate(tasks):
         assert alone[k].success == success[task]
         assert alone[k].mean_return == pytest.approx(np.mean(returns[task]), rel=1e-12)
+
+
+def test_the_suites_goal_sets_are_metaworlds_own_drawn_once_and_kept(tmp_path, monkeypatch):
+    """``suite_tasks`` gives ``metaworld.MT10(seed).train_tasks`` byte for byte: drawn by Metaworld the first time,
+    then encoded from the kept goal vectors in a new process; a damaged cache file is drawn again."""
+    import hashlib
+    import subprocess
+    import sys
+
+    import metaworld
+
+    from amfea_ros.envs import metaworld_env
+
+    monkeypatch.setenv("AMFEA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(metaworld_env, "_SUITES", {})
+    own = [(t.env_name, t.data) for t in metaworld.MT10(seed=1).train_tasks]
+    assert [(t.env_name, t.data) for t in metaworld_env.suite_tasks("MT10", 1)] == own
+    (kept,) = tmp_path.glob("MT10-seed1-metaworld*.npz")
+    check = ("import hashlib, metaworld; from amfea_ros.envs.metaworld_env import suite_tasks; "
+             "metaworld.MT10 = None; "  # a draw would fail: the tasks come from the kept vectors
+             "tasks = suite_tasks('MT10', 1); "
+             "print(hashlib.sha256(b''.join(t.env_name.encode() + t.data for t in tasks)).hexdigest())")
+    digest = hashlib.sha256(b"".join(name.encode() + data for name, data in own)).hexdigest()
+    env = {**os.environ, "AMFEA_CACHE_DIR": str(tmp_path)}
+    assert subprocess.run([sys.executable, "-c", check], env=env, capture_output=True, text=True,
+                          check=True).stdout.strip() == digest
+    kept.write_bytes(kept.read_bytes()[:100])  # cut short: unreadable
+    monkeypatch.setattr(metaworld_env, "_SUITES", {})
+    assert [(t.env_name, t.data) for t in metaworld_env.suite_tasks("MT10", 1)] == own
+    assert metaworld_env._read_goal_vectors(kept, list(metaworld.env_dict.MT10_V3)) is not None  # written again
 
 
 def test_scripted_experts_solve_mt10_held_out_through_the_pool_as_in_metaworld():
@@ -116,15 +147,13 @@ def test_held_out_on_the_fast_path_is_bit_identical_to_metaworlds_own_classes():
 def test_training_goals_never_meet_the_held_out_goals():
     import pickle
 
-    import metaworld
-
     from amfea_ros.core import MT10
-    from amfea_ros.envs.metaworld_env import episode_seeds, goal_seed, make_env, seed_goal
+    from amfea_ros.envs.metaworld_env import episode_seeds, goal_seed, make_env, seed_goal, suite_tasks
     from amfea_ros.settings import Settings
 
     held_out = {}
-    validation_tasks = metaworld.MT10(seed=Settings().evaluation.validation_seed).train_tasks
-    for task in metaworld.MT10(seed=1).train_tasks:
+    validation_tasks = suite_tasks("MT10", Settings().evaluation.validation_seed)  # metaworld.MT10(seed)'s own
+    for task in suite_tasks("MT10", 1):
         held_out.setdefault(task.env_name, []).append(pickle.loads(task.data)["rand_vec"])
     for name in MT10:
         env = make_env(name)

@@ -61,13 +61,14 @@ def stop_daemon(env):
     subprocess.run(["ros2", "daemon", "stop"], env=env, capture_output=True, timeout=60)
 
 
-def bringup(procs, name, out, *extra, generations=400):
+def bringup(procs, name, out, *extra, generations=2000):
     # evaluators silent for 30 s, not 5, count as gone: on a loaded machine two runs' seven processes share the
-    # cores, and this test counts each run's evaluators (their timeouts are tests/test_ros.py's)
+    # cores, and this test counts each run's evaluators (their timeouts are tests/test_ros.py's); a held-out lease
+    # every generation (of one episode a task: the runs outlast the test by their generations, not by their cost)
     return procs.start(name, ["launch_scripts/bringup.py", "--tasks", TASKS, "--pop-per-task", "4", "--generations",
                               str(generations), "--steps", "30", "--evaluators", "2", "--held-out-episodes", "1",
-                              "--held-out-every", "1", "--evaluator-timeout-s", "30", "--output-dir", str(out),
-                              "--quiet", *extra])
+                              "--held-out-every", "1", "--held-out-subset-episodes", "1", "--evaluator-timeout-s",
+                              "30", "--output-dir", str(out), "--quiet", *extra])
 
 
 def test_documented_commands_names_and_a_second_run_on_the_same_domain(tmp_path):

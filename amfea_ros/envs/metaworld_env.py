@@ -9,14 +9,19 @@ invalid layouts), from the env's own seeded generator, so a (task, seed) pair al
 
 from __future__ import annotations
 
+import os
+import pickle
+import tempfile
+import zipfile
 import zlib
+from pathlib import Path
 
 import numpy as np
 
 from ..settings import GOAL_MODES
 
 __all__ = ["GOAL_MODES", "command_goal", "commandable_goal", "episode_seeds", "freeze_goal", "goal_position",
-           "goal_seed", "goal_space", "individual_seeds", "make_env", "seed_goal", "suite_task_env"]
+           "goal_seed", "goal_space", "individual_seeds", "make_env", "seed_goal", "suite_task_env", "suite_tasks"]
 
 
 def goal_seed(run_seed: int, task_name: str) -> int:
@@ -103,27 +108,97 @@ def goal_position(env) -> np.ndarray:
     return np.array(env._target_pos)
 
 
-_BENCHMARKS: dict[tuple[str, int], object] = {}
+_SUITES: dict[tuple[str, int], list] = {}
+
+
+def cache_dir() -> Path:
+    """Where the suites' goal sets are kept between processes: ``$AMFEA_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/amfea_ros``, else ``~/.cache/amfea_ros``."""
+    if os.environ.get("AMFEA_CACHE_DIR"):
+        return Path(os.environ["AMFEA_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "amfea_ros"
+
+
+def suite_tasks(suite: str, seed: int) -> list:
+    """``metaworld.<suite>(seed=seed).train_tasks``: the suite's 50 goals per task, as Metaworld draws them (a reset
+    of each task's env per goal, in the suite's order, from the global generator seeded with ``seed``: MT10 ~5 s,
+    MT50 ~30 s). The goal vectors are kept in :func:`cache_dir` (one ``.npz`` of floats per suite, seed and Metaworld
+    version, no pickle), and the tasks are encoded from them exactly as Metaworld encodes its own, so a later process
+    gets the same tasks without the resets. A cache file that is missing, unreadable or of another shape is drawn
+    again and rewritten."""
+    import metaworld
+    from metaworld import env_dict
+
+    key = (suite, int(seed))
+    if key in _SUITES:
+        return _SUITES[key]
+    classes, arguments = getattr(env_dict, f"{suite}_V3"), getattr(env_dict, f"{suite}_V3_ARGS_KWARGS")
+    path = cache_dir() / f"{suite}-seed{int(seed)}-metaworld{_metaworld_version()}.npz"
+    vectors = _read_goal_vectors(path, list(classes))
+    if vectors is None:
+        bench = getattr(metaworld, suite)(seed=int(seed))
+        vectors = {name: np.array([pickle.loads(t.data)["rand_vec"] for t in bench.train_tasks
+                                   if t.env_name == name]) for name in classes}
+        _write_goal_vectors(path, vectors)
+    tasks = []
+    for name, cls in classes.items():
+        kwargs = {k: v for k, v in arguments[name]["kwargs"].items() if k != "task_id"}
+        tasks += [metaworld._encode_task(name, {**kwargs, "rand_vec": vector, "env_cls": cls, **metaworld._MT_OVERRIDE})
+                  for vector in vectors[name]]
+    _SUITES[key] = tasks
+    return tasks
+
+
+def _metaworld_version() -> str:
+    from importlib.metadata import version
+
+    return version("metaworld")
+
+
+def _read_goal_vectors(path: Path, names: list[str]) -> dict[str, np.ndarray] | None:
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            vectors = {name: np.array(f[name], dtype=np.float64) for name in names}
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+    if any(v.ndim != 2 or len(v) != metaworld_goals() or not np.isfinite(v).all() for v in vectors.values()):
+        return None
+    return vectors
+
+
+def _write_goal_vectors(path: Path, vectors: dict[str, np.ndarray]) -> None:
+    """Written whole or not at all (a temporary file renamed); a cache that cannot be written is only slower."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as f:
+            np.savez(f, **vectors)
+        os.replace(f.name, path)
+    except OSError:
+        pass
+
+
+def metaworld_goals() -> int:
+    """Goals per task of Metaworld's benchmarks (50)."""
+    import metaworld
+
+    return int(metaworld._N_GOALS)
 
 
 def suite_task_env(suite: str, task_name: str, seed: int, *, fast: bool = False, render: dict | None = None):
     """Env ``task_name`` of Metaworld's own ``gym.make_vec("Meta-World/<suite>", seed=seed)`` vector env, built
-    alone: the same class, the same 50 pre-generated goals, seed and wrappers (500-step time limit, terminate on
-    success, episode statistics, random goal per reset) as the suite's vector env gives it. Metaworld builds these
-    only as a whole vector (``metaworld._init_each_env`` per env); building one lets each task run in its own
-    process. The suite's goal sets are built once per process and seed (MT10 ~5 s, MT50 ~30 s). ``fast``: the task
-    class with fast stepping (:mod:`.fast`, bit-identical results), the rest as the suite builds it. ``render``:
-    Metaworld's rendering arguments (``render_mode``, ``camera_name``, ``width``, ``height``; rendering does not change
-    the episodes)."""
+    alone: the same class, the same 50 pre-generated goals (:func:`suite_tasks`), seed and wrappers (500-step time
+    limit, terminate on success, episode statistics, random goal per reset) as the suite's vector env gives it.
+    Metaworld builds these only as a whole vector (``metaworld._init_each_env`` per env); building one lets each task
+    run in its own process. ``fast``: the task class with fast stepping (:mod:`.fast`, bit-identical results), the
+    rest as the suite builds it. ``render``: Metaworld's rendering arguments (``render_mode``, ``camera_name``,
+    ``width``, ``height``; rendering does not change the episodes)."""
     import metaworld
+    from metaworld import env_dict
 
-    key = (suite, int(seed))
-    if key not in _BENCHMARKS:
-        _BENCHMARKS[key] = getattr(metaworld, suite)(seed=int(seed))
-    bench = _BENCHMARKS[key]
-    names = list(bench.train_classes)
-    tasks = [t for t in bench.train_tasks if t.env_name == task_name]
-    return metaworld._init_each_env(env_cls=_task_class(bench.train_classes[task_name], fast), tasks=tasks,
+    classes = getattr(env_dict, f"{suite}_V3")
+    names = list(classes)
+    tasks = [t for t in suite_tasks(suite, seed) if t.env_name == task_name]
+    return metaworld._init_each_env(env_cls=_task_class(classes[task_name], fast), tasks=tasks,
                                     seed=int(seed), env_id=names.index(task_name), num_tasks=len(names),
                                     **(render or {}))
 
