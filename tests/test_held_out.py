@@ -50,8 +50,11 @@ def test_the_suites_goal_sets_are_metaworlds_own_drawn_once_and_kept(tmp_path, m
 
     monkeypatch.setenv("AMFEA_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(metaworld_env, "_SUITES", {})
-    own = [(t.env_name, t.data) for t in metaworld.MT10(seed=1).train_tasks]
-    assert [(t.env_name, t.data) for t in metaworld_env.suite_tasks("MT10", 1)] == own
+    bench = metaworld.MT10(seed=1)
+    own = [(t.env_name, t.data) for t in bench.train_tasks]
+    draws = []  # Metaworld's draw, counted (and made once: it is the same draw each time)
+    monkeypatch.setattr(metaworld, "MT10", lambda seed: draws.append(seed) or bench)
+    assert [(t.env_name, t.data) for t in metaworld_env.suite_tasks("MT10", 1)] == own and draws == [1]
     (kept,) = tmp_path.glob("MT10-seed1-metaworld*.npz")
     check = ("import hashlib, metaworld; from amfea_ros.envs.metaworld_env import suite_tasks; "
              "metaworld.MT10 = None; "  # a draw would fail: the tasks come from the kept vectors
@@ -63,7 +66,7 @@ def test_the_suites_goal_sets_are_metaworlds_own_drawn_once_and_kept(tmp_path, m
                           check=True).stdout.strip() == digest
     kept.write_bytes(kept.read_bytes()[:100])  # cut short: unreadable
     monkeypatch.setattr(metaworld_env, "_SUITES", {})
-    assert [(t.env_name, t.data) for t in metaworld_env.suite_tasks("MT10", 1)] == own
+    assert [(t.env_name, t.data) for t in metaworld_env.suite_tasks("MT10", 1)] == own and draws == [1, 1]
     assert metaworld_env._read_goal_vectors(kept, list(metaworld.env_dict.MT10_V3)) is not None  # written again
 
 
