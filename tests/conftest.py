@@ -3,11 +3,16 @@ import numerics
 numerics.pin()  # before anything imports numpy
 
 import os  # noqa: E402
+import tempfile  # noqa: E402
 
 import pytest  # noqa: E402
 import tiers  # noqa: E402
 
 from amfea_ros.core import UnifiedSpace  # noqa: E402
+
+# The suites' goal sets (amfea_ros.envs.metaworld_env.suite_tasks) in a cache of the tests' own, shared by the
+# pytest workers and every process a test starts, not the user's ~/.cache
+os.environ.setdefault("AMFEA_CACHE_DIR", os.path.join(tempfile.gettempdir(), f"amfea_ros-tests-{os.getuid()}"))
 
 
 @pytest.fixture
