@@ -168,13 +168,16 @@ def _read_goal_vectors(path: Path, names: list[str]) -> dict[str, np.ndarray] | 
 
 def _write_goal_vectors(path: Path, vectors: dict[str, np.ndarray]) -> None:
     """Written whole or not at all (a temporary file renamed); a cache that cannot be written is only slower."""
+    temporary = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as f:
+            temporary = f.name
             np.savez(f, **vectors)
-        os.replace(f.name, path)
+        os.replace(temporary, path)
     except OSError:
-        pass
+        if temporary is not None:
+            Path(temporary).unlink(missing_ok=True)
 
 
 def metaworld_goals() -> int:
