@@ -266,11 +266,11 @@ def test_presets_pin_what_they_say():
     assert set(PRESETS["authors"]) == set(PRESETS["reference"]) <= set(PRESETS["efficient"])
 
 
-@pytest.mark.parametrize("preset, experiment, runs, budget", [
-    ("efficient_demo", "levers", "linear_relative_random_bonus_validation", "demo"),
-    ("efficient", "generalization", "ars_solved_wide", "laptop"),
+@pytest.mark.parametrize("preset, experiment, runs, budget, generations", [
+    ("efficient_demo", "levers", "linear_relative_random_bonus_validation", "demo", 30),
+    ("efficient", "generalization", "ars_solved_wide", "laptop", 233),
 ])
-def test_a_preset_alone_runs_what_its_experiment_measured(preset, experiment, runs, budget):
+def test_a_preset_alone_runs_what_its_experiment_measured(preset, experiment, runs, budget, generations):
     """``--preset P`` with no other flag is, setting for setting, the runs of the experiment that measured it at its
     budget, seed aside: their seeds are the preset's measurement (``efficient_demo``: the levers experiment's five
     seeds at bringup's demo budget; ``efficient``: the generalization experiment's three at the laptop budget, which
@@ -289,7 +289,7 @@ def test_a_preset_alone_runs_what_its_experiment_measured(preset, experiment, ru
         differ = {k: (v, measured[k]) for k, v in chosen.items() if k != "seed" and measured[k] != v}
         assert not differ, (r.name, differ)
         assert r.name == f"{runs}_s{measured['seed']}"
-    assert chosen["goals"] == "random" and chosen["hidden_layers"] == "none"
+    assert chosen["generations"] == generations and chosen["goals"] == "random" and chosen["hidden_layers"] == "none"
 
 
 def test_a_suite_on_one_host_is_one_evaluator_on_a_worker_per_core_unless_told_otherwise():
