@@ -37,9 +37,11 @@ def test_each_task_alone_equals_metaworld_vector_evaluation_of_the_list():
         assert alone[k].mean_return == pytest.approx(np.mean(returns[task]), rel=1e-12)
 
 
-def test_the_suites_goal_sets_are_metaworlds_own_drawn_once_and_kept(tmp_path, monkeypatch):
-    """``suite_tasks`` gives ``metaworld.MT10(seed).train_tasks`` byte for byte: drawn by Metaworld the first time,
-    then encoded from the kept goal vectors in a new process; a damaged cache file is drawn again."""
+@pytest.mark.parametrize("benchmark", ["MT10", "MT1"])
+def test_the_goal_sets_are_metaworlds_own_drawn_once_and_kept(tmp_path, monkeypatch, benchmark):
+    """``suite_tasks`` gives ``metaworld.MT10(seed).train_tasks`` byte for byte, ``mt1_tasks`` ``metaworld.MT1(task,
+    seed)``'s (a custom task list's held-out goals): drawn by Metaworld the first time, then encoded from the kept goal
+    vectors in a new process; a damaged cache file is drawn again."""
     import hashlib
     import subprocess
     import sys
@@ -49,25 +51,27 @@ def test_the_suites_goal_sets_are_metaworlds_own_drawn_once_and_kept(tmp_path, m
     from amfea_ros.envs import metaworld_env
 
     monkeypatch.setenv("AMFEA_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(metaworld_env, "_SUITES", {})
-    bench = metaworld.MT10(seed=1)
+    monkeypatch.setattr(metaworld_env, "_BENCHMARKS", {})
+    function, args = ("suite_tasks", ("MT10", 1)) if benchmark == "MT10" else ("mt1_tasks", ("push-v3", 1))
+    bench = metaworld.MT10(seed=1) if benchmark == "MT10" else metaworld.MT1("push-v3", seed=1)
     own = [(t.env_name, t.data) for t in bench.train_tasks]
     draws = []  # Metaworld's draw, counted (and made once: it is the same draw each time)
-    monkeypatch.setattr(metaworld, "MT10", lambda seed: draws.append(seed) or bench)
-    assert [(t.env_name, t.data) for t in metaworld_env.suite_tasks("MT10", 1)] == own and draws == [1]
-    (kept,) = tmp_path.glob("MT10-seed1-metaworld*.npz")
-    check = ("import hashlib, metaworld; from amfea_ros.envs.metaworld_env import suite_tasks; "
-             "metaworld.MT10 = None; "  # a draw would fail: the tasks come from the kept vectors
-             "tasks = suite_tasks('MT10', 1); "
+    monkeypatch.setattr(metaworld, benchmark, lambda *args, seed: draws.append(seed) or bench)
+    assert [(t.env_name, t.data) for t in getattr(metaworld_env, function)(*args)] == own and draws == [1]
+    (kept,) = tmp_path.glob(f"{benchmark}*-seed1-metaworld*.npz")
+    check = (f"import hashlib, metaworld; from amfea_ros.envs.metaworld_env import {function}; "
+             f"metaworld.{benchmark} = None; "  # a draw would fail: the tasks come from the kept vectors
+             f"tasks = {function}{args!r}; "
              "print(hashlib.sha256(b''.join(t.env_name.encode() + t.data for t in tasks)).hexdigest())")
     digest = hashlib.sha256(b"".join(name.encode() + data for name, data in own)).hexdigest()
     env = {**os.environ, "AMFEA_CACHE_DIR": str(tmp_path)}
     assert subprocess.run([sys.executable, "-c", check], env=env, capture_output=True, text=True,
                           check=True).stdout.strip() == digest
     kept.write_bytes(kept.read_bytes()[:100])  # cut short: unreadable
-    monkeypatch.setattr(metaworld_env, "_SUITES", {})
-    assert [(t.env_name, t.data) for t in metaworld_env.suite_tasks("MT10", 1)] == own and draws == [1, 1]
-    assert metaworld_env._read_goal_vectors(kept, list(metaworld.env_dict.MT10_V3)) is not None  # written again
+    monkeypatch.setattr(metaworld_env, "_BENCHMARKS", {})
+    assert [(t.env_name, t.data) for t in getattr(metaworld_env, function)(*args)] == own and draws == [1, 1]
+    names = list(metaworld.env_dict.MT10_V3) if benchmark == "MT10" else ["push-v3"]
+    assert metaworld_env._read_goal_vectors(kept, names) is not None  # written again
 
 
 def test_scripted_experts_solve_mt10_held_out_through_the_pool_as_in_metaworld():

@@ -19,6 +19,9 @@ all 50 tasks):
   observation are cached and restored. ``mj_forward`` is deliberately not
   called after restoring: stock's state after reset already is the post-``mj_forward`` state, and another forward
   would perturb the solver's warm start.
+- construction: a task's scene XML is compiled once per process and each env starts from a copy of that model
+  (``mj_copyModel``, about 10x cheaper than compiling it again: evaluators, the normaliser and every held-out
+  evaluation build their envs again and again).
 
 Everything else (rewards, success, mocap control, clipping) is the stock code. ``make_env(..., fast=False)`` gives the
 stock env; the evaluators use the fast one unless told otherwise (``fast_env: false``).
@@ -41,6 +44,8 @@ _MODEL_FIELDS = ("body_pos", "body_quat", "site_pos", "site_quat", "geom_pos", "
 """Model arrays that task ``reset_model``s write (goal sites, object bodies, welds): part of a cached reset."""
 _RESET_CACHE_SIZE = 16
 """Goals whose reset is kept per env: one in fixed-goal mode; a generation's E goals in randomized mode."""
+_COMPILED: dict[str, mujoco.MjModel] = {}
+"""Scene XML path -> the model MuJoCo compiled from it, never stepped: each env starts from a copy of it."""
 
 
 _clip = np._core.umath.clip
@@ -229,6 +234,18 @@ class FastSawyerMixin:
         self._fast_state = np.empty(mujoco.mj_stateSize(model, _STATE_SPEC))
         self._fast_resets: OrderedDict[bytes, tuple] = OrderedDict()
         self._fast_ready = True
+
+    # -- construction ---------------------------------------------------------------------------------------
+    def _initialize_simulation(self):
+        """Stock ``MujocoEnv._initialize_simulation`` with the scene compiled once per process (:data:`_COMPILED`):
+        the env gets its own copy of the compiled model, then stock's offscreen-buffer sizes and a fresh MjData."""
+        compiled = _COMPILED.get(self.fullpath)
+        if compiled is None:
+            compiled = _COMPILED[self.fullpath] = mujoco.MjModel.from_xml_path(self.fullpath)
+        model = copy.copy(compiled)  # mj_copyModel: every array copied, nothing shared with another env
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model, mujoco.MjData(model)
 
     # -- stepping -------------------------------------------------------------------------------------------
     def step(self, action):

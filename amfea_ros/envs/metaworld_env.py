@@ -21,7 +21,8 @@ import numpy as np
 from ..settings import GOAL_MODES
 
 __all__ = ["GOAL_MODES", "command_goal", "commandable_goal", "episode_seeds", "freeze_goal", "goal_position",
-           "goal_seed", "goal_space", "individual_seeds", "make_env", "seed_goal", "suite_task_env", "suite_tasks"]
+           "goal_seed", "goal_space", "individual_seeds", "make_env", "mt1_tasks", "seed_goal", "suite_task_env",
+           "suite_tasks"]
 
 
 def goal_seed(run_seed: int, task_name: str) -> int:
@@ -108,7 +109,7 @@ def goal_position(env) -> np.ndarray:
     return np.array(env._target_pos)
 
 
-_SUITES: dict[tuple[str, int], list] = {}
+_BENCHMARKS: dict[tuple[str, int], list] = {}
 
 
 def cache_dir() -> Path:
@@ -129,14 +130,36 @@ def suite_tasks(suite: str, seed: int) -> list:
     import metaworld
     from metaworld import env_dict
 
-    key = (suite, int(seed))
-    if key in _SUITES:
-        return _SUITES[key]
     classes, arguments = getattr(env_dict, f"{suite}_V3"), getattr(env_dict, f"{suite}_V3_ARGS_KWARGS")
-    path = cache_dir() / f"{suite}-seed{int(seed)}-metaworld{_metaworld_version()}.npz"
+    return _benchmark_tasks(suite, seed, classes, arguments, lambda: getattr(metaworld, suite)(seed=int(seed)))
+
+
+def mt1_tasks(task_name: str, seed: int) -> list:
+    """``metaworld.MT1(task_name, seed=seed).train_tasks`` (the 50 goals of ``custom-mt-envs``' env of the task,
+    ~0.5 s of resets), kept and rebuilt as :func:`suite_tasks` keeps a suite's."""
+    import metaworld
+    from metaworld import env_dict
+
+    if task_name not in env_dict.ALL_V3_ENVIRONMENTS:
+        raise ValueError(f"unknown Metaworld task {task_name!r}")
+    classes = {task_name: env_dict.ALL_V3_ENVIRONMENTS[task_name]}
+    arguments = {task_name: env_dict.ML1_ARGS_KWARGS[task_name]}
+    return _benchmark_tasks(f"MT1-{task_name}", seed, classes, arguments,
+                            lambda: metaworld.MT1(task_name, seed=int(seed)))
+
+
+def _benchmark_tasks(benchmark: str, seed: int, classes: dict, arguments: dict, draw) -> list:
+    """The train tasks of a Metaworld benchmark object (``draw()`` builds it), from the process's memo, else from
+    the goal vectors kept in :func:`cache_dir`, else drawn by Metaworld and kept."""
+    import metaworld
+
+    key = (benchmark, int(seed))
+    if key in _BENCHMARKS:
+        return _BENCHMARKS[key]
+    path = cache_dir() / f"{benchmark}-seed{int(seed)}-metaworld{_metaworld_version()}.npz"
     vectors = _read_goal_vectors(path, list(classes))
     if vectors is None:
-        bench = getattr(metaworld, suite)(seed=int(seed))
+        bench = draw()
         vectors = {name: np.array([pickle.loads(t.data)["rand_vec"] for t in bench.train_tasks
                                    if t.env_name == name]) for name in classes}
         _write_goal_vectors(path, vectors)
@@ -145,7 +168,7 @@ def suite_tasks(suite: str, seed: int) -> list:
         kwargs = {k: v for k, v in arguments[name]["kwargs"].items() if k != "task_id"}
         tasks += [metaworld._encode_task(name, {**kwargs, "rand_vec": vector, "env_cls": cls, **metaworld._MT_OVERRIDE})
                   for vector in vectors[name]]
-    _SUITES[key] = tasks
+    _BENCHMARKS[key] = tasks
     return tasks
 
 
@@ -211,11 +234,11 @@ def custom_task_env(task_name: str, seed: int, *, fast: bool = False, render: di
     Metaworld's ``make_mt_envs`` builds it (``MT1(task_name, seed)``'s 50 goals, its wrappers); ``fast`` as in
     :func:`suite_task_env`."""
     import metaworld
+    from metaworld.env_dict import ALL_V3_ENVIRONMENTS
 
-    bench = metaworld.MT1(task_name, seed=int(seed))
-    return metaworld._init_each_env(env_cls=_task_class(bench.train_classes[task_name], fast),
-                                    tasks=list(bench.train_tasks), seed=int(seed), num_tasks=1, env_id=0,
-                                    **(render or {}))
+    tasks = mt1_tasks(task_name, seed)
+    return metaworld._init_each_env(env_cls=_task_class(ALL_V3_ENVIRONMENTS[task_name], fast), tasks=list(tasks),
+                                    seed=int(seed), num_tasks=1, env_id=0, **(render or {}))
 
 
 def _task_class(stock: type, fast: bool) -> type:
