@@ -147,6 +147,18 @@ def env_step(d: dict) -> str:
     return "\n".join(out)
 
 
+def env_build(d: dict) -> str:
+    rows = [(r["task"], _g(r["stock_ms"]), _g(r["fast_ms"]), f"{r['env_speedup']:.1f}", _g(r["held_out_drawn_ms"]),
+             _g(r["held_out_kept_ms"]), f"{r['held_out_speedup']:.0f}") for r in d["rows"]]
+    m = d["mean"]
+    rows.append((f"**{d['suite']} mean**", _g(m["stock_ms"]), _g(m["fast_ms"]), f"**{m['env_speedup']:.1f}**",
+                 _g(m["held_out_drawn_ms"]), _g(m["held_out_kept_ms"]), f"**{m['held_out_speedup']:.0f}**"))
+    return "\n".join([
+        _table(["task", "stock env ms", "fast env ms", "speed-up", "held-out env, goals drawn ms",
+                "held-out env, goals kept ms", "speed-up"], rows),
+        _machine(d, f"; median of {d['repeats']} repeats, sides alternating")])
+
+
 def evolver_overhead(d: dict) -> str:
     rows = [(r["suite"], r["population"], r["budget"], _g(r["train_s"]),
              f"{r['eval_s']:,.0f}" if r["eval_s"] >= 100 else _g(r["eval_s"]),
@@ -314,6 +326,7 @@ def workers(d: dict) -> str:
 RENDER = {"fleet": fleet, "workers": workers, "mac_cost": mac_cost, "genotype_delivery": genotype_delivery,
           "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
+          "env_build": env_build,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
           "idle_cpu": idle_cpu, "demo_wall": demo_wall}
 
