@@ -14,6 +14,10 @@ from ros_helpers import ROOT, Procs, log_generations, require_ros, ros_env, wait
 
 DOMAIN = 111
 PORT = 11911
+GENERATIONS = 50
+"""The run's length: about 2.5 times the generations it makes before the kill here (about 18; the checks before it
+take some 12 s, most of them the node lists' discovery windows), so that at least 5 follow the kill on a machine
+2.5 times faster."""
 
 
 def node_list(env, server: str | None) -> str:
@@ -34,7 +38,7 @@ def test_a_run_through_a_discovery_server_is_seen_by_its_super_clients(tmp_path)
     server = f"127.0.0.1:{PORT}"
     try:
         bringup = procs.start("bringup", ["launch_scripts/bringup.py", "--tasks", "reach-v3,window-close-v3",
-                                          "--pop-per-task", "8", "--generations", "100", "--steps", "150",
+                                          "--pop-per-task", "8", "--generations", str(GENERATIONS), "--steps", "150",
                                           "--evaluators", "1", "--held-out-episodes", "1", "--held-out-every", "0",
                                           "--no-policy-server", "--domain-id", str(DOMAIN), "--quiet",
                                           "--discovery-server", server, "--output-dir", str(out)])
@@ -48,10 +52,11 @@ def test_a_run_through_a_discovery_server_is_seen_by_its_super_clients(tmp_path)
         assert "/evolver" not in node_list(env, None)  # the suite's participants announce only to the server
         # the server killed mid-run: the matched evolver and evaluator carry the run to its end (docs/cluster.md)
         killed_at = log_generations(out / "run_log.jsonl")
+        assert killed_at <= GENERATIONS - 5, f"the run was at generation {killed_at} of {GENERATIONS} at the kill"
         os.kill(json.loads((out / "pids.json").read_text())["discovery_server_0"], signal.SIGKILL)
         assert bringup.wait(timeout=300) == 0, procs.log("bringup")[-3000:]
         summary = json.loads((out / "summary.json").read_text())
-        assert summary["complete"] is True and summary["generations"] == 100 and killed_at < 90, (killed_at, summary)
+        assert summary["complete"] is True and summary["generations"] == GENERATIONS, summary
         assert "warning: discovery_server_0 exited with code -9" in procs.log("bringup")
     finally:
         procs.stop_all()
