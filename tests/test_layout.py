@@ -58,3 +58,29 @@ def test_the_adapters_stay_thin():
     assert lengths(ROOT / "amfea_ros" / "nodes" / "evolver.py")["EvolverNode"] <= 150
     long = {name: n for name, n in lengths(ROOT / "launch_scripts" / "bringup.py").items() if n > 60}
     assert not long, long
+
+
+def test_committed_results_hold_no_path_of_the_machine_that_made_them():
+    """Run folders record where their files are relative to themselves (config.json's output_dir is "."), so the
+    results committed under docs/results name no path of a machine: no absolute output_dir, run_log or
+    best_policies, and nothing under this checkout, the home folder or the temporary folder."""
+    import json
+    import tempfile
+
+    machine = tuple(str(p) + "/" for p in (ROOT, Path.home(), Path(tempfile.gettempdir())))
+
+    def absolute(value, where: str, key: str = ""):
+        if isinstance(value, dict):
+            for name, item in value.items():
+                yield from absolute(item, f"{where}/{name}", name)
+        elif isinstance(value, list):
+            for i, item in enumerate(value):
+                yield from absolute(item, f"{where}[{i}]")
+        elif isinstance(value, str) and ((key in ("output_dir", "run_log", "best_policies") and value.startswith("/"))
+                                         or value.startswith(machine)):
+            yield f"{where}: {value}"
+
+    files = sorted((ROOT / "docs" / "results").rglob("*.json"))
+    assert len(files) > 20
+    hits = [hit for path in files for hit in absolute(json.loads(path.read_text()), path.relative_to(ROOT).as_posix())]
+    assert not hits, hits[:10]
