@@ -100,6 +100,9 @@ def test_a_keyed_evaluator_on_another_host_does_the_work_and_others_cannot_chang
     finally:
         suite.stop()
     assert "another evolver holds namespace /" in suite.log("evolver_b") and not (tmp_path / "b").exists()
+    # the member may hear the refused evolver's claim first: it follows the owner's once that arrives, and takes up
+    # the leases that came in between (none waits out lease_timeout_s at the evolver)
+    assert "timed out" not in suite.log("evolver"), suite.log("evolver")[-3000:]
     summary = read_json(out / "summary.json")
     assert summary["complete"] and set(summary["evaluations_by_evaluator"]) == {"member"}, summary
     assert len(read_records(out / "run_log.jsonl")) == 31

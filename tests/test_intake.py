@@ -154,6 +154,33 @@ def test_the_intake_refuses_what_must_not_be_evaluated_and_drops_a_finished_runs
     assert [m.lease_id for m in intake.queue] == [4] and stale == [2]
 
 
+def test_a_lease_of_another_run_waits_a_claim_lease_to_be_taken_up_if_the_evaluator_comes_to_follow_its_run():
+    """An evaluator that heard a refused evolver's claim before the owner's follows the owner once its claim
+    arrives; the owner's leases that came in between are parked, then taken, not left to time out at the evolver.
+    Parked leases of a run it never follows are dropped after ``park_s``."""
+    engine, settings = engine_and_settings()
+    following, now, stale = ["refused"], [0.0], []
+    intake = LeaseIntake("e0", max_queue=2, max_parameters=10**6, bound_run=lambda run: following[0], park_s=5.0,
+                         on_stale=lambda n, text: stale.append((n, text)), clock=lambda: now[0])
+    assert intake.offer(batch(engine, settings, 1, run_id="owner#1")) is None  # parked, not refused
+    assert intake.offer(batch(engine, settings, 1, run_id="owner#1"))[0] == "duplicate_lease"
+    assert intake.offer(batch(engine, settings, 2, run_id="owner#1")) is None
+    assert intake.offer(batch(engine, settings, 3, run_id="owner#1"))[0] == "foreign_run"  # room for max_queue
+    assert not intake.busy and intake.next_job() is None and len(intake.parked) == 2
+    following[0] = "owner"  # the owner's claim arrived
+    now[0] = 4.0
+    jobs = hand_out(intake)
+    assert {job.ticket[:2] for job in jobs} == {("owner#1", 1), ("owner#1", 2)} and not intake.parked
+    local = LocalEvaluators(fast=True)
+    for job in jobs:
+        assert intake.record(job.ticket, local.run(job))
+    assert [msg.lease_id for msg, _, _ in intake.completed()] == [1, 2] and stale == []
+    assert intake.offer(batch(engine, settings, 4, run_id="gone#1")) is None  # a run this evaluator never follows
+    now[0] = 9.5
+    assert intake.next_job() is None and not intake.parked
+    assert stale == [(1, "dropped 1 leases of run 'gone#1' parked for 5 s: this evaluator follows run 'owner#1'")]
+
+
 def test_a_held_out_lease_becomes_one_held_out_job():
     from amfea_ros.envs import HeldOutJob
     from amfea_ros.transport.messages import held_out_batch

@@ -128,8 +128,9 @@ class NamespaceClaim(ClaimListener):
 
 
 class RunBinding(ClaimListener):
-    """An evaluator's run: the run whose claim owns the namespace. It follows a new start of its run, and another
-    run only once its own run's claim is gone (its evolver ended) and the other's owns the namespace."""
+    """An evaluator's run: the run whose claim owns the namespace (of the live claims, the one that beats the others:
+    a later evolver in the namespace is refused, so a claim heard first is not kept for being first). With no live
+    claim it keeps the run it followed (the claims of a run between two starts lapse for a moment)."""
 
     def __init__(self, node, lease_s: float, key: bytes, health) -> None:
         super().__init__(node, lease_s, key, health)
@@ -138,9 +139,6 @@ class RunBinding(ClaimListener):
     def current(self, lease_run: str) -> str:
         """The run whose leases to take, given a lease of ``lease_run`` (taken as the run when no claim was ever
         heard)."""
-        alive = self.claims.alive()
-        if self.run is not None and any(c.run_id == self.run for c in alive):
-            return self.run
         owner = self.claims.owner()
         if owner is not None:
             self.follow(owner.run_id)

@@ -74,7 +74,8 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
             self.pool = (SimulatedWorkers(max(1, workers), p.simulated_episode_s, wake=wake)
                          if p.simulated_episode_s > 0 else WorkerProcesses(workers, fast=self.fast_env, wake=wake))
         self.intake = LeaseIntake(self.evaluator_id, p.max_queue, p.max_parameters, bound_run=self.binding.current,
-                                  fast=self.fast_env, workers=self.workers, on_stale=self.dropped_stale)
+                                  fast=self.fast_env, workers=self.workers, on_stale=self.dropped_stale,
+                                  park_s=settings.transport.claim_lease_s)
         self.health.info.update(evaluator_id=self.evaluator_id, fast_env=self.fast_env, workers=self.workers)
         self.get_logger().info(f"evaluator {self.evaluator_id} ready, "
                                f"{f'{workers} worker processes' if self.pool else 'evaluating in process'}")

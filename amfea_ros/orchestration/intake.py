@@ -152,18 +152,23 @@ class LeaseIntake:
             individuals hold, individuals are cut into chunks of episodes, each of the episodes left over the
             workers (guided self-scheduling, Polychronopoulos & Kuck 1987): a host's workers stay busy to the end
             of a generation, however few individuals it holds, with few jobs while it holds many.
-        on_stale: ``on_stale(count, text)`` when a new run's first lease drops the old run's queued ones.
-        clock: seconds, for each lease's evaluation time.
+        on_stale: ``on_stale(count, text)`` when a new run's first lease drops the old run's queued ones, or parked
+            leases expire.
+        park_s: how long a lease of another run than ``bound_run`` gives is kept (the claim lease): an evaluator that
+            heard a refused evolver's claim before the owner's follows the owner once its claim arrives, and takes up
+            the owner's leases that came in between instead of leaving them to time out at the evolver.
+        clock: seconds, for each lease's evaluation time and the parked leases' age.
     """
 
     def __init__(self, evaluator_id: str, max_queue: int, max_parameters: int, *,
                  bound_run: Callable[[str], str] = lambda run: run, fast: bool = True, workers: int = 1,
-                 on_stale: Callable[[int, str], None] = lambda count, text: None,
+                 on_stale: Callable[[int, str], None] = lambda count, text: None, park_s: float = 0.0,
                  clock: Callable[[], float] = time.perf_counter):
         self.evaluator_id, self.max_queue, self.max_parameters = evaluator_id, max_queue, max_parameters
         self.bound_run, self.fast, self.on_stale, self.clock = bound_run, fast, on_stale, clock
-        self.workers = workers
+        self.workers, self.park_s = workers, park_s
         self.queue: deque = deque()
+        self.parked: deque = deque()  # (lease, when it came) of runs this evaluator does not follow (yet)
         self.active: list[LeaseInProgress] = []
         self.run_id = ""
         self.done_leases: set[tuple[str, int]] = set()  # (run#start, lease id): single use
@@ -179,10 +184,18 @@ class LeaseIntake:
         problem = validate_lease(msg, self.max_parameters)
         if problem:
             return problem[0], f"lease {msg.lease_id}: {problem[1]}"
+        if any((m.run_id, int(m.lease_id)) == key for m, _ in self.parked):
+            return "duplicate_lease", f"lease {msg.lease_id} is already parked"
         run = self.bound_run(run_of(msg.run_id))
         if run_of(msg.run_id) != run:
+            if len(self.parked) < self.max_queue * self.workers and self.park_s > 0:
+                self.parked.append((msg, self.clock()))
+                return None
             return "foreign_run", (f"lease {msg.lease_id} of run {msg.run_id[:80]!r}: this evaluator works for "
                                    f"run {run[:80]!r}")
+        return self._take(msg, key)
+
+    def _take(self, msg, key: tuple[str, int]) -> Problem | None:
         if msg.run_id != self.run_id:
             self._new_run(msg.run_id)
         if any((m.run_id, int(m.lease_id)) == key for m in self.queue) or any(a.key == key for a in self.active):
@@ -191,6 +204,22 @@ class LeaseIntake:
             return "queue_full", f"lease {msg.lease_id}: {len(self.queue)} leases queued"
         self.queue.append(msg)
         return None
+
+    def _unpark(self) -> None:
+        """Parked leases of the run this evaluator follows now are taken; those older than ``park_s`` dropped."""
+        now, kept, expired = self.clock(), deque(), []
+        for msg, since in self.parked:
+            if run_of(msg.run_id) == self.bound_run(run_of(msg.run_id)):
+                if self._take(msg, (msg.run_id, int(msg.lease_id))) is None:
+                    continue
+            if now - since <= self.park_s:
+                kept.append((msg, since))
+            else:
+                expired.append(msg)
+        self.parked = kept
+        if expired:
+            self.on_stale(len(expired), f"dropped {len(expired)} leases of run {expired[0].run_id[:80]!r} parked for "
+                                        f"{self.park_s:g} s: this evaluator follows run {self.run_id[:80]!r}")
 
     def _new_run(self, run_id: str) -> None:
         if self.run_id:
@@ -215,6 +244,8 @@ class LeaseIntake:
         """The next job to run: rows of the leases in progress first, in lease order; else a queued lease's. Its
         size is the episodes left to hand out (queued leases included) over the workers, at least one episode; a
         whole individual when that covers it."""
+        if self.parked:
+            self._unpark()
         size = max(1, -(-self.episodes_left // self.workers))
         for lease in self.active:
             job = lease.take(size)
@@ -254,10 +285,11 @@ class LeaseIntake:
     def withdraw(self) -> int:
         """Every lease queued or in progress dropped, never answered (the evaluator leaves its run: the evolver
         leases their individuals again once it counts this evaluator gone); returns how many."""
-        dropped = [*self.queue, *(a.msg for a in self.active)]
+        dropped = [*self.queue, *(a.msg for a in self.active), *(m for m, _ in self.parked)]
         self.done_leases.update((m.run_id, int(m.lease_id)) for m in dropped)  # a replay of one is refused
         self.queue.clear()
         self.active.clear()
+        self.parked.clear()
         return len(dropped)
 
     def completed(self) -> list[tuple[object, list[EvalResult], float]]:
