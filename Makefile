@@ -4,6 +4,7 @@
 #   make demo ARGS="--tasks MT50"      # any bringup flags
 #   make test                          # set up .venv (once), then the test suite (what .ci/run runs)
 #   make test PYTEST_ARGS="-k rmp -x"   # pytest's flags
+#   make test-durations                # make test, then tests/durations.json rewritten (how xdist orders the files)
 #   make test-fast                     # the unit tier only (no ROS graph, no Metaworld scene): for every edit
 #   make serve RUN=runs/<run>          # serve a finished run's policies (bringup --serve)
 #
@@ -25,7 +26,7 @@ PY := $(VENV)/bin/python
 STAMPS := $(VENV)/.stamps
 INTERFACE_SOURCES := $(shell find msg_schemas -type f 2>/dev/null)
 
-.PHONY: demo test test-fast serve setup prerequisites clean-venv
+.PHONY: demo test test-durations test-fast serve setup prerequisites clean-venv
 .DEFAULT_GOAL := demo
 
 # One line naming what to install, before a set-up step runs (nothing is checked when every step is done).
@@ -80,6 +81,11 @@ TEST_WORKERS ?= 3
 test: setup $(STAMPS)/ros2-tools
 	PATH="$(abspath $(VENV))/bin:$$PATH" VIRTUAL_ENV="$(abspath $(VENV))" $(PY) -m pytest -q \
 		$(if $(filter-out 0,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile) $(PYTEST_ARGS)
+
+# tests/durations.json, the seconds per test file that order the files for pytest-xdist (longest first): rewritten
+# by a whole run that passes; run it again after adding a long test file.
+test-durations:
+	AMFEA_TEST_DURATIONS=1 $(MAKE) test
 
 # The unit tier (tests/tiers.py): tests that use neither ROS nor Metaworld, guarded so that one that does fails.
 test-fast: setup

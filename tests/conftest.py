@@ -2,8 +2,11 @@ import numerics
 
 numerics.pin()  # before anything imports numpy
 
+import json  # noqa: E402
 import os  # noqa: E402
+import statistics  # noqa: E402
 import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
 import tiers  # noqa: E402
@@ -21,9 +24,18 @@ def hetero_space() -> UnifiedSpace:
     return UnifiedSpace([(5, 7, 6, 3), (5, 4, 9, 6, 3), (5, 8, 3)], shared_layers=2)
 
 
+DURATIONS = Path(__file__).with_name("durations.json")
+"""Seconds per test file in a whole run of the suite, written by ``make test-durations`` (AMFEA_TEST_DURATIONS=1):
+how the files are ordered for pytest-xdist."""
+
+
 def pytest_configure(config):
     for tier in tiers.TIERS:
         config.addinivalue_line("markers", f"{tier}: test tier (tests/tiers.py)")
+    if hasattr(config.option, "loadscopereorder"):  # pytest-xdist hands out files in the order collected below
+        config.option.loadscopereorder = False
+    if os.environ.get("AMFEA_TEST_DURATIONS") and not hasattr(config, "workerinput"):
+        config.pluginmanager.register(_DurationRecorder(), "amfea-test-durations")
 
 
 def pytest_collection_modifyitems(config, items):
@@ -33,10 +45,41 @@ def pytest_collection_modifyitems(config, items):
         item.add_marker(getattr(pytest.mark, tier))
         path = item.nodeid.split("::", 1)[0]
         heaviest[path] = max(heaviest.get(path, 0), tiers.TIERS.index(tier))
-    # Files with ROS tests first, then those with Metaworld scenes, each file's own order kept: under pytest-xdist
-    # (make test: whole files per worker, handed out in this order) a long file started last would run alone at the
-    # end while the other worker idles.
-    items.sort(key=lambda item: -heaviest[item.nodeid.split("::", 1)[0]])
+    # The longest files first, each file's own order kept: under pytest-xdist (make test: whole files per worker,
+    # handed out in this order) a long file started last would run alone at the end while the others idle. A file
+    # not in DURATIONS counts as the median measured file of its heaviest tier (ROS, Metaworld, unit).
+    measured = _durations()
+    by_tier = {t: [s for f, s in measured.items() if heaviest.get(f) == t] for t in range(len(tiers.TIERS))}
+    guess = {t: statistics.median(v) if v else float(t) for t, v in by_tier.items()}
+
+    def seconds(path: str) -> float:
+        return measured.get(path, guess[heaviest[path]])
+
+    items.sort(key=lambda item: (-seconds(path := item.nodeid.split("::", 1)[0]), path))
+
+
+def _durations() -> dict[str, float]:
+    try:
+        return {str(k): float(v) for k, v in json.loads(DURATIONS.read_text()).items()}
+    except (OSError, ValueError, AttributeError):
+        return {}
+
+
+class _DurationRecorder:
+    """``make test-durations``: each test's setup, call and teardown time summed per file (on pytest-xdist's
+    controller, from the workers' reports); a whole run that passed rewrites DURATIONS."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def pytest_runtest_logreport(self, report) -> None:
+        path = report.nodeid.split("::", 1)[0]
+        self.seconds[path] = self.seconds.get(path, 0.0) + report.duration
+
+    def pytest_sessionfinish(self, session, exitstatus) -> None:
+        if exitstatus == 0 and self.seconds:
+            text = json.dumps({f: round(s, 1) for f, s in sorted(self.seconds.items())}, indent=1)
+            DURATIONS.write_text(text + "\n")
 
 
 @pytest.hookimpl(wrapper=True)
