@@ -56,6 +56,13 @@ def ros2(env, command: str, timeout: float = 60) -> str:
     return proc.stdout + proc.stderr
 
 
+GRAPH = "ros2 node list --no-daemon --spin-time 3"
+"""The graph as a new participant sees it: the CLI's default discovery window (0.5 s) lists a random part of a
+suite's graph (one run needed 26 calls and 37 s for one complete list), so a wait for the whole graph could run out."""
+DIRECT = "--no-daemon --spin-time 2"
+"""A call to one node, as a new participant (the node found within 2 s, not the default 0.5)."""
+
+
 def stop_daemon(env):
     """Verbatim commands spawn the CLI's daemon (one per domain); stop the one of this test's domain."""
     subprocess.run(["ros2", "daemon", "stop"], env=env, capture_output=True, timeout=60)
@@ -85,13 +92,13 @@ def test_documented_commands_names_and_a_second_run_on_the_same_domain(tmp_path)
             for done in waits:
                 done.result()
 
-        def whole_graph(out):  # a --no-daemon call may list the graph before discovery is complete
+        def whole_graph(out):  # a call may still list the graph before discovery is complete
             names = out.split()
             evaluators = sum(n.startswith("/evaluator_") for n in names)
             complete = evaluators == 2 and {"/evolver", "/policy_server"} <= set(names)
             return names if complete else None
 
-        nodes = wait_for(lambda: whole_graph(ros2(env, "ros2 node list --no-daemon")), 60, "the graph's nodes", procs)
+        nodes = wait_for(lambda: whole_graph(ros2(env, GRAPH)), 60, "the graph's nodes", procs)
         assert len(nodes) == len(set(nodes)), nodes  # unique names
 
         # a second default run on the same domain is refused before it touches anything
@@ -131,7 +138,7 @@ def test_ros2_run_starts_a_node_by_package_and_a_stop_of_an_idle_one_is_clean(tm
     try:
         proc = procs.start("evaluator", ["-c", "import os, sys; os.execvp('ros2', sys.argv[1:])", "ros2", "run",
                                          "amfea_ros", "evaluator", "--ros-args", "-p", "evaluator_id:=cli-0"])
-        wait_for(lambda: "/evaluator_cli_0" in ros2(env, "ros2 node list --no-daemon"), 90, "ros2 run's node", procs)
+        wait_for(lambda: "/evaluator_cli_0" in ros2(env, GRAPH), 90, "ros2 run's node", procs)
         os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in its terminal: to ros2 run and the node it started
         assert proc.wait(timeout=30) == 0, procs.log("evaluator")  # idle: nothing was interrupted
     finally:
@@ -178,10 +185,10 @@ def test_an_evaluator_deactivated_with_ros2_lifecycle_leaves_the_run_and_comes_b
         """The transition asked until the node is in ``state`` (a --no-daemon call that has not discovered the node
         yet says "Node not found": it is asked again; a transition taken already is not)."""
         def reached() -> bool:
-            if state in ros2(env, f"ros2 lifecycle get {node} --no-daemon"):
+            if state in ros2(env, f"ros2 lifecycle get {node} {DIRECT}"):
                 return True
-            ros2(env, f"ros2 lifecycle set {node} {transition} --no-daemon")
-            return state in ros2(env, f"ros2 lifecycle get {node} --no-daemon")
+            ros2(env, f"ros2 lifecycle set {node} {transition} {DIRECT}")
+            return state in ros2(env, f"ros2 lifecycle get {node} {DIRECT}")
 
         wait_for(reached, 90, f"{node} {state}", procs)
 
@@ -190,9 +197,9 @@ def test_an_evaluator_deactivated_with_ros2_lifecycle_leaves_the_run_and_comes_b
         # with the two-run test's 30 s)
         run = bringup(procs, "run", tmp_path / "run", "--evaluator-timeout-s", "10")
         wait_for(lambda: log_generations(log) >= 2, 120, "generation 1", procs)
-        nodes = wait_for(lambda: [n for n in ros2(env, "ros2 node list --no-daemon").split()
+        nodes = wait_for(lambda: [n for n in ros2(env, GRAPH).split()
                                   if n.startswith("/evaluator_")][:2] or None, 60, "the evaluators", procs)
-        wait_for(lambda: "active [3]" in ros2(env, f"ros2 lifecycle get {nodes[0]} --no-daemon"), 60,
+        wait_for(lambda: "active [3]" in ros2(env, f"ros2 lifecycle get {nodes[0]} {DIRECT}"), 60,
                  "an active evaluator", procs)
         lifecycle(nodes[0], "deactivate", "inactive [2]")
         seen = log_generations(log)  # the run goes on without it, on the other evaluator alone
