@@ -1,7 +1,8 @@
 """The evaluator's side of a lease, without ROS: which leases it takes, the jobs they become, the replies they give.
 
-:class:`LeaseIntake` refuses what must not be evaluated (replays, leases for another evaluator or another run,
-malformed ones, duplicates, a full queue), queues the rest, hands out its individuals (or held-out policies) as jobs
+:class:`LeaseIntake` refuses what must not be evaluated (replays, leases for another evaluator, malformed ones,
+duplicates, a full queue), parks a lease of another run than the one it follows for a claim lease (taken up if the
+evaluator comes to follow that run), queues the rest, hands out its individuals (or held-out policies) as jobs
 of whole individuals or, when fewer episodes are left than the workers need, of chunks of their episodes, and
 assembles the results in the lease's order, whoever ran them and in whatever order they came back. A job given back
 (its worker died) runs again; each episode's result is taken exactly once. Messages are read
@@ -175,7 +176,8 @@ class LeaseIntake:
 
     # -- taking leases ----------------------------------------------------------------------------------------------
     def offer(self, msg) -> Problem | None:
-        """Queue a (MAC-checked) GenotypeBatch, or say why not; a refused lease changes nothing."""
+        """Queue a (MAC-checked) GenotypeBatch, or park it (another run's, while there is room), or say why not; a
+        refused lease changes nothing."""
         key = (msg.run_id, int(msg.lease_id))
         if key in self.done_leases:
             return "replayed", f"lease {msg.lease_id} of run {msg.run_id[:80]!r} was done"
