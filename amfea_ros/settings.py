@@ -35,6 +35,7 @@ GOAL_MODES = ("fixed", "random", "per_episode")
 RANDOMIZED_GOALS = ("random", "per_episode")
 """The goal modes that draw new goals as the run goes (MT-10-R)."""
 BONUS_FORMS = ("per_step", "authors")
+FITNESSES = ("return", "progress")
 OBS_NORMS = ("none", "rollout")
 INPUT_FRAMES = ("world", "relative")
 PACKAGE_YAML = os.path.join(os.path.dirname(__file__), "config", "amfea.yaml")
@@ -126,6 +127,11 @@ class EvaluationSettings:
                                             "target_reward x (S - t) for success at step t (0-based), no bonus "
                                             "where the env has no target_reward (0.75 is theirs)",
                                             choices=BONUS_FORMS)
+    fitness: str = setting("return", "what an episode is worth: return, its summed reward (the paper); progress, "
+                           "a score that pays for progress, each term the best of the episode: the return over 10 S, "
+                           "a grasp, the in-place reward, the share of the object's distance to its target closed, "
+                           "success and its earliness (an episode ends at its first success; docs/algorithm.md)",
+                           choices=FITNESSES)
     held_out_episodes: int = setting(50, "episodes per task of the held-out evaluation at the end of a run, by "
                                      "Metaworld's own protocol (metaworld.evaluation: its goals, 500-step episodes "
                                      "ending at success); 0: none", low=0, high=10_000)
@@ -150,6 +156,9 @@ class EvaluationSettings:
             raise ValueError(f"validation_seed {self.validation_seed} is within 10,000 of held_out_seed "
                              f"{self.held_out_seed}: the envs of a task list are seeded seed + index, so a task's "
                              "validation goals could be held-out goals")
+        if self.fitness == "progress" and self.early_success_bonus > 0:
+            raise ValueError("early_success_bonus applies to the return fitness: the progress fitness ends an "
+                             "episode at its first success and pays for its earliness itself (set it to 0)")
 
 
 @dataclass(frozen=True)

@@ -129,7 +129,7 @@ def main(out_path: str, timeout: float) -> None:
         g = msgs.GenotypeBatch()
         g.run_id, g.generation, g.lease_id, g.evaluator_id = "fuzz-run", 1, 10**9, "e0"
         g.task, g.activation, g.episodes, g.steps, g.goals = "reach-v3", "tanh", 1, 10, "fixed"
-        g.early_success_bonus_form = "per_step"
+        g.early_success_bonus_form, g.fitness = "per_step", "return"
         arch = [39, 8, 4]
         g.architecture = to_field(arch, np.uint32)
         g.individual_ids = to_field([1], np.uint64)

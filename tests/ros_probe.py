@@ -220,7 +220,7 @@ def forge(out_path, timeout, key_file=""):
         forged = msgs.GenotypeBatch()  # and a lease of our own to the same evaluator, as if from the run
         for field in ("run_id", "generation", "evaluator_id", "task_index", "task", "architecture", "activation",
                       "individual_ids", "episodes", "steps", "goals", "seed", "episode_seeds", "early_success_bonus",
-                      "early_success_bonus_form", "held_out_protocol"):
+                      "early_success_bonus_form", "fitness", "held_out_protocol"):
             setattr(forged, field, getattr(m, field))
         forged.lease_id = m.lease_id + 10**6
         forged.parameters = m.parameters

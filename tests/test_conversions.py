@@ -79,6 +79,7 @@ lease_fields = st.fixed_dictionaries({
     "episode_seeds": st.lists(st.integers(0, 2**64 - 1), max_size=3),
     "early_success_bonus": st.floats(),
     "early_success_bonus_form": st.sampled_from(["per_step", "authors", "", "median"]),
+    "fitness": st.sampled_from(["return", "progress", "", "sum"]),
     "held_out_protocol": st.sampled_from(["", "", "", "MT10", "custom", "bogus"]),
     "seed": st.integers(-2, 5),
 })
@@ -110,6 +111,8 @@ def test_evaluator_validation_never_raises_and_accepts_only_evaluable_leases(fie
         else:
             assert math.isfinite(fields["early_success_bonus"]) and fields["early_success_bonus"] >= 0
             assert fields["early_success_bonus_form"] in ("per_step", "authors")
+            assert fields["fitness"] == "return" or (fields["fitness"] == "progress"
+                                                     and fields["early_success_bonus"] == 0)
             assert 1 <= fields["steps"] and fields["goals"] in ("fixed", "random", "per_episode")
             assert fields["goals"] == "fixed" or len(fields["episode_seeds"]) == fields["episodes"]
     else:

@@ -260,8 +260,11 @@ def test_evaluation_settings_go_onto_a_lease_and_back_unchanged():
     msg = SimpleNamespace()
     sent.to_message(msg)
     assert vars(msg) == {"episodes": 3, "steps": 77, "goals": "per_episode", "seed": 5, "activation": "tanh",
-                         "early_success_bonus": 2.5, "early_success_bonus_form": "authors"}
+                         "early_success_bonus": 2.5, "early_success_bonus_form": "authors", "fitness": "return"}
     assert EvalSettings.from_message(msg) == sent
+    progress = EvalSettings(fitness="progress")
+    progress.to_message(msg)
+    assert msg.fitness == "progress" and EvalSettings.from_message(msg) == progress
 
 
 def test_worker_processes_start_with_one_blas_thread_each():

@@ -244,3 +244,64 @@ def test_rollout_normaliser_is_reproducible_and_covers_what_its_rollouts_saw(tmp
     best = np.load(next((tmp_path / "best").glob("*.npz")))
     np.testing.assert_array_equal(best["params"], engine.best(0)["params"])
     assert json.loads((tmp_path / "config.json").read_text())["space"]["obs_norm"] == "rollout"
+
+
+def _hover(height: float):
+    """A policy that holds the hand ``height`` above the object with the gripper open (obs[4:7] is the object)."""
+    def act(obs):
+        return np.clip(np.r_[(obs[4:7] + [0.0, 0.0, height] - obs[:3]) * 10, -1.0], -1, 1)
+    return act
+
+
+def test_the_progress_fitness_pays_little_for_hovering_where_the_return_pays_much():
+    """push-v3's return pays for hovering over the puck: about half of what Metaworld's scripted push earns, which
+    cages, carries and succeeds. The progress fitness pays hovering less than a tenth of the push, ends the episode
+    at its first success, and stays in [0, 12]."""
+    from metaworld.policies import ENV_POLICY_MAP
+
+    from amfea_ros.envs.rollout import run_episode
+    from amfea_ros.fitness.progress import WEIGHTS
+
+    env = make_env("push-v3", max_steps=200)
+    seed_goal(env, goal_seed(3, "push-v3"), freeze=True)
+    expert = ENV_POLICY_MAP["push-v3"]().get_action
+    hover_return, hover_ok, _ = run_episode(env, _hover(0.04), 200)
+    push_return, push_ok, push_steps = run_episode(env, expert, 200)
+    hover_score, _, hover_steps = run_episode(env, _hover(0.04), 200, fitness="progress")
+    push_score, push_ok2, push_score_steps = run_episode(env, expert, 200, fitness="progress")
+    assert push_ok and push_ok2 and not hover_ok
+    assert hover_return > 0.4 * push_return, (hover_return, push_return)  # what the return pays for hovering
+    assert hover_score < 0.1 * push_score and push_score > WEIGHTS["success"], (hover_score, push_score)
+    assert hover_steps == 200 and push_score_steps < push_steps == 200  # ends at the first success
+    assert 0 <= hover_score and push_score <= sum(WEIGHTS.values())
+
+
+def test_the_progress_score_counts_the_best_of_the_episode_and_refuses_an_env_without_its_keys():
+    from amfea_ros.fitness import ProgressScore
+    from amfea_ros.fitness.progress import WEIGHTS
+
+    score = ProgressScore(10)
+    info = {"grasp_success": 0.0, "in_place_reward": 0.2, "obj_to_target": 0.4, "success": 0.0}
+    assert not score.add(1.0, info)
+    assert not score.add(3.0, {**info, "in_place_reward": 0.9, "obj_to_target": 0.1, "grasp_success": 1.0})
+    assert not score.add(0.0, {**info, "obj_to_target": 0.6})  # moving away again keeps the best
+    terms = score.terms
+    assert terms == {"shaping": 4.0 / 100, "grasp": 1.0, "place": 0.9, "closed": 0.75, "success": 0.0, "early": 0.0}
+    assert score.add(0.0, {**info, "success": 1.0}) and score.success_step == 3 and score.terms["early"] == 0.7
+    assert score.value == pytest.approx(sum(WEIGHTS[k] * v for k, v in score.terms.items()))
+    door = ProgressScore(5)  # a task reporting no distance (door-open: obj_to_target 0) closes nothing
+    door.add(0.0, {**info, "obj_to_target": 0.0})
+    assert door.terms["closed"] == 0.0
+    with pytest.raises(KeyError, match="in_place_reward"):
+        ProgressScore(5).add(0.0, {"success": 0.0, "grasp_success": 0.0, "obj_to_target": 0.1})
+
+
+def test_the_progress_fitness_and_the_bonus_are_refused_together():
+    from amfea_ros.settings import Settings
+
+    with pytest.raises(ValueError, match="early_success_bonus"):
+        EvalSettings(fitness="progress", early_success_bonus=10.0)
+    with pytest.raises(ValueError, match="early_success_bonus"):
+        Settings.from_flat({"fitness": "progress", "early_success_bonus": 10.0})
+    with pytest.raises(ValueError, match="fitness"):
+        EvalSettings(fitness="median")

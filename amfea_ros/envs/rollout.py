@@ -14,8 +14,10 @@ from dataclasses import dataclass, field, fields
 import mujoco
 import numpy as np
 
+from ..fitness import ProgressScore
 from ..policy.mlp import MLPPolicy
-from ..settings import BONUS_FORMS, GOAL_MODES, EvaluationSettings, EvaluatorSettings, RunSettings, SpaceSettings
+from ..settings import (BONUS_FORMS, FITNESSES, GOAL_MODES, EvaluationSettings, EvaluatorSettings, RunSettings,
+                        SpaceSettings)
 from .faults import FaultPlan
 from .metaworld_env import freeze_goal, goal_seed, individual_seeds, make_env, seed_goal
 
@@ -47,6 +49,8 @@ class EvalSettings:
     """0: plain return over S steps (the paper). > 0: end on success, add it per step not run."""
     early_success_bonus_form: str = EvaluationSettings.early_success_bonus_form
     """``per_step``: the bonus per step not run; ``authors``: bonus x the env's ``target_reward`` x (S - t)."""
+    fitness: str = EvaluationSettings.fitness
+    """``return``: an episode is worth its return (the paper); ``progress``: its :class:`ProgressScore`."""
 
     @classmethod
     def of(cls, settings) -> EvalSettings:
@@ -54,7 +58,7 @@ class EvalSettings:
         ev = settings.evaluation
         return cls(episodes=ev.episodes, steps=ev.steps, goals=ev.goals, seed=settings.run.seed,
                    activation=settings.space.activation, early_success_bonus=ev.early_success_bonus,
-                   early_success_bonus_form=ev.early_success_bonus_form)
+                   early_success_bonus_form=ev.early_success_bonus_form, fitness=ev.fitness)
 
     def to_message(self, msg) -> None:
         """Into a lease message (a GenotypeBatch: its fields of these names), the one way onto the wire."""
@@ -76,6 +80,11 @@ class EvalSettings:
         if self.early_success_bonus_form not in BONUS_FORMS:
             raise ValueError(f"early_success_bonus_form must be one of {BONUS_FORMS}, got "
                              f"{self.early_success_bonus_form!r}")
+        if self.fitness not in FITNESSES:
+            raise ValueError(f"fitness must be one of {FITNESSES}, got {self.fitness!r}")
+        if self.fitness == "progress" and self.early_success_bonus > 0:
+            raise ValueError("early_success_bonus applies to the return fitness; the progress fitness ends an "
+                             "episode at its first success and pays for its earliness itself")
 
 
 @dataclass
@@ -161,7 +170,8 @@ class TaskEvaluator:
             for e in range(s.episodes) if episodes is None else episodes:
                 if seeds is not None:
                     self._set_goal(real, task_name, seeds[e])  # on the env itself, not a wrapper
-                ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus, s.early_success_bonus_form)
+                ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus, s.early_success_bonus_form,
+                                         s.fitness)
                 returns.append(ret)
                 successes.append(ok)
                 steps += n
@@ -213,9 +223,12 @@ def _instability(env) -> int:
 
 
 def run_episode(
-    env, policy: MLPPolicy, steps: int, early_success_bonus: float = 0.0, bonus_form: str = "per_step"
+    env, policy: MLPPolicy, steps: int, early_success_bonus: float = 0.0, bonus_form: str = "per_step",
+    fitness: str = "return",
 ) -> tuple[float, bool, int]:
-    """One episode from a reset: ``(return, success at any step, steps run)``.
+    """One episode from a reset: ``(fitness, success at any step, steps run)``, the fitness its return or, with
+    ``fitness`` ``progress``, its :class:`amfea_ros.fitness.ProgressScore` (the episode then ends at its first
+    success).
 
     With ``early_success_bonus`` > 0 the episode ends at its first success, at step ``t`` (0-based), and earns
     ``early_success_bonus * (steps - t - 1)`` (``per_step``) or, as the authors' ``MujocoEnv.test`` does,
@@ -225,6 +238,8 @@ def run_episode(
     Raises EpisodeFault for a non-finite observation or reward, or when MuJoCo reported the simulation unstable
     during the episode (it then resets the state itself, so the numbers would look normal but mean nothing).
     """
+    if fitness == "progress":
+        return _progress_episode(env, policy, steps)
     obs, _ = env.reset()
     unstable = _instability(env)
     total, success, ran = 0.0, False, steps
@@ -245,6 +260,25 @@ def run_episode(
         if truncated:
             ran = t + 1
             break
-    if _instability(env) != unstable:
-        raise EpisodeFault("MuJoCo reported an unstable simulation (bad qpos/qvel/qacc) during the episode")
+    _check_stable(env, unstable)
     return total, success, ran
+
+
+def _progress_episode(env, policy: MLPPolicy, steps: int) -> tuple[float, bool, int]:
+    """:func:`run_episode` with the progress fitness."""
+    obs, _ = env.reset()
+    unstable = _instability(env)
+    score = ProgressScore(steps)
+    for t in range(steps):
+        obs, reward, _, truncated, info = env.step(policy(obs))
+        if not (math.isfinite(reward) and np.all(np.isfinite(obs))):
+            raise EpisodeFault(f"non-finite observation or reward at step {t}")
+        if score.add(reward, info) or truncated:
+            break
+    _check_stable(env, unstable)
+    return score.value, score.success_step is not None, score.ran
+
+
+def _check_stable(env, warnings_before: int) -> None:
+    if _instability(env) != warnings_before:
+        raise EpisodeFault("MuJoCo reported an unstable simulation (bad qpos/qvel/qacc) during the episode")

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..core import AMFEA, TellError
 from ..envs.held_out import SUITES, HeldOutJob, HeldOutResult
-from ..settings import BONUS_FORMS, GOAL_MODES, RANDOMIZED_GOALS, SPECS, TransportSettings
+from ..settings import BONUS_FORMS, FITNESSES, GOAL_MODES, RANDOMIZED_GOALS, SPECS, TransportSettings
 from ..transport.convert import from_field
 from .policyfile import policy_problem
 
@@ -111,6 +111,8 @@ def validate_lease(msg, max_parameters: int) -> Problem | None:
         return "bad_settings", f"early-success bonus {msg.early_success_bonus} (must be finite and >= 0)"
     if msg.early_success_bonus_form not in BONUS_FORMS:
         return "bad_settings", f"early-success bonus form {msg.early_success_bonus_form[:20]!r}"
+    if msg.fitness not in FITNESSES or (msg.fitness == "progress" and msg.early_success_bonus > 0):
+        return "bad_settings", f"fitness {msg.fitness[:20]!r} with early-success bonus {msg.early_success_bonus}"
     return None
 
 

@@ -20,6 +20,7 @@ int64 seed                     # run seed (fixed goals derive from it)
 uint64[] episode_seeds         # goal seeds of the E episodes (random goals; per_episode: with each individual id)
 float64 early_success_bonus    # 0: off; > 0: end on success, add this per step not run
 string early_success_bonus_form  # per_step | authors (bonus x the env's target_reward x steps left)
+string fitness                 # return (summed reward) | progress (amfea_ros.fitness.ProgressScore)
 
 # A held-out evaluation instead (Metaworld's own protocol: its goal sets, 500-step episodes ending at success):
 string held_out_protocol       # "" for training; MT10 | MT50 (the suite's env) | custom (custom-mt-envs)
