@@ -23,15 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from .envs import EvalSettings, EvaluatorPool
-from .envs.held_out import HeldOutJob, held_out_env, summarize
+from .envs.held_out import held_out_env, summarize
 from .orchestration.policyfile import PolicyFileError, Served, load_policies
-from .settings import SPECS
-
-
-def jobs(served: Served, seed: int, episodes: int, fast: bool = True) -> list[HeldOutJob]:
-    return [HeldOutJob.of(p.index, served.tasks, p.index, seed, p.architecture, p.params, p.activation, episodes,
-                          fast=fast)
-            for p in served.policies]
 
 
 def judge(served: Served, *, seed: int, episodes: int, workers: int = -1, progress=None, fast: bool = True) -> dict:
@@ -39,7 +32,7 @@ def judge(served: Served, *, seed: int, episodes: int, workers: int = -1, progre
     order of the policies."""
     results = {}
     with EvaluatorPool(EvalSettings(), workers) as pool:
-        for key, result in pool.imap(jobs(served, seed, episodes, fast)):
+        for key, result in pool.imap(served.held_out_jobs(seed, episodes, fast)):
             results[key] = result
             if progress is not None:
                 progress(len(results), len(served.policies), served.tasks[key], result)
@@ -50,20 +43,12 @@ def judge(served: Served, *, seed: int, episodes: int, workers: int = -1, progre
     return out
 
 
-def defaults(served: Served) -> tuple[int, int]:
-    """The run's own held-out seed and episodes (the settings' defaults without a run)."""
-    evaluation = (served.config or {}).get("evaluation", {})
-    seed = int(evaluation.get("held_out_seed", SPECS["held_out_seed"].default))
-    episodes = int(evaluation.get("held_out_episodes") or SPECS["held_out_episodes"].default)
-    return seed, episodes
-
-
 def hand_paths(served: Served, seed: int, per_task: int = 3) -> dict[str, list[dict]]:
     """For ``per_task`` held-out episodes of each task: the hand's path and the goal (from the observation:
     hand xyz at 0:3, goal xyz at 36:39), and whether it succeeded."""
     paths: dict[str, list[dict]] = {}
     for p in served.policies:
-        job = jobs(served, seed, per_task)[served.policies.index(p)]
+        job = served.held_out_jobs(seed, per_task)[served.policies.index(p)]
         policy = p.policy()
         envs = held_out_env(job.protocol, job.task, job.seed)
         episodes = []
@@ -151,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     except PolicyFileError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    run_seed, run_episodes = defaults(served)
+    run_seed, run_episodes = served.held_out_defaults()
     seed = run_seed if a.seed is None else a.seed
     if a.video:
         return film_videos(served, a, seed)

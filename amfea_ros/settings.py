@@ -8,9 +8,9 @@ The tree has one section per concern; a setting has the same name everywhere it 
 - ``amfea_ros/config/amfea.yaml`` (``python -m amfea_ros.settings yaml``; a test checks the committed file) and the
   launch file's arguments.
 
-Values that mean "automatic" are written in the setting's own type and documented in its help (``shared_layers``
--1 shares every layer position, ``early_success_bonus`` 0 is off, ``mutation_prob`` 0 is 1/D, ...), so nothing is
-translated on the way between CLI, YAML, ROS and the engine.
+Values that mean "automatic" are written in the setting's own type and documented in its help (``shared_layers`` -1
+shares every layer, ``mutation_prob`` 0 is 1/D, ...): nothing is translated between CLI, YAML, ROS and the engine.
+The presets live in :mod:`amfea_ros.presets`.
 
     python -m amfea_ros.settings yaml        # the parameter file
     python -m amfea_ros.settings markdown    # the parameter tables of docs/ros_api.md
@@ -29,6 +29,7 @@ from typing import Any
 from .core.config import AMFEAConfig, check_fields, setting
 from .core.tasks import parse_hidden, resolve_tasks
 from .policy.mlp import ACTIVATIONS
+from .presets import EVOLUTION_STRATEGY, LAPTOP_BUDGET, LINEAR_RELATIVE, PRESETS, TANH_NETWORK  # noqa: F401
 from .tools import docblocks
 
 GOAL_MODES = ("fixed", "random", "per_episode")
@@ -127,11 +128,9 @@ class EvaluationSettings:
                                             "target_reward x (S - t) for success at step t (0-based), no bonus "
                                             "where the env has no target_reward (0.75 is theirs)",
                                             choices=BONUS_FORMS)
-    fitness: str = setting("return", "what an episode is worth: return, its summed reward (the paper); progress, "
-                           "a score that pays for progress, each term the best of the episode: the return over 10 S, "
-                           "a grasp, the in-place reward, the share of the object's distance to its target closed, "
-                           "success and its earliness (an episode ends at its first success; docs/algorithm.md)",
-                           choices=FITNESSES)
+    fitness: str = setting("return", "return: an episode is worth its summed reward (the paper); progress: a score "
+                           "that pays for progress and success, each term the best of the episode, which ends at its "
+                           "first success (amfea_ros.fitness; docs/algorithm.md)", choices=FITNESSES)
     held_out_episodes: int = setting(50, "episodes per task of the held-out evaluation at the end of a run, by "
                                      "Metaworld's own protocol (metaworld.evaluation: its goals, 500-step episodes "
                                      "ending at success); 0: none", low=0, high=10_000)
@@ -362,68 +361,6 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
 
 RUN_SECTIONS = ("run", "space", "algorithm", "evaluation")
 """What defines a run: the flags of the runner and bringup, the evolver's read-only parameters, config.json."""
-
-_AUTHORS_NETWORK = {"activation": "relu_linear", "init_weight_scale": 0.0, "sbx_variant": "authors",
-                    "rmp_update": "reference"}
-"""The authors' network and search: ReLU hidden layers, a linear output clipped to the action box, initial genes
-uniform over this project's gene box, their SBX and their directional RMP update."""
-
-TANH_NETWORK = {"activation": "tanh", "init_weight_scale": 0.1, "rmp_update": "symmetric"}
-"""The tanh network with initial genes near the box centre (± 0.1) and the symmetric RMP update."""
-
-_PINNED_OFF = {"mutation_prob": 0.0, "obs_norm": "none", "input_frame": "world", "hidden_layers": "",
-               "validation_candidates": 0, "clearing_radius": 0.0}
-"""What ``reference`` pins, and with it ``authors`` and ``efficient`` (which turns some of them on): 1/D mutation,
-Table I's networks, and the options beyond the paper off."""
-
-_REFERENCE = {**_AUTHORS_NETWORK, **_PINNED_OFF, "search": "ga", "variant": "adaptive", "early_success_bonus": 0.0,
-              "early_success_bonus_form": "per_step", "reevaluate_survivors": True}
-
-LINEAR_RELATIVE = {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout"}
-"""A linear policy on the relative input frame, its inputs normalised by the rollouts' ranges."""
-
-EVOLUTION_STRATEGY = {"search": "ars", "es_directions": 16, "es_top": 8, "es_step": 0.05, "es_noise": 0.1,
-                      "es_migrants": 2, "es_solved_success": 0.8, "pop_per_task": 3, "early_success_bonus": 10.0,
-                      "validation_candidates": 3, "validation_episodes": 10}
-"""The evolution-strategy search of ``efficient`` (docs/algorithm.md): ARS per task (16 antithetic pairs, the top 8,
-step 0.05, noise 0.1 in parameter units), 2 migrants, an archive of 3, the budget that follows the unsolved tasks
-(a task solved on 80 % of its validation goals keeps a small share), the flat early-success bonus and the deployed
-policy chosen among the archive's 3 on 10 validation goals."""
-
-LAPTOP_BUDGET = {"goals": "random", "episodes": 1, "steps": 200, "generations": 233}
-"""The laptop budget of the evolution-strategy search: randomized goals (MT-10-R, a new goal per generation, E 1),
-S 200 and 233 generations, the 18.06 M env steps of the GA's P_k 30 x 150 generations (about 50 minutes on 2
-cores)."""
-
-PRESETS: dict[str, dict[str, Any]] = {
-    "demo": {},
-    "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
-    "reference": dict(_REFERENCE),
-    "authors": {**_REFERENCE, "early_success_bonus": 0.75, "early_success_bonus_form": "authors",
-                "reevaluate_survivors": False},
-    "efficient": {**_REFERENCE, **LINEAR_RELATIVE, **EVOLUTION_STRATEGY, **LAPTOP_BUDGET},
-    "efficient_demo": {**_REFERENCE, **LINEAR_RELATIVE, "goals": "random", "episodes": 1, "generations": 30,
-                       "early_success_bonus": 10.0, "validation_candidates": 5, "validation_episodes": 10},
-    "tanh": dict(TANH_NETWORK),
-}
-"""Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
-is Table II's budget (P_k 60, maxGen 1000, E 300; S 200 from the authors' code); ``reference`` is the paper's
-algorithm with the authors' network and search, which the defaults follow, at the demo budget: every setting it
-depends on pinned, so that it runs the same whatever the defaults; ``authors`` is ``reference`` with the authors'
-code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the env's
-target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists the
-differences it cannot reproduce); ``efficient`` is the best configuration measured at the laptop budget, and carries
-that budget (the ``generalization`` experiment's ``ars_solved_wide_s0``-``s2``): ``reference`` with a linear policy
-(``hidden_layers none``) on the relative input frame with inputs normalised by the rollouts' ranges, searched by
-:data:`EVOLUTION_STRATEGY` for :data:`LAPTOP_BUDGET`; ``efficient_demo`` is the best configuration measured at the
-demo budget (the ``levers`` experiment's ``linear_relative_random_bonus_validation``, five seeds): that linear
-policy under the genetic search on randomized goals (a
-new goal per generation, survivors re-evaluated, 30 generations: the env steps of the demo's 60 on fixed goals), with
-the flat early-success bonus (10) and the deployed policy of each task chosen among its 5 best on 10 episodes of other
-goals (validation); docs/results.md and docs/algorithm.md say lever by lever what each gave; ``tanh`` is the tanh
-network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
-measured against ``reference`` (docs/results.md)."""
-
 
 SECTION_TITLES = {"run": "run (what and where)", "space": "algorithm: the search space and the policy networks",
                   "algorithm": "algorithm", "evaluation": "evaluation", "evaluator": "evaluation processes",

@@ -73,14 +73,13 @@ class VideoSettings:
 def film_run(run_dir: str | os.PathLike, episodes: int = 1, settings: VideoSettings | None = None) -> str:
     """At the end of a run (``--videos``): one held-out episode per task into ``<run>/videos``, with the run's
     held-out seed. Returns one line saying what was written, or why nothing was (a run never fails for its videos)."""
-    from .evaluate import defaults
     from .orchestration.policyfile import PolicyFileError, load_policies
     from .runlog import RunPaths
 
     out = RunPaths(run_dir).videos
     try:
         served = load_policies(run_dir)
-        videos = film(served, out, seed=defaults(served)[0], episodes=episodes, settings=settings)
+        videos = film(served, out, seed=served.held_out_defaults()[0], episodes=episodes, settings=settings)
     except (VideoError, PolicyFileError, ValueError, OSError) as exc:
         return f"videos: none written ({exc})"
     solved = sum(v["success"] for v in videos)
@@ -124,7 +123,6 @@ def film(served, out_dir: str | os.PathLike, *, seed: int, episodes: int = 1, ta
     """Film ``episodes`` held-out episodes of each served policy (``tasks``: only these). Returns one entry per
     video: its path, task, episode, success and steps. ``max_steps`` cuts episodes short (a quick look)."""
     from .envs.held_out import held_out_env
-    from .evaluate import jobs
 
     settings = settings or VideoSettings()
     chosen = [p for p in served.policies if tasks is None or p.task in tasks]
@@ -134,7 +132,7 @@ def film(served, out_dir: str | os.PathLike, *, seed: int, episodes: int = 1, ta
     choose_renderer()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    all_jobs = jobs(served, seed, episodes)
+    all_jobs = served.held_out_jobs(seed, episodes)
     videos = []
     render = {"render_mode": "rgb_array", "camera_name": settings.camera, "width": settings.width,
               "height": settings.height}

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from helpers import drive, quadratic_fitness
 
-from amfea_ros.core import AMFEA, VARIANTS, AMFEAConfig, TellError, UnifiedSpace
+from amfea_ros.core import AMFEA, VARIANTS, AMFEAConfig, TellError, UnifiedSpace, load_engine
 
 
 def synthetic(seed=0):
@@ -60,7 +60,7 @@ def test_checkpoint_resume_equals_uninterrupted(tmp_path, mid_batch):
         part.tell([r.individual_id for r in requests], [fit(part, r) for r in requests])
     part.save(tmp_path / "ckpt")
     del part
-    resumed = AMFEA.load(tmp_path / "ckpt")
+    resumed = load_engine(tmp_path / "ckpt")
     records += drive(resumed, fit)
     assert records == full_records
     assert_same_state(state_arrays(full), state_arrays(resumed))
@@ -157,7 +157,7 @@ def test_reevaluation_compares_survivors_and_offspring_on_the_same_goals(tmp_pat
             assert 0 < improvements < crossovers  # like with like: some children better, some worse
         else:
             assert improvements == crossovers > 0  # stale parents: every child looks better
-        assert AMFEA.load(eng.save(tmp_path / f"ckpt_{reevaluate}")).reevaluate is reevaluate
+        assert load_engine(eng.save(tmp_path / f"ckpt_{reevaluate}")).reevaluate is reevaluate
 
 
 def test_a_deployed_member_replaces_the_best_until_the_next_generation(tmp_path):
@@ -185,7 +185,7 @@ def test_a_deployed_member_replaces_the_best_until_the_next_generation(tmp_path)
     assert engine.env_steps_total == steps + 123
 
     engine.save(tmp_path / "ckpt")
-    resumed = AMFEA.load(tmp_path / "ckpt")
+    resumed = load_engine(tmp_path / "ckpt")
     assert resumed.best(1)["individual_id"] == third and resumed.env_steps_total == steps + 123
     resumed.config = replace(cfg, generations=4)  # extended: selection runs again and the choice is forgotten
     drive(resumed, fit)

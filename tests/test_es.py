@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from helpers import drive, quadratic_fitness
 
-from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace, make_engine
+from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace, load_engine, make_engine
 from amfea_ros.core.es import CENTRE, MIGRANT, MINUS, PLUS, ESEngine
 
 
@@ -83,7 +83,7 @@ def any_order_and_a_resume_give_the_same_run(config, engine_class, tmp_path):
     requests = part.ask()[:7]  # part of generation 4 told before the checkpoint
     part.tell([r.individual_id for r in requests], [fit(part, r) for r in requests])
     part.save(tmp_path / "ckpt")
-    resumed = AMFEA.load(tmp_path / "ckpt")
+    resumed = load_engine(tmp_path / "ckpt")
     assert isinstance(resumed, engine_class)
     records += drive(resumed, fit)
     assert records == runs[0][0]

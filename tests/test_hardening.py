@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from ros_helpers import ROOT, Procs, log_generations, read_json, require_ros, ros_env, wait_for
 
-from amfea_ros.core import AMFEA
+from amfea_ros.core import load_engine
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
 SETTINGS = dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=20, steps=150, seed=5, held_out_episodes=0)
@@ -89,7 +89,7 @@ def test_evolver_killed_resumes_from_checkpoint_and_matches_uninterrupted_run(tm
         first.send_signal(signal.SIGKILL)
         first.wait()
         # what a kill leaves on disk is whole: the checkpoint loads, the log parses (a torn last line is dropped)
-        saved = AMFEA.load(out / "checkpoint")
+        saved = load_engine(out / "checkpoint")
         assert saved.generation >= 2 and saved.generation % 2 == 0
         assert all(json.loads(line) for line in (out / "run_log.jsonl").read_text().splitlines()[:-1])
         second = procs.node("evolver2", "evolver", output_dir=str(out), checkpoint_every=2, resume=True,
@@ -217,7 +217,7 @@ def test_signal_stops_bringup_within_5_s_without_orphans_or_shm_leaks(tmp_path, 
     leaked = [f for f in shm if (("fastrtps_" in f and "fastrtps_port" not in f) or "fast_datasharing" in f)
               and os.path.exists(f"/dev/shm/{f}")]
     assert not leaked, leaked
-    engine = AMFEA.load(out / "checkpoint")  # flushed on stop, although checkpoint_every is 1000
+    engine = load_engine(out / "checkpoint")  # flushed on stop, although checkpoint_every is 1000
     assert engine.generation >= logged - 1
     assert "interrupted by" in procs.log("bringup")
 

@@ -199,7 +199,7 @@ def test_a_run_reports_held_out_success_that_a_replay_of_its_best_policies_measu
 
 
 def test_deployment_by_validation_deploys_the_candidate_metaworld_judges_best(tmp_path, capsys):
-    from amfea_ros.core import AMFEA
+    from amfea_ros.core import load_engine
     from amfea_ros.envs.held_out import env_seed
     from amfea_ros.evaluate import main as evaluate
     from amfea_ros.policy.mlp import MLPPolicy
@@ -214,7 +214,7 @@ def test_deployment_by_validation_deploys_the_candidate_metaworld_judges_best(tm
     summary = run(settings)
     records = read_records(tmp_path / "run_log.jsonl")
     last = records[-1]
-    engine = AMFEA.load(tmp_path / "checkpoint")
+    engine = load_engine(tmp_path / "checkpoint")
     seed = settings.evaluation.validation_seed
     steps, scores_of = 0, {}
     for k, task in enumerate(tasks):  # every candidate judged again, on Metaworld's own classes

@@ -84,3 +84,62 @@ def test_committed_results_hold_no_path_of_the_machine_that_made_them():
     assert len(files) > 20
     hits = [hit for path in files for hit in absolute(json.loads(path.read_text()), path.relative_to(ROOT).as_posix())]
     assert not hits, hits[:10]
+
+
+def _module_name(path: str) -> str:
+    parts = path[:-3].split("/")
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def package_imports() -> dict[str, set[str]]:
+    """Each amfea_ros module and the amfea_ros modules it imports anywhere in its text (at its top, inside a function
+    or under TYPE_CHECKING alike): ``from .x import y`` counts as importing ``x.y`` where that is a module, else
+    ``x``."""
+    files = {p: t for p, t in python_files().items() if p.startswith("amfea_ros/")}
+    modules = {_module_name(p): p for p in files}
+    graph = {}
+    for path, text in files.items():
+        name = _module_name(path)
+        package = name if path.endswith("__init__.py") else name.rpartition(".")[0]
+        found = set()
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.Import):
+                found |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(anchor + ([base] if base else []))
+                found |= {f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names}
+        graph[name] = {m for m in found if m in modules and m != name}
+    return graph
+
+
+def test_no_module_of_the_package_imports_itself_back():
+    """No circle of imports among amfea_ros's modules, deferred imports included (a package's ``__init__`` that
+    gathers its modules' names is left out: it is what they are imported through, not a part of a circle)."""
+    graph = {m: {d for d in deps if not _is_package(d)} for m, deps in package_imports().items() if not _is_package(m)}
+    state, circles = {}, []
+
+    def visit(module, stack):
+        state[module] = "open"
+        for dep in sorted(graph.get(module, ())):
+            if state.get(dep) == "open":
+                circles.append(stack[stack.index(dep):] + [dep])
+            elif dep not in state:
+                visit(dep, stack + [dep])
+        state[module] = "done"
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, [module])
+    assert not circles, "import circles: " + "; ".join(" -> ".join(c) for c in circles)
+
+
+def _is_package(module: str) -> bool:
+    return (ROOT / module.replace(".", "/") / "__init__.py").exists()
+
+
+def test_every_module_of_the_package_reads_in_500_lines():
+    long = {p: t.count("\n") for p, t in python_files().items() if p.startswith("amfea_ros/") and t.count("\n") > 500}
+    assert not long, long

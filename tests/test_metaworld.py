@@ -183,7 +183,7 @@ def test_the_relative_frame_reads_metaworlds_observation_from_the_hand(tmp_path)
     """On a real observation, ``T x`` holds the hand, the object and the goal as offsets from the hand and the change
     since the last frame; a run with ``input_frame relative`` (and rollout ranges of ``T x``) keeps the frame in its
     checkpoint, and its best policy files hold the networks the engine decodes, on raw observations."""
-    from amfea_ros.core import AMFEA
+    from amfea_ros.core import load_engine
     from amfea_ros.envs.metaworld_env import make_env, seed_goal
     from amfea_ros.envs.normaliser import observed_ranges, relative_frame, rollout_normaliser
 
@@ -206,7 +206,7 @@ def test_the_relative_frame_reads_metaworlds_observation_from_the_hand(tmp_path)
     run(Settings.from_flat(dict(tasks="push-v3", pop_per_task=4, generations=1, steps=40, seed=2, workers=0,
                                 held_out_episodes=0, input_frame="relative", obs_norm="rollout",
                                 output_dir=str(tmp_path))))
-    engine = AMFEA.load(tmp_path / "checkpoint")
+    engine = load_engine(tmp_path / "checkpoint")
     np.testing.assert_array_equal(engine.space.input_frames[0], frame)
     np.testing.assert_array_equal(engine.space.input_normalisers[0][0], rollout_normaliser("push-v3", 40, 2, frame)[0])
     best = np.load(next((tmp_path / "best").glob("*.npz")))
@@ -224,7 +224,7 @@ def test_rollout_normaliser_is_reproducible_and_covers_what_its_rollouts_saw(tmp
     """The ranges come from the task alone (its goals, the run seed): the same call twice gives the same vectors,
     every observed value lies in shift ± scale, and a run with ``obs_norm rollout`` keeps them in its checkpoint
     and judges its best policies as the engine decodes them."""
-    from amfea_ros.core import AMFEA
+    from amfea_ros.core import load_engine
     from amfea_ros.envs.normaliser import MIN_SCALE, observed_ranges, rollout_normaliser
 
     shift, scale = rollout_normaliser("window-open-v3", 60, 4)
@@ -237,7 +237,7 @@ def test_rollout_normaliser_is_reproducible_and_covers_what_its_rollouts_saw(tmp
     assert not np.array_equal(rollout_normaliser("window-open-v3", 60, 5)[0], shift)
     run(Settings.from_flat(dict(tasks="window-open-v3", pop_per_task=4, generations=1, steps=60, seed=4, workers=0,
                                 held_out_episodes=0, obs_norm="rollout", output_dir=str(tmp_path))))
-    engine = AMFEA.load(tmp_path / "checkpoint")
+    engine = load_engine(tmp_path / "checkpoint")
     (saved_shift, saved_scale), = engine.space.input_normalisers
     np.testing.assert_array_equal(saved_shift, shift)
     np.testing.assert_array_equal(saved_scale, scale)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from helpers import drive, quadratic_fitness
 
-from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
+from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace, load_engine
 from amfea_ros.core.population import elitist_selection, factorial_ranks, scalar_fitness
 from amfea_ros.core.rmp import initial_rmp, update_rmp, update_rmp_reference, valid_layers
 
@@ -166,7 +166,7 @@ def test_an_engine_with_clearing_keeps_its_tasks_spread_and_resumes_exactly(tmp_
     drive(plain, quadratic_fitness(targets))
     cleared = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=25, clearing_radius=0.05), seed=3)
     drive(cleared, quadratic_fitness(targets), stop_after=12)
-    cleared = AMFEA.load(cleared.save(tmp_path / "ckpt"))
+    cleared = load_engine(cleared.save(tmp_path / "ckpt"))
     drive(cleared, quadratic_fitness(targets))
     straight = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=25, clearing_radius=0.05), seed=3)
     drive(straight, quadratic_fitness(targets))
@@ -176,14 +176,14 @@ def test_an_engine_with_clearing_keeps_its_tasks_spread_and_resumes_exactly(tmp_
     # a checkpoint written before clearing existed (its meta in the .json only) loads with the paper's selection
     from amfea_ros.core.state import META_KEY
 
-    saved = AMFEA.load(tmp_path / "ckpt").population.genes
+    saved = load_engine(tmp_path / "ckpt").population.genes
     meta = json.loads((tmp_path / "ckpt.json").read_text())
     assert meta["config"].pop("clearing_radius") == 0.05
     with np.load(tmp_path / "ckpt.npz") as data:
         arrays = {name: data[name] for name in data.files if name != META_KEY}
     np.savez(tmp_path / "ckpt.npz", **arrays)
     (tmp_path / "ckpt.json").write_text(json.dumps(meta))
-    old = AMFEA.load(tmp_path / "ckpt")
+    old = load_engine(tmp_path / "ckpt")
     assert old.config.clearing_radius == 0.0
     np.testing.assert_array_equal(old.population.genes, saved)
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amfea_ros.core import AMFEA
+from amfea_ros.core import load_engine
 from amfea_ros.orchestration.policyfile import POLICY_FORMAT, load_policies
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
 
@@ -169,7 +169,7 @@ def test_unwritable_folders_are_refused_at_the_start_and_a_failed_write_stops_th
     best.write_text("not a folder")
     _, err = run.communicate(timeout=120)
     assert run.returncode == 1 and "error:" in err and "last checkpoint is intact" in err, err
-    engine = AMFEA.load(out / "checkpoint")
+    engine = load_engine(out / "checkpoint")
     assert engine.generation >= 2
     assert all(json.loads(line) for line in (out / "run_log.jsonl").read_text().splitlines())
 
@@ -180,7 +180,7 @@ def check_loadable(out: Path) -> int:
     records = read_records(out / "run_log.jsonl")
     assert [r["generation"] for r in records] == list(range(len(records)))
     if (out / "checkpoint.npz").exists():
-        engine = AMFEA.load(out / "checkpoint")
+        engine = load_engine(out / "checkpoint")
         assert engine.generation <= max(len(records) - 1, 0) or engine.population is None
     if (out / "best").exists() and any((out / "best").glob("*.npz")):
         served = load_policies(out)  # every policy file loads and passes the server's checks

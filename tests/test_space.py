@@ -123,7 +123,7 @@ def test_bad_inputs_are_rejected(hetero_space):
 def test_an_input_normaliser_is_folded_into_the_first_layer_and_survives_a_checkpoint(tmp_path):
     """With ``(shift, scale)`` for a task, the decoded network on a raw observation acts as the plain decoded
     network on the normalised one; encode takes the fold out again; the engine's checkpoint keeps the normalisers."""
-    from amfea_ros.core import AMFEA, AMFEAConfig
+    from amfea_ros.core import AMFEA, AMFEAConfig, load_engine
     from amfea_ros.policy.mlp import MLPPolicy
 
     archs = [(5, 7, 3), (5, 4, 4, 2)]
@@ -146,7 +146,7 @@ def test_an_input_normaliser_is_folded_into_the_first_layer_and_survives_a_check
     with pytest.raises(ValueError, match="two vectors of 5"):
         UnifiedSpace(archs, input_normalisers=[(norm[0][:4], norm[1][:4]), None])
     engine = AMFEA(folded, AMFEAConfig(pop_per_task=4, generations=1), seed=0)
-    loaded = AMFEA.load(engine.save(tmp_path / "ckpt"))
+    loaded = load_engine(engine.save(tmp_path / "ckpt"))
     assert "input_normalisers" in folded.describe() and "input_normalisers" not in plain.describe()
     np.testing.assert_array_equal(loaded.space.decode_flat(genes, 0), folded.decode_flat(genes, 0))
 
@@ -155,7 +155,7 @@ def test_an_input_frame_is_folded_in_before_the_normaliser_and_survives_a_checkp
     """With a matrix ``T`` (and a normaliser of ``T x``) for a task, the decoded network on a raw observation acts as
     the plain decoded network on ``(T x - shift) / scale``; encode takes both out again; a singular or misshapen
     frame is refused; the checkpoint keeps the frames."""
-    from amfea_ros.core import AMFEA, AMFEAConfig
+    from amfea_ros.core import AMFEA, AMFEAConfig, load_engine
     from amfea_ros.policy.mlp import MLPPolicy
 
     archs = [(5, 7, 3), (5, 4, 4, 2)]
@@ -181,7 +181,7 @@ def test_an_input_frame_is_folded_in_before_the_normaliser_and_survives_a_checkp
         UnifiedSpace(archs, input_frames=[frame[:4], None])
     with pytest.raises(ValueError, match="2 tasks"):
         UnifiedSpace(archs, input_frames=[frame])
-    loaded = AMFEA.load(AMFEA(folded, AMFEAConfig(pop_per_task=4, generations=1), seed=0).save(tmp_path / "ckpt"))
+    loaded = load_engine(AMFEA(folded, AMFEAConfig(pop_per_task=4, generations=1), seed=0).save(tmp_path / "ckpt"))
     assert "input_frames" in folded.describe() and "input_frames" not in plain.describe()
     for task in (0, 1):
         np.testing.assert_array_equal(loaded.space.decode_flat(genes, task), folded.decode_flat(genes, task))

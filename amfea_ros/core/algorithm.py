@@ -276,36 +276,6 @@ class AMFEA:
         return self.state.save(path, {"seed": self.seed, "task_names": self.task_names, "reevaluate": self.reevaluate,
                                       "config": self.config.to_dict(), "space": self.space.describe()})
 
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> AMFEA:
-        """Rebuild an engine from :meth:`save` output; it continues exactly where the saved one stood."""
-        state, meta = EngineState.load(path)
-        s = meta["space"]
-        space = UnifiedSpace(s["architectures"], shared_layers=s["shared_layers"],
-                             gene_bounds=tuple(s["gene_bounds"]), weight_bounds=tuple(s["weight_bounds"]),
-                             input_normalisers=s.get("input_normalisers"), input_frames=s.get("input_frames"))
-        config = AMFEAConfig.from_dict(meta["config"])
-        return engine_class(config)(space, config, seed=meta["seed"], task_names=meta["task_names"],
-                                    reevaluate=meta["reevaluate"], state=state)
-
-
-def engine_class(config: AMFEAConfig) -> type[AMFEA]:
-    """The engine of ``config.search``: the paper's genetic search, or an evolution strategy per task (.es, .cma_es)."""
-    if config.search == "ga":
-        return AMFEA
-    if config.search == "cma":
-        from .cma_es import CMAEngine
-
-        return CMAEngine
-    from .es import ESEngine
-
-    return ESEngine
-
-
-def make_engine(space: UnifiedSpace, config: AMFEAConfig, **kwargs) -> AMFEA:
-    """A fresh engine of ``config.search`` (keyword arguments as :class:`AMFEA`'s)."""
-    return engine_class(config)(space, config, **kwargs)
-
 
 def _check_results(ids: np.ndarray, fit: np.ndarray, suc: np.ndarray, stp: np.ndarray) -> None:
     if not (ids.size == fit.size == suc.size == stp.size):

@@ -9,7 +9,6 @@ from typing import Any
 
 from .operators import SBX_VARIANTS
 from .rmp import RMP_UPDATES
-from .variants import STRATEGIES
 
 
 def setting(default: Any, help: str, *, choices: tuple | None = None, low: float | None = None,
@@ -41,7 +40,7 @@ SEARCHES = ("ga", "ars", "cma")
 inside the multifactorial frame (:mod:`.es`, beyond the paper)."""
 ES_SHAPINGS = ("ars", "centred_rank")
 
-VARIANTS = tuple(STRATEGIES)
+VARIANTS = ("adaptive", "no_transfer", "full_transfer", "mfea", "improved")
 """The variants of :mod:`.variants` (docs/algorithm.md): A-MFEA-RL and the RQ4 baselines."""
 
 

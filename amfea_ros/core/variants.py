@@ -10,15 +10,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
+from .config import VARIANTS, AMFEAConfig
 from .population import Clearing, elitist_selection
 from .rmp import update_rmp, update_rmp_reference
-
-if TYPE_CHECKING:  # config.py takes the variant names from STRATEGIES
-    from .config import AMFEAConfig
 
 
 class Adaptive:
@@ -108,6 +104,7 @@ class Improved(Adaptive):
 
 
 STRATEGIES = {cls.name: cls for cls in (Adaptive, NoTransfer, FullTransfer, MFEA, Improved)}
+assert tuple(STRATEGIES) == VARIANTS, "a strategy for every variant name of the config, in its order"
 
 
 def strategy(name: str) -> Adaptive:

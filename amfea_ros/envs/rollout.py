@@ -16,8 +16,15 @@ import numpy as np
 
 from ..fitness import ProgressScore
 from ..policy.mlp import MLPPolicy
-from ..settings import (BONUS_FORMS, FITNESSES, GOAL_MODES, EvaluationSettings, EvaluatorSettings, RunSettings,
-                        SpaceSettings)
+from ..settings import (
+    BONUS_FORMS,
+    FITNESSES,
+    GOAL_MODES,
+    EvaluationSettings,
+    EvaluatorSettings,
+    RunSettings,
+    SpaceSettings,
+)
 from .faults import FaultPlan
 from .metaworld_env import freeze_goal, goal_seed, individual_seeds, make_env, seed_goal
 

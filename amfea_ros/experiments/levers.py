@@ -126,6 +126,9 @@ of a task asks 1 + 2 x 16 + 2 evaluations and its archive again)."""
 ARS_WIDE = {k: EVOLUTION_STRATEGY[k] for k in ("es_noise", "es_step")}
 """ARS with wider exploration than the quick check's constants (parameter units, inputs normalised)."""
 
+PROGRESS = {"fitness": "progress", "early_success_bonus": 0.0}
+"""The progress fitness (:mod:`amfea_ros.fitness`) in place of the return and its early-success bonus."""
+
 ARS_GENERATIONS = {"laptop": LAPTOP_BUDGET["generations"], "demo": 27}
 """Generations that keep an ARS run's evaluations at or under the GA run it is compared with, its validation
 included: laptop 35 + 38 x 233 evaluations per task (the GA's 30 + 60 x 150), demo with 8 pairs 19 + 22 x 27

@@ -127,6 +127,23 @@ class Served:
     run_dir: Path | None
     config: dict | None
 
+    def held_out_defaults(self) -> tuple[int, int]:
+        """The run's own held-out seed and episodes (the settings' defaults without a run)."""
+        from ..settings import SPECS
+
+        evaluation = (self.config or {}).get("evaluation", {})
+        seed = int(evaluation.get("held_out_seed", SPECS["held_out_seed"].default))
+        episodes = int(evaluation.get("held_out_episodes") or SPECS["held_out_episodes"].default)
+        return seed, episodes
+
+    def held_out_jobs(self, seed: int, episodes: int, fast: bool = True) -> list:
+        """One :class:`amfea_ros.envs.held_out.HeldOutJob` per policy, keyed by its task index."""
+        from ..envs.held_out import HeldOutJob
+
+        return [HeldOutJob.of(p.index, self.tasks, p.index, seed, p.architecture, p.params, p.activation, episodes,
+                              fast=fast)
+                for p in self.policies]
+
 
 def load_policies(path: str | Path) -> Served:
     """A run folder, its ``best/`` folder, or one best-policy ``.npz``: every policy file, checked (the first bad one

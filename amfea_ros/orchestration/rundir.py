@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import AMFEA
+from ..core import AMFEA, load_engine
 from ..core.state import EngineState, atomic_write
 from ..runlog import RunLog, RunPaths
 from ..settings import RUN_SECTIONS, SPECS, Settings
@@ -270,7 +270,7 @@ class RunDirectory:
         ckpt = self.checkpoint_path
         engine = None
         if resuming and ckpt.with_suffix(".npz").exists():
-            engine = AMFEA.load(ckpt)
+            engine = load_engine(ckpt)
             tasks = self.settings.run.task_list
             if engine.task_names != tasks:
                 raise RunDirError(f"checkpoint tasks {engine.task_names} differ from the recorded {tasks}")
