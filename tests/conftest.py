@@ -9,6 +9,7 @@ import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
+import survivors  # noqa: E402
 import tiers  # noqa: E402
 
 from amfea_ros.core import UnifiedSpace  # noqa: E402
@@ -30,6 +31,8 @@ how the files are ordered for pytest-xdist."""
 
 
 def pytest_configure(config):
+    if not hasattr(config, "workerinput"):  # the main process: its workers and their processes inherit the mark
+        survivors.mark_session()
     for tier in tiers.TIERS:
         config.addinivalue_line("markers", f"{tier}: test tier (tests/tiers.py)")
     if hasattr(config.option, "loadscopereorder"):  # pytest-xdist hands out files in the order collected below
@@ -89,3 +92,18 @@ def pytest_runtest_call(item):
         with tiers.Guard():
             return (yield)
     return (yield)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The suite leaves nothing running (tests/survivors.py): a process it started that outlives it fails the
+    session, named, and is stopped by its PID."""
+    if hasattr(session.config, "workerinput"):
+        return
+    left = survivors.survivors(os.environ[survivors.MARK])
+    if left:
+        survivors.stop(left)
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        lines = [f"  pid {pid}: {command[:200]}" for pid, command in sorted(left.items())]
+        if reporter is not None:
+            reporter.write_line("processes of the suite outlived it (stopped now):\n" + "\n".join(lines), red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

@@ -227,6 +227,7 @@ def test_the_ros2_cli_commands_the_served_arm(finished_run, tmp_path):
         wait_for(goal_started, 90, "the topic goal to start an episode", procs)
     finally:
         procs.stop_all()
+        ros2("daemon", "stop", env=env, timeout=60)  # the verbatim commands spawned the CLI's daemon of domain 94
 
 
 def arm_log(procs: Procs) -> str:
