@@ -13,6 +13,9 @@ opens without internet and can be mailed or attached as it is. It holds:
 - the run's settings (``config.json``) and what produced it: run id, starts, env steps, wall time;
 - the videos of ``<run>/videos`` where they were rendered (``--videos``, or ``python -m amfea_ros.evaluate RUN
   --video <run>/videos``).
+
+A result folder kept without its run log (``docs/results/<experiment>/<run>/``: config, summary, policies) gives the
+page without the figures drawn from the log.
 """
 
 from __future__ import annotations
@@ -105,19 +108,24 @@ def videos_section(run: Path) -> str:
 def build(run_dir: str | Path, title: str = "") -> str:
     """The page's HTML for the run folder ``run_dir``; ValueError naming what is missing."""
     paths = RunPaths(Path(run_dir))
-    if not paths.log.exists():
-        raise ValueError(f"{paths.root} has no {paths.log.name}: not a run folder (or not started)")
-    records = read_records(paths.log)
-    if not records:
+    if not paths.log.exists() and not paths.summary.exists():
+        raise ValueError(f"{paths.root} has neither {paths.log.name} nor {paths.summary.name}: not a run folder (or "
+                         "not started)")
+    records = read_records(paths.log) if paths.log.exists() else []
+    if paths.log.exists() and not records:
         raise ValueError(f"{paths.log} holds no generation yet")
     summary = json.loads(paths.summary.read_text()) if paths.summary.exists() else {"tasks": records[-1]["tasks"]}
     config = json.loads(paths.config.read_text()) if paths.config.exists() else {}
     title = title or f"amfea_ros run {summary.get('run_id') or paths.root.name}"
-    with tempfile.TemporaryDirectory(prefix="amfea_report_") as tmp:
-        drawn = {p.name: p for p in figures.render(paths.root, tmp)}
-        pictures = {name: data_uri(path, "image/png") for name, path in drawn.items()}
+    pictures = {}
+    if records:
+        with tempfile.TemporaryDirectory(prefix="amfea_report_") as tmp:
+            drawn = {p.name: p for p in figures.render(paths.root, tmp)}
+            pictures = {name: data_uri(path, "image/png") for name, path in drawn.items()}
 
     def figure(name: str, alt: str) -> str:
+        if not records:  # a result folder kept without its run log (its summary, settings and policies)
+            return f"<p>Not drawn ({html.escape(alt)}): this folder keeps no {html.escape(paths.log.name)}.</p>"
         return f'<img class="figure" src="{pictures[name]}" alt="{html.escape(alt)}">' if name in pictures else ""
 
     tasks = ", ".join(summary.get("tasks", []))

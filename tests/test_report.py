@@ -80,3 +80,22 @@ window.addEventListener("load", () => setTimeout(() => {
 
     pixels = Image.open(shot).convert("L")
     assert pixels.size == (1200, 1600) and len(np.unique(np.asarray(pixels))) > 50  # text and figures, not blank
+
+
+def test_a_committed_result_folder_opens_as_a_page_without_its_run_log(tmp_path):
+    """docs/results/<experiment>/<run>/ keeps config, summary and policies, not the run log: the page still shows its
+    held-out success per task and settings, and says which figures it cannot draw; a folder of neither is refused."""
+    import json
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "docs" / "results" / "levers_demo" / "default_s0"
+    summary = json.loads((folder / "summary.json").read_text())
+    assert not (folder / "run_log.jsonl").exists()
+    page = build(folder)
+    for task, success in zip(summary["tasks"], summary["held_out_success_per_task"], strict=True):
+        assert re.search(rf"<td>{re.escape(task)}</td><td class=num>{100 * success:.0f} %</td>", page), task
+    assert page.count("this folder keeps no run_log.jsonl") == 4  # the success curves, two RMP figures, bubbles
+    config = json.loads((folder / "config.json").read_text())
+    assert f"<td>pop_per_task</td><td>{config['algorithm']['pop_per_task']}</td>" in page
+    assert "<img" not in page
+    assert main([str(tmp_path), "-o", str(tmp_path / "page.html")]) == 2 and not (tmp_path / "page.html").exists()

@@ -18,7 +18,7 @@ from ..orchestration.rundir import COMPARED, NOT_COMPARED, setting_differences
 from ..runlog import RunPaths, read_records
 from ..settings import PRESETS, RANDOMIZED_GOALS, RUN_SECTIONS, SPECS, Settings
 from ..tools import docblocks
-from . import analyses, tables
+from . import analyses, diagnostics, tables
 from .catalogue import BUDGETS, EXPERIMENTS, Budget, Run
 
 
@@ -202,6 +202,9 @@ def markdown_tables(budget: str, docs: Path, only: tuple[str, ...] | None = None
         text = experiment.render(payload, budget, load) if payload else None
         if text is not None:
             out.append(text)
+    for name, render in diagnostics.RENDER.items():
+        if only is not None and name in only and (payload := load(name)):
+            out.append(render(payload, load))
     return "\n".join(out)
 
 
