@@ -32,8 +32,11 @@ def marked(mark: str) -> dict[int, str]:
             with open(f"/proc/{entry}/cmdline", "rb") as f:
                 command = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
             with open(f"/proc/{entry}/stat") as f:
-                if f.read().rsplit(")", 1)[1].split()[0] == "Z":  # a zombie has ended; its parent reaps it
-                    continue
+                state, parent = f.read().rsplit(")", 1)[1].split()[:2]
+            if state == "Z":  # a zombie has ended; its parent reaps it
+                continue
+            if int(parent) == os.getpid() and "multiprocessing.resource_tracker" in command:
+                continue  # this process's own resource tracker: it ends when this process does
         except OSError:  # gone meanwhile, or not ours to read
             continue
         found[int(entry)] = command

@@ -267,11 +267,24 @@ def test_evaluation_settings_go_onto_a_lease_and_back_unchanged():
     assert msg.fitness == "progress" and EvalSettings.from_message(msg) == progress
 
 
-def test_worker_processes_start_with_one_blas_thread_each():
-    """Their numpy reads OMP_NUM_THREADS / OPENBLAS_NUM_THREADS at import, before any code of theirs runs: the
-    parent sets them for its children (a worker is one core's work)."""
+def test_worker_processes_start_with_one_blas_thread_each_and_the_parent_keeps_its_own(monkeypatch):
+    """Their numpy reads OMP_NUM_THREADS / OPENBLAS_NUM_THREADS at import, before any code of theirs runs: each
+    worker is started with them (a worker is one core's work), the runner's pool and an evaluator's workers alike;
+    the parent's environment is left as it was, so a process it starts later inherits nothing of them."""
+    from amfea_ros.envs.pool import EvalJob, EvaluatorPool
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")  # a user's own value is kept, in the workers too
+
+    def environ_of(pid):
+        return dict(line.split("=", 1) for line in Path(f"/proc/{pid}/environ").read_text().split("\0") if "=" in line)
+
     with WorkerProcesses(1, fast=True) as pool:
-        environ = dict(line.split("=", 1) for line in
-                       Path(f"/proc/{pool.pids[0]}/environ").read_text().split("\0") if "=" in line)
-    assert environ.get("OMP_NUM_THREADS") == environ.get("OPENBLAS_NUM_THREADS") == "1", \
-        {k: v for k, v in environ.items() if "THREADS" in k}
+        environ = environ_of(pool.pids[0])
+    with EvaluatorPool(EvalSettings(steps=5), workers=1) as runner_pool:
+        assert [key for key, _ in runner_pool.imap([EvalJob(7, "reach-v3", (39, 4), np.zeros(160))])] == [7]
+        [pool_environ] = [environ_of(pid) for pid in runner_pool._executor._processes]
+    for env in (environ, pool_environ):
+        assert env.get("OMP_NUM_THREADS") == "1" and env.get("OPENBLAS_NUM_THREADS") == "3", \
+            {k: v for k, v in env.items() if "THREADS" in k}
+    assert "OMP_NUM_THREADS" not in os.environ and os.environ["OPENBLAS_NUM_THREADS"] == "3"

@@ -42,12 +42,36 @@ def _init_worker(settings: EvalSettings, fast: bool, parent: int | None = None) 
     _worker = TaskEvaluator(settings, fast=fast)
 
 
-def one_thread_per_worker() -> None:
-    """BLAS at one thread in the worker processes this process starts (a worker is one core's work): spawned
-    children inherit the environment, and their numpy reads it at import, before any code of theirs runs, so it is
-    set here, in the parent (where it was not set by the user; the parent's own numpy is already initialised)."""
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(name, "1")
+WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+"""BLAS at one thread in a worker process (a worker is one core's work), where the user set no value of their own."""
+
+
+class _WorkerProcess(mp.get_context("spawn").Process):
+    """A spawned process that starts with :data:`WORKER_ENVIRONMENT`: its numpy reads the BLAS limits at import,
+    before any code of its own runs, so they go into the environment it is started with, and only into that one (the
+    parent's is as it was once the child has started)."""
+
+    def start(self) -> None:
+        before = {name: os.environ.get(name) for name in WORKER_ENVIRONMENT}
+        try:
+            for name, value in WORKER_ENVIRONMENT.items():
+                os.environ.setdefault(name, value)
+            super().start()
+        finally:
+            for name, value in before.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
+
+
+class _WorkerContext(type(mp.get_context("spawn"))):
+    Process = _WorkerProcess
+
+
+WORKER_CONTEXT = _WorkerContext()
+"""The multiprocessing context of every evaluation worker (the runner's pool and an evaluator's workers): spawn,
+each child with :data:`WORKER_ENVIRONMENT`."""
 
 
 def _die_with(parent: int | None) -> None:
@@ -64,15 +88,18 @@ def _die_with(parent: int | None) -> None:
         os._exit(1)
 
 
-def _evaluate(evaluator: TaskEvaluator, job: EvalJob | HeldOutJob) -> tuple[int, EvalResult | HeldOutResult]:
+def evaluate_job(evaluator: TaskEvaluator, job: EvalJob | HeldOutJob, tick=None) -> EvalResult | HeldOutResult:
+    """The one evaluation of every worker (the runner's pool and an evaluator node's): a training job's episodes (a
+    chunk of them where it names one) on ``evaluator``, or a held-out job by Metaworld's protocol. ``tick()`` is
+    called as episodes (or held-out steps) go."""
     if isinstance(job, HeldOutJob):
-        return job.key, job.run()
+        return job.run(tick)
     seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
-    return job.key, evaluator.evaluate(job.task_name, job.architecture, job.params, seeds, individual=job.key)
+    return evaluator.evaluate(job.task_name, job.architecture, job.params, seeds, tick, job.key, job.episode_range)
 
 
 def _run_job(job: EvalJob | HeldOutJob) -> tuple[int, EvalResult | HeldOutResult]:
-    return _evaluate(_worker, job)
+    return job.key, evaluate_job(_worker, job)
 
 
 class EvaluatorPool:
@@ -89,8 +116,7 @@ class EvaluatorPool:
         self._local = TaskEvaluator(settings, fast=fast) if self.workers == 0 else None
         self._executor = None
         if self.workers > 0:
-            one_thread_per_worker()
-            self._executor = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=WORKER_CONTEXT,
                                                  initializer=_init_worker, initargs=(settings, fast, os.getpid()))
 
     def imap(self, jobs: Sequence[EvalJob | HeldOutJob]) -> Iterator[tuple[int, EvalResult | HeldOutResult]]:
@@ -98,7 +124,7 @@ class EvaluatorPool:
         ones)."""
         if self._executor is None:
             for job in jobs:
-                yield _evaluate(self._local, job)
+                yield job.key, evaluate_job(self._local, job)
             return
         # Keep a bounded number in flight so parameters are not all pickled up front.
         queue, pending = list(jobs)[::-1], set()

@@ -26,7 +26,7 @@ from multiprocessing.connection import Connection, wait
 import numpy as np
 
 from .held_out import HeldOutJob
-from .pool import EvalJob, _die_with, one_thread_per_worker
+from .pool import WORKER_CONTEXT, EvalJob, _die_with, evaluate_job
 from .rollout import FAULT_FITNESS, EvalResult, EvalSettings, TaskEvaluator
 
 
@@ -58,15 +58,14 @@ class LocalEvaluators:
         job = work.job
         if isinstance(job, HeldOutJob):
             try:
-                r = job.run(tick)
+                r = evaluate_job(None, job, tick)
             except Exception as exc:  # a fault of the env must not take the evaluator down
                 return EvalResult(FAULT_FITNESS, 0.0, 0, [], 0.0, f"{type(exc).__name__}: {exc}")
             return EvalResult(r.mean_return, r.success, r.steps, [], r.seconds)
         evaluator = self.by_settings.get(work.settings)
         if evaluator is None:
             evaluator = self.by_settings[work.settings] = TaskEvaluator(work.settings, fast=self.fast)
-        seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
-        return evaluator.evaluate(job.task_name, job.architecture, job.params, seeds, tick, job.key, job.episode_range)
+        return evaluate_job(evaluator, job, tick)
 
 
 def _worker_main(jobs: Connection, results: Connection, fast: bool, parent: int) -> None:
@@ -98,8 +97,7 @@ class WorkerProcesses:
         if count < 1:
             raise ValueError(f"a worker pool needs at least one worker, got {count}")
         self.fast, self.wake = fast, wake
-        self._ctx = mp.get_context("spawn")
-        one_thread_per_worker()
+        self._ctx = WORKER_CONTEXT
         self._done: queue.SimpleQueue = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._closed = False
