@@ -323,7 +323,15 @@ def workers(d: dict) -> str:
         _machine(d, f"; {d['repeats']} repeats, sides alternating")])
 
 
-RENDER = {"fleet": fleet, "workers": workers, "mac_cost": mac_cost, "genotype_delivery": genotype_delivery,
+def discovery_restart(d: dict) -> str:
+    profiles = {"fast_dds_default": "Fast DDS's own (20 s lease)", "suite": "the suite's (3 s lease)"}
+    rows = [(profiles[r["profile"]], f"{r['down_s']:g}", "yes" if r["joined"] else f"no, within {r['waited_s']:.0f} s",
+             "–" if r["joined_after_restart_s"] is None else f"{r['joined_after_restart_s']:.1f}") for r in d["rows"]]
+    return "\n".join([_table(["server profile", "server down s", "late participant found the publisher",
+                              "s after the restart"], rows), _machine(d)])
+
+
+RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": workers, "mac_cost": mac_cost, "genotype_delivery": genotype_delivery,
           "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
           "env_build": env_build,

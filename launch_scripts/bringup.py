@@ -35,6 +35,7 @@ from amfea_ros.orchestration.locks import Locked, child_environment, namespace_l
 from amfea_ros.orchestration.policyfile import PolicyFileError, load_policies
 from amfea_ros.orchestration.processes import (
     DISCOVERY_SERVER_READY,
+    SERVER_LEASE_S,
     Children,
     discovery_server_command,
     ros_environment,
@@ -168,18 +169,28 @@ def tail(text: str, lines: int = 15) -> str:
     return "\n".join("    " + line for line in text.rstrip().splitlines()[-lines:])
 
 
-def watch(suite: Children, evaluators: list[str], reported: set[str]) -> str | None:
+def watch(suite: Children, evaluators: list[str], reported: set[str], restarts: dict | None = None) -> str | None:
     """Report each evaluator that exited (once, with its log's tail); an error text when none is left or another
     helper (policy server, arm) died. A discovery server that exits is reported and the run goes on: the processes
-    that have matched keep their connections (docs/cluster.md); one started later finds no one until it is back. A
+    that have matched keep their connections (docs/cluster.md); it is started again on its address once the lease it
+    announced has run out (``restarts``: name -> when), so that processes starting later find the run again. A
     recorder that exits is reported and the run goes on without its bag."""
-    for name, proc in suite.procs.items():
+    restarts = {} if restarts is None else restarts
+    for name, due in list(restarts.items()):
+        if time.monotonic() >= due:
+            del restarts[name]
+            reported.discard(name)
+            suite.restart(name)
+            print(f"{name}: started again", file=sys.stderr, flush=True)
+    for name, proc in list(suite.procs.items()):
         if name == "evolver" or name in reported or proc.poll() is None:
             continue
         reported.add(name)
         print(f"warning: {name} exited with code {proc.returncode}; the end of {suite.log_dir / (name + '.log')}:\n"
               f"{tail(suite.log(name))}", file=sys.stderr, flush=True)
-        if name not in evaluators and name != "recorder" and not name.startswith("discovery_server_"):
+        if name.startswith("discovery_server_"):
+            restarts[name] = time.monotonic() + SERVER_LEASE_S + 1.0
+        elif name not in evaluators and name != "recorder":
             return f"{name} exited with code {proc.returncode}"
     if evaluators and all(e in reported for e in evaluators):
         return f"all {len(evaluators)} evaluators exited; nothing is left to evaluate the run"
@@ -414,12 +425,12 @@ def print_watching(a, domain: int, workers: int, key_file: str, log_dir: Path) -
 def follow(suite: Children, evaluators: list[str], problem: str | None, interrupted: list, quiet: bool,
            progress: Progress) -> str | None:
     """Progress lines while the evolver runs and every helper lives; what went wrong, if anything."""
-    reported = set()
+    reported, restarts = set(), {}
     evolver = suite.procs["evolver"]
     while problem is None and evolver.poll() is None and not interrupted:
         if not quiet:
             progress.show()
-        problem = watch(suite, evaluators, reported)
+        problem = watch(suite, evaluators, reported, restarts)
         time.sleep(0.5)
     if not quiet and problem is None:
         progress.show()

@@ -1,9 +1,11 @@
 """Discovery without multicast: bringup --discovery-server starts Fast DDS's discovery server and runs every process
 as its client; the ros2 CLI, as a super client of that server, sees the graph, and a participant with simple
-(multicast) discovery sees none of it."""
+(multicast) discovery sees none of it; the server killed mid-run, bringup starts it again and an evaluator started
+after the kill joins the run through it."""
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -11,6 +13,8 @@ import sys
 
 import pytest
 from ros_helpers import ROOT, Procs, log_generations, require_ros, ros_env, wait_for, wait_until
+
+from amfea_ros.orchestration.processes import SERVER_LEASE_S
 
 DOMAIN = 111
 PORT = 11911
@@ -54,10 +58,18 @@ def test_a_run_through_a_discovery_server_is_seen_by_its_super_clients(tmp_path)
         killed_at = log_generations(out / "run_log.jsonl")
         assert killed_at <= GENERATIONS - 5, f"the run was at generation {killed_at} of {GENERATIONS} at the kill"
         os.kill(json.loads((out / "pids.json").read_text())["discovery_server_0"], signal.SIGKILL)
+        # bringup starts it again once the lease it announced has run out, and an evaluator that starts after the
+        # kill finds the run through it
+        wait_for(lambda: "discovery_server_0: started again" in procs.log("bringup"), SERVER_LEASE_S + 20,
+                 "the discovery server started again", procs)
+        key_file = re.search(r"AMFEA_KEY_FILE=(\S+)", log).group(1).strip("'")
+        procs.node("late", "evaluator", env={**env, "ROS_DISCOVERY_SERVER": server}, evaluator_id="late",
+                   key_file=key_file, workers=0)
         assert bringup.wait(timeout=300) == 0, procs.log("bringup")[-3000:]
         summary = json.loads((out / "summary.json").read_text())
         assert summary["complete"] is True and summary["generations"] == GENERATIONS, summary
         assert "warning: discovery_server_0 exited with code -9" in procs.log("bringup")
+        assert summary["evaluations_by_evaluator"].get("late", 0) > 0, (killed_at, summary)
     finally:
         procs.stop_all()
 

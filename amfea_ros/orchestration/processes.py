@@ -13,7 +13,7 @@ import sysconfig
 import time
 from pathlib import Path
 
-from ..transport.profiles import DEFAULT_PROFILE, SHM_PROFILE
+from ..transport.profiles import DEFAULT_PROFILE, DISCOVERY_SERVER_PROFILE, SHM_PROFILE
 
 STOP_GRACE_S = 5.0
 
@@ -31,6 +31,10 @@ def suite_evaluators(evaluators: int | None, workers: int | None) -> tuple[int, 
 
 DISCOVERY_SERVER_READY = "Server is running"
 """What Fast DDS's discovery server prints once it listens."""
+SERVER_LEASE_S = 3.0
+"""The lease a discovery server announces (transport/discovery_server.xml). A server started again on the same
+address and id must wait out at least this long after the old one died: sooner, its clients take it for the old one
+and never announce themselves to it, so it cannot introduce them to a process that starts later."""
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -53,7 +57,7 @@ def discovery_server_command(address: str, server_id: int = 0) -> tuple[list[str
     site = Path(sysconfig.get_paths()["purelib"])
     libs = [str(Path(sys.prefix) / "lib"), *(str(p) for p in sorted(site.glob("*fastrtps*.libs")))]
     extra = {"LD_LIBRARY_PATH": os.pathsep.join([*libs, os.environ.get("LD_LIBRARY_PATH", "")]).rstrip(os.pathsep)}
-    return [str(binary), "-i", str(server_id), "-l", host, "-p", str(port)], extra
+    return [str(binary), "-i", str(server_id), "-l", host, "-p", str(port), "-x", str(DISCOVERY_SERVER_PROFILE)], extra
 
 
 def ros_environment(domain_id: int, discovery: str, log_dir: str | os.PathLike, *, shm: bool = False,
@@ -79,15 +83,25 @@ class Children:
         self.env, self.log_dir = env, Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
+        self.commands: dict[str, tuple[list[str], str | os.PathLike | None, dict | None]] = {}
+        """What each was started with (command, cwd, environment): :meth:`restart` starts it so again."""
 
     def start(self, name: str, cmd: list[str], cwd: str | os.PathLike | None = None, *, env: dict | None = None,
               pass_fds: tuple[int, ...] = ()) -> subprocess.Popen:
+        self.commands[name] = (list(cmd), cwd, env)
         log = open(self.log_dir / f"{name}.log", "w")
         proc = subprocess.Popen(cmd, env=self.env if env is None else env, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True, cwd=cwd, pass_fds=pass_fds)
         log.close()  # the child holds its own descriptor
         self.procs[name] = proc
         return proc
+
+    def restart(self, name: str) -> subprocess.Popen:
+        """Start ``name`` again as it was started (its log starts anew); it must have exited."""
+        if self.procs[name].poll() is None:
+            raise RuntimeError(f"{name} is still running")
+        cmd, cwd, env = self.commands[name]
+        return self.start(name, cmd, cwd, env=env)
 
     def log(self, name: str) -> str:
         return (self.log_dir / f"{name}.log").read_text(errors="replace")

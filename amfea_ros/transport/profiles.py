@@ -12,3 +12,6 @@ names another profile."""
 SHM_PROFILE = PROFILE_DIR / "fastdds_shm.xml"
 """A 100 MB shared-memory transport per participant and UDPv4 (``bringup.py --shm``), the same writer heartbeat."""
 PROFILES = (DEFAULT_PROFILE, SHM_PROFILE)
+DISCOVERY_SERVER_PROFILE = PROFILE_DIR / "discovery_server.xml"
+"""The discovery server's own profile (``fast-discovery-server -x``): a 3 s lease, so that its clients notice a dead
+server soon and announce themselves to the next instance (see the file)."""
