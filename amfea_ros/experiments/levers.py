@@ -164,6 +164,10 @@ _LEVERS.update({
                      f"({_genes('32'):,} genes), its initial weights in +- 0.1"),
     "ars_wide_rank_no_transfer": ({**_ARS_WIDE_DEMO, "es_shaping": "centred_rank", "variant": "no_transfer"},
                                   "`ars_wide_rank` with no exchange between tasks (`--variant no_transfer`)"),
+    "ars_wide_progress": ({**_ARS_WIDE_DEMO, **PROGRESS},
+                          "`ars_wide` paid by the progress fitness instead of the return and its bonus (`--fitness "
+                          "progress --early-success-bonus 0`, docs/algorithm.md): grasp, in-place reward, distance "
+                          "closed, success and its earliness, each the best of the episode"),
     "cma_wide": ({**_ARS_WIDE_DEMO, "search": "cma"},
                  "`ars_wide`'s frame with a separable CMA-ES of pycma per task in place of ARS (`--search cma`: "
                  "16 samples a generation, the evaluations of 8 pairs, initial step 0.1; Ros and Hansen 2008)"),
@@ -183,7 +187,8 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "ars": "linear_relative_random_bonus_validation",
                "ars_no_transfer": "ars", "ars_wide": "ars", "ars_wide_solved": "ars_wide",
                "ars_wide_no_transfer": "ars_wide", "ars_wide_rank": "ars_wide", "ars_wide_h32": "ars_wide",
-               "cma_wide": "ars_wide", "ars_wide_rank_no_transfer": "ars_wide_rank"}
+               "cma_wide": "ars_wide", "ars_wide_rank_no_transfer": "ars_wide_rank",
+               "ars_wide_progress": "ars_wide"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
 if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
     raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
