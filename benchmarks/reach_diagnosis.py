@@ -3,9 +3,10 @@ Metaworld's held-out goals (MT10, the run's held-out seed, 500-step episodes end
 ``python -m amfea_ros.evaluate`` judges it), and what the training fitness paid for the way each failure ended.
 
 Per run it records: the held-out success (it must equal the run's summary: the same episodes), the success within
-200 steps (the training episodes' length), and of the failed episodes the closest the hand came to the goal, where
-it ended, and the per-step reward Metaworld pays at that end as a share of the reward at the goal. A diagnostic:
-nothing here enters a run.
+200 steps (the training episodes' length), of the failed episodes the closest the hand came to the goal, the
+per-step reward Metaworld pays there (10 at the goal) and where the hand ended; and, where the folder keeps its
+checkpoint, the held-out success of the search's own mean for reach at the end (against the deployed member). A
+diagnostic: nothing here enters a run.
 
     python -m benchmarks.reach_diagnosis --json docs/results/reach_diagnosis_laptop.json
 """
@@ -20,6 +21,7 @@ import numpy as np
 
 from amfea_ros.envs.held_out import env_seed, held_out_env
 from amfea_ros.orchestration.policyfile import load_policies
+from amfea_ros.policy.mlp import MLPPolicy
 
 from .common import ROOT, write_json
 
@@ -54,6 +56,23 @@ def episodes(policy, tasks: list[str], seed: int, count: int) -> list[dict]:
     return out
 
 
+def centre_success(run: Path, tasks: list[str], seed: int, count: int) -> float | None:
+    """Held-out success of reach's search mean at the end (an evolution strategy's centre), where the folder keeps
+    its checkpoint: is it the choice of the deployed member that falls short, or the search itself?"""
+    if not (run / "checkpoint.npz").exists():
+        return None
+    from amfea_ros.core import load_engine
+
+    engine = load_engine(run / "checkpoint")
+    if not hasattr(engine, "means"):
+        return None
+    k = tasks.index(TASK)
+    activation = json.loads((run / "config.json").read_text())["space"]["activation"]
+    policy = MLPPolicy(engine.space.architectures[k], engine.space.decode_flat(engine.means[k], k), activation)
+    eps = episodes(policy, tasks, seed, count)
+    return float(np.mean([e["success_step"] is not None for e in eps]))
+
+
 def diagnose(run: Path) -> dict:
     served = load_policies(run)
     seed, count = served.held_out_defaults()
@@ -76,6 +95,7 @@ def diagnose(run: Path) -> dict:
         "failed_closest_reward_median": float(np.median([e["closest_reward"] for e in failed])) if failed else None,
         "failed_end_median": float(np.median([e["end"] for e in failed])) if failed else None,
         "failed_end_reward_median": float(np.median([e["end_reward"] for e in failed])) if failed else None,
+        "centre_success": centre_success(run, served.tasks, seed, count),
         "success_reward": 10.0,
         "episodes_detail": eps,
     }

@@ -331,7 +331,8 @@ def discovery_restart(d: dict) -> str:
                               "s after the restart"], rows), _machine(d)])
 
 
-RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": workers, "mac_cost": mac_cost, "genotype_delivery": genotype_delivery,
+RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": workers, "mac_cost": mac_cost,
+          "genotype_delivery": genotype_delivery,
           "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
           "env_build": env_build,

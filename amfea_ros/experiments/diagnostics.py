@@ -58,12 +58,14 @@ def reach_diagnosis(payload: dict, load) -> str:
     radius = payload["success_radius"]
     out = [f"The deployed reach policy of each laptop run on its {payload['rows'][0]['episodes']} held-out episodes "
            f"(success: the hand within {100 * radius:.0f} cm of the goal; Metaworld pays 10 a step there):\n",
-           "| run | fitness | held-out success | within 200 steps | failed episodes | closest, median | failures "
-           f"closer than {200 * radius:.0f} cm | reward a step at the closest, median | distance at the end, median |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "| run | fitness | held-out success | within 200 steps | the search's mean instead | failed episodes | "
+           f"closest, median | failures closer than {200 * radius:.0f} cm | reward a step at the closest, median | "
+           "distance at the end, median |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in payload["rows"]:
         out.append(f"| {r['run']} | {r['fitness']} | {_pct(r['success'])} | "
-                   f"{_pct(r['success_within_training_steps'])} | {r['failed']} | {_cm(r['failed_closest_median'])} | "
+                   f"{_pct(r['success_within_training_steps'])} | {_pct(r.get('centre_success'))} | {r['failed']} | "
+                   f"{_cm(r['failed_closest_median'])} | "
                    f"{_pct(r['failed_within_twice_the_radius'])} | {_reward(r['failed_closest_reward_median'])} | "
                    f"{_cm(r['failed_end_median'])} |")
     return "\n".join(out) + "\n"
