@@ -185,3 +185,26 @@ def test_an_input_frame_is_folded_in_before_the_normaliser_and_survives_a_checkp
     assert "input_frames" in folded.describe() and "input_frames" not in plain.describe()
     for task in (0, 1):
         np.testing.assert_array_equal(loaded.space.decode_flat(genes, task), folded.decode_flat(genes, task))
+
+
+def test_the_policy_ceiling_judges_a_genotype_of_the_suites_own_space():
+    """benchmarks.policy_ceiling fits a network in its space's coordinates (input frame and normaliser taken out,
+    weights inside the gene box) and judges it as a genotype of that space: the decoded policy on raw observations
+    acts as the network does on their transformed inputs."""
+    from benchmarks.policy_ceiling import CLASSES, SpaceClass
+
+    rng = np.random.default_rng(3)
+    for name, hidden in (("linear", ()), ("tanh_32", (32,))):
+        cls = SpaceClass("reach-v3", CLASSES[name], 30)
+        sizes = (39, *hidden, 4)
+        layers = [(rng.uniform(-1, 1, (b, a)), rng.uniform(-1, 1, b)) for a, b in zip(sizes[:-1], sizes[1:])]
+        policy, genotype = cls.policy(layers)
+        lo, hi = cls.space.gene_bounds
+        assert np.all((genotype >= lo) & (genotype <= hi))
+        obs = rng.normal(0, 0.3, (5, 39))
+        for x, z in zip(obs, cls.inputs(obs)):
+            for w, b in layers:
+                z = w @ z + b
+                z = np.tanh(z) if cls.activation == "tanh" else z
+            expected = z if cls.activation == "tanh" else np.clip(z, -1, 1)
+            np.testing.assert_allclose(policy(x), expected, atol=1e-4)

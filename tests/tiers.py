@@ -22,7 +22,7 @@ ROS_MODULES = ("rclpy", "ros_helpers", "ros_probe", "ros_fuzz", "amfea_ros.nodes
 METAWORLD_MODULES = ("metaworld", "mujoco", "gymnasium", "amfea_ros.envs", "amfea_ros.runner", "amfea_ros.evaluate",
                      "amfea_ros.video",
                      "amfea_ros.orchestration.jobs", "amfea_ros.experiments.runs", "amfea_ros.experiments.cli",
-                     "amfea_ros.orchestration.rundir")
+                     "amfea_ros.orchestration.rundir", "benchmarks.policy_ceiling", "benchmarks.reach_diagnosis")
 METAWORLD_EXACT = ("amfea_ros.experiments",)
 """Packages whose own functions run Metaworld (``experiments.main run``), not all of whose modules do."""
 ROS_WORDS = ("amfea_ros.nodes", "bringup", "ros2", "launch_scripts")
