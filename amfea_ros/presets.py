@@ -37,6 +37,13 @@ LAPTOP_BUDGET = {"goals": "random", "episodes": 1, "steps": 200, "generations": 
 S 200 and 233 generations, the 18.06 M env steps of the GA's P_k 30 x 150 generations (about 50 minutes on 2
 cores)."""
 
+PROGRESS_FITNESS = {"fitness": "progress", "early_success_bonus": 0.0}
+"""The progress fitness (amfea_ros.fitness) in place of the return and its early-success bonus."""
+
+DEMO_BUDGET = {"goals": "random", "episodes": 1, "es_directions": 8, "es_solved_success": 0.0, "generations": 27}
+"""The evolution-strategy search at bringup's demo budget: randomized goals, 8 antithetic pairs a task with equal
+shares, 27 generations (the evaluations of the GA's 30 on randomized goals, validation included)."""
+
 PRESETS: dict[str, dict[str, Any]] = {
     "demo": {},
     "paper": {"pop_per_task": 60, "generations": 1000, "episodes": 300, "steps": 200},
@@ -44,8 +51,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "authors": {**_REFERENCE, "early_success_bonus": 0.75, "early_success_bonus_form": "authors",
                 "reevaluate_survivors": False},
     "efficient": {**_REFERENCE, **LINEAR_RELATIVE, **EVOLUTION_STRATEGY, **LAPTOP_BUDGET},
-    "efficient_demo": {**_REFERENCE, **LINEAR_RELATIVE, "goals": "random", "episodes": 1, "generations": 30,
-                       "early_success_bonus": 10.0, "validation_candidates": 5, "validation_episodes": 10},
+    "efficient_demo": {**_REFERENCE, **LINEAR_RELATIVE, **EVOLUTION_STRATEGY, **DEMO_BUDGET, **PROGRESS_FITNESS},
     "tanh": dict(TANH_NETWORK),
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
@@ -58,10 +64,9 @@ differences it cannot reproduce); ``efficient`` is the best configuration measur
 that budget (the ``generalization`` experiment's ``ars_solved_wide_s0``-``s2``): ``reference`` with a linear policy
 (``hidden_layers none``) on the relative input frame with inputs normalised by the rollouts' ranges, searched by
 :data:`EVOLUTION_STRATEGY` for :data:`LAPTOP_BUDGET`; ``efficient_demo`` is the best configuration measured at the
-demo budget (the ``levers`` experiment's ``linear_relative_random_bonus_validation``, five seeds): that linear
-policy under the genetic search on randomized goals (a
-new goal per generation, survivors re-evaluated, 30 generations: the env steps of the demo's 60 on fixed goals), with
-the flat early-success bonus (10) and the deployed policy of each task chosen among its 5 best on 10 episodes of other
-goals (validation); docs/results.md and docs/algorithm.md say lever by lever what each gave; ``tanh`` is the tanh
+demo budget (the ``levers`` experiment's ``ars_wide_progress``, five seeds): that evolution-strategy search with 8
+antithetic pairs a task and equal shares (:data:`DEMO_BUDGET`) on the same linear policy, paid by the progress
+fitness (:data:`PROGRESS_FITNESS`), 27 generations of S 150; docs/results.md and docs/algorithm.md say lever by lever
+what each gave; ``tanh`` is the tanh
 network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
 measured against ``reference`` (docs/results.md)."""

@@ -112,13 +112,14 @@ def test_every_committed_result_is_what_its_run_runs_now():
     """Rerunning a committed experiment reruns what it reports: for every summary under docs/results, the results
     settings recorded in its run's config.json equal what the catalogue's run resolves to at that budget today
     (settings the recording predates are not compared)."""
+    from amfea_ros.experiments.diagnostics import RENDER as DIAGNOSTICS
     from amfea_ros.experiments.runs import differences
 
     results = Path(__file__).resolve().parents[1] / "docs" / "results"
     compared, differ = 0, []
     for path in sorted(results.glob("*_*.json")):
         name, budget = path.stem.rsplit("_", 1)
-        if name.startswith("bench"):
+        if name.startswith("bench") or name in DIAGNOSTICS:  # benchmarks' results, not runs of an experiment
             continue
         runs = {r.name: r for r in EXPERIMENTS[name].runs}
         for run_name, summary in json.loads(path.read_text())["runs"].items():
