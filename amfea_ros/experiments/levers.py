@@ -168,6 +168,9 @@ _LEVERS.update({
                           "`ars_wide` paid by the progress fitness instead of the return and its bonus (`--fitness "
                           "progress --early-success-bonus 0`, docs/algorithm.md): grasp, in-place reward, distance "
                           "closed, success and its earliness, each the best of the episode"),
+    "ars_wide_progress_no_transfer": ({**_ARS_WIDE_DEMO, **PROGRESS, "variant": "no_transfer"},
+                                      "`ars_wide_progress` with no exchange between tasks (`--variant no_transfer`): "
+                                      "RQ4 under `--preset efficient_demo`'s search"),
     "cma_wide": ({**_ARS_WIDE_DEMO, "search": "cma"},
                  "`ars_wide`'s frame with a separable CMA-ES of pycma per task in place of ARS (`--search cma`: "
                  "16 samples a generation, the evaluations of 8 pairs, initial step 0.1; Ros and Hansen 2008)"),
@@ -188,7 +191,7 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "ars_no_transfer": "ars", "ars_wide": "ars", "ars_wide_solved": "ars_wide",
                "ars_wide_no_transfer": "ars_wide", "ars_wide_rank": "ars_wide", "ars_wide_h32": "ars_wide",
                "cma_wide": "ars_wide", "ars_wide_rank_no_transfer": "ars_wide_rank",
-               "ars_wide_progress": "ars_wide"}
+               "ars_wide_progress": "ars_wide", "ars_wide_progress_no_transfer": "ars_wide_progress"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
 if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
     raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
