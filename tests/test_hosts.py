@@ -193,9 +193,23 @@ def test_without_multicast_only_the_discovery_server_joins_the_other_host(hosts_
                        output_dir=str(out), tasks="reach-v3,window-close-v3", pop_per_task=4, generations=120,
                        steps=150, held_out_episodes=0, key_file=str(key))
         wait_for(lambda: READY in suite.log("evolver"), 90, "the evolver on host A")
+        # the control: an evolver and an evaluator that both use simple discovery (a graph of their own, domain
+        # 109), one on each side of the router, never meet; and an evaluator with simple discovery never reaches
+        # the run of the discovery server's clients either
+        control = {**base, "ROS_DOMAIN_ID": "109"}
+        node("control_evolver", host_a, {**control, "AMFEA_LOCK_DIR": str(tmp_path / "locks_ca")}, "evolver",
+             output_dir=str(tmp_path / "control"), tasks="reach-v3", pop_per_task=4, generations=2, steps=30,
+             held_out_episodes=0, key_file=str(key))
+        wait_for(lambda: READY in suite.log("control_evolver"), 90, "the control evolver on host A")
+        evaluator("control_evaluator", {**control, "AMFEA_LOCK_DIR": str(tmp_path / "locks_cb")})
         evaluator("simple", base)
         assert wait_until(lambda: generations() or joined("simple"), 20) is None, \
             "an evaluator with simple discovery reached host A without multicast"
+        control_log = tmp_path / "control" / "run_log.jsonl"
+        assert "evaluator control_evaluator joined" not in suite.log("control_evolver"), suite.log("control_evolver")
+        assert not (control_log.exists() and read_records(control_log)), \
+            "an evolver and an evaluator with simple discovery met across the router"
+        suite.stop(["control_evolver", "control_evaluator"])
         servers[0].kill()  # SIGKILL: the first server of the pair is gone before the client starts
         servers[0].wait(timeout=30)
         evaluator("client", clients, workers=2)
