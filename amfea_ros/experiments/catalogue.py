@@ -190,6 +190,9 @@ def _generalization_runs() -> tuple[Run, ...]:
     # the same with wider steps: noise 0.1 and step 0.05 (a three-task pilot at 120 updates, push, door-open and
     # pick-place: 8 %, 0 % and 6 % held-out against 0 % with the quick check's 0.03 and 0.02)
     runs += [run(f"ars_solved_wide_s{s}", **{**solved, **ARS_WIDE}, seed=s, preset="reference") for s in range(3)]
+    # --preset efficient's search without exchange between tasks (RQ4 under the laptop budget's winner)
+    runs += [run(f"ars_solved_wide_no_transfer_s{s}", **{**solved, **ARS_WIDE}, seed=s, preset="reference",
+                 variant="no_transfer") for s in range(3)]
     # the same search paid for progress rather than the return (amfea_ros.fitness: its episodes end at success, so
     # the same generations cost fewer env steps)
     progress = {**solved, **ARS_WIDE, **PROGRESS}
