@@ -9,14 +9,11 @@ from __future__ import annotations
 import numpy as np
 
 from . import stats
+from .tables import _pct
 
 SEARCH_GROUPS = ("ars_solved_wide", "ars_progress")
 """The searches the ceiling is set against: ``--preset efficient`` as it was measured, and with the progress
 fitness."""
-
-
-def _pct(x) -> str:
-    return "–" if x is None else f"{100 * x:.0f}%"
 
 
 def _cm(x) -> str:

@@ -62,9 +62,9 @@ class ProgressScore:
         self.ran = 0
 
     def add(self, reward: float, info: dict) -> bool:
-        """One step's reward and info; True when the episode succeeded (it should end)."""
-        missing = [k for k in KEYS if k not in info]
-        if missing:
+        """One step's reward and info; True when the episode succeeded (it should end). The keys are checked at the
+        first step (an env reports the same keys every step)."""
+        if self.first_distance is None and (missing := [k for k in KEYS if k not in info]):
             raise KeyError(f"the progress fitness needs info keys {missing}: this env does not report them")
         self.total += float(reward)
         self.grasp = max(self.grasp, 1.0 if float(info["grasp_success"]) > 0 else 0.0)
