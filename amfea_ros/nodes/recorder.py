@@ -33,7 +33,7 @@ from .common import SuiteNode, declare_settings, run_node
 msg_types, _ = import_messages()
 
 TOPICS = (
-    (names.GENERATION_STATS, msg_types.GenerationStats, qos.LATCHED),
+    (names.GENERATION_STATS, msg_types.GenerationStats, qos.LATCHED_MANY),
     (names.RMP, Float32MultiArray, qos.LATCHED),
     (names.TASKS, String, qos.LATCHED),
     (names.BEST_POLICY, msg_types.BestPolicy, qos.LATCHED_MANY),

@@ -21,7 +21,8 @@ class RunStatePublisher:
         self.rmp = node.create_publisher(Float32MultiArray, names.RMP, qos.LATCHED)
         self.rmp_image = RmpImage(node, tasks, rmp_image_period_s)
         self.tasks = node.create_publisher(String, names.TASKS, qos.LATCHED)
-        self.stats = node.create_publisher(msg_types.GenerationStats, names.GENERATION_STATS, qos.LATCHED)
+        # every logged generation kept for a late subscriber (the recorder matching after the first ones: a whole bag)
+        self.stats = node.create_publisher(msg_types.GenerationStats, names.GENERATION_STATS, qos.LATCHED_MANY)
         # One latched writer per task on the shared topic (each keeps its task's latest best for late subscribers),
         # and one latched topic per task, which a plain `ros2 topic echo` reads without QoS flags.
         self.best = [node.create_publisher(msg_types.BestPolicy, names.BEST_POLICY, qos.LATCHED) for _ in tasks]
