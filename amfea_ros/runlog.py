@@ -11,7 +11,7 @@ import json
 import os
 from pathlib import Path
 
-TIMING_KEYS = ("train_time", "eval_time", "wall_time", "held_out_time", "validation_time")
+TIMING_KEYS = ("train_time", "eval_time", "wall_time", "held_out_time", "validation_time", "learner_time")
 """Fields that measure wall-clock time."""
 DEPLOYMENT_KEYS = TIMING_KEYS + ("faults", "evaluators", "reassigned", "rejected", "evaluations_by_evaluator")
 """Fields that describe how a run was executed (timing, evaluator processes); every other field of a record is a
@@ -22,7 +22,7 @@ class RunPaths:
     (:mod:`amfea_ros.orchestration.rundir` says what each holds and when it is written)."""
 
     CONFIG, LOG, SUMMARY, BEST, FIGURES = "config.json", "run_log.jsonl", "summary.json", "best", "figures"
-    VIDEOS = "videos"
+    VIDEOS, LEARNER = "videos", "learner"
     CHECKPOINT = "checkpoint"
     """The engine state's stem: ``checkpoint.npz`` (the commit point) and ``checkpoint.json`` (a readable copy)."""
     PIDS, KEY = "pids.json", "run.key"
@@ -38,6 +38,7 @@ class RunPaths:
     best = property(lambda self: self.root / self.BEST)
     figures = property(lambda self: self.root / self.FIGURES)
     videos = property(lambda self: self.root / self.VIDEOS)
+    learner = property(lambda self: self.root / self.LEARNER, doc="a learner's agents and replay buffer")
     pids = property(lambda self: self.root / self.PIDS)
     checkpoint = property(lambda self: self.root / self.CHECKPOINT, doc="the stem; .npz and .json beside")
     checkpoint_npz = property(lambda self: self.root / f"{self.CHECKPOINT}.npz")

@@ -14,6 +14,7 @@ import time
 
 from .envs import EvalSettings, EvaluatorPool
 from .envs.engines import new_engine
+from .learn.guide import check_learner
 from .orchestration.jobs import AfterGeneration, jobs_for
 from .orchestration.rundir import RunDirectory, RunDirError, claim
 from .runlog import progress_line
@@ -29,12 +30,20 @@ def run(settings: Settings, *, progress=None, given: frozenset[str] | None = Non
     claimed first (:func:`.orchestration.rundir.claim`: RunDirError, before anything is written, when it may not
     be used); a stop (Ctrl-C, SIGTERM, an error, a full disk) checkpoints where the run stands and writes a summary
     that says ``"complete": false`` and why, then re-raises."""
+    check_learner(settings)
     settings, lock = claim(settings, given)
     rundir = RunDirectory(settings, lock)
     try:
         engine = rundir.open()
+        resumed = engine is not None
         if engine is None:
             engine = new_engine(settings)
+        if settings.learner.learner != "none":
+            from .learn.guide import CriticGuide
+
+            rundir.learner = CriticGuide(engine, settings, rundir.paths.learner)
+            if resumed:
+                rundir.learner.load(engine.generation)
         if progress is not None:
             progress({"output_dir": str(rundir.path), "starts": rundir.start})
         try:
@@ -61,9 +70,10 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
                 rundir.record(engine, redo)
             if progress is not None:
                 progress(redo)
+        learner = rundir.learner
         while not engine.done:
             t0 = time.perf_counter()
-            jobs = jobs_for(engine, settings)  # builds the offspring (operators) on first ask of a generation
+            jobs = jobs_for(engine, settings, record=learner is not None)  # builds the offspring on first ask
             t1 = time.perf_counter()
             ids, fit, suc, steps, faults = [], [], [], [], 0
             for key, result in pool.imap(jobs):
@@ -72,11 +82,15 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
                 suc.append(result.success)
                 steps.append(result.steps)
                 faults += bool(result.error)
+                if learner is not None:
+                    learner.add(key, engine.skill_factor(key), result.transitions)
             t2 = time.perf_counter()
             records = engine.tell(ids, fit, suc, steps)  # selection and RMP update
             t3 = time.perf_counter()
             for record in records:
                 record.update(train_time=(t1 - t0) + (t3 - t2), eval_time=t2 - t1, faults=faults)
+                if learner is not None:  # the agents learn from the generation and offer their actors
+                    record.update(learner.after_generation(engine, record["generation"]))
                 try:
                     evaluate_due(engine, settings, pool, record)
                 finally:  # a stop during the evaluations still records the generation (a resume redoes them)

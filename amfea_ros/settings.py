@@ -28,6 +28,7 @@ from typing import Any
 
 from .core.config import AMFEAConfig, check_fields, setting
 from .core.tasks import parse_hidden, resolve_tasks
+from .learn.config import LearnerSettings
 from .policy.mlp import ACTIVATIONS
 from .presets import EVOLUTION_STRATEGY, LAPTOP_BUDGET, LINEAR_RELATIVE, PRESETS, TANH_NETWORK  # noqa: F401
 from .tools import docblocks
@@ -268,6 +269,7 @@ class Settings:
     space: SpaceSettings = field(default_factory=SpaceSettings)
     algorithm: AMFEAConfig = field(default_factory=AMFEAConfig)
     evaluation: EvaluationSettings = field(default_factory=EvaluationSettings)
+    learner: LearnerSettings = field(default_factory=LearnerSettings)
     evaluator: EvaluatorSettings = field(default_factory=EvaluatorSettings)
     transport: TransportSettings = field(default_factory=TransportSettings)
     policy_server: PolicyServerSettings = field(default_factory=PolicyServerSettings)
@@ -346,9 +348,11 @@ def _specs() -> dict[str, Spec]:
 
 SPECS: dict[str, Spec] = _specs()
 
+RUN_SECTIONS = ("run", "space", "algorithm", "evaluation", "learner")
+"""What defines a run: the flags of the runner and bringup, the evolver's read-only parameters, config.json."""
+
 NODE_SETTINGS: dict[str, tuple[str, ...]] = {
-    "evolver": (*(s.name for s in SPECS.values() if s.section in ("run", "space", "algorithm", "evaluation",
-                                                                    "transport")), "key_file"),
+    "evolver": (*(s.name for s in SPECS.values() if s.section in (*RUN_SECTIONS, "transport")), "key_file"),
     "evaluator": ("fast_env", "workers", "simulated_episode_s", "simulation_log", "evaluator_id",
                   "heartbeat_period_s", "max_queue", "max_parameters", "claim_lease_s", "key_file", "idle_wait_s"),
     "policy_server": ("topic_prefix", "policies", "peer_check_s", "claim_lease_s", "key_file", "idle_wait_s"),
@@ -359,12 +363,9 @@ NODE_SETTINGS: dict[str, tuple[str, ...]] = {
 }
 """The ROS parameters of each node, by setting name."""
 
-RUN_SECTIONS = ("run", "space", "algorithm", "evaluation")
-"""What defines a run: the flags of the runner and bringup, the evolver's read-only parameters, config.json."""
-
 SECTION_TITLES = {"run": "run (what and where)", "space": "algorithm: the search space and the policy networks",
-                  "algorithm": "algorithm", "evaluation": "evaluation", "evaluator": "evaluation processes",
-                  "transport": "transport (leases, timeouts, heartbeats)"}
+                  "algorithm": "algorithm", "evaluation": "evaluation", "learner": "learned critic (beyond the paper)",
+                  "evaluator": "evaluation processes", "transport": "transport (leases, timeouts, heartbeats)"}
 """The ``--help`` group of each settings section."""
 
 

@@ -55,6 +55,19 @@ evolver:
     validation_candidates: 0  # after the last generation, the N best members of every task by fitness are judged by Metaworld's protocol on goal sets of validation_seed, and the one with the highest success is deployed (best policies, final held-out evaluation, policy server; its env steps count); 0: the best by fitness, Algorithm 1 line 32
     validation_episodes: 20  # episodes per candidate of the validation
     validation_seed: 10001  # seed of the validation's goal sets (a Metaworld seed, as held_out_seed, at least 10,000 from it)
+    learner: "none"  # none: the search alone | td3: a TD3 agent per task (twin critics, an actor of the task's network in its input frame) trained on the transitions of every training evaluation; its actor is evaluated with each generation and, where it beats the task's centre on the same goals, becomes the centre (needs search ars)
+    learner_updates: 250  # gradient steps of every task's agent after each generation
+    learner_batch: 256  # transitions per task in a gradient step
+    learner_buffer_generations: 8  # the replay buffer holds the training transitions of this many latest generations (older ones are dropped, in the run folder too)
+    learner_hidden: 128  # width of the critics' two hidden layers
+    learner_lr: 0.0003  # Adam step size of actor and critics
+    learner_gamma: 0.99  # discount
+    learner_tau: 0.005  # Polyak rate of the target networks
+    learner_policy_noise: 0.2  # TD3 target-policy smoothing noise (action units)
+    learner_noise_clip: 0.5  # TD3 clip of that noise
+    learner_policy_delay: 2  # critic steps per actor step
+    learner_reward_scale: 0.1  # the env reward's factor in the critics' targets
+    learner_threads: 2  # torch CPU threads while the agents train (the evaluation workers wait then); fixed, so that a run stays deterministic on one machine
     lease_size: 8  # most individuals per lease (smaller as a generation's queue drains)
     leases_per_evaluator: 2  # leases in flight per evaluator
     lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)

@@ -11,7 +11,9 @@ A generation asks, per task (:meth:`ESEngine._es_batch`):
   at random, the mask of eq. (4) drawn from ``rmp[k, j, :]``; the masked shared layers come from task j's elite
   (the best member of its archive), the rest from ``m_k``. A candidate whose mask is empty is a plain sample of
   ``m_k`` (lines 19-20: mutation where nothing crossed);
-- with re-evaluation, every member of the archive P again (the members deployed, validated and served).
+- with re-evaluation, every member of the archive P again (the members deployed, validated and served);
+- where something outside the search offered the task a genotype (:meth:`ESEngine.offer`: a learner's actor,
+  :mod:`amfea_ros.learn`), that genotype.
 
 When the generation is complete (:meth:`ESEngine._complete_generation`):
 
@@ -22,6 +24,7 @@ When the generation is complete (:meth:`ESEngine._complete_generation`):
 - a transfer candidate that beat its task's centre on the same goals counts as C+ for its (helped, helping, layer)
   entries, one that did worse as C-; the variant's eq. (5) updates the RMP from them, as in the GA; the best
   candidate that beat the centre replaces the centre's masked layers (the exchange between distributions);
+- an offered genotype that beat its task's centre on the same goals becomes the centre;
 - the archive keeps the best P_k of every task from P u Q (lines 28-29), what :meth:`best` deploys;
 - with ``es_solved_success`` > 0, a task whose deployed policy succeeded on that share of the fresh goals of the last
   ``es_solved_window`` generations keeps ``es_solved_directions`` pairs; the pairs it frees go to the tasks still
@@ -43,7 +46,7 @@ from .generation import Transfers, apply_reevaluation, select_survivors
 from .population import Clearing
 from .state import EngineState, Offspring, Population
 
-CENTRE, PLUS, MINUS, MIGRANT, REEVALUATION = range(5)
+CENTRE, PLUS, MINUS, MIGRANT, REEVALUATION, OFFERED = range(6)
 """The role of each row of an ES batch (``search['role']``)."""
 
 
@@ -74,6 +77,25 @@ class ESEngine(AMFEA):
     def means(self) -> np.ndarray:
         """(K, D) the mean of every task's search distribution, in gene space."""
         return self.state.search["mean"]
+
+    def offer(self, task: int, genes: np.ndarray) -> None:
+        """A genotype for ``task`` to evaluate with the next generation's batch (clipped to the gene box; a later
+        offer before that batch replaces it). ValueError once the next batch is built, or for a genotype of
+        another size or not finite."""
+        genes = np.asarray(genes, dtype=np.float64)
+        if genes.shape != (self.space.dim,) or not np.all(np.isfinite(genes)):
+            raise ValueError(f"an offer is {self.space.dim} finite genes, got shape {genes.shape}")
+        if not 0 <= task < self.num_tasks:
+            raise ValueError(f"no task {task}")
+        if self.state.batch is not None or self.done:
+            raise ValueError("an offer goes into the next batch: make it between a generation's end and the ask "
+                             "that follows")
+        search = self.state.search
+        if "offer" not in search:
+            search["offer"] = np.zeros((self.num_tasks, self.space.dim))
+            search["offered"] = np.zeros(self.num_tasks, dtype=bool)
+        search["offer"][task] = np.clip(genes, *self.space.gene_bounds)
+        search["offered"][task] = True
 
     @property
     def solved(self) -> np.ndarray:
@@ -148,6 +170,9 @@ class ESEngine(AMFEA):
                     add(child, k, MIGRANT, h=j, m=mask[0].copy())
                 else:
                     add(mean + sigma * rng.standard_normal(space.dim), k, MIGRANT)
+            if "offered" in s.search and s.search["offered"][k]:
+                add(s.search["offer"][k], k, OFFERED)
+                s.search["offered"][k] = False
         if self.reevaluate and s.population is not None:
             for row in range(s.population.ids.size):
                 add(s.population.genes[row], int(s.population.skill[row]), REEVALUATION, src=row)
@@ -207,8 +232,20 @@ class ESEngine(AMFEA):
         s.batch = None
         record = self._record(batch, children, *transfers.counts(self.num_tasks, self.space.shared_layers))
         record["es_directions"] = [int((role[batch.skill == k] == PLUS).sum()) for k in range(self.num_tasks)]
+        if np.any(role == OFFERED):
+            record["offered_fitness"], record["offered_became_centre"] = self._offer_outcome(batch, role)
         record["es_solved"] = solved.tolist()
         return record
+
+    def _offer_outcome(self, batch: Offspring, role: np.ndarray) -> tuple[list, list]:
+        """Per task, the offered genotype's fitness (None: none offered) and whether it beat the centre."""
+        fitness, won = [], []
+        for k in range(self.num_tasks):
+            rows = np.flatnonzero((batch.skill == k) & (role == OFFERED))
+            centre = batch.fitness[(batch.skill == k) & (role == CENTRE)][0]
+            fitness.append(float(batch.fitness[rows[0]]) if rows.size else None)
+            won.append(bool(rows.size and batch.fitness[rows[0]] > centre))
+        return fitness, won
 
     def _judged_success(self, batch: Offspring, role: np.ndarray) -> np.ndarray:
         """Per task, the success on this generation's goals of what it deploys: its best archive member evaluated
@@ -258,6 +295,10 @@ class ESEngine(AMFEA):
             if better.size:  # the best candidate that beat the centre gives the centre its masked layers
                 winner = better[np.argmax(batch.fitness[better])]
                 self._copy_layers(search["mean"][k], batch.genes[winner], batch.mask[winner])
+            centre = batch.fitness[(batch.skill == k) & (role == CENTRE)][0]
+            offered = np.flatnonzero((role == OFFERED) & (batch.skill == k))
+            if offered.size and batch.fitness[offered[0]] > centre:  # an offer that beat the centre replaces it
+                search["mean"][k] = batch.genes[offered[0]]
             np.clip(search["mean"][k], lo, hi, out=search["mean"][k])
 
     def _direction(self, r_plus: np.ndarray, r_minus: np.ndarray, eps: np.ndarray) -> np.ndarray:

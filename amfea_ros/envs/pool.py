@@ -27,6 +27,8 @@ class EvalJob:
     episode_seeds: tuple[int, ...] | None = None
     episodes: tuple[int, int] | None = None
     """``(first, count)``: only these of the E episodes (a chunk); None: all."""
+    record: bool = False
+    """The result carries the episodes' transitions (for a learner)."""
 
     @property
     def episode_range(self) -> range | None:
@@ -95,7 +97,8 @@ def evaluate_job(evaluator: TaskEvaluator, job: EvalJob | HeldOutJob, tick=None)
     if isinstance(job, HeldOutJob):
         return job.run(tick)
     seeds = list(job.episode_seeds) if job.episode_seeds is not None else None
-    return evaluator.evaluate(job.task_name, job.architecture, job.params, seeds, tick, job.key, job.episode_range)
+    return evaluator.evaluate(job.task_name, job.architecture, job.params, seeds, tick, job.key, job.episode_range,
+                              job.record)
 
 
 def _run_job(job: EvalJob | HeldOutJob) -> tuple[int, EvalResult | HeldOutResult]:

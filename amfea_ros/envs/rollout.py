@@ -105,6 +105,32 @@ class EvalResult:
     error: str = ""
     successes: list[bool] = field(default_factory=list)
     """Whether each episode succeeded (with ``returns``: what :func:`assemble` needs of a chunk of episodes)."""
+    transitions: dict[str, np.ndarray] | None = None
+    """Where the job asked for them (``record``), every step of its episodes as float32 arrays ``obs``, ``action``,
+    ``reward``, ``next_obs``, in episode order (what a learner trains on, :mod:`amfea_ros.learn`); None otherwise."""
+
+
+TRANSITION_KEYS = ("obs", "action", "reward", "next_obs")
+"""The arrays of :attr:`EvalResult.transitions`."""
+
+
+class Trace:
+    """The transitions of one evaluation, step by step (:func:`run_episode`'s ``trace``)."""
+
+    __slots__ = ("rows",)
+
+    def __init__(self) -> None:
+        self.rows: list[tuple] = []
+
+    def add(self, obs, action, reward: float, next_obs) -> None:
+        self.rows.append((np.array(obs, dtype=np.float32), np.array(action, dtype=np.float32), reward,
+                          np.array(next_obs, dtype=np.float32)))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        columns = list(zip(*self.rows)) if self.rows else [(), (), (), ()]
+        return {key: (np.asarray(col, dtype=np.float32) if key == "reward" else
+                      np.asarray(col, dtype=np.float32).reshape(len(self.rows), -1))
+                for key, col in zip(TRANSITION_KEYS, columns)}
 
 
 def assemble(chunks: list[EvalResult]) -> EvalResult:
@@ -118,7 +144,11 @@ def assemble(chunks: list[EvalResult]) -> EvalResult:
     fault = next((c for c in chunks if c.error), None)
     if fault is not None:
         return EvalResult(FAULT_FITNESS, 0.0, steps, returns, seconds, fault.error, successes)
-    return EvalResult(float(np.median(returns)), float(np.mean(successes)), steps, returns, seconds, "", successes)
+    traced = [c.transitions for c in chunks if c.transitions is not None]
+    transitions = ({key: np.concatenate([t[key] for t in traced]) for key in TRANSITION_KEYS}
+                   if traced and len(traced) == len(chunks) else None)
+    return EvalResult(float(np.median(returns)), float(np.mean(successes)), steps, returns, seconds, "", successes,
+                      transitions)
 
 
 class TaskEvaluator:
@@ -157,12 +187,14 @@ class TaskEvaluator:
         tick=None,
         individual: int | None = None,
         episodes: range | None = None,
+        record: bool = False,
     ) -> EvalResult:
         """Run E episodes of the decoded network on ``task_name``. Faults give FAULT_FITNESS, never an exception.
         ``tick()`` is called after every episode (an evaluator node keeps its heartbeat going). With randomized
         goals ``episode_seeds`` are the generation's; ``per_episode`` goals also need the ``individual``'s id.
         ``episodes``: only these of the E (a chunk; :func:`assemble` makes the individual's result of its chunks,
-        the same as one call for all: each episode starts from its own reset and goal)."""
+        the same as one call for all: each episode starts from its own reset and goal). ``record``: the result
+        carries the episodes' transitions (none of a faulty evaluation)."""
         start = time.perf_counter()
         s = self.settings
         try:
@@ -170,6 +202,7 @@ class TaskEvaluator:
         except ValueError as exc:
             return EvalResult(FAULT_FITNESS, 0.0, 0, [], time.perf_counter() - start, f"bad parameters: {exc}")
         returns, successes, steps = [], [], 0
+        trace = Trace() if record else None
         try:
             seeds = self._goal_seeds(episode_seeds, individual)
             real = self.env(task_name)
@@ -178,7 +211,7 @@ class TaskEvaluator:
                 if seeds is not None:
                     self._set_goal(real, task_name, seeds[e])  # on the env itself, not a wrapper
                 ret, ok, n = run_episode(env, policy, s.steps, s.early_success_bonus, s.early_success_bonus_form,
-                                         s.fitness)
+                                         s.fitness, trace)
                 returns.append(ret)
                 successes.append(ok)
                 steps += n
@@ -189,7 +222,7 @@ class TaskEvaluator:
             return EvalResult(FAULT_FITNESS, 0.0, steps, returns, time.perf_counter() - start,
                               f"{type(exc).__name__}: {exc}", successes)
         return EvalResult(float(np.median(returns)), float(np.mean(successes)), steps, returns,
-                          time.perf_counter() - start, "", successes)
+                          time.perf_counter() - start, "", successes, None if trace is None else trace.arrays())
 
     def _goal_seeds(self, episode_seeds: list[int] | None, individual: int | None) -> list[int] | None:
         """The goal seed of each episode (None: the task's fixed goal)."""
@@ -231,11 +264,11 @@ def _instability(env) -> int:
 
 def run_episode(
     env, policy: MLPPolicy, steps: int, early_success_bonus: float = 0.0, bonus_form: str = "per_step",
-    fitness: str = "return",
+    fitness: str = "return", trace: Trace | None = None,
 ) -> tuple[float, bool, int]:
     """One episode from a reset: ``(fitness, success at any step, steps run)``, the fitness its return or, with
     ``fitness`` ``progress``, its :class:`amfea_ros.fitness.ProgressScore` (the episode then ends at its first
-    success).
+    success). ``trace``: every step's transition added to it.
 
     With ``early_success_bonus`` > 0 the episode ends at its first success, at step ``t`` (0-based), and earns
     ``early_success_bonus * (steps - t - 1)`` (``per_step``) or, as the authors' ``MujocoEnv.test`` does,
@@ -246,14 +279,12 @@ def run_episode(
     during the episode (it then resets the state itself, so the numbers would look normal but mean nothing).
     """
     if fitness == "progress":
-        return _progress_episode(env, policy, steps)
+        return _progress_episode(env, policy, steps, trace)
     obs, _ = env.reset()
     unstable = _instability(env)
     total, success, ran = 0.0, False, steps
     for t in range(steps):
-        obs, reward, _, truncated, info = env.step(policy(obs))
-        if not (math.isfinite(reward) and np.all(np.isfinite(obs))):
-            raise EpisodeFault(f"non-finite observation or reward at step {t}")
+        obs, reward, truncated, info = _step(env, policy, obs, t, trace)
         total += float(reward)
         if info["success"]:
             success = True
@@ -271,15 +302,24 @@ def run_episode(
     return total, success, ran
 
 
-def _progress_episode(env, policy: MLPPolicy, steps: int) -> tuple[float, bool, int]:
+def _step(env, policy: MLPPolicy, obs, t: int, trace: Trace | None):
+    """One step of the policy: ``(next_obs, reward, truncated, info)``, checked, and into ``trace``."""
+    action = policy(obs)
+    next_obs, reward, _, truncated, info = env.step(action)
+    if not (math.isfinite(reward) and np.all(np.isfinite(next_obs))):
+        raise EpisodeFault(f"non-finite observation or reward at step {t}")
+    if trace is not None:
+        trace.add(obs, action, reward, next_obs)
+    return next_obs, reward, truncated, info
+
+
+def _progress_episode(env, policy: MLPPolicy, steps: int, trace: Trace | None) -> tuple[float, bool, int]:
     """:func:`run_episode` with the progress fitness."""
     obs, _ = env.reset()
     unstable = _instability(env)
     score = ProgressScore(steps)
     for t in range(steps):
-        obs, reward, _, truncated, info = env.step(policy(obs))
-        if not (math.isfinite(reward) and np.all(np.isfinite(obs))):
-            raise EpisodeFault(f"non-finite observation or reward at step {t}")
+        obs, reward, truncated, info = _step(env, policy, obs, t, trace)
         if score.add(reward, info) or truncated:
             break
     _check_stable(env, unstable)

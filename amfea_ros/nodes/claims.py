@@ -14,6 +14,7 @@ from pathlib import Path
 import rclpy
 from std_msgs.msg import String
 
+from ..learn.guide import check_learner
 from ..orchestration import auth
 from ..orchestration.locks import Locked, namespace_lock
 from ..orchestration.ownership import BadMac, Claim, Claims
@@ -167,6 +168,7 @@ class ClaimedRun:
 def claim_run(node, settings, given: frozenset[str]) -> ClaimedRun:
     """The host's lock of this (domain, namespace), the claim across hosts, then the run folder: each refusal a
     ValueError (exit 2) before anything of the run is written; a new run's key is written into its folder."""
+    check_learner(settings, over_ros=True)
     try:
         lock = namespace_lock(names.domain_id(), node.get_namespace()).acquire(role="evolver")
     except Locked as exc:

@@ -29,15 +29,16 @@ def training_seeds(settings: Settings, generation: int) -> tuple[int, ...] | Non
     return tuple(episode_seeds(settings.run.seed, generation, ev.episodes))
 
 
-def jobs_for(engine: AMFEA, settings: Settings) -> list[EvalJob]:
-    """The engine's pending individuals as evaluation jobs (decoded parameters of their own task)."""
+def jobs_for(engine: AMFEA, settings: Settings, record: bool = False) -> list[EvalJob]:
+    """The engine's pending individuals as evaluation jobs (decoded parameters of their own task); ``record``:
+    each asks for its episodes' transitions (a learner's)."""
     requests = engine.ask()
     if not requests:
         return []
     seeds = training_seeds(settings, requests[0].generation)
     archs = engine.space.architectures
-    return [EvalJob(r.individual_id, engine.task_names[r.task], archs[r.task], engine.decode(r.individual_id), seeds)
-            for r in requests]
+    return [EvalJob(r.individual_id, engine.task_names[r.task], archs[r.task], engine.decode(r.individual_id), seeds,
+                    record=record) for r in requests]
 
 
 def held_out_episodes(settings: Settings, generation: int, done: bool) -> int:

@@ -246,6 +246,7 @@ class RunDirectory:
         self.identity: dict = {}
         self._written_best: dict[int, tuple] = {}
         self._last_logged: int | None = None  # the generation of the log's last record
+        self.learner = None  # a run's learner (amfea_ros.learn.guide.CriticGuide): saved with every checkpoint
 
     @property
     def checkpoint_path(self) -> Path:
@@ -320,7 +321,13 @@ class RunDirectory:
             self.checkpoint(engine)
 
     def checkpoint(self, engine: AMFEA) -> Path:
-        return engine.save(self.checkpoint_path)
+        """The engine's state, and the learner's before it (the engine's .npz commits both)."""
+        if self.learner is not None:
+            self.learner.save(engine.generation)
+        path = engine.save(self.checkpoint_path)
+        if self.learner is not None:
+            self.learner.prune(engine.generation)
+        return path
 
     def write_best_policies(self, engine: AMFEA) -> Path:
         """``best/<k>_<task>.npz`` for every task whose best changed since the last write (each file atomically):
@@ -390,7 +397,8 @@ class RunDirectory:
         attempted even when an earlier one fails, e.g. on a full disk; the last good files stay whole)."""
         summary = None
         try:
-            self.checkpoint(engine)
+            if self.learner is None or not self.learner.busy:  # (a learner mid-update: the last checkpoint stands)
+                self.checkpoint(engine)
         except OSError:
             pass  # the previous checkpoint stays whole (atomic writes)
         try:
