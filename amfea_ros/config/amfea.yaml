@@ -56,6 +56,7 @@ evolver:
     validation_episodes: 20  # episodes per candidate of the validation
     validation_seed: 10001  # seed of the validation's goal sets (a Metaworld seed, as held_out_seed, at least 10,000 from it)
     learner: "none"  # none: the search alone | td3: a TD3 agent per task (twin critics, an actor of the task's network in its input frame) trained on the transitions of every training evaluation; its actor is evaluated with each generation and, where it beats the task's centre on the same goals, becomes the centre (needs search ars)
+    learner_sync: "none"  # none: each task's actor learns on from itself | centre: an actor whose offer lost to its task's centre starts again from the centre's genes
     learner_updates: 250  # gradient steps of every task's agent after each generation
     learner_batch: 256  # transitions per task in a gradient step
     learner_buffer_generations: 8  # the replay buffer holds the training transitions of this many latest generations (older ones are dropped, in the run folder too)

@@ -13,6 +13,9 @@ LEARNERS = ("none", "td3")
 its actor offered to the task's search every generation."""
 
 
+SYNCS = ("none", "centre")
+
+
 @dataclass(frozen=True)
 class LearnerSettings:
     """What guides the search besides its own samples."""
@@ -22,6 +25,9 @@ class LearnerSettings:
                            "evaluation; its actor is evaluated with each generation and, where it beats the "
                            "task's centre on the same goals, becomes the centre (needs search ars)",
                            choices=LEARNERS)
+    learner_sync: str = setting("none", "none: each task's actor learns on from itself | centre: an actor whose "
+                                "offer lost to its task's centre starts again from the centre's genes",
+                                choices=SYNCS)
     learner_updates: int = setting(250, "gradient steps of every task's agent after each generation", low=0)
     learner_batch: int = setting(256, "transitions per task in a gradient step", low=1)
     learner_buffer_generations: int = setting(8, "the replay buffer holds the training transitions of this many "

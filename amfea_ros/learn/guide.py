@@ -86,9 +86,10 @@ class CriticGuide:
         if transitions is not None:
             self._pending[int(individual)] = (int(task), transitions)
 
-    def after_generation(self, engine, generation: int) -> dict:
-        """The generation's transitions into the buffer (and its chunk file), the agents' updates, and each task's
-        actor offered for the next batch. Returns what goes into the generation's record."""
+    def after_generation(self, engine, record: dict) -> dict:
+        """The generation's (``record``'s) transitions into the buffer (and its chunk file), the agents' updates,
+        and each task's actor offered for the next batch. Returns what goes into the generation's record."""
+        generation = record["generation"]
         start = time.perf_counter()
         self.busy = True
         per_task = [{key: [] for key in TRANSITION_KEYS} for _ in range(engine.num_tasks)]
@@ -101,6 +102,10 @@ class CriticGuide:
                                                                         (0, self.agents.arch[-1] if key == "action"
                                                                          else self.agents.arch[0]), np.float32)
                   for key in TRANSITION_KEYS} for v in per_task]
+        if self.settings.learner_sync == "centre" and "offered_became_centre" in record:
+            lost = [k for k, (fit, won) in enumerate(zip(record["offered_fitness"], record["offered_became_centre"]))
+                    if fit is not None and not won]
+            self.agents.set_actors(engine.means, lost)
         self.buffer.add(generation, chunk)
         self.buffer.write_chunk(self.folder, generation)
         self.chunks_through = generation

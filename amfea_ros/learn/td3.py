@@ -83,17 +83,18 @@ class TaskTD3:
         self._c = torch.tensor(c, dtype=torch.float32).unsqueeze(1)
 
     # -- actors <-> genes -----------------------------------------------------------------------------------------
-    def set_actors(self, genes: np.ndarray) -> None:
-        """Every task's actor (and target) from its genes (row k of ``genes``)."""
+    def set_actors(self, genes: np.ndarray, tasks=None) -> None:
+        """The actor (and its target) of every task, or of ``tasks``, from its genes (row k of ``genes``)."""
         with torch.no_grad():
-            for task in range(self.space.num_tasks):
+            for task in range(self.space.num_tasks) if tasks is None else tasks:
                 params = self.space.genes_to_params(np.asarray(genes[task], dtype=np.float64)[
                     self.space.task_genes[task]])
                 for i, (w, b) in enumerate(self.space.split_flat(params, task)):
                     self.actor.weights[i][task] = torch.tensor(w, dtype=torch.float32)
                     self.actor.biases[i][task] = torch.tensor(b, dtype=torch.float32)
-        if hasattr(self, "actor_target"):
-            self.actor_target.load_state_dict(self.actor.state_dict())
+                    if hasattr(self, "actor_target"):
+                        self.actor_target.weights[i][task] = self.actor.weights[i][task]
+                        self.actor_target.biases[i][task] = self.actor.biases[i][task]
 
     def actor_params(self, task: int) -> np.ndarray:
         """The flat unfolded parameters of ``task``'s actor (W1, b1, ...; what its genes map to)."""
