@@ -90,7 +90,7 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
             for record in records:
                 record.update(train_time=(t1 - t0) + (t3 - t2), eval_time=t2 - t1, faults=faults)
                 if learner is not None:  # the agents learn from the generation and offer their actors
-                    record.update(learner.after_generation(engine, record["generation"]))
+                    record.update(learner.after_generation(engine, record))
                 try:
                     evaluate_due(engine, settings, pool, record)
                 finally:  # a stop during the evaluations still records the generation (a resume redoes them)
