@@ -132,7 +132,7 @@ def strip(records):
 
 
 def test_a_run_with_a_learner_stopped_mid_generation_and_resumed_is_the_uninterrupted_run(tmp_path, monkeypatch):
-    from amfea_ros import runner
+    import amfea_ros.runner as runner
 
     flat = dict(tasks="reach-v3,push-v3", search="ars", pop_per_task=2, es_directions=2, es_migrants=1, steps=25,
                 hidden_layers="8", activation="tanh", goals="random", learner="td3", learner_updates=6,
@@ -168,3 +168,17 @@ def test_a_run_with_a_learner_stopped_mid_generation_and_resumed_is_the_uninterr
         for key in a[part]:
             assert torch.equal(a[part][key], b[part][key]), (part, key)
     assert json.loads((tmp_path / "cut" / "summary.json").read_text())["complete"]
+
+
+def test_an_evolver_node_refuses_a_learner_before_it_writes_anything(tmp_path):
+    from ros_helpers import Procs, require_ros, ros_env
+
+    require_ros()
+    procs = Procs(ros_env(118, tmp_path), tmp_path / "logs")
+    try:
+        evolver = procs.node("evolver", "evolver", output_dir=str(tmp_path / "run"), tasks="reach-v3",
+                             search="ars", pop_per_task=2, learner="td3")
+        assert evolver.wait(timeout=120) == 2, procs.log("evolver")
+    finally:
+        procs.stop_all()
+    assert "runs in the runner" in procs.log("evolver") and not (tmp_path / "run").exists()

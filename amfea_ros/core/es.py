@@ -233,19 +233,22 @@ class ESEngine(AMFEA):
         record = self._record(batch, children, *transfers.counts(self.num_tasks, self.space.shared_layers))
         record["es_directions"] = [int((role[batch.skill == k] == PLUS).sum()) for k in range(self.num_tasks)]
         if np.any(role == OFFERED):
-            record["offered_fitness"], record["offered_became_centre"] = self._offer_outcome(batch, role)
+            (record["offered_fitness"], record["offered_became_centre"],
+             record["offered_centre_fitness"]) = self._offer_outcome(batch, role)
         record["es_solved"] = solved.tolist()
         return record
 
-    def _offer_outcome(self, batch: Offspring, role: np.ndarray) -> tuple[list, list]:
-        """Per task, the offered genotype's fitness (None: none offered) and whether it beat the centre."""
-        fitness, won = [], []
+    def _offer_outcome(self, batch: Offspring, role: np.ndarray) -> tuple[list, list, list]:
+        """Per task, the offered genotype's fitness (None: none offered), whether it beat the centre, and the
+        centre's fitness."""
+        fitness, won, centres = [], [], []
         for k in range(self.num_tasks):
             rows = np.flatnonzero((batch.skill == k) & (role == OFFERED))
             centre = batch.fitness[(batch.skill == k) & (role == CENTRE)][0]
             fitness.append(float(batch.fitness[rows[0]]) if rows.size else None)
             won.append(bool(rows.size and batch.fitness[rows[0]] > centre))
-        return fitness, won
+            centres.append(float(centre))
+        return fitness, won, centres
 
     def _judged_success(self, batch: Offspring, role: np.ndarray) -> np.ndarray:
         """Per task, the success on this generation's goals of what it deploys: its best archive member evaluated

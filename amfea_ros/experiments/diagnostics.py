@@ -68,4 +68,24 @@ def reach_diagnosis(payload: dict, load) -> str:
     return "\n".join(out) + "\n"
 
 
-RENDER = {"policy_ceiling": policy_ceiling, "reach_diagnosis": reach_diagnosis}
+def learner_pilot(payload: dict, load) -> str:
+    del load
+    rows = payload["rows"]
+    tasks = rows[0]["tasks"]
+    out = ["Held-out success (20 episodes a task, Metaworld's evaluation) after 100 generations, seed 0, and what "
+           "each run cost on 2 cores:\n",
+           "| run | what | " + " | ".join(t.removesuffix("-v3") for t in tasks) + " | mean | env steps | wall | "
+           "learner | updates | offers that became the centre | transition bytes / genotype bytes a generation |",
+           "|---|---|" + "---|" * (len(tasks) + 7)]
+    for r in rows:
+        per_task = ", ".join(map(str, r["offers_won_per_task"] or []))
+        won = "–" if not r["offers"] else f"{r['offers_won']} of {r['offers']} ({per_task})"
+        ratio = r["transition_bytes_per_generation"] / r["genotype_bytes_per_generation"]
+        out.append(f"| {r['variant']} | {r['what']} | " + " | ".join(_pct(v) for v in r["held_out_success_per_task"])
+                   + f" | {_pct(r['held_out_success'])} | {r['env_steps_total'] / 1e6:.2f} M | "
+                   f"{r['wall_s'] / 60:.0f} min | {r['learner_s'] / 60:.0f} min | {r['learner_updates']:,} | {won} | "
+                   f"{ratio:.2f} |")
+    return "\n".join(out) + "\n"
+
+
+RENDER = {"policy_ceiling": policy_ceiling, "reach_diagnosis": reach_diagnosis, "learner_pilot": learner_pilot}
