@@ -11,8 +11,26 @@ import json
 import os
 from pathlib import Path
 
-TIMING_KEYS = ("train_time", "eval_time", "wall_time", "held_out_time", "validation_time", "learner_time")
-"""Fields that measure wall-clock time."""
+TIMINGS = {
+    "train_time": "the generation's ask (offspring built) and tell (selection, RMP update)",
+    "eval_time": "from the generation's first job or lease out to its last result in, the tell aside",
+    "wall_time": "from the start of the run's loop (this start: engine built, folder open) to this record",
+    "held_out_time": "the held-out evaluation after the generation",
+    "validation_time": "the validation after the last generation",
+    "learner_time": "a learner's update after the generation",
+    "episode_time": "the generation's training episodes, summed over the workers that ran them, each by its own "
+                    "clock (the runner's pool; an evaluator node logs its own total as it exits)",
+    "validation_episode_time": "the validation's episodes, summed over workers",
+    "held_out_episode_time": "the held-out evaluation's episodes, summed over workers",
+    "write_time": "writing the previous record into the run folder (its line, best policies, checkpoint)",
+    "transport_time": "the evolver's leases built, signed and sent, and its results' MACs checked",
+    "evaluator_wait_time": "from the evolver's ask to its first lease out (no evaluator ready)",
+    "recorded_at": "when the record was written, seconds since the epoch",
+}
+"""The fields that measure wall-clock time, in seconds, and what each measures (a field is there where its path
+measures it: the evolver has no pool, the runner no leases). ``benchmarks/run_profile.py`` splits a run's wall time
+by them."""
+TIMING_KEYS = tuple(TIMINGS)
 DEPLOYMENT_KEYS = TIMING_KEYS + ("faults", "evaluators", "reassigned", "rejected", "evaluations_by_evaluator")
 """Fields that describe how a run was executed (timing, evaluator processes); every other field of a record is a
 deterministic function of the seed and settings."""

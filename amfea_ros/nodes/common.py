@@ -17,6 +17,7 @@ import re
 import resource
 import signal
 import socket
+import string
 import sys
 import traceback
 from collections.abc import Callable
@@ -274,5 +275,31 @@ def cpu_line() -> str:
 
 def cpu_seconds(log: str) -> float | None:
     """The CPU seconds (user + system) a node's log reports in its :data:`CPU_LINE`, or None if it has none."""
-    found = re.search(r"process cpu: user (?P<user>[\d.]+) s, system (?P<system>[\d.]+) s", log)
+    found = _line_pattern(CPU_LINE).search(log)
     return float(found["user"]) + float(found["system"]) if found else None
+
+
+EPISODE_LINE = "episodes: {seconds:.3f} s in {jobs} jobs"
+"""An evaluator's line as it exits: the seconds of every job its workers ran (training and held-out), summed
+over them, each by its own clock (benchmarks/run_profile.py reads it from each evaluator's log)."""
+
+
+def episode_seconds(log: str) -> float | None:
+    """The episode seconds a node's log reports in its :data:`EPISODE_LINE`, or None if it has none."""
+    found = _line_pattern(EPISODE_LINE).search(log)
+    return float(found["seconds"]) if found else None
+
+
+def _line_pattern(line: str) -> re.Pattern:
+    """A regular expression for the lines written by ``line.format(...)`` with numbers, each field a named group."""
+    return re.compile("".join(re.escape(text) + (rf"(?P<{name}>[\d.]+)" if name else "")
+                              for text, name, _, _ in string.Formatter().parse(line)))
+
+
+LOG_STAMP = re.compile(r"^\[[A-Z]+\] \[(?P<stamp>\d+\.\d+)\]", re.MULTILINE)
+"""When a line of a node's log was logged (seconds since the epoch), in rclpy's default console format."""
+
+
+def log_stamps(log: str) -> list[float]:
+    """The time of every line of a node's log that says when it was logged, in order."""
+    return [float(m["stamp"]) for m in LOG_STAMP.finditer(log)]

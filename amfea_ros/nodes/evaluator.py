@@ -64,6 +64,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
         self.evaluations = 0
         self.env_steps = 0
+        self.episode_seconds, self.jobs_run = 0.0, 0  # every job's own clock, summed over workers (EPISODE_LINE)
         self.counter = 0
         self.health = Health(self, f"evaluator/{self.evaluator_id}")
         self.binding = RunBinding(self, settings.transport.claim_lease_s, self.key, self.health)
@@ -215,6 +216,8 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
                                    f"{len(results)} individuals in {seconds:.2f} s")
 
     def record_result(self, ticket: tuple, result) -> None:
+        self.episode_seconds += result.seconds  # run, whether or not its lease still wants it
+        self.jobs_run += 1
         if not self.intake.record(ticket, result):
             return
         if result.error:
@@ -242,6 +245,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
     def close(self) -> None:
         if self.pool is not None:
             self.pool.close()
+        self.get_logger().info(common.EPISODE_LINE.format(seconds=self.episode_seconds, jobs=self.jobs_run))
         if self.simulation_log and isinstance(self.pool, SimulatedWorkers):
             Path(self.simulation_log).write_text(json.dumps({
                 "evaluator_id": self.evaluator_id, "workers": self.pool.count, "intervals": self.pool.intervals,

@@ -7,6 +7,7 @@ import time
 
 from ..orchestration import auth
 from ..orchestration.jobs import training_seeds
+from ..orchestration.timing import Stopwatch
 from ..transport import messages, names, qos
 
 msg_types, _ = messages.import_messages()
@@ -15,8 +16,9 @@ msg_types, _ = messages.import_messages()
 class EvaluatorLinks:
     """Heartbeats in, leases out, for one evolver node (``node``: create/destroy publishers, the logger)."""
 
-    def __init__(self, node, scheduler, health, key: bytes) -> None:
+    def __init__(self, node, scheduler, health, key: bytes, transport: Stopwatch | None = None) -> None:
         self.node, self.scheduler, self.health, self.key = node, scheduler, health, key
+        self.transport = transport or Stopwatch()  # the time leases out and results in take (their MACs included)
         # evaluator id -> the instance token of its process and the publisher of that process's work topic
         self.work: dict[str, tuple[str, object]] = {}
         # (evaluator id, instance) -> the last counter; kept for departed processes too, so that a replay of an old
@@ -58,12 +60,18 @@ class EvaluatorLinks:
     def send(self, lease, engine, settings, run_id: str) -> None:
         """A lease, signed, on the work topic of its evaluator's process: training work with its genotypes, or
         held-out work (validation included) with the policies to judge."""
-        if lease.held_out is not None:
-            msg = messages.held_out_batch(msg_types, lease, run_id)
-        else:
-            seeds = training_seeds(settings, lease.generation) or ()
-            msg = messages.genotype_batch(msg_types, lease, engine, settings, run_id, list(seeds))
-        self.work[lease.evaluator_id][1].publish(auth.sign(msg, self.key))
+        with self.transport:
+            if lease.held_out is not None:
+                msg = messages.held_out_batch(msg_types, lease, run_id)
+            else:
+                seeds = training_seeds(settings, lease.generation) or ()
+                msg = messages.genotype_batch(msg_types, lease, engine, settings, run_id, list(seeds))
+            self.work[lease.evaluator_id][1].publish(auth.sign(msg, self.key))
+
+    def verified(self, msg) -> bool:
+        """Whether a result's MAC is the run key's (checking it is transport time too)."""
+        with self.transport:
+            return auth.verify(msg, self.key)
 
     def forget_departed(self) -> None:
         for evaluator_id in [e for e in self.work if e not in self.scheduler.evaluators]:

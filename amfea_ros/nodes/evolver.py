@@ -11,10 +11,10 @@ from __future__ import annotations
 import time
 
 from ..envs.engines import new_engine
-from ..orchestration import auth
 from ..orchestration.jobs import AfterGeneration
 from ..orchestration.rundir import READY
 from ..orchestration.scheduler import Scheduler
+from ..orchestration.timing import GenerationClock
 from ..runlog import progress_line
 from ..settings import NODE_SETTINGS, SPECS
 from ..transport import messages, names, qos
@@ -45,11 +45,11 @@ class EvolverNode(SuiteNode):
         self.run_id = self.claim.own.wire_run_id
         self.health = Health(self, "evolver")
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log_line)
-        self.links = EvaluatorLinks(self, self.scheduler, self.health, self.key)
+        self.clock = GenerationClock()  # the run's loop starts here
+        self.links = EvaluatorLinks(self, self.scheduler, self.health, self.key, self.clock.transport)
         self.state = RunStatePublisher(self, self.engine, self.run_id, self.key, self.settings.space.activation,
                                        self.settings.transport.rmp_image_period_s)
         self.create_subscription(msg_types.FitnessBatch, names.FITNESS, self.on_fitness, qos.WORK)
-        self.generation_started, self.ask_time = time.perf_counter(), 0.0
         if self.engine.population is not None:  # resumed: publish the state we continue from
             self.state.publish(None)
         redo = self.rundir.final_record_to_redo(self.engine)
@@ -65,17 +65,16 @@ class EvolverNode(SuiteNode):
 
     # -- input --------------------------------------------------------------------------------------------------------
     def on_fitness(self, msg) -> None:
-        if not auth.verify(msg, self.key):
+        if not self.links.verified(msg):
             return self.health.reject("bad_mac", f"result for lease {msg.lease_id} claiming evaluator "
                                                  f"{msg.evaluator_id[:80]!r}, run {msg.run_id[:80]!r}")
-        t0 = time.perf_counter()
-        records, problem = self.scheduler.accept(msg)  # selection and RMP update when a generation completes
+        with self.clock.tell:
+            records, problem = self.scheduler.accept(msg)  # selection and RMP update when a generation completes
         if problem:
             return self.health.reject(*problem)
-        tell_time = time.perf_counter() - t0
         self.health.faulted(msg.errors, f"lease {msg.lease_id} from {msg.evaluator_id}")
         for record in records:
-            self.complete(record, tell_time)
+            self.complete(record)
 
     # -- generations --------------------------------------------------------------------------------------------------
     def step(self) -> None:
@@ -98,12 +97,11 @@ class EvolverNode(SuiteNode):
         self.links.forget_departed()
         self.links.watch(self.settings.transport.no_evaluator_warning_s, not self.engine.done)
         if sched.idle and self.after is None and not self.engine.done:
-            t0 = time.perf_counter()
-            sched.refill()  # builds the next offspring (operators)
-            self.ask_time = time.perf_counter() - t0
-            self.generation_started = time.perf_counter()
+            with self.clock.asking():
+                sched.refill()  # builds the next offspring (operators)
         for lease in sched.assign(self.links.ready):
             self.links.send(lease, self.engine, self.settings, self.run_id)
+            self.clock.work_out()
 
     def counts(self) -> dict:
         """What the record of a generation and the summary say of the run's traffic."""
@@ -111,10 +109,8 @@ class EvolverNode(SuiteNode):
         return {"rejected": self.health.rejected, "evaluations_by_evaluator": dict(c.by_evaluator),
                 "reassigned": c.reassigned}
 
-    def complete(self, record: dict, tell_time: float) -> None:
-        record.update(train_time=self.ask_time + tell_time,
-                      eval_time=time.perf_counter() - self.generation_started - tell_time,
-                      evaluators=len(self.scheduler.evaluators), **self.counts())
+    def complete(self, record: dict) -> None:
+        record.update(self.clock.completed(), evaluators=len(self.scheduler.evaluators), **self.counts())
         self.evaluate_then_log(record)
 
     def evaluate_then_log(self, record: dict) -> None:
@@ -132,6 +128,7 @@ class EvolverNode(SuiteNode):
 
     def log_record(self, record: dict) -> None:
         evaluators = len(self.scheduler.evaluators)
+        record.update(self.clock.logged())
         self.rundir.record(self.engine, record)
         g, c = record["generation"], self.scheduler.counters
         self.health.info.update(generation=g, evaluators=evaluators, accepted=c.accepted, reassigned=c.reassigned)

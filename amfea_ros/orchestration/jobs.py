@@ -16,7 +16,7 @@ import numpy as np
 from ..core import AMFEA
 from ..envs.held_out import HeldOutJob, HeldOutResult, summarize
 from ..envs.metaworld_env import episode_seeds
-from ..envs.pool import EvalJob
+from ..envs.pool import EPISODE_SECONDS, EvalJob
 from ..settings import RANDOMIZED_GOALS, Settings
 
 
@@ -68,7 +68,7 @@ def add_held_out(record: dict, engine: AMFEA, results: dict[int, HeldOutResult],
         record.update(held_out_success_by_fitness=float(np.mean(by_fitness)),
                       held_out_success_by_fitness_per_task=by_fitness)
         record["held_out_env_steps"] += sum(results[key].steps for key in results if key >= k_tasks)
-    record["held_out_time"] = seconds
+    record.update(held_out_time=seconds, held_out_episode_time=episode_seconds(results))
 
 
 def held_out_jobs(engine: AMFEA, settings: Settings, episodes: int) -> list[HeldOutJob]:
@@ -121,18 +121,31 @@ def add_validation(record: dict, engine: AMFEA, settings: Settings, results: dic
     # the record first, the engine last: a stop in between leaves an engine that has not chosen, and a resume
     # validates again (the same choice), never a choice the record does not hold
     record.update(validation_rank=ranks, validation_success=success, validation_env_steps=steps,
-                  validation_time=seconds, env_steps_total=engine.env_steps_total + steps)
+                  validation_time=seconds, validation_episode_time=episode_seconds(results),
+                  env_steps_total=engine.env_steps_total + steps)
     engine.deploy(chosen, steps)
+
+
+def episode_seconds(results: dict[int, HeldOutResult]) -> float:
+    """The seconds of a phase's episodes, summed over the workers that ran them, each by its own clock."""
+    return float(sum(r.seconds for r in results.values()))
 
 
 class AfterGeneration:
     """The evaluations due after a generation, in their order, for the runner and the evolver alike: the validation
     that chooses the deployed policies (after the last generation), then a held-out evaluation. ``jobs`` is what to
     evaluate now (None: ``record`` holds everything and may be logged); :meth:`deliver` folds the results of those
-    jobs into the record and moves on to the next phase."""
+    jobs into the record and moves on to the next phase.
+
+    The record takes the seconds this process's pools spent on the generation's episodes (``episode_time``,
+    :data:`amfea_ros.envs.pool.EPISODE_SECONDS`; none in an evolver, whose evaluators run them); each phase after it
+    counts its own from its results."""
 
     def __init__(self, engine: AMFEA, settings: Settings, record: dict) -> None:
         self.record = record
+        training = EPISODE_SECONDS.take()
+        if training:  # (a record done again after a resume keeps the episodes of its first evaluation)
+            record["episode_time"] = training
         self._phases = self._sequence(engine, settings, record)
         self.jobs: list[HeldOutJob] | None = next(self._phases, None)
         self.since = time.perf_counter()  # when ``jobs`` became due
@@ -156,6 +169,7 @@ class AfterGeneration:
         """The results of ``jobs`` (by job key), evaluated in ``seconds``."""
         if self.jobs is None:
             raise RuntimeError("no evaluation is due: the record is complete")
+        EPISODE_SECONDS.take()  # the phase's own, which it counts from its results
         try:
             self.jobs = self._phases.send((results, seconds))
         except StopIteration:

@@ -37,6 +37,7 @@ from ..runlog import RunLog, RunPaths
 from ..settings import RUN_SECTIONS, SPECS, Settings
 from .locks import FileLock, Locked
 from .policyfile import POLICY_FORMAT
+from .timing import Stopwatch, process_started_at
 
 RUNS_ROOT = Path("runs")
 """Where runs go when no output_dir is given (relative to the working directory)."""
@@ -246,6 +247,7 @@ class RunDirectory:
         self.identity: dict = {}
         self._written_best: dict[int, tuple] = {}
         self._last_logged: int | None = None  # the generation of the log's last record
+        self.writing = Stopwatch()  # the run's writes after open(): records' lines, best policies, checkpoints
         self.learner = None  # a run's learner (amfea_ros.learn.guide.CriticGuide): saved with every checkpoint
 
     @property
@@ -281,6 +283,7 @@ class RunDirectory:
             "starts": previous["starts"] + 1 if resuming else 1,
             "created": previous["created"] if resuming else time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "produced_by": [*(previous["produced_by"] if resuming else []), produced_by()],
+            "started_at": [*(previous.get("started_at", []) if resuming else []), process_started_at()],
         }
         settings = self.settings.to_dict()  # where the run is, relative to its folder: no path of this machine
         write_json(self.paths.config, {**settings, "run": {**settings["run"], "output_dir": "."},
@@ -310,15 +313,18 @@ class RunDirectory:
     def record(self, engine: AMFEA, record: dict) -> None:
         """Append a generation's record; rewrite the best policies that changed; checkpoint every
         ``checkpoint_every`` generations and at the end. A record of the generation the log ends with replaces it
-        (its final evaluation, done after a resume)."""
-        if record["generation"] == self._last_logged:  # one atomic rewrite: never a log without the generation
-            self.log.truncate(record["generation"] - 1, then=record)
-        else:
-            self.log.append(record)
-        self._last_logged = record["generation"]
-        self.write_best_policies(engine)
-        if record["generation"] % self.settings.run.checkpoint_every == 0 or engine.done:
-            self.checkpoint(engine)
+        (its final evaluation, done after a resume). The record says when it was written and how long the previous
+        one took to write (``recorded_at``, ``write_time``: the checkpoint comes after the line it belongs to)."""
+        record.update(recorded_at=time.time(), write_time=self.writing.take())
+        with self.writing:
+            if record["generation"] == self._last_logged:  # one atomic rewrite: never a log without the generation
+                self.log.truncate(record["generation"] - 1, then=record)
+            else:
+                self.log.append(record)
+            self._last_logged = record["generation"]
+            self.write_best_policies(engine)
+            if record["generation"] % self.settings.run.checkpoint_every == 0 or engine.done:
+                self.checkpoint(engine)
 
     def checkpoint(self, engine: AMFEA) -> Path:
         """The engine's state, and the learner's before it (the engine's .npz commits both)."""
@@ -353,7 +359,8 @@ class RunDirectory:
         Returns the summary."""
         has_population = engine.population is not None
         if has_population:
-            self.write_best_policies(engine)
+            with self.writing:
+                self.write_best_policies(engine)
         bests = [engine.best(k) for k in range(engine.num_tasks)] if has_population else []
         records = self.log.records()
         last = records[-1] if records else {}
@@ -375,6 +382,7 @@ class RunDirectory:
             "best_success": [b["success"] for b in bests],
             "env_steps_total": engine.env_steps_total,
             "held_out_env_steps_total": sum(r.get("held_out_env_steps", 0) for r in records),
+            "write_time": self.writing.total,  # this start's writes of the run folder, the summary's own aside
             "run_log": RunPaths.LOG,  # relative to the run folder
             "best_policies": RunPaths.BEST,
             **extra,

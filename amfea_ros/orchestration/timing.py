@@ -1,0 +1,93 @@
+"""The clocks behind a run's timing fields (:data:`amfea_ros.runlog.TIMING_KEYS`): what the run directory and the
+evolver node measure of a run, and what ``benchmarks/run_profile.py`` splits a run's wall time by.
+
+- :class:`Stopwatch`: seconds spent in timed sections (the run directory's writing, the evolver's transport);
+- :class:`GenerationClock`: the evolver's clocks of the generation in progress, as the runner measures its own;
+- :func:`process_started_at`: when this process started, by the kernel's clock (a run's start-up begins there).
+
+Nothing here changes what a run computes: every field it fills is a timing, left out where runs are compared.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+
+class Stopwatch:
+    """Seconds spent in timed sections, ``with watch: ...`` (one at a time): ``last`` the latest section's,
+    ``total`` every section's, and :meth:`take` those since the previous take."""
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.clock = clock
+        self.last = self.total = 0.0
+        self._untaken = 0.0
+        self._since = 0.0
+
+    def __enter__(self) -> Stopwatch:
+        self._since = self.clock()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.last = self.clock() - self._since
+        self.total += self.last
+        self._untaken += self.last
+
+    def take(self) -> float:
+        """The seconds timed since the previous take (or since the start)."""
+        seconds, self._untaken = self._untaken, 0.0
+        return seconds
+
+
+class GenerationClock:
+    """The evolver's clocks, into each generation's record with the runner's meaning:
+
+    - ``train_time``: the generation's ask (its offspring built) and the tell that completed it;
+    - ``eval_time``: from the ask's end to the generation's completion, that tell aside;
+    - ``evaluator_wait_time``: from the ask's end to its first lease out (no evaluator ready to take one: the start
+      of a run waits here for its evaluators);
+    - at logging, ``wall_time`` (since the run's loop started) and ``transport_time`` (:attr:`transport`: leases
+      built, signed and sent, results' MACs checked, for the generation and the evaluations after it).
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.clock = clock
+        self.ask, self.tell, self.transport = Stopwatch(clock), Stopwatch(clock), Stopwatch(clock)
+        self.loop_started = self.started = clock()
+        self.first_out: float | None = None
+
+    @contextmanager
+    def asking(self) -> Iterator[None]:
+        """Times the generation's ask; its evaluation starts when the ask ends."""
+        with self.ask:
+            yield
+        self.started, self.first_out = self.clock(), None
+
+    def work_out(self) -> None:
+        """A lease went out (the generation's first one ends its wait for an evaluator)."""
+        if self.first_out is None:
+            self.first_out = self.clock()
+
+    def completed(self) -> dict[str, float]:
+        """The timings of the generation that the last tell completed."""
+        waited = 0.0 if self.first_out is None else self.first_out - self.started
+        return {"train_time": self.ask.last + self.tell.last,
+                "eval_time": self.clock() - self.started - self.tell.last, "evaluator_wait_time": waited}
+
+    def logged(self) -> dict[str, float]:
+        """The timings of a record as it goes into the log."""
+        return {"wall_time": self.clock() - self.loop_started, "transport_time": self.transport.take()}
+
+
+def process_started_at(pid: int | str = "self") -> float | None:
+    """When process ``pid`` started, in seconds since the epoch, by the kernel's clock (``/proc``, to its tick: 10 ms
+    mostly); None where ``/proc`` does not say."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()  # the command name, in brackets, may hold spaces
+        after_boot = int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22 of proc_pid_stat(5): the start, after boot
+        return time.time() - (time.clock_gettime(time.CLOCK_BOOTTIME) - after_boot)
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
