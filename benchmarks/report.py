@@ -331,13 +331,62 @@ def discovery_restart(d: dict) -> str:
                               "s after the restart"], rows), _machine(d)])
 
 
+RUN_PHASES_ALWAYS = ("start-up", "training episodes", "breeding and tell", "transport", "writing", "figures", "other")
+"""The rows of every run profile; the others only where the run had them (validation, held-out, a learner)."""
+
+
+def _seconds(value: float | None, form: str = "") -> str:
+    """A number of seconds (or a share, by ``form``); a dash for what the run's path does not have."""
+    if value is None:
+        return "–"
+    return form.format(value) if form else f"{value:.1f}" if abs(value) >= 10 else f"{value:.3g}"
+
+
+def run_profile(d: dict) -> str:
+    """A whole run's wall time by phase (benchmarks/run_profile.py), with the core-seconds of its episodes."""
+    wall, cores, total = d["wall_s"], d["cores"], d["episode_core_s"]
+
+    def row(name: str, seconds: float | None, core_s: float | None) -> tuple:
+        share = None if seconds is None else 100 * seconds / wall
+        stepping = core_s / seconds if core_s is not None and seconds else None
+        return name, _seconds(seconds), _seconds(share, "{:.1f} %"), _seconds(core_s), _seconds(stepping, "{:.2f}")
+
+    rows = [row(p["phase"], p["wall_s"], p["episode_core_s"]) for p in d["phases"]
+            if p["wall_s"] or p["phase"] in RUN_PHASES_ALWAYS]
+    rows.append(row("**whole run**", wall, total))
+    r = d["run"]
+    path = "bringup" if d["path"] == "bringup" else "the runner"
+    what = f"`{d['command']}`" if d["command"] else "A run folder"
+    share = "not measured" if d["stepping_share"] is None else f"**{d['stepping_share']:.2f}**"
+    marks = ", ".join(f"{name} {_seconds(t)}" for name, t in d["marks_s"].items())
+    cpu = "" if d["cpu_s"] is None else (
+        f" CPU of every process: {d['cpu_s']:.1f} s, {100 * d['cpu_s'] / (wall * cores):.0f} % of wall time × cores"
+        + ("" if not d["node_cpu_s"] else "; by node (an evaluator's own loop, not its workers): "
+           + ", ".join(f"{role} {seconds:.1f} s" for role, seconds in d["node_cpu_s"].items())) + ".")
+    return "\n".join([
+        f"{what} through {path} ({r['tasks']}, preset {r['preset']}, search {r['search']}, "
+        f"P_k {r['pop_per_task']}, {r['generations']} generations, S {r['steps']}, E {r['episodes']}, "
+        f"{r['held_out_episodes']} held-out episodes per task):\n",
+        _table(["phase", "wall s", "share of wall", "episode core-s", "cores stepping"], rows),
+        f"\nEpisode time over wall time × cores: {share} ({_seconds(total)} core-s of episodes in {_seconds(wall)} s "
+        f"× {cores} cores).",
+        f"\nSeconds from the start: {marks}.{cpu}",
+        _machine(d, f"; wall time measured from the {'command' if d['measured'] == 'command' else 'run folder'}")])
+
+
+def pending(name: str) -> str:
+    """The block of a run profile not measured yet."""
+    return f"Not measured yet: the command above writes `docs/results/bench_{name}.json`."
+
+
 RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": workers, "mac_cost": mac_cost,
           "genotype_delivery": genotype_delivery,
           "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
           "env_build": env_build,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
-          "idle_cpu": idle_cpu, "demo_wall": demo_wall}
+          "idle_cpu": idle_cpu, "demo_wall": demo_wall,
+          "run_profile_demo": run_profile, "run_profile_efficient": run_profile}
 
 
 def load(name: str) -> dict:
@@ -346,6 +395,8 @@ def load(name: str) -> dict:
 
 def regenerate(text: str) -> str:
     def block(name: str) -> str:
+        if name.startswith("run_profile_") and not (RESULTS / f"bench_{name}.json").exists():
+            return pending(name) + "\n"
         return (summary(load) if name == "summary" else RENDER[name](load(name))) + "\n"
 
     return docblocks.rewrite(text, "bench", block)
