@@ -75,8 +75,9 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
             t0 = time.perf_counter()
             jobs = jobs_for(engine, settings, record=learner is not None)  # builds the offspring on first ask
             t1 = time.perf_counter()
-            ids, fit, suc, steps, faults = [], [], [], [], 0
+            ids, fit, suc, steps, faults, seconds = [], [], [], [], 0, 0.0
             for key, result in pool.imap(jobs):
+                seconds += result.seconds  # core-seconds in episodes, each by its worker's clock
                 ids.append(key)
                 fit.append(result.fitness)
                 suc.append(result.success)
@@ -88,7 +89,7 @@ def evolve(engine, rundir: RunDirectory, settings: Settings, progress=None) -> N
             records = engine.tell(ids, fit, suc, steps)  # selection and RMP update
             t3 = time.perf_counter()
             for record in records:
-                record.update(train_time=(t1 - t0) + (t3 - t2), eval_time=t2 - t1, faults=faults)
+                record.update(train_time=(t1 - t0) + (t3 - t2), eval_time=t2 - t1, faults=faults, episode_time=seconds)
                 if learner is not None:  # the agents learn from the generation and offer their actors
                     record.update(learner.after_generation(engine, record))
                 try:

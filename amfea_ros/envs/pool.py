@@ -105,31 +105,10 @@ def _run_job(job: EvalJob | HeldOutJob) -> tuple[int, EvalResult | HeldOutResult
     return job.key, evaluate_job(_worker, job)
 
 
-class EpisodeSeconds:
-    """Seconds of evaluations, each by its own clock (``EvalResult.seconds``, ``HeldOutResult.seconds``: measured where
-    it ran), summed over the workers that ran them: the core-seconds spent in episodes. :meth:`take` returns those
-    counted since the previous take."""
-
-    def __init__(self) -> None:
-        self._seconds = 0.0
-
-    def add(self, seconds: float) -> None:
-        self._seconds += seconds
-
-    def take(self) -> float:
-        seconds, self._seconds = self._seconds, 0.0
-        return seconds
-
-
-EPISODE_SECONDS = EpisodeSeconds()
-"""This process's: every :class:`EvaluatorPool` counts the results it returns into it, and a generation's record takes
-them (:class:`amfea_ros.orchestration.jobs.AfterGeneration`), so that a driver need not pass them along."""
-
-
 class EvaluatorPool:
     """Evaluate jobs on ``workers`` processes (``-1``: one per core; ``0``: in this process, no pool). Use as a
     context manager. ``fast=False`` evaluates on the stock Metaworld classes instead of :mod:`.fast` (same results,
-    slower). Every result's seconds count into :data:`EPISODE_SECONDS`."""
+    slower)."""
 
     def __init__(self, settings: EvalSettings, workers: int = EvaluatorSettings.workers, *,
                  fast: bool = EvaluatorSettings.fast_env) -> None:
@@ -148,9 +127,7 @@ class EvaluatorPool:
         ones)."""
         if self._executor is None:
             for job in jobs:
-                result = evaluate_job(self._local, job)
-                EPISODE_SECONDS.add(result.seconds)
-                yield job.key, result
+                yield job.key, evaluate_job(self._local, job)
             return
         # Keep a bounded number in flight so parameters are not all pickled up front.
         queue, pending = list(jobs)[::-1], set()
@@ -159,9 +136,7 @@ class EvaluatorPool:
                 pending.add(self._executor.submit(_run_job, queue.pop()))
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
-                key, result = fut.result()
-                EPISODE_SECONDS.add(result.seconds)
-                yield key, result
+                yield fut.result()
 
     def close(self) -> None:
         if self._executor is not None:

@@ -16,7 +16,7 @@ import numpy as np
 from ..core import AMFEA
 from ..envs.held_out import HeldOutJob, HeldOutResult, summarize
 from ..envs.metaworld_env import episode_seeds
-from ..envs.pool import EPISODE_SECONDS, EvalJob
+from ..envs.pool import EvalJob
 from ..settings import RANDOMIZED_GOALS, Settings
 
 
@@ -137,15 +137,11 @@ class AfterGeneration:
     evaluate now (None: ``record`` holds everything and may be logged); :meth:`deliver` folds the results of those
     jobs into the record and moves on to the next phase.
 
-    The record takes the seconds this process's pools spent on the generation's episodes (``episode_time``,
-    :data:`amfea_ros.envs.pool.EPISODE_SECONDS`; none in an evolver, whose evaluators run them); each phase after it
-    counts its own from its results."""
+    Each phase counts its episodes' seconds from its results (the training episodes' are the driver's to record:
+    ``episode_time``, the runner's; none in an evolver, whose evaluators run them)."""
 
     def __init__(self, engine: AMFEA, settings: Settings, record: dict) -> None:
         self.record = record
-        training = EPISODE_SECONDS.take()
-        if training:  # (a record done again after a resume keeps the episodes of its first evaluation)
-            record["episode_time"] = training
         self._phases = self._sequence(engine, settings, record)
         self.jobs: list[HeldOutJob] | None = next(self._phases, None)
         self.since = time.perf_counter()  # when ``jobs`` became due
@@ -169,7 +165,6 @@ class AfterGeneration:
         """The results of ``jobs`` (by job key), evaluated in ``seconds``."""
         if self.jobs is None:
             raise RuntimeError("no evaluation is due: the record is complete")
-        EPISODE_SECONDS.take()  # the phase's own, which it counts from its results
         try:
             self.jobs = self._phases.send((results, seconds))
         except StopIteration:
