@@ -34,6 +34,9 @@ VARIANTS = {
     "td3": (["--learner", "td3"], "TD3, 250 updates a generation, each actor learning on from itself"),
     "td3_sync": (["--learner", "td3", "--learner-sync", "centre"],
                  "TD3, 250 updates a generation, an actor that lost restarting from its centre"),
+    "td3_fitness": (["--learner", "td3", "--learner-sync", "centre", "--learner-reward", "fitness",
+                     "--learner-reward-scale", "1"],
+                    "as td3_sync, the critics learning the progress fitness's step shares in place of the env reward"),
     "td3_many": (["--learner", "td3", "--learner-sync", "centre", "--learner-updates", "1000"],
                  "TD3, 1,000 updates a generation, an actor that lost restarting from its centre"),
 }

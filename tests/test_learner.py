@@ -32,14 +32,28 @@ def test_transitions_are_the_episode_as_it_ran():
     tr = traced.transitions
     assert sorted(tr) == sorted(TRANSITION_KEYS) and tr["reward"].shape == (30,) and tr["obs"].shape == (30, 39)
     assert float(tr["reward"].astype(np.float64).sum()) == pytest.approx(traced.returns[0], rel=1e-5)
+    np.testing.assert_array_equal(tr["fitness"], tr["reward"])  # the return: each step pays its reward
     np.testing.assert_array_equal(tr["next_obs"][:-1], tr["obs"][1:])  # one trajectory, step after step
     policy = MLPPolicy(arch, params, "relu_linear")
     np.testing.assert_allclose(tr["action"], policy(tr["obs"]), atol=1e-6)
 
 
+@pytest.mark.parametrize("fitness,bonus", [("return", 10.0), ("progress", 0.0)])
+def test_the_fitness_shares_of_an_episode_sum_to_its_fitness(fitness, bonus):
+    ev = TaskEvaluator(EvalSettings(steps=200, seed=1, fitness=fitness, early_success_bonus=bonus))
+    arch = (39, 4)
+    w = np.zeros((4, 39))
+    w[:3, 36:39], w[:3, 0:3] = 10 * np.eye(3), -10 * np.eye(3)  # the hand steered to the goal
+    result = ev.evaluate("reach-v3", arch, np.concatenate([w.ravel(), np.zeros(4)]), record=True)
+    assert result.successes == [True] and result.steps < 200
+    shares = result.transitions["fitness"].astype(np.float64)
+    assert shares.sum() == pytest.approx(result.fitness, rel=1e-5) and shares.size == result.steps
+    assert fitness == "return" or np.all(shares >= -1e-6)  # the progress score only grows
+
+
 def chunk(rng, n, value):
     return {"obs": np.full((n, 3), value), "action": rng.uniform(-1, 1, (n, 2)), "reward": np.full(n, value),
-            "next_obs": np.full((n, 3), value + 1)}
+            "fitness": np.full(n, -value), "next_obs": np.full((n, 3), value + 1)}
 
 
 def test_the_buffer_keeps_its_window_and_rebuilds_it_from_the_run_folder(tmp_path):
@@ -84,8 +98,9 @@ def test_the_actor_is_the_policy_its_genes_decode_to_before_and_after_learning(a
             decoded = MLPPolicy(space.architectures[k], space.decode_flat(agents.actor_genes(k, genes[k]), k),
                                 activation)
             np.testing.assert_allclose(acted[k], decoded(obs[k]), atol=2e-5)
-        batch = {"obs": obs[:, :32], "action": rng.uniform(-1, 1, (2, 32, 3)).astype(np.float32),
-                 "reward": rng.uniform(0, 10, (2, 32)).astype(np.float32), "next_obs": obs[:, 8:]}
+        reward = rng.uniform(0, 10, (2, 32)).astype(np.float32)
+        batch = {"obs": obs[:, :32], "action": rng.uniform(-1, 1, (2, 32, 3)).astype(np.float32), "reward": reward,
+                 "fitness": reward, "next_obs": obs[:, 8:]}
         for _ in range(20):
             agents.update(batch)  # the actor moves, inside the genes' box
         assert step or not np.allclose(agents.actor_params(0), space.genes_to_params(genes[0][space.task_genes[0]]))

@@ -67,7 +67,8 @@ evolver:
     learner_policy_noise: 0.2  # TD3 target-policy smoothing noise (action units)
     learner_noise_clip: 0.5  # TD3 clip of that noise
     learner_policy_delay: 2  # critic steps per actor step
-    learner_reward_scale: 0.1  # the env reward's factor in the critics' targets
+    learner_reward: "env"  # what the critics learn to predict: env, the env's reward | fitness, each step's share of the search's fitness (with the progress fitness, the score's increase at the step; the shares of an episode sum to its fitness)
+    learner_reward_scale: 0.1  # the factor of that reward in the critics' targets
     learner_threads: 2  # torch CPU threads while the agents train (the evaluation workers wait then); fixed, so that a run stays deterministic on one machine
     lease_size: 8  # most individuals per lease (smaller as a generation's queue drains)
     leases_per_evaluator: 2  # leases in flight per evaluator

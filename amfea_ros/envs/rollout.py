@@ -106,12 +106,17 @@ class EvalResult:
     successes: list[bool] = field(default_factory=list)
     """Whether each episode succeeded (with ``returns``: what :func:`assemble` needs of a chunk of episodes)."""
     transitions: dict[str, np.ndarray] | None = None
-    """Where the job asked for them (``record``), every step of its episodes as float32 arrays ``obs``, ``action``,
-    ``reward``, ``next_obs``, in episode order (what a learner trains on, :mod:`amfea_ros.learn`); None otherwise."""
+    """Where the job asked for them (``record``), every step of its episodes as float32 arrays
+    (:data:`TRANSITION_KEYS`), in episode order (what a learner trains on, :mod:`amfea_ros.learn`); None otherwise."""
 
 
-TRANSITION_KEYS = ("obs", "action", "reward", "next_obs")
-"""The arrays of :attr:`EvalResult.transitions`."""
+TRANSITION_KEYS = ("obs", "action", "reward", "fitness", "next_obs")
+"""The arrays of :attr:`EvalResult.transitions`: the observation, the action, the env's reward, the step's share of
+the episode's fitness (the shares of an episode sum to its fitness: the reward, plus an early-success bonus at the
+success; with the progress fitness the score's increase at the step) and the next observation."""
+
+SCALARS = frozenset({"reward", "fitness"})
+"""The keys of one value a step."""
 
 
 class Trace:
@@ -120,15 +125,20 @@ class Trace:
     __slots__ = ("rows",)
 
     def __init__(self) -> None:
-        self.rows: list[tuple] = []
+        self.rows: list[list] = []
 
     def add(self, obs, action, reward: float, next_obs) -> None:
-        self.rows.append((np.array(obs, dtype=np.float32), np.array(action, dtype=np.float32), reward,
-                          np.array(next_obs, dtype=np.float32)))
+        """One step, its fitness share the reward (:meth:`pay` changes it)."""
+        self.rows.append([np.array(obs, dtype=np.float32), np.array(action, dtype=np.float32), reward, reward,
+                          np.array(next_obs, dtype=np.float32)])
+
+    def pay(self, share: float) -> None:
+        """The last step's share of the fitness."""
+        self.rows[-1][3] = share
 
     def arrays(self) -> dict[str, np.ndarray]:
-        columns = list(zip(*self.rows)) if self.rows else [(), (), (), ()]
-        return {key: (np.asarray(col, dtype=np.float32) if key == "reward" else
+        columns = list(zip(*self.rows)) if self.rows else [()] * len(TRANSITION_KEYS)
+        return {key: (np.asarray(col, dtype=np.float32) if key in SCALARS else
                       np.asarray(col, dtype=np.float32).reshape(len(self.rows), -1))
                 for key, col in zip(TRANSITION_KEYS, columns)}
 
@@ -290,9 +300,12 @@ def run_episode(
             success = True
             if early_success_bonus > 0:
                 if bonus_form == "authors":
-                    total += early_success_bonus * float(getattr(env.unwrapped, "target_reward", 0.0)) * (steps - t)
+                    bonus = early_success_bonus * float(getattr(env.unwrapped, "target_reward", 0.0)) * (steps - t)
                 else:
-                    total += early_success_bonus * (steps - t - 1)
+                    bonus = early_success_bonus * (steps - t - 1)
+                total += bonus
+                if trace is not None:
+                    trace.pay(float(reward) + bonus)
                 ran = t + 1
                 break
         if truncated:
@@ -318,9 +331,14 @@ def _progress_episode(env, policy: MLPPolicy, steps: int, trace: Trace | None) -
     obs, _ = env.reset()
     unstable = _instability(env)
     score = ProgressScore(steps)
+    paid = 0.0
     for t in range(steps):
         obs, reward, truncated, info = _step(env, policy, obs, t, trace)
-        if score.add(reward, info) or truncated:
+        ended = score.add(reward, info)
+        if trace is not None:
+            trace.pay(score.value - paid)
+            paid = score.value
+        if ended or truncated:
             break
     _check_stable(env, unstable)
     return score.value, score.success_step is not None, score.ran

@@ -14,6 +14,7 @@ its actor offered to the task's search every generation."""
 
 
 SYNCS = ("none", "centre")
+REWARDS = ("env", "fitness")
 
 
 @dataclass(frozen=True)
@@ -40,7 +41,11 @@ class LearnerSettings:
     learner_policy_noise: float = setting(0.2, "TD3 target-policy smoothing noise (action units)", low=0.0)
     learner_noise_clip: float = setting(0.5, "TD3 clip of that noise", low=0.0)
     learner_policy_delay: int = setting(2, "critic steps per actor step", low=1)
-    learner_reward_scale: float = setting(0.1, "the env reward's factor in the critics' targets", low=0.0)
+    learner_reward: str = setting("env", "what the critics learn to predict: env, the env's reward | fitness, each "
+                                  "step's share of the search's fitness (with the progress fitness, the score's "
+                                  "increase at the step; the shares of an episode sum to its fitness)",
+                                  choices=REWARDS)
+    learner_reward_scale: float = setting(0.1, "the factor of that reward in the critics' targets", low=0.0)
     learner_threads: int = setting(2, "torch CPU threads while the agents train (the evaluation workers wait "
                                    "then); fixed, so that a run stays deterministic on one machine", low=1,
                                    results=False)

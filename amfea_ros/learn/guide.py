@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..envs.rollout import TRANSITION_KEYS
+from ..envs.rollout import SCALARS, TRANSITION_KEYS
 from .replay import ReplayBuffer
 
 AGENT = "agents_g{:06d}.pt"
@@ -98,7 +98,7 @@ class CriticGuide:
             for key in TRANSITION_KEYS:
                 per_task[task][key].append(tr[key])
         self._pending = {}
-        chunk = [{key: np.concatenate(v[key]) if v[key] else np.zeros((0,) if key == "reward" else
+        chunk = [{key: np.concatenate(v[key]) if v[key] else np.zeros((0,) if key in SCALARS else
                                                                         (0, self.agents.arch[-1] if key == "action"
                                                                          else self.agents.arch[0]), np.float32)
                   for key in TRANSITION_KEYS} for v in per_task]

@@ -1,6 +1,6 @@
 """The replay buffer of a run: every task's training transitions of the latest generations, bounded by generations.
 
-A generation's transitions form one *chunk* (per task: ``obs``, ``action``, ``reward``, ``next_obs``, ordered by
+A generation's transitions form one *chunk* (per task, the arrays of ``envs.rollout.TRANSITION_KEYS``, ordered by
 individual id, so that the order results arrived in changes nothing). The buffer keeps the chunks of its
 ``generations`` latest generations; a chunk is written to the run folder once, when its generation completes
 (``transitions_g<generation>.npz``), and removed once no checkpoint needs it, so a resumed run rebuilds exactly the

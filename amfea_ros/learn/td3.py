@@ -124,7 +124,8 @@ class TaskTD3:
         s = self.settings
         obs, nxt = (self.inputs(torch.from_numpy(batch[key])) for key in ("obs", "next_obs"))
         action = torch.from_numpy(batch["action"])
-        reward = torch.from_numpy(batch["reward"]).unsqueeze(2) * s.learner_reward_scale
+        paid = batch["reward" if s.learner_reward == "env" else "fitness"]
+        reward = torch.from_numpy(paid).unsqueeze(2) * s.learner_reward_scale
         with torch.no_grad():
             noise = torch.randn(action.shape, generator=self.generator) * s.learner_policy_noise
             noise = noise.clamp(-s.learner_noise_clip, s.learner_noise_clip)
