@@ -49,8 +49,7 @@ class RunSettings:
     """What a run is and where it goes."""
 
     tasks: str = setting("MT10", "MT10, MT50, or a comma list of Metaworld task names (duplicates allowed)")
-    seed: int = setting(0, "seed of the run: the engine's generator, fixed goals and goal draws derive from it",
-                        low=0)
+    seed: int = setting(0, "seed of the run: the engine's generator, fixed goals and goal draws derive from it", low=0)
     output_dir: str = setting("", "output directory: config, run log, checkpoints, best policies, summary; empty: a "
                               "new folder runs/<time>_<tasks>_s<seed> (runs/latest points to the newest); a folder "
                               "that holds a run is refused unless resume or overwrite is set", results=False)
@@ -77,8 +76,7 @@ class RunSettings:
 class SpaceSettings:
     """The unified search space (eq. 3) and the policy networks decoded from it."""
 
-    shared_layers: int = setting(-1, "phi_sh, leading layer positions shared by all tasks; -1: every position",
-                                 low=-1)
+    shared_layers: int = setting(-1, "phi_sh, leading layer positions shared by all tasks; -1: every position", low=-1)
     activation: str = setting("relu_linear", "activations of the policy MLP: relu_linear (ReLU hidden, linear output "
                               "clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu "
                               "(hidden; tanh output)", choices=ACTIVATIONS)
@@ -127,8 +125,7 @@ class EvaluationSettings:
     early_success_bonus_form: str = setting("per_step", "per_step: early_success_bonus for every step not run; "
                                             "authors: the authors' code, early_success_bonus x the env's "
                                             "target_reward x (S - t) for success at step t (0-based), no bonus "
-                                            "where the env has no target_reward (0.75 is theirs)",
-                                            choices=BONUS_FORMS)
+                                            "where the env has no target_reward (0.75 is theirs)", choices=BONUS_FORMS)
     fitness: str = setting("return", "return: an episode is worth its summed reward (the paper); progress: a score "
                            "that pays for progress and success, each term the best of the episode, which ends at its "
                            "first success (amfea_ros.fitness; docs/algorithm.md)", choices=FITNESSES)
@@ -168,15 +165,13 @@ class EvaluatorSettings:
     fast_env: bool = setting(True, "step Metaworld through amfea_ros.envs.fast (bit-identical results, faster); "
                              "false: the stock classes", read_only=True)
     workers: int = setting(-1, "worker processes the runner or an evaluator node evaluates on (not DDS "
-                           "participants: a host is one evaluator); -1: one per core; 0: in the process itself",
-                           low=-1)
+                           "participants: a host is one evaluator); -1: one per core; 0: in the process itself", low=-1)
     simulated_episode_s: float = setting(0.0, "benchmarks only: > 0 makes an evaluator node's workers threads whose "
                                          "episodes are waits of this many seconds with a made-up fitness (a fleet's "
                                          "scheduling and traffic without Metaworld: benchmarks/fleet.py)", low=0.0,
                                          results=False)
-    simulation_log: str = setting("", "benchmarks only: with simulated_episode_s, the JSON file where the node writes "
-                                  "its workers' busy intervals and the leases it received as it ends",
-                                  results=False)
+    simulation_log: str = setting("", "benchmarks only: with simulated_episode_s, the JSON file of its workers' busy "
+                                  "intervals, its leases and its heartbeats' gaps, written as it ends", results=False)
     evaluator_id: str = setting("", "evaluator node: its id in leases and heartbeats; empty: <hostname>-<pid>")
     key_file: str = setting("", "the run's key file (the membership of the run: docs/ros_api.md, Authentication); "
                             "empty: $AMFEA_KEY_FILE, else (the evolver) <output_dir>/run.key, made when a run starts",
@@ -194,9 +189,10 @@ class EvaluatorSettings:
 class TransportSettings:
     """How the evolver node hands work to evaluator nodes (leases) and notices that one is gone."""
 
-    lease_size: int = setting(8, "most individuals per lease (smaller as a generation's queue drains)", low=1,
-                              read_only=False)
-    leases_per_evaluator: int = setting(2, "leases in flight per evaluator", low=1, read_only=False)
+    lease_size: int = setting(128, "most individuals per lease (one message): a host's share of a generation goes "
+                              "out in one lease, in several where it holds more", low=1, read_only=False)
+    individuals_per_worker: int = setting(2, "individuals a host may hold at once per worker it announces; its "
+                                          "lease is its share of a generation up to that", low=1, read_only=False)
     lease_timeout_s: float = setting(120.0, "a lease goes back to the queue when its evaluator has not worked on "
                                      "any of its leases for this long (the timeout follows the work)", low=0.1,
                                      read_only=False)
@@ -298,9 +294,10 @@ class Settings:
 
     @classmethod
     def from_dict(cls, data: dict) -> Settings:
-        """From :meth:`to_dict` output (e.g. a run's config.json, whose other top-level keys are not settings)."""
+        """From :meth:`to_dict` output (e.g. a run's config.json: its other keys, and RETIRED ones, left out)."""
         sections = {f.name for f in fields(cls)}
-        return cls.from_flat({k: v for name, section in data.items() if name in sections for k, v in section.items()})
+        return cls.from_flat({k: v for name, section in data.items() if name in sections for k, v in section.items()
+                              if k not in RETIRED})
 
 
 @dataclass(frozen=True)
@@ -347,6 +344,8 @@ def _specs() -> dict[str, Spec]:
 
 
 SPECS: dict[str, Spec] = _specs()
+
+RETIRED = frozenset({"leases_per_evaluator"})  # settings older runs recorded: their config.json still reads
 
 RUN_SECTIONS = ("run", "space", "algorithm", "evaluation", "learner")
 """What defines a run: the flags of the runner and bringup, the evolver's read-only parameters, config.json."""

@@ -1,10 +1,11 @@
 """d) Delivering one MT10 generation of genotypes to N evaluators over ROS: bytes and seconds, flat in N.
 
 One generation at Table II's size: P_k = 60 individuals for each MT10 task, decoded to that task's Table I network
-(float32), packed eight per ``GenotypeBatch`` as the evolver's leases are, published on the evolver's QoS (reliable,
-keep-all) to N subscriber processes (the evaluators), the leases dealt round-robin. Two designs side by side:
+(float32), packed eight per ``GenotypeBatch`` (as the evolver's leases of one task were before a host's share went
+in one lease: the bytes are the same), published on the evolver's QoS (reliable, keep-all) to N subscriber processes
+(the evaluators), the leases dealt round-robin. Two designs side by side:
 
-- ``per-evaluator topic`` (the suite's: amfea/evaluators/<id>/<instance>/genotypes): each lease goes only to its
+- ``per-evaluator topic`` (the suite's: amfea/evaluators/<id>/<instance>/leases): each lease goes only to its
   evaluator;
 - ``one shared topic`` (the suite's former design): every evaluator receives every lease and drops the others'.
 
@@ -60,7 +61,7 @@ def subscriber(index: int, shared: bool) -> int:
 
     from amfea_ros.transport import qos
     from amfea_ros.transport.messages import import_messages
-    from amfea_ros.transport.names import genotypes
+    from amfea_ros.transport.names import work_topic
 
     msgs, _ = import_messages()
     node = rclpy.create_node(f"bench_evaluator_{index}")
@@ -75,7 +76,7 @@ def subscriber(index: int, shared: bool) -> int:
             ack.publish(String(data=json.dumps({"index": index, "round": msg.generation, "t": time.time(),
                                                 "floats": floats[msg.generation]})))
 
-    topic = "/bench/genotypes" if shared else "/bench/" + genotypes(f"e{index}", f"i{index:016x}")
+    topic = "/bench/genotypes" if shared else "/bench/" + work_topic(f"e{index}", f"i{index:016x}")
     node.create_subscription(msgs.GenotypeBatch, topic, on_batch, qos.WORK)
     try:
         while rclpy.ok():
@@ -93,15 +94,15 @@ def publisher(subscribers: int, shared: bool, rounds: int, pop_per_task: int, re
 
     from amfea_ros.transport import qos
     from amfea_ros.transport.convert import to_field
-    from amfea_ros.transport.messages import import_messages
-    from amfea_ros.transport.names import genotypes
+    from amfea_ros.transport.messages import import_messages, set_groups
+    from amfea_ros.transport.names import work_topic
 
     msgs, _ = import_messages()
     node = rclpy.create_node("bench_evolver")
     if shared:
         pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/genotypes", qos.WORK)] * subscribers
     else:
-        pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/" + genotypes(f"e{i}", f"i{i:016x}"), qos.WORK)
+        pubs = [node.create_publisher(msgs.GenotypeBatch, "/bench/" + work_topic(f"e{i}", f"i{i:016x}"), qos.WORK)
                 for i in range(subscribers)]
     acks: list[dict] = []
     node.create_subscription(String, "/bench/ack", lambda m: acks.append(json.loads(m.data)), qos.WORK)
@@ -124,9 +125,9 @@ def publisher(subscribers: int, shared: bool, rounds: int, pop_per_task: int, re
         start = time.time()
         for lease, (task, arch, n) in enumerate(batches):
             msg = msgs.GenotypeBatch()
-            msg.generation, msg.lease_id, msg.task = rnd, lease, task
+            msg.generation, msg.lease_id = rnd, lease
             msg.seed = len(batches) if shared else share[lease % subscribers]
-            msg.architecture = to_field(arch, np.uint32)
+            set_groups(msg, [MT10.index(task)], [task], [n], [arch])
             msg.individual_ids = to_field(np.arange(n), np.uint64)
             msg.parameters = to_field(params[task][:n], np.float32)
             pubs[lease % subscribers].publish(msg)

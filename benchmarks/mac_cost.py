@@ -1,7 +1,8 @@
 """The cost of authentication: the MACs of one MT10 generation at P_k = 60 against that generation's evaluation time,
 and the cost of rejecting a forged message (what a flood costs the run).
 
-One generation: 600 individuals in leases of 8 (the default lease_size), each lease signed by the evolver and
+One generation: 600 individuals in leases of 8 (``--lease-size``; a lease's MAC costs by its bytes, so a host's
+share in one lease costs the same per generation), each lease signed by the evolver and
 checked by its evaluator, each reply signed by the evaluator and checked by the evolver, and the heartbeats of 2
 evaluators (2 a second) over the generation. Its evaluation is measured here too: the same 600 individuals'
 episodes (S steps, E = 1) on the fast env. Both as CPU seconds (the MACs run in the evolver and the evaluators,
@@ -22,7 +23,7 @@ from amfea_ros.orchestration import auth
 from amfea_ros.policy.mlp import param_count
 from amfea_ros.settings import add_setting_flags
 from amfea_ros.transport.convert import to_field
-from amfea_ros.transport.messages import import_messages
+from amfea_ros.transport.messages import import_messages, set_groups
 
 from .common import median, table, write_json
 
@@ -33,8 +34,8 @@ def lease(task: str, k: int, n: int, lease_id: int):
     arch = architecture(task)
     m = msgs.GenotypeBatch()
     m.run_id, m.generation, m.lease_id, m.evaluator_id = "host-s0-20261215-abcdef#1", 3, lease_id, "host-1-0"
-    m.task_index, m.task, m.activation = k, task, "relu_linear"
-    m.architecture = to_field(arch, np.uint32)
+    set_groups(m, [k], [task], [n], [arch])
+    m.activation = "relu_linear"
     m.individual_ids = to_field(np.arange(n) + lease_id * n, np.uint64)
     m.parameters = to_field(np.random.default_rng(lease_id).uniform(-1, 1, n * param_count(arch)), np.float32)
     m.episodes, m.steps, m.goals, m.seed = 1, 150, "fixed", 0

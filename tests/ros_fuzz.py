@@ -23,7 +23,7 @@ from amfea_ros.orchestration.ownership import Claim
 from amfea_ros.transport import qos
 from amfea_ros.transport.convert import to_field
 from amfea_ros.transport.messages import import_messages
-from amfea_ros.transport.names import genotypes
+from amfea_ros.transport.names import work_topic
 
 msgs, srvs = import_messages()
 
@@ -82,11 +82,11 @@ def main(out_path: str, timeout: float) -> None:
 
     def on_status(m):  # the real evaluator e0's work topic, named by its instance: listen to it, and publish on it
         if m.evaluator_id == "e0" and state["e0_work"] is None:
-            topic = genotypes("e0", m.instance)
+            topic = work_topic("e0", m.instance)
             node.create_subscription(msgs.GenotypeBatch, topic, on_lease, qos.WORK)
             state["e0_work"] = Signed(node.create_publisher(msgs.GenotypeBatch, topic, qos.WORK), key)
 
-    node.create_subscription(msgs.GenotypeBatch, genotypes("mallory", MALLORY), on_lease, qos.WORK)  # ours
+    node.create_subscription(msgs.GenotypeBatch, work_topic("mallory", MALLORY), on_lease, qos.WORK)  # ours
     node.create_subscription(msgs.EvaluatorStatus, "/amfea/evaluator_status", on_status, qos.STATUS)
     node.create_subscription(msgs.FitnessBatch, "/amfea/fitness", on_fitness, qos.WORK)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos.STATUS)
@@ -128,10 +128,11 @@ def main(out_path: str, timeout: float) -> None:
     def lease_for_e0(**change):
         g = msgs.GenotypeBatch()
         g.run_id, g.generation, g.lease_id, g.evaluator_id = "fuzz-run", 1, 10**9, "e0"
-        g.task, g.activation, g.episodes, g.steps, g.goals = "reach-v3", "tanh", 1, 10, "fixed"
+        g.activation, g.episodes, g.steps, g.goals = "tanh", 1, 10, "fixed"
         g.early_success_bonus_form, g.fitness = "per_step", "return"
         arch = [39, 8, 4]
-        g.architecture = to_field(arch, np.uint32)
+        g.task_indices, g.tasks, g.group_sizes = to_field([0], np.uint32), ["reach-v3"], to_field([1], np.uint32)
+        g.layers, g.architectures = to_field([len(arch)], np.uint32), to_field(arch, np.uint32)
         g.individual_ids = to_field([1], np.uint64)
         g.parameters = to_field(np.zeros(39 * 8 + 8 + 8 * 4 + 4), np.float32)
         for key, value in change.items():
@@ -139,8 +140,8 @@ def main(out_path: str, timeout: float) -> None:
         state["e0_work"].publish(g)
 
     def attack_evaluator():
-        lease_for_e0(task="no-such-task-v3")                                             # unknown_task
-        lease_for_e0(architecture=to_field([39, 8], np.uint32))                          # bad_architecture
+        lease_for_e0(tasks=["no-such-task-v3"])                                          # unknown_task
+        lease_for_e0(architectures=to_field([39, 8], np.uint32), layers=to_field([2], np.uint32))  # bad_architecture
         lease_for_e0(parameters=to_field(np.zeros(7), np.float32))                       # wrong_length
         lease_for_e0(parameters=to_field(np.full(39 * 8 + 8 + 8 * 4 + 4, np.nan), np.float32))  # non_finite
         lease_for_e0(episodes=0)                                                         # bad_settings

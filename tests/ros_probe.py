@@ -18,6 +18,10 @@
     python tests/ros_probe.py camera TASK_SLUG N OUT_DIR TIMEOUT
         # drive the arm with still actions and keep N frames of amfea/arm/camera/image_raw (sensor-data QoS) with
         # their camera_info: OUT_DIR/camera.json and the last frame as OUT_DIR/frame.npy
+    python tests/ros_probe.py batch EVALUATOR_ID OUT.json TIMEOUT
+        # a member of the run (AMFEA_KEY_FILE) on the evaluator's work topic: one lease of two tasks signed once,
+        # after a copy of it whose parameters were changed after signing (another lease id); records every reply
+        # and the evaluator's /diagnostics counters
 """
 
 import json
@@ -192,7 +196,7 @@ def diagnostics(out_path, timeout, name):
 
 
 def forge(out_path, timeout, key_file=""):
-    from amfea_ros.transport.names import genotypes
+    from amfea_ros.transport.names import work_topic
 
     node = rclpy.create_node("probe_forge")
     key = auth.load_key(key_file) if key_file else b"not the run key, not the run key"
@@ -218,9 +222,10 @@ def forge(out_path, timeout, key_file=""):
         pub_fit.publish(auth.sign(r, key))
         sent["results"] += 1
         forged = msgs.GenotypeBatch()  # and a lease of our own to the same evaluator, as if from the run
-        for field in ("run_id", "generation", "evaluator_id", "task_index", "task", "architecture", "activation",
-                      "individual_ids", "episodes", "steps", "goals", "seed", "episode_seeds", "early_success_bonus",
-                      "early_success_bonus_form", "fitness", "held_out_protocol"):
+        for field in ("run_id", "generation", "evaluator_id", "task_indices", "tasks", "group_sizes", "layers",
+                      "architectures", "activation", "individual_ids", "episodes", "steps", "goals", "seed",
+                      "episode_seeds", "early_success_bonus", "early_success_bonus_form", "fitness",
+                      "held_out_protocol"):
             setattr(forged, field, getattr(m, field))
         forged.lease_id = m.lease_id + 10**6
         forged.parameters = m.parameters
@@ -230,7 +235,7 @@ def forge(out_path, timeout, key_file=""):
     def on_status(m):
         if m.evaluator_id and m.evaluator_id not in watched and not m.evaluator_id.startswith("forge"):
             watched.add(m.evaluator_id)
-            topic = genotypes(m.evaluator_id, m.instance)
+            topic = work_topic(m.evaluator_id, m.instance)
             node.create_subscription(msgs.GenotypeBatch, topic, on_lease, qos.WORK)
             work[m.evaluator_id] = node.create_publisher(msgs.GenotypeBatch, topic, qos.WORK)
             print(f"watching {m.evaluator_id}", flush=True)
@@ -414,6 +419,69 @@ def goal(timeout):
             pub.publish(target)
 
 
+BATCH = (("reach-v3", (39, 8, 4), [11, 12, 13]), ("push-v3", (39, 4), [20, 21]))
+"""The batch mode's lease: per group, its task, architecture and individual ids."""
+
+
+def batch(evaluator_id, out_path, timeout):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from amfea_ros.policy.mlp import param_count
+    from amfea_ros.transport.messages import set_groups
+    from amfea_ros.transport.names import work_topic
+
+    node = rclpy.create_node("probe_batch")
+    key = auth.given_key("")
+    got = {"replies": [], "diagnostics": {}, "parameters": {}}
+    work = []
+
+    def lease(lease_id):
+        m = msgs.GenotypeBatch()
+        m.run_id, m.generation, m.lease_id, m.evaluator_id = "batch-run#1", 0, lease_id, evaluator_id
+        set_groups(m, [0, 1], [task for task, _, _ in BATCH], [len(ids) for _, _, ids in BATCH],
+                   [arch for _, arch, _ in BATCH])
+        m.individual_ids = to_field([i for _, _, ids in BATCH for i in ids], np.uint64)
+        rng = np.random.default_rng(lease_id)
+        params = [rng.normal(size=param_count(arch)).astype(np.float32) for _, arch, ids in BATCH for _ in ids]
+        got["parameters"][lease_id] = {int(i): float(np.sum(np.square(p, dtype=np.float64)))
+                                       for i, p in zip(m.individual_ids, params)}
+        m.parameters = to_field(np.concatenate(params), np.float32)
+        m.activation, m.episodes, m.steps, m.goals = "tanh", 2, 10, "fixed"
+        m.early_success_bonus_form, m.fitness = "per_step", "return"
+        return auth.sign(m, key)
+
+    def on_status(m):
+        if m.evaluator_id == evaluator_id and not work:
+            work.append(node.create_publisher(msgs.GenotypeBatch, work_topic(evaluator_id, m.instance), qos.WORK))
+
+    def on_fitness(m):
+        got["replies"].append({"lease_id": m.lease_id, "ids": [int(i) for i in m.individual_ids],
+                               "fitness": [float(f) for f in m.fitness], "verified": auth.verify(m, key)})
+
+    def on_diag(m):
+        for s in m.status:
+            if s.name == f"amfea/evaluator/{evaluator_id}":
+                got["diagnostics"] = {kv.key: kv.value for kv in s.values}
+
+    node.create_subscription(msgs.EvaluatorStatus, "/amfea/evaluator_status", on_status, qos.STATUS)
+    node.create_subscription(msgs.FitnessBatch, "/amfea/fitness", on_fitness, qos.WORK)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos.STATUS)
+    deadline, sent = time.monotonic() + timeout, False
+    answered = {i for _, _, ids in BATCH for i in ids}
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+        if work and not sent and work[0].get_subscription_count() > 0:
+            tampered = lease(2)
+            tampered.parameters[len(tampered.parameters) - 1] += 1.0  # the second group's, after signing
+            work[0].publish(tampered)
+            work[0].publish(lease(1))
+            sent = True
+        done = {i for r in got["replies"] if r["lease_id"] == 1 for i in r["ids"]} == answered
+        if done and int(got["diagnostics"].get("rejected.bad_mac", 0)) >= 1:
+            break
+    Path(out_path).write_text(json.dumps(got))
+
+
 if __name__ == "__main__":
     rclpy.init()
     mode, *args = sys.argv[1:]
@@ -434,6 +502,8 @@ if __name__ == "__main__":
             goal(float(args[0]))
         elif mode == "camera":
             camera(args[0], int(args[1]), args[2], float(args[3]))
+        elif mode == "batch":
+            batch(args[0], args[1], float(args[2]))
         else:
             arm(args[0], float(args[1]))
     finally:

@@ -14,7 +14,8 @@ from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
 from amfea_ros.envs import EvalSettings, TaskEvaluator
 from amfea_ros.envs.workers import LocalEvaluators, WorkerProcesses
 from amfea_ros.orchestration.intake import LeaseIntake, lease_jobs
-from amfea_ros.orchestration.scheduler import Lease, Scheduler
+from amfea_ros.orchestration.leases import Lease
+from amfea_ros.orchestration.scheduler import Scheduler
 from amfea_ros.settings import Settings, TransportSettings
 from amfea_ros.transport.messages import genotype_batch
 
@@ -34,7 +35,7 @@ def engine_and_settings(steps=25, goals="random", episodes=2):
 
 
 def batch(engine, settings, lease_id=1, run_id="run#1", evaluator="e0", ids=(0, 1, 2, 3)):
-    lease = Lease(lease_id, evaluator, list(ids), 0.0, generation=0, task=0)
+    lease = Lease(lease_id, evaluator, list(ids), 0.0, generation=0)
     return genotype_batch(MSG_TYPES, lease, engine, settings, run_id, [11, 12])
 
 
@@ -58,8 +59,8 @@ def test_a_lease_answers_in_its_order_whatever_order_its_jobs_finish_and_a_given
         assert intake.completed() == []
         assert intake.record(job.ticket, local.run(job))
     assert not intake.record(jobs[2].ticket, local.run(jobs[2]))  # no lease in progress takes a second answer
-    [(msg, results, seconds)] = intake.completed()
-    assert msg.lease_id == 1 and seconds >= 0 and not intake.busy
+    [(msg, rows, results, seconds)] = intake.completed()
+    assert msg.lease_id == 1 and rows == [0, 1, 2, 3] and seconds >= 0 and not intake.busy
     assert [r.fitness for r in results] == direct(engine, settings, [0, 1, 2, 3])
     assert intake.offer(batch(engine, settings))[0] == "replayed"
 
@@ -103,7 +104,7 @@ def test_an_individuals_episodes_cut_in_chunks_across_workers_give_its_one_evalu
     for job in reversed(jobs):  # chunks finishing in any order, on any worker
         assert intake.record(job.ticket, local.run(job))
     assert not intake.record(jobs[0].ticket, local.run(jobs[0]))  # answered once
-    [(_, answers, _)] = intake.completed()
+    [(_, _, answers, _)] = intake.completed()
     whole = TaskEvaluator(EvalSettings.of(settings))
     arch = tuple(engine.space.architectures[0])
     seeds = [int(s) for s in msg.episode_seeds] or None
@@ -174,7 +175,7 @@ def test_a_lease_of_another_run_waits_a_claim_lease_to_be_taken_up_if_the_evalua
     local = LocalEvaluators(fast=True)
     for job in jobs:
         assert intake.record(job.ticket, local.run(job))
-    assert [msg.lease_id for msg, _, _ in intake.completed()] == [1, 2] and stale == []
+    assert [answer.msg.lease_id for answer in intake.completed()] == [1, 2] and stale == []
     assert intake.offer(batch(engine, settings, 4, run_id="gone#1")) is None  # a run this evaluator never follows
     now[0] = 9.5
     assert intake.next_job() is None and not intake.parked
@@ -189,18 +190,18 @@ def test_a_held_out_lease_becomes_one_held_out_job():
     # a validation candidate's key (task x candidates + rank): the lease names the task, the key is its one id
     job = HeldOutJob.of(7, [TASK], 0, 1, engine.space.architectures[0], engine.decode(0), "relu_linear", 2)
     msg = held_out_batch(MSG_TYPES, Lease(5, "e0", [7], 0.0, held_out=job), "run#1")
-    assert msg.task_index == 0 and list(msg.individual_ids) == [7]
+    assert list(msg.task_indices) == [0] and list(msg.tasks) == [TASK] and list(msg.individual_ids) == [7]
     [work] = lease_jobs(msg, fast=True)
     assert work.settings is None
     assert (work.job.key, work.job.index, work.job.protocol, work.job.seed) == (7, 0, job.protocol, job.seed)
     np.testing.assert_array_equal(work.job.params, job.params)
-    msg.individual_ids, msg.parameters = [7, 8], [*msg.parameters, *msg.parameters]
+    msg.individual_ids, msg.parameters, msg.group_sizes = [7, 8], [*msg.parameters, *msg.parameters], [2]
     assert LeaseIntake("e0", 4, 10**6).offer(msg)[0] == "bad_settings"  # held-out work: one policy a lease
 
 
 def test_the_scheduler_leases_in_proportion_to_the_workers_an_evaluator_announces():
     engine, settings = engine_and_settings()
-    sched = Scheduler(engine, TransportSettings(lease_size=1, leases_per_evaluator=1), "run#1")
+    sched = Scheduler(engine, TransportSettings(lease_size=1, individuals_per_worker=1), "run#1")
     assert sched.heartbeat("big", "h", 1, workers=3) is None and sched.heartbeat("small", "h", 2) is None
     sched.unleased.extend([0, 1, 2, 3])
     leases = sched.assign()
@@ -250,7 +251,7 @@ def test_worker_processes_lose_nothing_when_one_is_killed_mid_episode():
                 assert pool.submit(job)
             time.sleep(0.01)
         assert lost == [ticket] and pool.restarts == 1 and victim not in pool.pids and woken
-    [(_, answers, _)] = intake.completed()
+    [(_, _, answers, _)] = intake.completed()
     assert [r.fitness for r in answers] == direct(engine, settings, [0, 1, 2, 3])
 
 

@@ -34,7 +34,7 @@ def setup():
     space, cfg, fit = problem_setup()
     clock, logs = Clock(), []
     engine = AMFEA(space, cfg, seed=1)
-    sched = Scheduler(engine, TransportSettings(lease_size=4, leases_per_evaluator=2, evaluator_timeout_s=5.0,
+    sched = Scheduler(engine, TransportSettings(lease_size=4, individuals_per_worker=2, evaluator_timeout_s=5.0,
                                                 lease_timeout_s=60.0), "run", clock=clock,
                       log=lambda level, text: logs.append((level, text)))
     return SimpleNamespace(engine=engine, sched=sched, clock=clock, logs=logs, fit=fit, held=[])
@@ -54,19 +54,49 @@ def reply(s, lease, evaluator=None, **changes):
     return msg
 
 
-def test_leases_respect_size_in_flight_limit_and_one_task_each(setup):
+def test_a_host_gets_its_share_in_one_lease_of_task_groups_as_far_as_its_workers_can_take(setup):
     s = setup
-    assert s.sched.heartbeat("e0", "h", 1) is None and s.sched.heartbeat("e1", "h", 2) is None
+    assert s.sched.heartbeat("e0", "h", 1) is None and s.sched.heartbeat("e1", "h", 2, workers=4) is None
+    s.sched.refill()  # 12 individuals of 2 tasks
+    leases = s.sched.assign()
+    by_host = {ev: [le for le in leases if le.evaluator_id == ev] for ev in ("e0", "e1")}
+    # e1 (4 of the 5 workers) may hold 8 (2 a worker) of its share of 10: two leases of lease_size 4; e0 2 of its 3
+    assert [len(le.individual_ids) for le in by_host["e1"]] == [4, 4]
+    assert [len(le.individual_ids) for le in by_host["e0"]] == [2]
+    for lease in leases:  # grouped by task, each task's individuals in queue order
+        tasks = [s.engine.skill_factor(i) for i in lease.individual_ids]
+        assert tasks == sorted(tasks)
+        assert [i for i in lease.individual_ids] == sorted(lease.individual_ids, key=s.engine.skill_factor)
+    out = [i for le in leases for i in le.individual_ids]
+    assert len(out) == len(set(out)) == 10 and len(s.sched.unleased) == 2
+    assert s.sched.assign() == []  # nothing more until something comes back
+    first = by_host["e1"][0]
+    assert s.sched.accept(reply(s, first))[1] is None
+    [more] = s.sched.assign()  # room for a worker's worth again: the queue's last two
+    assert more.evaluator_id == "e1" and len(more.individual_ids) == 2 and not s.sched.unleased
+
+
+def test_a_reply_may_answer_part_of_a_lease_and_every_individual_is_told_once(setup):
+    s = setup
+    s.sched.heartbeat("e0", "h", 1, workers=6)
     s.sched.refill()
     leases = s.sched.assign()
-    assert len(leases) == 4  # two in flight per evaluator
-    assert {le.evaluator_id for le in leases} == {"e0", "e1"}
-    for lease in leases:
-        assert 1 <= len(lease.individual_ids) <= 4
-        assert {s.engine.skill_factor(i) for i in lease.individual_ids} == {lease.task}
-    out = [i for le in leases for i in le.individual_ids]
-    assert len(out) == len(set(out))
-    assert s.sched.assign() == []  # nothing more until something comes back
+    assert [len(le.individual_ids) for le in leases] == [4, 4, 4]  # its whole share, in leases of lease_size
+    lease = leases[0]
+    first, rest = lease.individual_ids[:1], lease.individual_ids[1:]
+    part = reply(s, lease)
+    part.individual_ids, part.fitness = part.individual_ids[:1], part.fitness[:1]
+    part.success, part.steps, part.errors = part.success[:1], part.steps[:1], part.errors[:1]
+    assert s.sched.accept(part) == ([], None) and lease.told == set(first)
+    assert s.sched.accept(part)[1][0] == "duplicate"  # answered already: changes nothing
+    assert lease.lease_id in s.sched.leases and s.sched.counters.accepted == 1
+    whole = reply(s, lease)
+    assert s.sched.accept(whole)[1][0] == "duplicate"  # names the one answered
+    for key in ("individual_ids", "fitness", "success", "steps", "errors"):
+        setattr(whole, key, getattr(whole, key)[1:])
+    assert s.sched.accept(whole)[1] is None
+    assert lease.lease_id not in s.sched.leases and s.sched.counters.accepted == 4
+    assert s.sched.accept(whole)[1][0] == "duplicate" and set(rest) <= lease.told
 
 
 def test_a_reply_is_accepted_exactly_once_and_hostile_replies_change_nothing(setup):
@@ -161,17 +191,18 @@ def test_lease_timeout_requeues_and_new_settings_apply_at_once(setup):
     s.sched.heartbeat("e0", "h", 1)
     s.sched.expire()
     assert not s.sched.leases and any("timed out" in text for _, text in s.logs)
-    s.sched.settings = replace(s.sched.settings, lease_size=1, leases_per_evaluator=3)
+    s.sched.settings = replace(s.sched.settings, lease_size=1, individuals_per_worker=3)
     again = s.sched.assign()
     assert len(again) == 3 and all(len(le.individual_ids) == 1 for le in again)
     requeued = {i for le in first for i in le.individual_ids}
-    assert {le.individual_ids[0] for le in again} <= requeued  # requeued work goes out first
+    assert requeued == {le.individual_ids[0] for le in again[:len(requeued)]}  # requeued work goes out first
 
 
 def test_lease_timeout_follows_the_work_however_long_an_evaluation_takes(setup):
     """An evaluator that keeps saying it works on one of our leases keeps all of its leases, for ten times the
     timeout and more; once it goes idle without answering one, that one times out after the timeout."""
     s = setup
+    s.sched.settings = replace(s.sched.settings, lease_size=1)
     s.sched.heartbeat("e0", "h", 1)
     s.sched.refill()
     working, queued = s.sched.assign()  # two leases: one being evaluated, one waiting behind it
@@ -208,7 +239,7 @@ def test_held_out_evaluations_go_out_first_and_their_results_are_kept_apart(setu
     s.sched.queue_held_out(jobs)
     assert not s.sched.idle and not s.sched.held_out_done
     leases = s.sched.assign()
-    assert [le.held_out for le in leases] == jobs and all(le.individual_ids == [le.task] for le in leases)
+    assert [le.held_out for le in leases] == jobs and all(le.individual_ids == [le.held_out.key] for le in leases)
     s.clock.t += 100.0  # e0 goes silent: held-out work is reassigned like any other
     s.sched.expire()
     assert sorted(j.key for j in s.sched.held_out_queue) == [0, 1]
@@ -217,9 +248,9 @@ def test_held_out_evaluations_go_out_first_and_their_results_are_kept_apart(setu
     before = s.engine.evaluations_total
     for lease in leases:
         msg = SimpleNamespace(run_id="run", lease_id=lease.lease_id, evaluator_id="e1", generation=lease.generation,
-                              individual_ids=to_field([lease.task], np.uint64), fitness=to_field([7.0], np.float64),
-                              success=to_field([0.5], np.float32), steps=to_field([1000], np.uint32), errors=[""],
-                              seconds=1.0)
+                              individual_ids=to_field([lease.held_out.key], np.uint64),
+                              fitness=to_field([7.0], np.float64), success=to_field([0.5], np.float32),
+                              steps=to_field([1000], np.uint32), errors=[""], seconds=1.0)
         assert s.sched.accept(msg) == ([], None)
     assert s.sched.held_out_done and s.sched.idle
     assert {k: (r.success, r.mean_return, r.steps) for k, r in s.sched.held_out_results.items()} == {

@@ -70,8 +70,8 @@ evolver:
     learner_reward: "env"  # what the critics learn to predict: env, the env's reward | fitness, each step's share of the search's fitness (with the progress fitness, the score's increase at the step; the shares of an episode sum to its fitness)
     learner_reward_scale: 0.1  # the factor of that reward in the critics' targets
     learner_threads: 2  # torch CPU threads while the agents train (the evaluation workers wait then); fixed, so that a run stays deterministic on one machine
-    lease_size: 8  # most individuals per lease (smaller as a generation's queue drains)
-    leases_per_evaluator: 2  # leases in flight per evaluator
+    lease_size: 128  # most individuals per lease (one message): a host's share of a generation goes out in one lease, in several where it holds more
+    individuals_per_worker: 2  # individuals a host may hold at once per worker it announces; its lease is its share of a generation up to that
     lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)
     evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
     linger_s: 2.0  # the evolver stays up this long after the run, and the arm after its last episode (max_episodes), serving latched topics to late subscribers
@@ -86,7 +86,7 @@ evaluator:
     fast_env: true  # step Metaworld through amfea_ros.envs.fast (bit-identical results, faster); false: the stock classes
     workers: -1  # worker processes the runner or an evaluator node evaluates on (not DDS participants: a host is one evaluator); -1: one per core; 0: in the process itself
     simulated_episode_s: 0.0  # benchmarks only: > 0 makes an evaluator node's workers threads whose episodes are waits of this many seconds with a made-up fitness (a fleet's scheduling and traffic without Metaworld: benchmarks/fleet.py)
-    simulation_log: ""  # benchmarks only: with simulated_episode_s, the JSON file where the node writes its workers' busy intervals and the leases it received as it ends
+    simulation_log: ""  # benchmarks only: with simulated_episode_s, the JSON file of its workers' busy intervals, its leases and its heartbeats' gaps, written as it ends
     evaluator_id: ""  # evaluator node: its id in leases and heartbeats; empty: <hostname>-<pid>
     heartbeat_period_s: 0.5  # evaluator node: seconds between heartbeats
     max_queue: 64  # evaluator node: most leases it queues per worker; more are rejected

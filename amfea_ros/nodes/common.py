@@ -279,6 +279,18 @@ def cpu_seconds(log: str) -> float | None:
     return float(found["user"]) + float(found["system"]) if found else None
 
 
+LIVENESS_LINE = ("liveness: {heartbeats} heartbeats read from {evaluators} evaluators, gap p50 {gap_p50:.3f} s, "
+                 "p99 {gap_p99:.3f} s, max {gap_max:.3f} s; loop turns p99 {turn_p99:.3f} s, max {turn_max:.3f} s")
+"""The evolver's line as it exits: the intervals between two heartbeats of one evaluator as its loop read them, and
+between two turns of its loop (benchmarks/fleet.py reads it from the evolver's log)."""
+
+
+def liveness(log: str) -> dict[str, float] | None:
+    """The figures of a log's :data:`LIVENESS_LINE`, by name, or None if it has none."""
+    found = _line_pattern(LIVENESS_LINE).search(log)
+    return {name: float(value) for name, value in found.groupdict().items()} if found else None
+
+
 EPISODE_LINE = "episodes: {seconds:.3f} s in {jobs} jobs"
 """An evaluator's line as it exits: the seconds of every job its workers ran (training and held-out), summed
 over them, each by its own clock (benchmarks/run_profile.py reads it from each evaluator's log)."""

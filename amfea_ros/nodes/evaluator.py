@@ -30,8 +30,9 @@ from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
 from ..envs.workers import LocalEvaluators, SimulatedWorkers, WorkerProcesses
 from ..orchestration import auth
 from ..orchestration.intake import LeaseIntake
+from ..orchestration.timing import Gaps
 from ..transport import names, qos
-from ..transport.convert import to_field
+from ..transport.convert import from_field, to_field
 from ..transport.messages import import_messages
 from . import common
 from .claims import RunBinding
@@ -70,6 +71,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         self.binding = RunBinding(self, settings.transport.claim_lease_s, self.key, self.health)
         workers = (os.cpu_count() or 1) if p.workers == -1 else p.workers
         self.simulation_log, self.received = p.simulation_log, []  # (benchmarks only)
+        self.beats = Gaps()  # between two of its heartbeats as sent: late where its own loop was held up
         if p.simulated_episode_s > 0 or workers > 0:  # a completed job wakes the spin loop at once
             wake = self.create_guard_condition(lambda: None).trigger
             self.pool = (SimulatedWorkers(max(1, workers), p.simulated_episode_s, wake=wake)
@@ -94,7 +96,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
             self.destroy_subscription(self.sub_work)
         self.instance = names.new_instance()
         self.sub_work = self.create_subscription(msg_types.GenotypeBatch,
-                                                 names.genotypes(self.evaluator_id, self.instance), self.on_batch,
+                                                 names.work_topic(self.evaluator_id, self.instance), self.on_batch,
                                                  qos.WORK)
 
     def on_activate(self, state) -> TransitionCallbackReturn:
@@ -151,6 +153,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         if not self.taking:  # inactive: silent, so the evolver counts it gone
             return
         self.last_beat = time.monotonic()
+        self.beats.event("sent", self.last_beat)
         msg = msg_types.EvaluatorStatus()
         msg.evaluator_id, msg.hostname, msg.pid = self.evaluator_id, socket.gethostname(), os.getpid()
         msg.instance = self.instance
@@ -208,12 +211,11 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
                     if job is not None:
                         self.intake.give_back(job)
                     break
-        for msg, results, seconds in self.intake.completed():
-            self.evaluations += len(results)  # individuals (a job may be a chunk of one's episodes)
+        # the individuals a lease has complete, together at most every heartbeat period, the rest at its end
+        for answer in self.intake.answers(self.heartbeat_period_s):
+            self.evaluations += len(answer.results)  # individuals (a job may be a chunk of one's episodes)
             self.health.info.update(evaluations=self.evaluations)
-            self.reply(msg, results, seconds)
-            self.get_logger().info(f"lease {msg.lease_id} (generation {msg.generation}, {msg.task}): "
-                                   f"{len(results)} individuals in {seconds:.2f} s")
+            self.reply(answer)
 
     def record_result(self, ticket: tuple, result) -> None:
         self.episode_seconds += result.seconds  # run, whether or not its lease still wants it
@@ -227,11 +229,13 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         self.env_steps += result.steps
         self.health.info.update(env_steps=self.env_steps)
 
-    def reply(self, msg, results, seconds: float) -> None:
+    def reply(self, answer) -> None:
+        """A FitnessBatch of some or all of a lease's individuals (:class:`~amfea_ros.orchestration.intake.Answer`)."""
+        msg, results = answer.msg, answer.results
         out = msg_types.FitnessBatch()
         out.run_id, out.generation, out.lease_id, out.evaluator_id = (
             msg.run_id, msg.generation, msg.lease_id, self.evaluator_id)
-        out.individual_ids = msg.individual_ids
+        out.individual_ids = to_field(from_field(msg.individual_ids, np.uint64)[answer.rows], np.uint64)
         out.fitness = to_field([r.fitness for r in results], np.float64)
         out.success = to_field([r.success for r in results], np.float32)
         out.steps = to_field([r.steps for r in results], np.uint32)
@@ -239,8 +243,11 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         padded = [list(r.returns) + [np.nan] * (msg.episodes - len(r.returns)) for r in results]
         out.episode_returns = to_field(np.asarray(padded, dtype=np.float64).ravel(), np.float64)
         out.errors = [r.error for r in results]
-        out.seconds = seconds
+        out.seconds = answer.seconds
         self.pub_fitness.publish(auth.sign(out, self.key))
+        self.get_logger().info(f"lease {msg.lease_id} (generation {msg.generation}, {', '.join(msg.tasks)}): "
+                               f"{len(results)} of {len(msg.individual_ids)} individuals answered, "
+                               f"{answer.seconds:.2f} s")
 
     def close(self) -> None:
         if self.pool is not None:
@@ -249,7 +256,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         if self.simulation_log and isinstance(self.pool, SimulatedWorkers):
             Path(self.simulation_log).write_text(json.dumps({
                 "evaluator_id": self.evaluator_id, "workers": self.pool.count, "intervals": self.pool.intervals,
-                "leases": self.received}))
+                "leases": self.received, "heartbeat_gaps": self.beats.summary()}))
 
 
 def evaluator_id_argument(argv: list[str] | None = None) -> str:

@@ -9,6 +9,7 @@ from ..orchestration import auth
 from ..orchestration.jobs import training_seeds
 from ..orchestration.timing import Stopwatch
 from ..transport import messages, names, qos
+from .common import LIVENESS_LINE
 
 msg_types, _ = messages.import_messages()
 
@@ -21,6 +22,7 @@ class EvaluatorLinks:
         self.transport = transport or Stopwatch()  # the time leases out and results in take (their MACs included)
         # evaluator id -> the instance token of its process and the publisher of that process's work topic
         self.work: dict[str, tuple[str, object]] = {}
+        self.made: dict[str, tuple[str, float]] = {}  # id -> (instance, when its work topic was made), until matched
         # (evaluator id, instance) -> the last counter; kept for departed processes too, so that a replay of an old
         # process's heartbeat is refused instead of being taken for a restart
         self.counters: dict[tuple[str, str], int] = {}
@@ -32,7 +34,7 @@ class EvaluatorLinks:
             return self.health.reject("bad_mac", f"heartbeat claiming evaluator {msg.evaluator_id[:80]!r} "
                                                  f"(pid {msg.pid} on {msg.hostname[:80]!r})")
         try:
-            topic = names.genotypes(msg.evaluator_id, msg.instance)
+            topic = names.work_topic(msg.evaluator_id, msg.instance)
         except ValueError as exc:
             return self.health.reject("bad_heartbeat", str(exc))
         last = self.counters.get((msg.evaluator_id, msg.instance))
@@ -50,6 +52,7 @@ class EvaluatorLinks:
                 self.node.destroy_publisher(known[1])
             self.work[msg.evaluator_id] = (msg.instance,
                                            self.node.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK))
+            self.made[msg.evaluator_id] = (msg.instance, time.monotonic())
 
     def ready(self, evaluator_id: str) -> bool:
         """An evaluator gets leases once the work topic of its process has matched its subscription (a lease sent
@@ -73,9 +76,41 @@ class EvaluatorLinks:
         with self.transport:
             return auth.verify(msg, self.key)
 
+    def upkeep(self, limit: float, work_waits: bool) -> None:
+        """Each turn of the evolver's loop: the departed evaluators' work topics destroyed, and the warnings of
+        :meth:`unmatched` and :meth:`watch` (``limit``: no_evaluator_warning_s)."""
+        self.forget_departed()
+        self.unmatched(limit)
+        self.watch(limit, work_waits)
+
     def forget_departed(self) -> None:
         for evaluator_id in [e for e in self.work if e not in self.scheduler.evaluators]:
             self.node.destroy_publisher(self.work.pop(evaluator_id)[1])
+            self.made.pop(evaluator_id, None)
+
+    def unmatched(self, limit: float) -> None:
+        """A warning, once per evaluator process, for one that beats but has not subscribed to its work topic
+        ``limit`` seconds after it joined: it gets no work (an evaluator of another version reads another work
+        topic)."""
+        now = time.monotonic()
+        for evaluator_id, (_, since) in list(self.made.items()):
+            if now - since < limit:
+                continue
+            del self.made[evaluator_id]
+            publisher = self.work[evaluator_id][1]
+            if publisher.get_subscription_count() == 0:
+                self.node.get_logger().warning(
+                    f"evaluator {evaluator_id} beats but has not subscribed to its work topic "
+                    f"{publisher.topic_name} after {limit:.0f} s, so it gets no work: an evaluator of another "
+                    f"amfea_ros version reads another work topic (leases of task groups go on "
+                    f".../{names.WORK_TOPIC})")
+
+    def liveness_line(self) -> str:
+        """The heartbeats' and the loop's intervals, for the log (:data:`amfea_ros.nodes.common.LIVENESS_LINE`)."""
+        beats, turns = self.scheduler.heartbeat_gaps.summary(), self.scheduler.turn_gaps.summary()
+        return LIVENESS_LINE.format(heartbeats=beats["events"], evaluators=len({e for e, _ in self.counters}),
+                                    gap_p50=beats["p50"], gap_p99=beats["p99"], gap_max=beats["max"],
+                                    turn_p99=turns["p99"], turn_max=turns["max"])
 
     def watch(self, limit: float, work_waits: bool) -> None:
         """A warning, in the log every ``limit`` seconds and as a standing WARN on /diagnostics, while work waits

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 
 from ..envs.engines import new_engine
-from ..orchestration.jobs import AfterGeneration
+from ..orchestration.jobs import RecordQueue
 from ..orchestration.rundir import READY
 from ..orchestration.scheduler import Scheduler
 from ..orchestration.timing import GenerationClock
@@ -32,7 +32,7 @@ class EvolverNode(SuiteNode):
         self.settings = declare_settings(self, "evolver", on_change=self.on_settings)
         # what close() reads, set before anything that can fail: a start that stops half-way closes cleanly
         self.rundir = self.engine = self.scheduler = self.state = None
-        self.after: AfterGeneration | None = None  # the evaluations a generation's record waits for
+        self.records: RecordQueue | None = None  # complete generations on their way into the run log
         self.summary_rejected: dict | None = None  # the rejections the final summary holds, once written
         self.done_at: float | None = None  # when the run ended (it lingers linger_s after)
 
@@ -47,6 +47,7 @@ class EvolverNode(SuiteNode):
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log_line)
         self.clock = GenerationClock()  # the run's loop starts here
         self.links = EvaluatorLinks(self, self.scheduler, self.health, self.key, self.clock.transport)
+        self.records = RecordQueue(self.engine, self.settings, self.scheduler, self.clock)
         self.state = RunStatePublisher(self, self.engine, self.run_id, self.key, self.settings.space.activation,
                                        self.settings.transport.rmp_image_period_s)
         self.create_subscription(msg_types.FitnessBatch, names.FITNESS, self.on_fitness, qos.WORK)
@@ -54,7 +55,7 @@ class EvolverNode(SuiteNode):
             self.state.publish(None)
         redo = self.rundir.final_record_to_redo(self.engine)
         if redo is not None:  # a stop cut the final evaluation short: the evaluators do it now
-            self.evaluate_then_log(redo)
+            self.records.add(redo)
         self.get_logger().info(started(self.settings, self.engine, self.rundir))
         self.get_logger().info(READY)  # launch_scripts/bringup.py starts the evaluators on this line
 
@@ -87,21 +88,20 @@ class EvolverNode(SuiteNode):
             self.finished, self.exit_code = True, 2
             return
         sched = self.scheduler
-        if self.after is not None and sched.held_out_done:
-            self.after.deliver(sched.held_out_results, time.perf_counter() - self.after.since)
-            self.queue_due()
-        if self.engine.done and self.after is None:
+        self.records.poll()
+        if self.engine.done and not self.records.evaluating:
+            self.write_record()
             return self.finish()
         sched.turn()  # a stall of this loop is not the evaluators' silence
         self.state.rmp_image.poll()
-        self.links.forget_departed()
-        self.links.watch(self.settings.transport.no_evaluator_warning_s, not self.engine.done)
-        if sched.idle and self.after is None and not self.engine.done:
+        self.links.upkeep(self.settings.transport.no_evaluator_warning_s, not self.engine.done)
+        if sched.idle and not self.records.evaluating and not self.engine.done:
             with self.clock.asking():
                 sched.refill()  # builds the next offspring (operators)
         for lease in sched.assign(self.links.ready):
             self.links.send(lease, self.engine, self.settings, self.run_id)
             self.clock.work_out()
+        self.write_record()  # the previous generation's, if complete: while the hosts work on this one
 
     def counts(self) -> dict:
         """What the record of a generation and the summary say of the run's traffic."""
@@ -110,25 +110,16 @@ class EvolverNode(SuiteNode):
                 "reassigned": c.reassigned}
 
     def complete(self, record: dict) -> None:
+        """A generation is complete: the evaluations due after it, then its record (:class:`RecordQueue`)."""
         record.update(self.clock.completed(), evaluators=len(self.scheduler.evaluators), **self.counts())
-        self.evaluate_then_log(record)
+        self.records.add(record)
 
-    def evaluate_then_log(self, record: dict) -> None:
-        """The evaluations due after the record's generation (AfterGeneration), queued for the evaluators before
-        anything else; the record goes into the log when they are in."""
-        self.after = AfterGeneration(self.engine, self.settings, record)
-        self.queue_due()
-
-    def queue_due(self) -> None:
-        if self.after.done:
-            record, self.after = self.after.record, None
-            self.log_record(record)
+    def write_record(self) -> None:
+        """The complete record, if there is one: into the run folder, on the topics and the log."""
+        record = self.records.take()
+        if record is None:
             return
-        self.scheduler.queue_held_out(self.after.jobs)
-
-    def log_record(self, record: dict) -> None:
         evaluators = len(self.scheduler.evaluators)
-        record.update(self.clock.logged())
         self.rundir.record(self.engine, record)
         g, c = record["generation"], self.scheduler.counters
         self.health.info.update(generation=g, evaluators=evaluators, accepted=c.accepted, reassigned=c.reassigned)
@@ -145,11 +136,14 @@ class EvolverNode(SuiteNode):
         in are kept; a resumed run leases only what is still pending), and a summary saying it is not complete."""
         if self.rundir is None or self.engine is None:
             return
+        if self.records is not None:
+            self.get_logger().info(self.links.liveness_line())
+            self.write_record()  # complete, not written yet
+            cut = self.records.cut_short()
+            if cut is not None:  # its held-out evaluation cut short: the record goes into the log without it
+                self.rundir.record(self.engine, cut)
         if self.state is not None:
             self.state.close()
-        if self.after is not None:  # its held-out evaluation cut short: the record goes into the log without it
-            self.rundir.record(self.engine, self.after.record)
-            self.after = None
         if self.summary_rejected not in (None, dict(self.health.rejected)):
             # what it refused while it lingered (a forger's messages that came late) goes into the summary too
             problem = self.rundir.update_summary(rejected=dict(self.health.rejected))

@@ -11,10 +11,12 @@ by their fields only, as in :mod:`.scheduler`, so all of this is tested without 
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,27 +25,41 @@ from ..envs.rollout import assemble
 from ..envs.workers import WorkerJob
 from ..policy.mlp import param_count
 from ..transport.convert import from_field
+from .leases import Problem, lease_groups, validate_lease
 from .ownership import run_of
-from .scheduler import Problem, validate_lease
 
 
 def lease_jobs(msg, fast: bool) -> list[WorkerJob]:
-    """Per individual of a (validated) lease, the job of all its episodes (or its held-out policy), ticketed
-    ``(run_id, lease_id, row, first episode, episodes)``."""
-    arch = tuple(int(a) for a in from_field(msg.architecture, np.uint32))
-    params = from_field(msg.parameters, np.float32).reshape(len(msg.individual_ids), param_count(arch))
+    """Per individual of a (validated) lease, in its order, the job of all its episodes (or its held-out policy),
+    ticketed ``(run_id, lease_id, row, first episode, episodes)``."""
+    params = from_field(msg.parameters, np.float32)
+    ids = [int(i) for i in msg.individual_ids]
+    seeds = tuple(int(s) for s in msg.episode_seeds) or None
+    settings = None if msg.held_out_protocol else EvalSettings.from_message(msg)
     jobs = []
-    for row, individual in enumerate(int(i) for i in msg.individual_ids):
-        ticket = (msg.run_id, int(msg.lease_id), row, 0, 1 if msg.held_out_protocol else int(msg.episodes))
-        if msg.held_out_protocol:
-            jobs.append(WorkerJob(ticket, HeldOutJob(individual, msg.held_out_protocol, msg.task, int(msg.seed), arch,
-                                                     params[row], msg.activation, int(msg.episodes), fast,
-                                                     int(msg.task_index))))
-            continue
-        seeds = tuple(int(s) for s in msg.episode_seeds) or None
-        jobs.append(WorkerJob(ticket, EvalJob(individual, msg.task, arch, params[row], seeds),
-                              EvalSettings.from_message(msg)))
+    for group in lease_groups(msg):
+        arch, count = group.architecture, param_count(group.architecture)
+        for k in range(group.size):
+            row = group.first + k
+            row_params = params[group.offset + k * count:group.offset + (k + 1) * count]
+            ticket = (msg.run_id, int(msg.lease_id), row, 0, 1 if msg.held_out_protocol else int(msg.episodes))
+            if msg.held_out_protocol:
+                jobs.append(WorkerJob(ticket, HeldOutJob(ids[row], msg.held_out_protocol, group.task, int(msg.seed),
+                                                         arch, row_params, msg.activation, int(msg.episodes), fast,
+                                                         group.task_index)))
+            else:
+                jobs.append(WorkerJob(ticket, EvalJob(ids[row], group.task, arch, row_params, seeds), settings))
     return jobs
+
+
+class Answer(NamedTuple):
+    """A reply to give: rows ``rows`` of lease ``msg`` (some or all of its individuals), their ``results``, and the
+    seconds since the lease was taken up."""
+
+    msg: object
+    rows: list[int]
+    results: list[EvalResult]
+    seconds: float
 
 
 @dataclass
@@ -114,11 +130,17 @@ class _Row:
 
 @dataclass
 class LeaseInProgress:
-    """A lease taken from the queue: per individual, what is handed out and what came back."""
+    """A lease taken from the queue: per individual, what is handed out and what came back, and which rows were
+    answered (and when last)."""
 
     msg: object
     rows: list[_Row]
     started: float
+    answered: set[int] = field(default_factory=set)
+    last_answer: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.last_answer = self.started
 
     @property
     def key(self) -> tuple[str, int]:
@@ -136,8 +158,9 @@ class LeaseInProgress:
         row = next((r for r in self.rows if r.unassigned), None)
         return None if row is None else row.take(size)
 
-    def answers(self) -> list[EvalResult]:
-        return [row.answer() for row in self.rows]
+    def ready(self) -> list[int]:
+        """Rows whose every episode is back and that were not answered yet."""
+        return [i for i, row in enumerate(self.rows) if i not in self.answered and row.done]
 
 
 class LeaseIntake:
@@ -294,11 +317,26 @@ class LeaseIntake:
         self.parked.clear()
         return len(dropped)
 
-    def completed(self) -> list[tuple[object, list[EvalResult], float]]:
-        """Leases whose every row has its result, taken out: ``(msg, results, seconds)``, each once."""
-        out = []
-        for lease in [a for a in self.active if a.done]:
-            self.active.remove(lease)
-            self.done_leases.add(lease.key)
-            out.append((lease.msg, lease.answers(), self.clock() - lease.started))
+    def answers(self, period_s: float = 0.0) -> list[Answer]:
+        """The replies to give now, a lease at a time: the individuals whose evaluation is complete and that were not
+        answered, when the lease is complete (it is then taken out, each lease once) or when ``period_s`` has passed
+        since its last answer (or its start): a lease of many individuals is answered as it goes, and a host that
+        dies mid-lease loses only what it had not answered."""
+        now, out = self.clock(), []
+        for lease in list(self.active):
+            rows = lease.ready()
+            if lease.done:
+                self.active.remove(lease)
+                self.done_leases.add(lease.key)
+            elif not rows or now - lease.last_answer < period_s:
+                continue
+            if rows:
+                lease.answered.update(rows)
+                lease.last_answer = now
+                out.append(Answer(lease.msg, rows, [lease.rows[i].answer() for i in rows], now - lease.started))
         return out
+
+    def completed(self) -> list[Answer]:
+        """The leases complete now (each once), with the rows not answered before: :meth:`answers` without partial
+        replies."""
+        return self.answers(math.inf)

@@ -170,3 +170,58 @@ class AfterGeneration:
         except StopIteration:
             self.jobs = None
         self.since = time.perf_counter()
+
+
+class RecordQueue:
+    """A completed generation's record on its way into the evolver's run log: first the evaluations due after its
+    generation (:class:`AfterGeneration`, leased through the scheduler's held-out queue before any further training
+    work; the next generation waits for them), then the record, held for :meth:`take` once the next generation's
+    leases are out, so that the hosts work while it is written.
+
+    Args:
+        engine, settings: the run's.
+        scheduler: where held-out jobs are queued and their results come back (``queue_held_out``,
+            ``held_out_done``, ``held_out_results``).
+        clock: the evolver's :class:`~amfea_ros.orchestration.timing.GenerationClock` (a record's ``logged()``
+            timings are taken when it is complete).
+    """
+
+    def __init__(self, engine: AMFEA, settings: Settings, scheduler, clock) -> None:
+        self.engine, self.settings, self.scheduler, self.clock = engine, settings, scheduler, clock
+        self.after: AfterGeneration | None = None
+        self.ready: dict | None = None
+
+    @property
+    def evaluating(self) -> bool:
+        """Evaluations due after a generation are out (the next generation waits for them)."""
+        return self.after is not None
+
+    def add(self, record: dict) -> None:
+        """A generation's record, complete but for the evaluations due after it."""
+        self.after = AfterGeneration(self.engine, self.settings, record)
+        self._due()
+
+    def poll(self) -> None:
+        """The results of the due evaluations, once every one is back."""
+        if self.after is not None and self.scheduler.held_out_done:
+            self.after.deliver(self.scheduler.held_out_results, time.perf_counter() - self.after.since)
+            self._due()
+
+    def _due(self) -> None:
+        if not self.after.done:
+            self.scheduler.queue_held_out(self.after.jobs)
+            return
+        record, self.after = self.after.record, None
+        record.update(self.clock.logged())
+        self.ready = record
+
+    def take(self) -> dict | None:
+        """The record to write now, if one is complete (each once)."""
+        record, self.ready = self.ready, None
+        return record
+
+    def cut_short(self) -> dict | None:
+        """On a stop: the record whose evaluations were still out, to go into the log without them (each once)."""
+        record = None if self.after is None else self.after.record
+        self.after = None
+        return record

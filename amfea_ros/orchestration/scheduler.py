@@ -1,19 +1,21 @@
-"""Work scheduling between the evolver and its evaluators, without ROS: leases, heartbeats, reassignment,
-exactly-once acceptance, and the validators of both sides.
+"""Work scheduling between the evolver and its evaluators, without ROS: leases, heartbeats, reassignment and
+exactly-once acceptance (what a lease and a reply must be: :mod:`.leases`).
 
-The evolver leases the engine's pending individuals to evaluators in small batches of one task (a lease). An
-evaluator is alive while its heartbeats arrive; when it goes silent, restarts (same id, new pid) or a lease runs past
-its timeout, the lease's individuals go back to the queue. A reply is accepted exactly once, only from the evaluator
-holding the lease, for the generation it was leased in, with clean numbers; everything else is rejected with a reason
-and changes nothing. Messages are read by their fields only (any object with the fields of ``amfea_msgs``'
-GenotypeBatch / FitnessBatch will do), so all of this is tested without rclpy.
+The evolver leases the engine's pending individuals to evaluators, a host at a time: each evaluator (a host, one DDS
+participant whatever its workers) gets one lease holding its share of the generation's queue, of any tasks, as far
+as its workers can take (``individuals_per_worker`` a worker, ``lease_size`` a message); what it answers frees room
+for more. An evaluator is alive while its heartbeats arrive; when it goes silent, restarts (same id, new pid) or a
+lease runs past its timeout, the lease's individuals not answered yet go back to the queue. A reply answers some or
+all of a lease's individuals, each exactly once, only from the evaluator holding the lease, for the generation it
+was leased in, with clean numbers; everything else is rejected with a reason and changes nothing. Messages are read
+by their fields only (any object with the fields of ``amfea_msgs``' FitnessBatch will do), so all of this is tested
+without rclpy.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -21,28 +23,11 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core import AMFEA, TellError
-from ..envs.held_out import SUITES, HeldOutJob, HeldOutResult
-from ..settings import BONUS_FORMS, FITNESSES, GOAL_MODES, RANDOMIZED_GOALS, SPECS, TransportSettings
+from ..envs.held_out import HeldOutJob, HeldOutResult
+from ..settings import TransportSettings
 from ..transport.convert import from_field
-from .policyfile import policy_problem
-
-Problem = tuple[str, str]
-"""``(reason, explanation)`` of a rejected input; the reason is a counter name on /diagnostics."""
-
-
-@dataclass
-class Lease:
-    lease_id: int
-    evaluator_id: str
-    individual_ids: list[int]
-    sent_at: float
-    generation: int = 0
-    task: int = 0
-    held_out: HeldOutJob | None = None
-    """A held-out evaluation of one task's best policy (``individual_ids`` is then ``[job.key]``)."""
-    active_at: float = 0.0
-    """The last time this lease's evaluator said it was working on one of our leases (or ``sent_at``): the lease
-    timeout runs from here, so it follows the work however long an evaluation takes."""
+from .leases import Lease, Problem, check_reply
+from .timing import Gaps
 
 
 @dataclass
@@ -50,70 +35,6 @@ class Counters:
     accepted: int = 0
     by_evaluator: dict[str, int] = field(default_factory=dict)
     reassigned: int = 0
-
-
-def check_reply(msg, run_id: str, leases: dict[int, Lease], evaluators, finished) -> Problem | None:
-    """Why a FitnessBatch cannot be taken, or None. Never raises; a rejected reply changes nothing (its lease stays
-    out until answered properly, timed out or its evaluator vanishes)."""
-    if msg.run_id != run_id:
-        return "foreign_run", f"result for run {msg.run_id[:80]!r} ignored"
-    if msg.lease_id in finished:
-        return "duplicate", f"second reply for lease {msg.lease_id} (from {msg.evaluator_id[:80]!r}) ignored"
-    lease = leases.get(msg.lease_id)
-    if lease is None:
-        return "unknown_lease", f"result for unknown or withdrawn lease {msg.lease_id} ignored"
-    if msg.evaluator_id != lease.evaluator_id:
-        if msg.evaluator_id not in evaluators:
-            return "unknown_evaluator", (f"lease {msg.lease_id}: reply from unknown evaluator "
-                                         f"{msg.evaluator_id[:80]!r}")
-        return "wrong_evaluator", f"lease {msg.lease_id} belongs to {lease.evaluator_id}, not {msg.evaluator_id}"
-    if msg.generation != lease.generation:
-        return "stale_generation", (f"lease {msg.lease_id}: reply for generation {msg.generation}, "
-                                    f"leased in {lease.generation}")
-    n = len(lease.individual_ids)
-    lengths = (len(msg.individual_ids), len(msg.fitness), len(msg.success), len(msg.steps), len(msg.errors))
-    if any(length != n for length in lengths):
-        return "wrong_length", f"lease {msg.lease_id}: lengths {lengths} for {n} individuals"
-    ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
-    if sorted(ids.tolist()) != sorted(lease.individual_ids):
-        return "wrong_ids", f"lease {msg.lease_id}: ids {ids.tolist()[:10]} are not the leased ones"
-    if not np.all(np.isfinite(from_field(msg.fitness, np.float64))):
-        return "non_finite", f"lease {msg.lease_id}: NaN/Inf fitness"
-    success = from_field(msg.success, np.float32)
-    if not np.all((success >= 0) & (success <= 1)):
-        return "bad_success", f"lease {msg.lease_id}: success outside [0, 1]: {success.tolist()[:10]}"
-    return None
-
-
-def validate_lease(msg, max_parameters: int) -> Problem | None:
-    """Why a GenotypeBatch cannot be evaluated, or None. Never raises."""
-    episodes, steps = SPECS["episodes"], SPECS["steps"]
-    if len(msg.parameters) > max_parameters:
-        return "oversized", f"{len(msg.parameters)} parameters (limit {max_parameters})"
-    problem = policy_problem(msg.task, from_field(msg.architecture, np.uint32), from_field(msg.parameters, np.float32),
-                             msg.activation, len(msg.individual_ids))
-    if problem is not None:  # an unknown activation is a setting of the lease
-        return ("bad_settings" if problem[0] == "bad_activation" else problem[0]), problem[1]
-    if msg.held_out_protocol:
-        if len(msg.individual_ids) != 1:  # held-out work: one policy, its job's key as its id
-            return "bad_settings", f"a held-out lease of {len(msg.individual_ids)} policies (one per lease)"
-        if msg.held_out_protocol not in (*SUITES, "custom") or not 1 <= msg.episodes <= episodes.high \
-                or msg.seed < 1:
-            return "bad_settings", (f"held-out protocol {msg.held_out_protocol[:20]!r}, episodes {msg.episodes}, "
-                                    f"seed {msg.seed}")
-        return None
-    if (not (episodes.low <= msg.episodes <= episodes.high and steps.low <= msg.steps <= steps.high)
-            or msg.goals not in GOAL_MODES):
-        return "bad_settings", f"episodes {msg.episodes}, steps {msg.steps}, goals {msg.goals[:20]!r}"
-    if msg.goals in RANDOMIZED_GOALS and len(msg.episode_seeds) != msg.episodes:
-        return "bad_settings", f"{len(msg.episode_seeds)} episode seeds for {msg.episodes} episodes"
-    if not (math.isfinite(msg.early_success_bonus) and msg.early_success_bonus >= 0):
-        return "bad_settings", f"early-success bonus {msg.early_success_bonus} (must be finite and >= 0)"
-    if msg.early_success_bonus_form not in BONUS_FORMS:
-        return "bad_settings", f"early-success bonus form {msg.early_success_bonus_form[:20]!r}"
-    if msg.fitness not in FITNESSES or (msg.fitness == "progress" and msg.early_success_bonus > 0):
-        return "bad_settings", f"fitness {msg.fitness[:20]!r} with early-success bonus {msg.early_success_bonus}"
-    return None
 
 
 MAX_WORKERS = 4096
@@ -157,6 +78,8 @@ class Scheduler:
         self.held_out_queue: deque[HeldOutJob] = deque()
         self.held_out_results: dict[int, HeldOutResult] = {}
         self.last_turn = clock()  # the owner's loop's last turn (:meth:`turn`)
+        self.heartbeat_gaps = Gaps()  # between two heartbeats of one evaluator, as they were read
+        self.turn_gaps = Gaps()  # between two turns of the owner's loop
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
     def heartbeat(self, evaluator_id: str, hostname: str, pid: int, lease_id: int = 0,
@@ -179,6 +102,7 @@ class Scheduler:
             # the same id from a new process: whatever the old one held is gone with it
             self.withdraw(evaluator_id, f"restarted (pid {known.pid} -> {pid})")
         now = self.clock()
+        self.heartbeat_gaps.event(evaluator_id, now)
         self.evaluators[evaluator_id] = now
         self.processes[evaluator_id] = process
         self.workers[evaluator_id] = workers
@@ -219,6 +143,7 @@ class Scheduler:
         """A turn of the owner's loop: a gap since the last turn (or since this scheduler was made) longer than
         ``STALL_S`` is the owner's own stall (:meth:`stalled`), not its evaluators' silence; then :meth:`expire`."""
         now = self.clock()
+        self.turn_gaps.event("turn", now)
         if now - self.last_turn > STALL_S:
             self.stalled(now - self.last_turn)
         self.last_turn = now
@@ -230,6 +155,7 @@ class Scheduler:
         for ev, seen in list(self.evaluators.items()):
             if now - seen > s.evaluator_timeout_s:
                 del self.evaluators[ev]
+                self.heartbeat_gaps.forget(ev)
                 self.log("warning", f"evaluator {ev} vanished (no heartbeat for {now - seen:.1f} s)")
         for lease in list(self.leases.values()):
             if lease.evaluator_id not in self.evaluators:
@@ -256,55 +182,67 @@ class Scheduler:
         """Queue the engine's pending individuals (builds the next offspring)."""
         self.unleased.extend(r.individual_id for r in self.engine.ask())
 
-    def slots(self, evaluator_id: str) -> int:
-        """Leases an evaluator may hold at once: ``leases_per_evaluator`` per worker it announced."""
-        return self.settings.leases_per_evaluator * self.workers.get(evaluator_id, 1)
+    def capacity(self, evaluator_id: str) -> int:
+        """Individuals an evaluator may hold at once: ``individuals_per_worker`` for each worker it announced."""
+        return self.settings.individuals_per_worker * self.workers.get(evaluator_id, 1)
+
+    def in_hand(self) -> Counter:
+        """Individuals (and held-out policies) each evaluator holds, not answered yet."""
+        held: Counter = Counter()
+        for lease in self.leases.values():
+            held[lease.evaluator_id] += lease.outstanding
+        return held
 
     def assign(self, ready: Callable[[str], bool] = lambda evaluator_id: True) -> list[Lease]:
-        """New leases for the least busy evaluators that are ``ready`` (their work topic matched), up to
-        :meth:`slots` each."""
+        """New leases for the evaluators that are ``ready`` (their work topic matched), least loaded first: the
+        held-out evaluations first, one policy a lease; then to each its share of the queue, in proportion to its
+        workers among the ready ones, in one lease (several of ``lease_size`` where its share is larger), as far as
+        its :meth:`capacity` allows. An evaluator gets more once it has room for a worker's worth of its share
+        (partial replies free it), so a generation goes out in one lease a host, not a lease an answer."""
+        hosts = [e for e in self.evaluators if ready(e)]
+        held = self.in_hand()
+        room = {e: self.capacity(e) - held[e] for e in hosts}
         out: list[Lease] = []
-        busy: dict[str, int] = {}
-        for lease in self.leases.values():
-            busy[lease.evaluator_id] = busy.get(lease.evaluator_id, 0) + 1
-        room = [e for e in self.evaluators if ready(e) and busy.get(e, 0) < self.slots(e)]
-        while room and (self.held_out_queue or self.unleased):  # one lease at a time to the least loaded
-            ev = min(room, key=lambda e: busy.get(e, 0) / self.slots(e))
-            out.append(self._held_out_lease(ev) if self.held_out_queue else self._lease(ev))
-            busy[ev] = busy.get(ev, 0) + 1
-            if busy[ev] >= self.slots(ev):
-                room.remove(ev)
+        while self.held_out_queue and any(r > 0 for r in room.values()):
+            ev = min((e for e in hosts if room[e] > 0), key=lambda e: 1 - room[e] / self.capacity(e))
+            out.append(self._held_out_lease(ev))
+            room[ev] -= 1
+        if self.held_out_queue or not self.unleased or not hosts:
+            return out
+        queued, workers = len(self.unleased), sum(self.workers.get(e, 1) for e in hosts)
+        for ev in sorted(hosts, key=lambda e: 1 - room[e] / self.capacity(e)):
+            fair = -(-queued * self.workers.get(ev, 1) // workers)  # its share of the queue
+            share = min(room[ev], fair, len(self.unleased))
+            if share < 1 or share < min(fair, self.workers.get(ev, 1), len(self.unleased)):
+                continue  # room for less than a worker's worth of its share: more answers first
+            while share > 0:
+                lease = self._lease(ev, min(share, self.settings.lease_size))
+                share -= len(lease.individual_ids)
+                out.append(lease)
         return out
 
     def _held_out_lease(self, evaluator_id: str) -> Lease:
         job = self.held_out_queue.popleft()
-        engine = self.engine
-        lease = Lease(self.next_lease, evaluator_id, [job.key], self.clock(), engine.generation, job.index,
+        lease = Lease(self.next_lease, evaluator_id, [job.key], self.clock(), self.engine.generation,
                       held_out=job)  # of the generation just completed
         self.leases[lease.lease_id] = lease
         self.next_lease += 1
         return lease
 
-    def _lease(self, evaluator_id: str) -> Lease:
-        engine, s = self.engine, self.settings
-        task = engine.skill_factor(self.unleased[0])
-        # One task per lease: take queued individuals of that task, keeping the others' order. Leases shrink as the
-        # queue drains, so a generation's tail is spread over every evaluator instead of leaving one to finish a
-        # full lease while the others idle.
-        slots = max(1, sum(self.slots(e) for e in self.evaluators))
-        size = max(1, min(s.lease_size, -(-len(self.unleased) // slots)))
-        ids, rest = [], deque()
-        while self.unleased and len(ids) < size:
-            i = self.unleased.popleft()
-            (ids if engine.skill_factor(i) == task else rest).append(i)
-        self.unleased.extendleft(reversed(rest))
-        lease = Lease(self.next_lease, evaluator_id, ids, self.clock(), engine.next_generation, task)
+    def _lease(self, evaluator_id: str, size: int) -> Lease:
+        """The next ``size`` queued individuals, grouped by task (the message's groups; queue order within each)."""
+        engine = self.engine
+        ids = [self.unleased.popleft() for _ in range(min(size, len(self.unleased)))]
+        tasks = {i: engine.skill_factor(i) for i in ids}
+        ids.sort(key=tasks.__getitem__)  # stable: each task's individuals keep their order
+        lease = Lease(self.next_lease, evaluator_id, ids, self.clock(), engine.next_generation)
         self.leases[lease.lease_id] = lease
         self.next_lease += 1
         return lease
 
     def accept(self, msg) -> tuple[list[dict], Problem | None]:
-        """Take a FitnessBatch: the engine records it completed (zero or one) or why it was rejected."""
+        """Take a FitnessBatch (all or some of a lease's individuals): the engine records it completed (zero or
+        one) or why it was rejected."""
         problem = check_reply(msg, self.run_id, self.leases, self.evaluators, self.finished_leases)
         if problem:
             return [], problem
@@ -313,8 +251,7 @@ class Scheduler:
             job = lease.held_out
             self.held_out_results[job.key] = HeldOutResult(float(msg.success[0]), float(msg.fitness[0]), job.episodes,
                                                            int(msg.steps[0]), float(msg.seconds))
-            del self.leases[msg.lease_id]
-            self.finished_leases.append(msg.lease_id)
+            self._done(lease)
             return [], None
         ids = from_field(msg.individual_ids, np.uint64).astype(np.int64)
         try:
@@ -322,9 +259,15 @@ class Scheduler:
                                        from_field(msg.steps, np.uint32))
         except TellError as exc:
             return [], ("invalid", f"lease {msg.lease_id} rejected: {exc}")
-        del self.leases[msg.lease_id]
-        self.finished_leases.append(msg.lease_id)
+        lease.told.update(ids.tolist())
+        lease.active_at = self.clock()
+        if not lease.outstanding:
+            self._done(lease)
         c = self.counters
         c.accepted += ids.size
         c.by_evaluator[msg.evaluator_id] = c.by_evaluator.get(msg.evaluator_id, 0) + ids.size
         return records, None
+
+    def _done(self, lease: Lease) -> None:
+        del self.leases[lease.lease_id]
+        self.finished_leases.append(lease.lease_id)

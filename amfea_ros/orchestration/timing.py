@@ -3,7 +3,9 @@ evolver node measure of a run, and what ``benchmarks/run_profile.py`` splits a r
 
 - :class:`Stopwatch`: seconds spent in timed sections (the run directory's writing, the evolver's transport);
 - :class:`GenerationClock`: the evolver's clocks of the generation in progress, as the runner measures its own;
-- :func:`process_started_at`: when this process started, by the kernel's clock (a run's start-up begins there).
+- :func:`process_started_at`: when this process started, by the kernel's clock (a run's start-up begins there);
+- :class:`Gaps`: the intervals between successive events of each source (an evaluator's heartbeats as they are
+  read, the turns of a node's loop), for the liveness figures of a fleet (``benchmarks/fleet.py``).
 
 Nothing here changes what a run computes: every field it fills is a timing, left out where runs are compared.
 """
@@ -12,8 +14,11 @@ from __future__ import annotations
 
 import os
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+
+import numpy as np
 
 
 class Stopwatch:
@@ -91,3 +96,37 @@ def process_started_at(pid: int | str = "self") -> float | None:
         return time.time() - (time.clock_gettime(time.CLOCK_BOOTTIME) - after_boot)
     except (OSError, ValueError, IndexError, AttributeError):
         return None
+
+
+class Gaps:
+    """The intervals between successive events of each source: :meth:`event` at each one, :meth:`summary` of the
+    latest ``keep`` intervals (all sources together) and the largest of all, with its source."""
+
+    def __init__(self, keep: int = 100_000) -> None:
+        self.last: dict[str, float] = {}
+        self.intervals: deque[float] = deque(maxlen=keep)
+        self.events = 0
+        self.largest, self.largest_source = 0.0, ""
+
+    def event(self, source: str, now: float) -> float:
+        """An event of ``source`` at ``now``; returns the interval since its previous one (0 for its first)."""
+        self.events += 1
+        before = self.last.get(source)
+        self.last[source] = now
+        if before is None:
+            return 0.0
+        gap = now - before
+        self.intervals.append(gap)
+        if gap > self.largest:
+            self.largest, self.largest_source = gap, source
+        return gap
+
+    def forget(self, source: str) -> None:
+        """``source`` is gone: its next event starts afresh (a rejoin is no gap)."""
+        self.last.pop(source, None)
+
+    def summary(self) -> dict:
+        """``events``, ``sources``, the intervals' median and 99th percentile, ``max`` and ``max_source``."""
+        gaps = np.asarray(self.intervals) if self.intervals else np.zeros(1)
+        return {"events": self.events, "sources": len(self.last), "p50": float(np.percentile(gaps, 50)),
+                "p99": float(np.percentile(gaps, 99)), "max": self.largest, "max_source": self.largest_source}

@@ -6,23 +6,26 @@ Packing lives here so the nodes stay adapters: a node hands a lease or a record 
 from __future__ import annotations
 
 import importlib
+import itertools
 
 import numpy as np
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension
 
+from ..policy.mlp import param_count
 from ..runlog import env_steps_per_s
-from .convert import to_field
+from .convert import flat_field, from_field, to_field
 
 PACKAGE = "amfea_msgs"
 BUILD_HINT = "python -m amfea_ros.tools.build_interfaces"
 
 
 def available() -> bool:
-    """Whether the interface package is built, with every interface this version uses (its action included)."""
+    """Whether the interface package is built, with every interface this version uses (its action included) in
+    their current form (a lease of task groups)."""
     try:
         msg = importlib.import_module(f"{PACKAGE}.msg")
         importlib.import_module(f"{PACKAGE}.action")
-        return hasattr(msg, "EpisodeResult")
+        return hasattr(msg, "EpisodeResult") and "group_sizes" in msg.GenotypeBatch.get_fields_and_field_types()
     except ImportError:
         return False
 
@@ -76,31 +79,47 @@ def import_messages():
 
 
 def genotype_batch(msg_types, lease, engine, settings, run_id: str, episode_seeds: list[int]):
-    """A GenotypeBatch carrying ``lease``'s individuals, decoded for their task, with the run's evaluation."""
+    """A GenotypeBatch carrying ``lease``'s individuals (grouped by task, as the lease holds them), each decoded for
+    its task straight into the message's one flat array, with the run's evaluation."""
     from ..envs.rollout import EvalSettings  # (MuJoCo with it: only the evolver packs leases)
 
-    task = lease.task
     msg = msg_types.GenotypeBatch()
     msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = run_id, lease.generation, lease.lease_id, \
         lease.evaluator_id
-    msg.task_index, msg.task = task, engine.task_names[task]
-    msg.architecture = to_field(engine.space.architectures[task], np.uint32)
+    tasks = [engine.skill_factor(i) for i in lease.individual_ids]
+    groups = [(task, sum(1 for _ in run)) for task, run in itertools.groupby(tasks)]
+    architectures = [engine.space.architectures[task] for task, _ in groups]
+    set_groups(msg, [task for task, _ in groups], [engine.task_names[task] for task, _ in groups],
+               [size for _, size in groups], architectures)
     msg.individual_ids = to_field(lease.individual_ids, np.uint64)
-    msg.parameters = to_field(np.concatenate([engine.decode(i) for i in lease.individual_ids]), np.float32)
+    counts = [param_count(architectures[g]) for g, (_, size) in enumerate(groups) for _ in range(size)]
+    msg.parameters = flat_field(sum(counts), np.float32)
+    params, at = from_field(msg.parameters, np.float32), 0
+    for individual, count in zip(lease.individual_ids, counts):
+        params[at:at + count] = engine.decode(individual)
+        at += count
     EvalSettings.of(settings).to_message(msg)  # episodes, steps, goals, seed, activation, the bonus
     msg.episode_seeds = to_field(episode_seeds, np.uint64)
     return msg
 
 
+def set_groups(msg, task_indices, tasks, sizes, architectures) -> None:
+    """A lease's task groups (GenotypeBatch): per group its task's index and name, its individuals, its widths."""
+    msg.task_indices = to_field(task_indices, np.uint32)
+    msg.tasks = list(tasks)
+    msg.group_sizes = to_field(sizes, np.uint32)
+    msg.layers = to_field([len(a) for a in architectures], np.uint32)
+    msg.architectures = to_field([w for a in architectures for w in a], np.uint32)
+
+
 def held_out_batch(msg_types, lease, run_id: str):
     """A GenotypeBatch asking for the held-out evaluation of ``lease.held_out`` (one policy of one task, a validation
-    candidate or a deployed policy): the task as in a training lease, the job's key as its one individual id."""
+    candidate or a deployed policy): one group of one, the job's key as its individual id."""
     job = lease.held_out
     msg = msg_types.GenotypeBatch()
     msg.run_id, msg.generation, msg.lease_id, msg.evaluator_id = run_id, lease.generation, lease.lease_id, \
         lease.evaluator_id
-    msg.task_index, msg.task = job.index, job.task
-    msg.architecture = to_field(job.architecture, np.uint32)
+    set_groups(msg, [job.index], [job.task], [1], [job.architecture])
     msg.activation = job.activation
     msg.individual_ids = to_field([job.key], np.uint64)
     msg.parameters = to_field(job.params, np.float32)

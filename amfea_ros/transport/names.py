@@ -56,13 +56,18 @@ def new_instance() -> str:
     return "i" + secrets.token_hex(8)
 
 
-def genotypes(evaluator_id: str, instance: str) -> str:
+WORK_TOPIC = "leases"
+"""The last segment of a work topic. It was ``genotypes`` while a lease carried one task (an older GenotypeBatch):
+evaluators and evolvers of the two formats never match a work topic, so neither reads the other's messages."""
+
+
+def work_topic(evaluator_id: str, instance: str) -> str:
     """The work topic of one evaluator process: leases go only to the evaluator that does them, and an evaluator
     restarted under the same id (a new instance, even with the same pid and host, as in a restarted container) has
     a new topic, which no reader of the old process still matches. ValueError for a malformed instance token."""
     if not INSTANCE.fullmatch(instance):
         raise ValueError(f"instance token {instance[:40]!r} is not 'i' and 16 hex digits")
-    return f"amfea/evaluators/{slug(evaluator_id)}/{instance}/genotypes"
+    return f"amfea/evaluators/{slug(evaluator_id)}/{instance}/{WORK_TOPIC}"
 
 
 def best_policy(task: str, index: int, duplicated: bool) -> str:

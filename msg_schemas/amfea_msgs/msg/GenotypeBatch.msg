@@ -1,16 +1,24 @@
-# A lease of individuals for one evaluator (evolver -> evaluators, /amfea/genotypes).
-# All individuals of a batch belong to one task; parameters are the decoded networks, concatenated.
+# A lease: what one evaluator is to evaluate (evolver -> that evaluator, on its own work topic
+# amfea/evaluators/<id>/<instance>/leases). Training work: every individual of the generation the evolver hands that
+# evaluator at once, of any tasks (as many as its workers can take, up to lease_size), signed once; or one policy to
+# judge on held-out goals.
 string run_id
 uint32 generation
 uint64 lease_id
-string evaluator_id            # the addressee; other evaluators ignore the batch
+string evaluator_id            # the addressee; other evaluators refuse the batch
 
-uint32 task_index
-string task                    # Metaworld name, e.g. reach-v3
-uint32[] architecture          # layer widths (n_in, h1, ..., n_out)
+# The individuals, grouped by task. Group g is the group_sizes[g] consecutive ids of individual_ids after those of
+# the groups before it, of task task_indices[g] (Metaworld name tasks[g], e.g. reach-v3), whose network has the
+# layer widths architectures[a_g : a_g + layers[g]] (n_in, h1, ..., n_out), a_g the sum of layers[:g].
+uint32[] task_indices
+string[] tasks
+uint32[] group_sizes
+uint32[] layers
+uint32[] architectures
 string activation              # relu_linear (ReLU hidden, linear output clipped to [-1, 1]) | tanh | relu (tanh output)
 uint64[] individual_ids
-float32[] parameters           # len(individual_ids) x param_count(architecture), row-major
+float32[] parameters           # every individual's decoded network (W1, b1, W2, ...), in the order of individual_ids,
+                               # concatenated: one flat array
 
 # How to evaluate (the same for every batch of a run)
 uint32 episodes
@@ -24,8 +32,8 @@ string fitness                 # return (summed reward) | progress (amfea_ros.fi
 
 # A held-out evaluation instead (Metaworld's own protocol: its goal sets, 500-step episodes ending at success):
 string held_out_protocol       # "" for training; MT10 | MT50 (the suite's env) | custom (custom-mt-envs)
-                               # episodes = episodes per policy; seed = the env's seed; one policy (task_index its
-                               # task), its one individual id the job's key (a validation candidate, a deployed policy)
+                               # episodes = episodes per policy; seed = the env's seed; one policy (one group of
+                               # one), its one individual id the job's key (a validation candidate, a deployed policy)
 
 # HMAC-SHA256 with the run key over the canonical encoding of every other field (amfea_ros.orchestration.auth.canonical)
 uint8[] mac
