@@ -1,27 +1,34 @@
 """A fleet of evaluator hosts, simulated on one machine: real ROS processes, the real scheduler and MAC, episodes
 that are waits.
 
-    python -m benchmarks.fleet --hosts 50 --workers-per-host 20 --budget paper --generations 3 \
+    python -m benchmarks.fleet --hosts 10 50 --workers-per-host 100 20 --budget paper --generations 3 \
         --json docs/results/bench_fleet.json
 
-Starts Fast DDS's discovery server, ``--hosts`` evaluator nodes (each a process and one DDS participant, its
-``--workers-per-host`` workers simulated: ``simulated_episode_s``, the measured length of one of the budget's
-episodes on this machine, with no Metaworld) and the evolver on the budget's population, episodes and steps (MT10,
-randomized goals, the Table I networks), every process a client of the discovery server. It measures, from the
-evolver's log, its /proc CPU times and the evaluators' own records (written as they stop):
+Starts Fast DDS's discovery server, each row's ``--hosts`` evaluator nodes (each a process and one DDS participant,
+its workers simulated: ``simulated_episode_s``, the measured length of one of the budget's episodes on this machine,
+with no Metaworld) and the evolver on the budget's population, episodes and steps (MT10, randomized goals, the
+Table I networks), every process a client of the discovery server. ``--hosts`` and ``--workers-per-host`` pair up
+(one value of either serves every row). It measures, from the evolver's log and run log, its /proc CPU times and
+the evaluators' own records (written as they stop):
 
 - ``join_s``: from an evaluator's start to the evolver's "joined" line for it (the slowest, and the median);
 - ``generation_s``: the wall time of each generation after the first (median);
 - ``utilisation``: the busy worker-seconds over the available ones between the end of generation 0 and the end of
   the run (the gaps between generations, when the evolver selects and breeds, included);
 - ``lease_latency_s``: from the end of a generation to the first episode its successor starts on each host
-  (median over hosts and generations: the evolver's breeding, decoding, MAC and the leases' delivery);
-- ``evolver_cpu_s_per_generation`` (median over the generations after the first) and
-  ``lease_bytes_per_generation`` (the parameters delivered).
+  (median over hosts and generations: the evolver's selection, breeding, decoding, MAC and the leases' delivery);
+- ``evolver_cpu_s_per_generation`` (median over the generations after the first; its share per 1,000 workers
+  beside it), ``train_s_per_generation`` (the engine's ask and tell, which do not depend on the fleet) and
+  ``transport_s_per_generation`` (leases built, signed and sent, results' MACs: by bytes, flat in the fleet);
+- ``leases_per_generation`` (messages) and ``lease_bytes_per_generation`` (the parameters delivered);
+- liveness: the heartbeats the evolver read a second, the largest gap and the 99th percentile of the gaps between
+  two heartbeats of one host as the evolver read them, and as each host sent them (the slowest host), the evolver
+  loop's longest turn, and ``vanished``: hosts the evolver took for gone (``evaluator_timeout_s``, the setting's
+  default unless ``--evaluator-timeout``).
 
-Several ``--hosts`` values give one row each (``--hosts 10 25 50``); rows are appended to an existing ``--json``
-file's rows of other sizes. From the largest row it also prints the wall time of the budget's whole run on that
-many workers.
+Rows are appended to an existing ``--json`` file's rows of other sizes (rows measured before leases went out a host
+at a time, which lack ``delivery``, are dropped). From the largest row it also prints the wall time of the budget's
+whole run on that many workers.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import statistics
 import sys
 import tempfile
@@ -41,6 +49,7 @@ import numpy as np
 from amfea_ros.core.tasks import architecture, resolve_tasks
 from amfea_ros.envs import EvalSettings, TaskEvaluator
 from amfea_ros.experiments import BUDGETS
+from amfea_ros.nodes.common import liveness
 from amfea_ros.orchestration import auth
 from amfea_ros.orchestration.processes import (
     DISCOVERY_SERVER_READY,
@@ -50,13 +59,14 @@ from amfea_ros.orchestration.processes import (
 )
 from amfea_ros.policy.mlp import param_count
 from amfea_ros.runlog import RunPaths, read_records
+from amfea_ros.settings import SPECS
 
 from .common import ROOT, table, write_json
 
 DOMAIN_ID, PORT = 121, 11931
-EVALUATOR_TIMEOUT_S = 30.0
-"""The evolver's evaluator timeout here: a fleet's participants crowded on one small machine answer late (with the
-default 5 s, 50 participants on 2 cores were taken for gone and their leases withdrawn)."""
+DELIVERY = "per-host"
+"""What the rows measure: a host's share of a generation in one lease (rows without it measured a lease of one
+task at a time, up to 8 individuals)."""
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
@@ -93,13 +103,20 @@ def log_times(text: str, pattern: str) -> dict[str, float]:
     return out
 
 
+def per_generation(values: list[float]) -> float | None:
+    """The median over the generations after the first (None without any)."""
+    return statistics.median(values) if values else None
+
+
 def clipped(intervals, start: float, end: float) -> float:
     return sum(max(0.0, min(b, end) - max(a, start)) for a, b in intervals)
 
 
-def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s: float, tmp: Path) -> dict:
+def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s: float, tmp: Path, *,
+              episodes: int | None = None, evaluator_timeout_s: float | None = None) -> dict:
     b = BUDGETS[budget]
-    episodes = b.random_episodes
+    episodes = episodes or b.random_episodes
+    timeout = evaluator_timeout_s or SPECS["evaluator_timeout_s"].default
     key = auth.create_key(tmp / "run.key")
     server = f"127.0.0.1:{PORT}"
     env = {**ros_environment(DOMAIN_ID, "LOCALHOST", tmp / "ros_log", discovery_server=server),
@@ -126,7 +143,7 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
             "-p", f"pop_per_task:={b.pop_per_task}", "-p", f"generations:={generations}", "-p", f"steps:={b.steps}",
             "-p", f"episodes:={episodes}", "-p", "goals:=random", "-p", "held_out_episodes:=0",
             "-p", "checkpoint_every:=1000", "-p", f"output_dir:={out}", "-p", "linger_s:=0.5",
-            "-p", f"evaluator_timeout_s:={EVALUATOR_TIMEOUT_S!r}"], cwd=ROOT)
+            "-p", f"evaluator_timeout_s:={timeout!r}"], cwd=ROOT)
         records_at, cpu_at = [], []
         log = RunPaths(out).log
         while evolver.poll() is None:
@@ -155,21 +172,36 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
             first = next((a for a in starts if a >= boundary), None)
             if first is not None:
                 latencies.append(first - boundary)
-    leases = [t for s in sims for t in s["leases"]]
-    lease_bytes = sum(nbytes for t, nbytes in leases if window[0] <= t <= window[1])
+    leases = [t for s in sims for t in s["leases"] if window[0] <= t[0] <= window[1]]
     gens_after_first = len(records_at) - 1
     summary = json.loads(RunPaths(out).summary.read_text())
+    records = read_records(log)[1:]  # after the first, which carries the joins
+    beats = liveness(evolver_log) or {}
+    sent = [s["heartbeat_gaps"] for s in sims if "heartbeat_gaps" in s]
+    cpu = per_generation(list(np.diff(cpu_at)))
     return {
-        "budget": budget, "hosts": hosts, "hosts_joined": len(joined), "workers_per_host": workers,
-        "workers": hosts * workers, "generations": generations, "episodes": episodes, "steps": b.steps,
-        "individuals_per_generation": 10 * b.pop_per_task, "episode_s": episode_s,
-        "evaluator_timeout_s": EVALUATOR_TIMEOUT_S,
+        "delivery": DELIVERY, "budget": budget, "hosts": hosts, "hosts_joined": len(joined),
+        "workers_per_host": workers, "workers": hosts * workers, "generations": generations, "episodes": episodes,
+        "steps": b.steps,
+        "individuals_per_generation": 10 * b.pop_per_task, "episode_s": episode_s, "evaluator_timeout_s": timeout,
         "utilisation": busy / available if available else 0.0,
         "join_s": max(join_s) if join_s else None, "join_s_median": statistics.median(join_s) if join_s else None,
         "generation_s": statistics.median(np.diff(records_at)) if gens_after_first else None,
         "lease_latency_s": statistics.median(latencies) if latencies else None,
-        "evolver_cpu_s_per_generation": statistics.median(np.diff(cpu_at)) if len(cpu_at) > 1 else None,
-        "lease_bytes_per_generation": lease_bytes / gens_after_first if gens_after_first else None,
+        "evolver_cpu_s_per_generation": cpu,
+        "evolver_cpu_s_per_generation_per_1000_workers": None if cpu is None else 1000 * cpu / (hosts * workers),
+        "train_s_per_generation": per_generation([r["train_time"] for r in records]),
+        "transport_s_per_generation": per_generation([r["transport_time"] for r in records if "transport_time" in r]),
+        "leases_per_generation": len(leases) / gens_after_first if gens_after_first else None,
+        "lease_bytes_per_generation": sum(nbytes for _, nbytes in leases) / gens_after_first if gens_after_first
+        else None,
+        "heartbeats_read_per_s": beats["heartbeats"] / (records_at[-1] - min(started.values())) if beats else None,
+        "heartbeat_gap_p99_s": beats.get("gap_p99"), "heartbeat_gap_max_s": beats.get("gap_max"),
+        "heartbeat_sent_gap_max_s": max((s["max"] for s in sent), default=None),
+        "heartbeat_sent_gap_p99_s": max((s["p99"] for s in sent), default=None),
+        "evolver_turn_max_s": beats.get("turn_max"),
+        "vanished": len(re.findall(r"evaluator host\d+ vanished", evolver_log)),
+        "reassigned": summary.get("reassigned", 0),
         "evaluations_by_evaluator": len(summary.get("evaluations_by_evaluator", {})),
         "evaluations": sum(summary.get("evaluations_by_evaluator", {}).values()),
     }
@@ -178,29 +210,47 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--hosts", type=int, nargs="+", default=[50])
-    p.add_argument("--workers-per-host", type=int, default=20)
+    p.add_argument("--workers-per-host", type=int, nargs="+", default=[20],
+                   help="one value per --hosts value, or one for all")
     p.add_argument("--budget", choices=["paper", "demo"], default="paper")
+    p.add_argument("--episodes", type=int, default=0, help="episodes per evaluation (0: the budget's)")
+    p.add_argument("--evaluator-timeout", type=float, default=0.0,
+                   help="the evolver's evaluator_timeout_s (0: the setting's default)")
     p.add_argument("--generations", type=int, default=3, help="generations of the run (the first is left out of "
                    "the per-generation figures: it carries the joins)")
     p.add_argument("--json", default="")
+    p.add_argument("--keep-logs", default="", help="a folder to keep each row's logs and records in")
     a = p.parse_args(argv)
+    per_host = a.workers_per_host * len(a.hosts) if len(a.workers_per_host) == 1 else a.workers_per_host
+    if len(per_host) != len(a.hosts):
+        p.error(f"{len(a.workers_per_host)} --workers-per-host values for {len(a.hosts)} --hosts values")
     steps = BUDGETS[a.budget].steps
     episode_s = episode_seconds(steps)
     print(f"one {steps}-step episode here: {episode_s * 1000:.1f} ms (median over MT10's tasks)", flush=True)
     rows = []
-    for hosts in a.hosts:
+    for hosts, workers in zip(a.hosts, per_host):
         with tempfile.TemporaryDirectory(prefix="amfea_fleet_") as tmp:
-            row = run_fleet(hosts, a.workers_per_host, a.budget, a.generations, episode_s, Path(tmp))
-        row["command"] = (f"python -m benchmarks.fleet --hosts {hosts} --workers-per-host {a.workers_per_host} "
-                          f"--budget {a.budget} --generations {a.generations}")
+            try:
+                row = run_fleet(hosts, workers, a.budget, a.generations, episode_s, Path(tmp), episodes=a.episodes,
+                                evaluator_timeout_s=a.evaluator_timeout)
+            finally:
+                if a.keep_logs:  # every process's log, the evolver's run log and the hosts' records
+                    shutil.copytree(tmp, Path(a.keep_logs) / f"hosts{hosts}_workers{workers}", dirs_exist_ok=True)
+        row["command"] = (f"python -m benchmarks.fleet --hosts {hosts} --workers-per-host {workers} "
+                          f"--budget {a.budget} --generations {a.generations}"
+                          + (f" --episodes {a.episodes}" if a.episodes else "")
+                          + (f" --evaluator-timeout {a.evaluator_timeout:g}" if a.evaluator_timeout else ""))
         row["loadavg_after"] = os.getloadavg()
         rows.append(row)
         print(json.dumps(row), flush=True)
     headers = ["hosts", "joined", "workers", "utilisation", "join s (max)", "generation s", "lease latency s",
-               "evolver CPU s / gen", "MB / gen"]
+               "evolver CPU s / gen", "per 1,000 workers", "leases / gen", "MB / gen", "beat gap p99 s",
+               "beat gap max s", "vanished"]
     print(table(headers, [[r["hosts"], r["hosts_joined"], r["workers"], r["utilisation"], r["join_s"],
                            r["generation_s"], r["lease_latency_s"], r["evolver_cpu_s_per_generation"],
-                           (r["lease_bytes_per_generation"] or 0) / 1e6] for r in rows]))
+                           r["evolver_cpu_s_per_generation_per_1000_workers"], r["leases_per_generation"],
+                           (r["lease_bytes_per_generation"] or 0) / 1e6, r["heartbeat_gap_p99_s"],
+                           r["heartbeat_gap_max_s"], r["vanished"]] for r in rows]))
     big = max(rows, key=lambda r: r["workers"])
     if big["generation_s"]:
         total = BUDGETS[a.budget].generations * big["generation_s"]
@@ -209,9 +259,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         path = Path(a.json)
         old = json.loads(path.read_text()).get("rows", []) if path.exists() else []
-        keep = [r for r in old if (r["budget"], r["hosts"], r["workers_per_host"]) not in
-                {(n["budget"], n["hosts"], n["workers_per_host"]) for n in rows}]
-        write_json(a.json, {"rows": sorted(keep + rows, key=lambda r: (r["budget"], r["workers"]))})
+        fresh = {(n["budget"], n["hosts"], n["workers_per_host"], n["episodes"]) for n in rows}
+        keep = [r for r in old if r.get("delivery") == DELIVERY
+                and (r["budget"], r["hosts"], r["workers_per_host"], r["episodes"]) not in fresh]
+        write_json(a.json, {"rows": sorted(keep + rows, key=lambda r: (r["budget"], r["workers"], r["hosts"]))})
     return 0
 
 

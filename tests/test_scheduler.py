@@ -277,3 +277,18 @@ def test_a_stall_of_the_evolvers_own_loop_is_not_the_evaluators_silence(setup):
     s.clock.t = 36.0  # then truly silent past evaluator_timeout_s (5 s): gone, its leases back in the queue
     s.sched.expire()
     assert "e0" not in s.sched.evaluators and lease.lease_id not in s.sched.leases
+
+
+def test_the_reply_that_would_complete_a_generation_is_known_before_it_is_taken(setup):
+    s = setup
+    s.sched.heartbeat("e0", "h", 1, workers=6)
+    s.sched.refill()
+    *early, last = s.sched.assign()  # the generation in three leases
+    assert not s.sched.completes(reply(s, early[0]))
+    for lease in early:
+        assert s.sched.accept(reply(s, lease))[1] is None
+    part = reply(s, last)
+    part.individual_ids = part.individual_ids[:1]
+    assert s.sched.completes(reply(s, last)) and not s.sched.completes(part)
+    records, problem = s.sched.accept(reply(s, last))
+    assert problem is None and [r["generation"] for r in records] == [0]

@@ -2,8 +2,8 @@
 defaults, and the health counters published on ``/diagnostics``.
 
 rclpy's default SIGINT handler can miss a signal while blocked in rcl_wait (seen with processes started in the
-background). Nodes here install their own SIGINT/SIGTERM handlers that only set a flag, and spin in short
-``spin_once`` slices, so a stop request is seen within one slice.
+background). Nodes here install their own SIGINT/SIGTERM handlers that only set a flag, and spin in short slices
+(:func:`spin_ready`: what is ready, then the node's own step), so a stop request is seen within one slice.
 
 Isolation: a node started without ``ROS_DOMAIN_ID`` / ``ROS_AUTOMATIC_DISCOVERY_RANGE`` joins domain 42 with
 localhost-only discovery (what bringup uses), never the wide-open defaults (domain 0, whole subnet). Set both
@@ -19,12 +19,14 @@ import signal
 import socket
 import string
 import sys
+import time
 import traceback
 from collections.abc import Callable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.executors import ShutdownException, SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -237,10 +239,13 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
                 node.stop_reason = f"error: refused: {exc}"
             return 2
         node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)  # once: rclpy.spin_once adds and removes it on every call, waking twice a turn
         while rclpy.ok() and not stopper.requested and not node.finished:
             # A node with work in hand only polls; an idle one waits up to its idle_wait_s for events.
-            rclpy.spin_once(node, timeout_sec=0.0 if node.busy else node.idle_wait_s)
+            spin_ready(executor, 0.0 if node.busy else node.idle_wait_s)
             node.step()
+        executor.remove_node(node)
         # Stopped by a signal with work in hand: the shell convention 128 + signal (130 for SIGINT, 143 for SIGTERM);
         # a node with nothing to interrupt (an idle evaluator, the policy server) stopped cleanly: 0.
         if stopper.requested:
@@ -261,6 +266,30 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+DRAIN_S = 0.1
+"""How long :func:`spin_ready` runs ready callbacks before the loop's own upkeep."""
+
+
+def spin_ready(executor, timeout_sec: float, budget_s: float = DRAIN_S) -> int:
+    """Wait up to ``timeout_sec`` for an event, then run every callback that is ready, one wait after another, until
+    none is or ``budget_s`` has passed; returns how many ran. A burst (a hundred hosts' heartbeats, replies after a
+    long step) is taken in one turn of the loop, before its upkeep (:meth:`SuiteNode.step`), instead of a message a
+    turn with the upkeep between each: a node that reads what arrived before it acts on it."""
+    ran, start, wait = 0, time.monotonic(), timeout_sec
+    while True:
+        try:
+            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=wait)
+        except (TimeoutException, ShutdownException):
+            return ran
+        handler()
+        if handler.exception() is not None:
+            raise handler.exception()
+        handler.result()
+        ran, wait = ran + 1, 0.0
+        if time.monotonic() - start >= budget_s:
+            return ran
 
 
 CPU_LINE = "process cpu: user {user:.3f} s, system {system:.3f} s"

@@ -23,6 +23,7 @@ class EvaluatorLinks:
         # evaluator id -> the instance token of its process and the publisher of that process's work topic
         self.work: dict[str, tuple[str, object]] = {}
         self.made: dict[str, tuple[str, float]] = {}  # id -> (instance, when its work topic was made), until matched
+        self.matched: set = set()  # the work topics' publishers that have matched their evaluator
         # (evaluator id, instance) -> the last counter; kept for departed processes too, so that a replay of an old
         # process's heartbeat is refused instead of being taken for a restart
         self.counters: dict[tuple[str, str], int] = {}
@@ -49,6 +50,7 @@ class EvaluatorLinks:
         known = self.work.get(msg.evaluator_id)
         if known is None or known[0] != msg.instance:  # a new evaluator, or a restart: the new process's topic
             if known is not None:
+                self.matched.discard(known[1])
                 self.node.destroy_publisher(known[1])
             self.work[msg.evaluator_id] = (msg.instance,
                                            self.node.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK))
@@ -56,20 +58,36 @@ class EvaluatorLinks:
 
     def ready(self, evaluator_id: str) -> bool:
         """An evaluator gets leases once the work topic of its process has matched its subscription (a lease sent
-        before would be lost: work topics are volatile)."""
+        before would be lost: work topics are volatile); a match is kept until the topic is replaced."""
         known = self.work.get(evaluator_id)
-        return known is not None and known[1].get_subscription_count() > 0
+        if known is None:
+            return False
+        if known[1] not in self.matched:
+            if known[1].get_subscription_count() == 0:
+                return False
+            self.matched.add(known[1])
+        return True
 
-    def send(self, lease, engine, settings, run_id: str) -> None:
-        """A lease, signed, on the work topic of its evaluator's process: training work with its genotypes, or
-        held-out work (validation included) with the policies to judge."""
+    def build(self, lease, engine, settings, run_id: str):
+        """A lease's message, signed: training work with its genotypes, or held-out work (validation included) with
+        the policy to judge."""
         with self.transport:
             if lease.held_out is not None:
                 msg = messages.held_out_batch(msg_types, lease, run_id)
             else:
                 seeds = training_seeds(settings, lease.generation) or ()
                 msg = messages.genotype_batch(msg_types, lease, engine, settings, run_id, list(seeds))
-            self.work[lease.evaluator_id][1].publish(auth.sign(msg, self.key))
+            return auth.sign(msg, self.key)
+
+    def publish(self, lease, msg) -> bool:
+        """A built lease on the work topic of its evaluator's process, unless that evaluator is gone; whether it
+        went out."""
+        known = self.work.get(lease.evaluator_id)
+        if known is None:
+            return False
+        with self.transport:
+            known[1].publish(msg)
+        return True
 
     def verified(self, msg) -> bool:
         """Whether a result's MAC is the run key's (checking it is transport time too)."""
@@ -85,7 +103,9 @@ class EvaluatorLinks:
 
     def forget_departed(self) -> None:
         for evaluator_id in [e for e in self.work if e not in self.scheduler.evaluators]:
-            self.node.destroy_publisher(self.work.pop(evaluator_id)[1])
+            publisher = self.work.pop(evaluator_id)[1]
+            self.matched.discard(publisher)
+            self.node.destroy_publisher(publisher)
             self.made.pop(evaluator_id, None)
 
     def unmatched(self, limit: float) -> None:

@@ -9,8 +9,11 @@ but the transport ones, which apply at once when set). Topics and QoS: docs/ros_
 from __future__ import annotations
 
 import time
+from functools import partial
 
 from ..envs.engines import new_engine
+from ..orchestration.background import Background
+from ..orchestration.flow import GenerationFlow
 from ..orchestration.jobs import RecordQueue
 from ..orchestration.rundir import READY
 from ..orchestration.scheduler import Scheduler
@@ -31,8 +34,7 @@ class EvolverNode(SuiteNode):
         super().__init__("evolver")
         self.settings = declare_settings(self, "evolver", on_change=self.on_settings)
         # what close() reads, set before anything that can fail: a start that stops half-way closes cleanly
-        self.rundir = self.engine = self.scheduler = self.state = None
-        self.records: RecordQueue | None = None  # complete generations on their way into the run log
+        self.rundir = self.engine = self.scheduler = self.state = self.records = self.flow = None
         self.summary_rejected: dict | None = None  # the rejections the final summary holds, once written
         self.done_at: float | None = None  # when the run ended (it lingers linger_s after)
 
@@ -47,7 +49,10 @@ class EvolverNode(SuiteNode):
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log_line)
         self.clock = GenerationClock()  # the run's loop starts here
         self.links = EvaluatorLinks(self, self.scheduler, self.health, self.key, self.clock.transport)
-        self.records = RecordQueue(self.engine, self.settings, self.scheduler, self.clock)
+        self.records = RecordQueue(self.engine, self.settings, self.scheduler, self.clock)  # complete generations
+        # breeding and the records' files on a thread of their own, which wakes this loop as each is done
+        self.flow = GenerationFlow(self.engine, self.scheduler, self.records, self.rundir, self.clock,
+                                   Background(self.create_guard_condition(lambda: None).trigger))
         self.state = RunStatePublisher(self, self.engine, self.run_id, self.key, self.settings.space.activation,
                                        self.settings.transport.rmp_image_period_s)
         self.create_subscription(msg_types.FitnessBatch, names.FITNESS, self.on_fitness, qos.WORK)
@@ -69,8 +74,13 @@ class EvolverNode(SuiteNode):
         if not self.links.verified(msg):
             return self.health.reject("bad_mac", f"result for lease {msg.lease_id} claiming evaluator "
                                                  f"{msg.evaluator_id[:80]!r}, run {msg.run_id[:80]!r}")
-        with self.clock.tell:
-            records, problem = self.scheduler.accept(msg)  # selection and RMP update when a generation completes
+        self.take(msg)
+
+    def take(self, msg) -> None:
+        taken = self.flow.accept(msg)
+        if taken is None:  # it waits while a record is stored
+            return
+        records, problem = taken
         if problem:
             return self.health.reject(*problem)
         self.health.faulted(msg.errors, f"lease {msg.lease_id} from {msg.evaluator_id}")
@@ -87,21 +97,22 @@ class EvolverNode(SuiteNode):
             self.stop_reason = f"error: namespace owned by {rival.describe()}"
             self.finished, self.exit_code = True, 2
             return
-        sched = self.scheduler
         self.records.poll()
-        if self.engine.done and not self.records.evaluating:
-            self.write_record()
+        if self.engine.done and not self.records.evaluating and self.flow.settled:
             return self.finish()
-        sched.turn()  # a stall of this loop is not the evaluators' silence
+        self.scheduler.turn()  # a stall of this loop is not the evaluators' silence
         self.state.rmp_image.poll()
         self.links.upkeep(self.settings.transport.no_evaluator_warning_s, not self.engine.done)
-        if sched.idle and not self.records.evaluating and not self.engine.done:
-            with self.clock.asking():
-                sched.refill()  # builds the next offspring (operators)
-        for lease in sched.assign(self.links.ready):
-            self.links.send(lease, self.engine, self.settings, self.run_id)
-            self.clock.work_out()
-        self.write_record()  # the previous generation's, if complete: while the hosts work on this one
+        build = partial(self.links.build, engine=self.engine, settings=self.settings, run_id=self.run_id)
+        for record in self.flow.step(self.links.ready, build, self.links.publish):
+            self.announce(record)
+        for msg in self.flow.undeferred():
+            self.take(msg)
+
+    @property
+    def busy(self) -> bool:
+        """Leases given out and not sent yet: the loop reads what is ready and sends on."""
+        return self.flow is not None and bool(self.flow.outbox)
 
     def counts(self) -> dict:
         """What the record of a generation and the summary say of the run's traffic."""
@@ -114,13 +125,9 @@ class EvolverNode(SuiteNode):
         record.update(self.clock.completed(), evaluators=len(self.scheduler.evaluators), **self.counts())
         self.records.add(record)
 
-    def write_record(self) -> None:
-        """The complete record, if there is one: into the run folder, on the topics and the log."""
-        record = self.records.take()
-        if record is None:
-            return
+    def announce(self, record: dict) -> None:
+        """A record stored in the run folder: on the topics and in the log."""
         evaluators = len(self.scheduler.evaluators)
-        self.rundir.record(self.engine, record)
         g, c = record["generation"], self.scheduler.counters
         self.health.info.update(generation=g, evaluators=evaluators, accepted=c.accepted, reassigned=c.reassigned)
         self.state.publish(record)
@@ -137,8 +144,13 @@ class EvolverNode(SuiteNode):
         if self.rundir is None or self.engine is None:
             return
         if self.records is not None:
+            for record in self.flow.close():  # no checkpoint of an engine half-way through breeding
+                self.announce(record)
             self.get_logger().info(self.links.liveness_line())
-            self.write_record()  # complete, not written yet
+            ready = self.records.take()  # complete, not given to the thread yet
+            if ready is not None:
+                self.rundir.record(self.engine, ready)
+                self.announce(ready)
             cut = self.records.cut_short()
             if cut is not None:  # its held-out evaluation cut short: the record goes into the log without it
                 self.rundir.record(self.engine, cut)

@@ -323,8 +323,12 @@ class RunDirectory:
                 self.log.append(record)
             self._last_logged = record["generation"]
             self.write_best_policies(engine)
-            if record["generation"] % self.settings.run.checkpoint_every == 0 or engine.done:
+            if self.checkpoints(engine, record):
                 self.checkpoint(engine)
+
+    def checkpoints(self, engine: AMFEA, record: dict) -> bool:
+        """Whether :meth:`record` checkpoints with ``record``: every ``checkpoint_every`` generations and at the end."""
+        return record["generation"] % self.settings.run.checkpoint_every == 0 or engine.done
 
     def checkpoint(self, engine: AMFEA) -> Path:
         """The engine's state, and the learner's before it (the engine's .npz commits both)."""

@@ -180,7 +180,11 @@ class Scheduler:
 
     def refill(self) -> None:
         """Queue the engine's pending individuals (builds the next offspring)."""
-        self.unleased.extend(r.individual_id for r in self.engine.ask())
+        self.queue(self.engine.ask())
+
+    def queue(self, requests) -> None:
+        """Queue the individuals of ``requests`` (``engine.ask()``'s, made elsewhere: on another thread)."""
+        self.unleased.extend(r.individual_id for r in requests)
 
     def capacity(self, evaluator_id: str) -> int:
         """Individuals an evaluator may hold at once: ``individuals_per_worker`` for each worker it announced."""
@@ -199,6 +203,8 @@ class Scheduler:
         workers among the ready ones, in one lease (several of ``lease_size`` where its share is larger), as far as
         its :meth:`capacity` allows. An evaluator gets more once it has room for a worker's worth of its share
         (partial replies free it), so a generation goes out in one lease a host, not a lease an answer."""
+        if not self.held_out_queue and not self.unleased:
+            return []
         hosts = [e for e in self.evaluators if ready(e)]
         held = self.in_hand()
         room = {e: self.capacity(e) - held[e] for e in hosts}
@@ -267,6 +273,13 @@ class Scheduler:
         c.accepted += ids.size
         c.by_evaluator[msg.evaluator_id] = c.by_evaluator.get(msg.evaluator_id, 0) + ids.size
         return records, None
+
+    def completes(self, msg) -> bool:
+        """Whether taking this reply would complete the generation in progress (it answers every individual of it
+        not answered yet); read from its ids only, unchecked."""
+        untold = len(self.unleased) + sum(le.outstanding for le in self.leases.values() if le.held_out is None)
+        lease = self.leases.get(msg.lease_id)
+        return lease is not None and lease.held_out is None and len(set(msg.individual_ids)) == untold
 
     def _done(self, lease: Lease) -> None:
         del self.leases[lease.lease_id]

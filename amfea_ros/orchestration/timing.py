@@ -13,6 +13,7 @@ Nothing here changes what a run computes: every field it fills is a timing, left
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -22,27 +23,31 @@ import numpy as np
 
 
 class Stopwatch:
-    """Seconds spent in timed sections, ``with watch: ...`` (one at a time): ``last`` the latest section's,
-    ``total`` every section's, and :meth:`take` those since the previous take."""
+    """Seconds spent in timed sections, ``with watch: ...`` (one at a time in each thread; threads' sections add
+    up): ``last`` the latest section's, ``total`` every section's, and :meth:`take` those since the previous take."""
 
     def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
         self.clock = clock
         self.last = self.total = 0.0
         self._untaken = 0.0
-        self._since = 0.0
+        self._since = threading.local()
+        self._lock = threading.Lock()
 
     def __enter__(self) -> Stopwatch:
-        self._since = self.clock()
+        self._since.at = self.clock()
         return self
 
     def __exit__(self, *exc) -> None:
-        self.last = self.clock() - self._since
-        self.total += self.last
-        self._untaken += self.last
+        last = self.clock() - self._since.at
+        with self._lock:
+            self.last = last
+            self.total += last
+            self._untaken += last
 
     def take(self) -> float:
         """The seconds timed since the previous take (or since the start)."""
-        seconds, self._untaken = self._untaken, 0.0
+        with self._lock:
+            seconds, self._untaken = self._untaken, 0.0
         return seconds
 
 
@@ -69,6 +74,11 @@ class GenerationClock:
         with self.ask:
             yield
         self.started, self.first_out = self.clock(), None
+
+    def asked(self, engine) -> list:
+        """``engine.ask()`` (the next offspring built, on whatever thread), timed as the generation's ask."""
+        with self.asking():
+            return engine.ask()
 
     def work_out(self) -> None:
         """A lease went out (the generation's first one ends its wait for an evaluator)."""

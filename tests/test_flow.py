@@ -1,0 +1,141 @@
+"""The evolver's generations in flight without ROS: breeding and a record's files on a thread of their own, leases
+built and sent in slices, replies that would change what a record's files read waiting for them, and a whole run
+through it the same as a run told directly."""
+
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+from helpers import drive, quadratic_fitness
+
+from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
+from amfea_ros.orchestration.background import Background
+from amfea_ros.orchestration.flow import GenerationFlow
+from amfea_ros.orchestration.jobs import RecordQueue
+from amfea_ros.orchestration.scheduler import Scheduler
+from amfea_ros.orchestration.timing import GenerationClock
+from amfea_ros.settings import Settings, TransportSettings
+from amfea_ros.transport.convert import to_field
+
+
+def problem(generations=3):
+    space = UnifiedSpace([(4, 6, 2), (4, 6, 6, 2)], shared_layers=1)
+    rng = np.random.default_rng(0)
+    targets = [rng.uniform(-0.4, 0.4, space.task_param_count(k)) for k in range(2)]
+    return space, AMFEAConfig(pop_per_task=6, generations=generations), quadratic_fitness(targets)
+
+
+class Folder:
+    """A run folder's ``record`` and ``checkpoints`` (every second generation), held up by ``gate`` while set."""
+
+    def __init__(self):
+        self.settings = SimpleNamespace(run=SimpleNamespace(checkpoint_every=2))
+        self.written, self.gate = [], threading.Event()
+        self.gate.set()
+
+    def checkpoints(self, engine, record):
+        return record["generation"] % 2 == 0 or engine.done
+
+    def record(self, engine, record):
+        self.gate.wait(10)
+        record["recorded_at"] = time.time()
+        self.written.append(record["generation"])
+
+
+def flow_of(generations=3):
+    space, cfg, fit = problem(generations)
+    engine = AMFEA(space, cfg, seed=1)
+    settings = Settings.from_flat(dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=generations,
+                                       held_out_episodes=0, held_out_every=0))
+    sched = Scheduler(engine, TransportSettings(lease_size=4), "run")
+    sched.heartbeat("e0", "h", 1, workers=2)
+    clock = GenerationClock()
+    records, folder = RecordQueue(engine, settings, sched, clock), Folder()
+    return SimpleNamespace(engine=engine, sched=sched, records=records, folder=folder, fit=fit,
+                           flow=GenerationFlow(engine, sched, records, folder, clock, Background()), sent=[])
+
+
+def reply(s, lease, rows=None):
+    ids = [lease.individual_ids[r] for r in (rows if rows is not None else range(len(lease.individual_ids)))]
+    fitness = [s.fit(s.engine, SimpleNamespace(individual_id=i, task=s.engine.skill_factor(i))) for i in ids]
+    return SimpleNamespace(run_id="run", lease_id=lease.lease_id, evaluator_id=lease.evaluator_id,
+                           generation=lease.generation, individual_ids=to_field(ids, np.uint64),
+                           fitness=to_field(fitness, np.float64), success=to_field([0.0] * len(ids), np.float32),
+                           steps=to_field([0] * len(ids), np.uint32), errors=[""] * len(ids))
+
+
+def turn(s, announced):
+    """A turn of the evolver's loop: the flow's step, every lease sent answered."""
+    announced += s.flow.step(lambda e: True, lambda lease: ("msg", lease.lease_id),
+                             lambda lease, msg: s.sent.append(msg) or True)
+    for msg in s.flow.undeferred():
+        taken = s.flow.accept(msg)
+        assert taken is not None
+        for record in taken[0]:
+            s.records.add(record)
+
+
+def test_a_run_through_the_flow_equals_a_direct_run_and_each_record_is_stored_once_in_order():
+    s, announced = flow_of(), []
+    answered: set[int] = set()
+    deadline = time.monotonic() + 60
+    while not (s.engine.done and s.flow.settled):
+        assert time.monotonic() < deadline
+        turn(s, announced)
+        for _, lease_id in [m for m in s.sent if m[1] not in answered]:
+            answered.add(lease_id)
+            lease = s.sched.leases.get(lease_id)
+            taken = s.flow.accept(reply(s, lease))
+            if taken is None:  # it waits for a record's files: given back once they are written
+                continue
+            records, problem_ = taken
+            assert problem_ is None, problem_
+            for record in records:
+                s.records.add(record)
+        time.sleep(0.001)
+    space, cfg, fit = problem()
+    direct = drive(AMFEA(space, cfg, seed=1), fit)
+    strip = [{k: v for k, v in r.items() if k not in ("recorded_at", "wall_time", "transport_time")}
+             for r in announced]
+    assert strip == direct and s.folder.written == [0, 1, 2, 3] == [r["generation"] for r in announced]
+
+
+def test_breeding_waits_for_nothing_out_and_a_completing_reply_waits_for_the_records_files():
+    s, announced = flow_of(), []
+    s.folder.gate.clear()  # the first record's files take their time
+    turn(s, announced)  # nothing out: generation 0 is bred on the thread, nothing leased meanwhile
+    assert s.flow.background.holds("breed") and not s.sched.leases
+    records, deadline = [], time.monotonic() + 30
+    while not records:  # generation 0 leased, sent and answered
+        assert time.monotonic() < deadline
+        time.sleep(0.001)
+        turn(s, announced)
+        for lease in list(s.sched.leases.values()):
+            records += s.flow.accept(reply(s, lease))[0]
+    s.records.add(records[0])
+    while not s.flow.storing:  # generation 1 bred and leased; then generation 0's record goes to the thread
+        assert time.monotonic() < deadline
+        time.sleep(0.001)
+        turn(s, announced)
+    assert s.sched.leases and s.folder.written == [] and not announced
+    first = next(iter(s.sched.leases.values()))  # generation 0 checkpoints: every reply waits for its files
+    assert s.flow.accept(reply(s, first)) is None and list(s.flow.deferred)
+    s.folder.gate.set()
+    while not announced:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+        turn(s, announced)
+    assert [r["generation"] for r in announced] == [0] and s.folder.written == [0] and not s.flow.deferred
+    assert first.lease_id not in s.sched.leases  # the reply that waited was taken
+
+
+def test_a_stop_stores_the_records_the_thread_did_not():
+    s = flow_of()
+    s.folder.gate.clear()
+    s.flow.storing.extend([{"generation": 4}, {"generation": 5}])
+    s.flow.background.submit("store", s.folder.record, s.engine, s.flow.storing[0])
+    s.flow.background.submit("store", s.folder.record, s.engine, s.flow.storing[1])
+    threading.Timer(0.2, s.folder.gate.set).start()
+    stored = s.flow.close()
+    assert [r["generation"] for r in stored] == [4, 5] and sorted(s.folder.written) == [4, 5]
