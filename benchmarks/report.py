@@ -219,7 +219,10 @@ def summary(load) -> str:
     topic = load("policy_latency")["rows"][0]
     g = load("growth")["rows"]
     demo = load("demo_wall")
-    fleet_rows = sorted(load("fleet")["rows"], key=lambda r: r["workers"])
+    fleet_data = load("fleet")
+    fleet_1000 = next((r for r in fleet_rows(fleet_data, "per-host") + fleet_rows(fleet_data, None)
+                       if r["workers"] == 1000), None) or fleet_rows(fleet_data, None)[-1]
+    growth = fleet_growth(fleet_data)
     unit = g[-1]["eval_us_per_unit"] / g[0]["eval_us_per_unit"]
     step, system, evolver, latency = (TARGETS[n] for n in ("env_step", "system_throughput", "evolver_overhead",
                                                            "policy_latency"))
@@ -244,9 +247,13 @@ def summary(load) -> str:
         ("g) the demo, bringup start to exit (2 cores)", TARGETS["demo_wall"].text,
          ", ".join(f"{side} {m['wall_s']:.0f} s" for side, m in demo["median"].items()),
          "; ".join(f"{side} {_verdict(TARGETS['demo_wall'].met(m['wall_s']))}" for side, m in demo["median"].items())),
-        (f"h) fleet utilisation, {fleet_rows[-1]['workers']} simulated workers, the paper's budget",
-         TARGETS["fleet"].text, f"**{fleet_rows[-1]['utilisation']:.2f}** ({fleet_rows[0]['utilisation']:.2f} at "
-         f"{fleet_rows[0]['workers']}), all on 2 cores", _verdict(TARGETS["fleet"].met(fleet_rows[-1]["utilisation"]))),
+        (f"h) fleet utilisation, {fleet_1000['workers']} simulated workers, the paper's budget",
+         TARGETS["fleet"].text, f"**{fleet_1000['utilisation']:.2f}** ({fleet_1000['hosts']} hosts, leases of "
+         f"{FLEET_DELIVERY[fleet_1000.get('delivery')]}), all on 2 cores",
+         _verdict(TARGETS["fleet"].met(fleet_1000["utilisation"]))),
+        ("h) evolver CPU per generation, 10,000 against 1,000 workers on 50 hosts", "< 10× (less than linear)",
+         "not measured yet" if growth is None else f"**{growth:.2f}×**", "–" if growth is None else
+         _verdict(growth < 10)),
     ]
     return _table(["", "target", "measured", ""], rows)
 
@@ -283,33 +290,81 @@ def demo_wall(d: dict) -> str:
         _machine(d, f"; seed {d['seed']}, {d['repeats']} repeat(s), sides alternating")])
 
 
+FLEET_DELIVERY = {"per-host": "a host's share", None: "one task, up to 8"}
+"""What a fleet row's leases carried: a host's share of a generation in one lease, or (rows measured before) a
+lease of one task of up to 8 individuals at a time."""
+def _cell(row: dict, key: str, spec: str, scale: float = 1.0) -> str:
+    """A fleet row's figure, or a dash where the row has none (rows measured before the column)."""
+    value = row.get(key)
+    return "–" if value is None else format(value * scale, spec)
+
+
+def fleet_rows(d: dict, delivery: str | None) -> list[dict]:
+    """The fleet rows of one delivery on Table II's budget, by workers, then hosts."""
+    return sorted((r for r in d["rows"] if r.get("delivery") == delivery and r["budget"] == "paper"),
+                  key=lambda r: (r["workers"], r["hosts"]))
+
+
+def fleet_pairs(d: dict, delivery: str | None) -> list[tuple[dict, dict]]:
+    """Rows of the same hosts and budget, fewest and most workers: what the workers alone change."""
+    by_hosts: dict[int, list[dict]] = {}
+    for row in fleet_rows(d, delivery):
+        by_hosts.setdefault(row["hosts"], []).append(row)
+    return [(rows[0], rows[-1]) for _, rows in sorted(by_hosts.items()) if rows[-1]["workers"] > rows[0]["workers"]]
+
+
+def fleet_growth(d: dict) -> float | None:
+    """Evolver CPU per generation at 10,000 workers over that at 1,000, on the same hosts, a host's share a lease
+    (None: not measured)."""
+    for a, b in fleet_pairs(d, "per-host"):
+        if (a["workers"], b["workers"]) == (1000, 10000):
+            return b["evolver_cpu_s_per_generation"] / a["evolver_cpu_s_per_generation"]
+    return None
+
+
 def fleet(d: dict) -> str:
     target = TARGETS["fleet"]
-    rows = [(r["budget"], r["hosts"], r["hosts_joined"], r["workers"], f"{r['episode_s'] * 1e3:.1f}",
-             f"{r['utilisation']:.3f}",
-             _verdict(target.met(r["utilisation"])), f"{r['join_s']:.1f}", f"{r['generation_s']:.1f}",
-             f"{r['lease_latency_s']:.2f}", f"{r['evolver_cpu_s_per_generation']:.1f}",
-             f"{r['lease_bytes_per_generation'] / 1e6:.0f}") for r in d["rows"]]
-    out = [_table(["budget", "hosts", "joined", "workers", "episode ms (simulated)", "utilisation",
-                   f"utilisation {target.text}",
-                   "join s (slowest)", "generation s (median)", "lease latency s (median)",
-                   "evolver CPU s per generation", "MB of leases per generation"], rows)]
-    by_workers = sorted((r for r in d["rows"] if r["budget"] == "paper"), key=lambda r: r["workers"])
-    if len(by_workers) > 1:
-        a, b = by_workers[0], by_workers[-1]
-        out.append(f"\nEvolver CPU per generation, {b['workers']} against {a['workers']} workers: "
-                   f"{b['evolver_cpu_s_per_generation'] / a['evolver_cpu_s_per_generation']:.2f}× for "
-                   f"{b['workers'] / a['workers']:.0f}× the workers.")
-    if by_workers:
-        big = by_workers[-1]
+    rows = sorted(d["rows"], key=lambda r: (r.get("delivery") is None, r["budget"], r["workers"], r["hosts"]))
+    work = [(FLEET_DELIVERY[r.get("delivery")], r["budget"], r["hosts"], r["hosts_joined"], r["workers"],
+             r["episodes"], f"{r['episode_s'] * 1e3:.1f}", f"{r['utilisation']:.3f}",
+             _verdict(target.met(r["utilisation"])), _cell(r, "join_s", ".1f"), _cell(r, "generation_s", ".1f"),
+             _cell(r, "lease_latency_s", ".2f"), _cell(r, "leases_per_generation", ".0f"),
+             _cell(r, "lease_bytes_per_generation", ".0f", 1e-6)) for r in rows]
+    evolver = [(FLEET_DELIVERY[r.get("delivery")], r["hosts"], r["workers"],
+                _cell(r, "evolver_cpu_s_per_generation", ".1f"),
+                _cell(r, "evolver_cpu_s_per_generation_per_1000_workers", ".2f"),
+                _cell(r, "train_s_per_generation", ".2f"), _cell(r, "transport_s_per_generation", ".2f"),
+                _cell(r, "heartbeats_read_per_s", ".0f"), _cell(r, "heartbeat_gap_p99_s", ".2f"),
+                _cell(r, "heartbeat_gap_max_s", ".2f"), _cell(r, "heartbeat_sent_gap_max_s", ".2f"),
+                _cell(r, "evolver_turn_max_s", ".2f"), f"{r['evaluator_timeout_s']:g}", _cell(r, "vanished", "d"))
+               for r in rows]
+    out = [_table(["leases", "budget", "hosts", "joined", "workers", "episodes", "episode ms (simulated)",
+                   "utilisation", f"utilisation {target.text}", "join s (slowest)", "generation s (median)",
+                   "lease latency s (median)", "leases per generation", "MB of leases per generation"], work),
+           "",
+           _table(["leases", "hosts", "workers", "evolver CPU s per generation", "per 1,000 workers",
+                   "engine s per generation (ask, tell)", "transport s per generation", "heartbeats read a second",
+                   "heartbeat gap s, p99 (as read)", "largest (as read)", "largest (as sent)",
+                   "evolver's longest turn s", "evaluator_timeout_s", "hosts taken for gone"], evolver)]
+    for delivery in ("per-host", None):
+        for a, b in fleet_pairs(d, delivery):
+            out.append(f"\nEvolver CPU per generation, {b['hosts']} hosts, leases of {FLEET_DELIVERY[delivery]}: "
+                       f"{b['workers']} workers against {a['workers']}: "
+                       f"{b['evolver_cpu_s_per_generation'] / a['evolver_cpu_s_per_generation']:.2f}× for "
+                       f"{b['workers'] / a['workers']:.0f}× the workers.")
+    if not fleet_rows(d, "per-host"):
+        out.append("\n**Not measured yet**: the rows of a host's share in one lease, at 1,000 workers (10 and 50 "
+                   "hosts) and 10,000 (50 and 100 hosts), come from the two commands above.")
+    big = next((r for r in fleet_rows(d, "per-host") + fleet_rows(d, None) if r["workers"] == 1000), None)
+    if big:
         per_generation = (big["evaluations"] - big["individuals_per_generation"]) / big["generations"]  # after gen 0
         busy_h = 1000 * per_generation * big["episodes"] * big["episode_s"] / big["workers"] / 3600
         out.append(f"\nTable II's whole budget (1,000 generations) at {big['generation_s']:.1f} s a generation on "
-                   f"{big['workers']} workers: **{1000 * big['generation_s'] / 3600:.1f} h** (its episodes alone, "
-                   f"every worker busy: {busy_h:.1f} h).")
+                   f"{big['workers']} workers ({big['hosts']} hosts, leases of {FLEET_DELIVERY[big.get('delivery')]}): "
+                   f"**{1000 * big['generation_s'] / 3600:.1f} h** (its episodes alone, every worker busy: "
+                   f"{busy_h:.1f} h).")
     out.append(_machine(d, f"; each episode a wait of the time one {d['rows'][0]['steps']}-step MT10 episode took "
-                           f"here at the row's start; evolver evaluator_timeout_s "
-                           f"{d['rows'][0]['evaluator_timeout_s']:g}"))
+                           "here at the row's start"))
     return "\n".join(out)
 
 

@@ -269,27 +269,40 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
 
 
 DRAIN_S = 0.1
-"""How long :func:`spin_ready` runs ready callbacks before the loop's own upkeep."""
+"""How long :func:`spin_ready` goes on taking what is ready before the loop's own upkeep (checked between waits)."""
 
 
 def spin_ready(executor, timeout_sec: float, budget_s: float = DRAIN_S) -> int:
-    """Wait up to ``timeout_sec`` for an event, then run every callback that is ready, one wait after another, until
-    none is or ``budget_s`` has passed; returns how many ran. A burst (a hundred hosts' heartbeats, replies after a
-    long step) is taken in one turn of the loop, before its upkeep (:meth:`SuiteNode.step`), instead of a message a
-    turn with the upkeep between each: a node that reads what arrived before it acts on it."""
-    ran, start, wait = 0, time.monotonic(), timeout_sec
+    """Wait up to ``timeout_sec`` for an event, then run what is ready, wait after wait (a wait without a timeout
+    each), until a wait finds nothing or ``budget_s`` has passed; returns how many callbacks ran. A burst (a hundred
+    hosts' heartbeats, replies after a long step, a subscription's backlog: one message a wait) is taken in one turn
+    of the loop, before its upkeep (:meth:`SuiteNode.step`), instead of a message a turn with the upkeep between
+    each. The budget is checked only once a wait's callbacks are all run: rclpy's executor holds the entities of a
+    wait in use until then, and a node destroying one of them meanwhile (a departed evaluator's work topic) would
+    wait for it forever."""
+    ran, wait, start = 0, timeout_sec, time.monotonic()
     while True:
+        before = ran
         try:
-            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=wait)
-        except (TimeoutException, ShutdownException):
+            while True:  # a wait's callbacks: with no timeout, its generator ends by raising TimeoutException
+                handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=wait)
+                handler()
+                if handler.exception() is not None:
+                    raise handler.exception()
+                handler.result()
+                ran += 1
+                if wait != 0.0:  # the first wait may block: waits without a timeout go on (dropping this one)
+                    break
+        except TimeoutException:
+            pass
+        except ShutdownException:
             return ran
-        handler()
-        if handler.exception() is not None:
-            raise handler.exception()
-        handler.result()
-        ran, wait = ran + 1, 0.0
-        if time.monotonic() - start >= budget_s:
+        if wait != 0.0 and ran > before:
+            wait, start = 0.0, time.monotonic()
+            continue
+        if ran == before or time.monotonic() - start >= budget_s:
             return ran
+        wait = 0.0
 
 
 CPU_LINE = "process cpu: user {user:.3f} s, system {system:.3f} s"
