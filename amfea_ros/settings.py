@@ -29,7 +29,8 @@ from typing import Any
 from .core.config import AMFEAConfig, check_fields, setting
 from .core.tasks import parse_hidden, resolve_tasks
 from .learn.config import LearnerSettings
-from .policy.mlp import ACTIVATIONS
+from .policy import ACTIVATIONS
+from .policy.phase import settings_problem as phase_settings_problem
 from .presets import EVOLUTION_STRATEGY, LAPTOP_BUDGET, LINEAR_RELATIVE, PRESETS, TANH_NETWORK  # noqa: F401
 from .tools import docblocks
 
@@ -60,8 +61,8 @@ class RunSettings:
                            results=False)
     overwrite: bool = setting(False, "replace the run that output_dir holds (its files are deleted first)",
                               results=False)
-    preset: str = setting("demo", "the preset the run was started from (--preset; recorded in config.json, for the "
-                          "reader: a run is defined by its settings, which the preset only filled in)", results=False)
+    preset: str = setting("demo", "the preset the run was started from (--preset; in config.json, for the reader: "
+                          "a run is defined by its settings, which the preset only filled in)", results=False)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -77,9 +78,10 @@ class SpaceSettings:
     """The unified search space (eq. 3) and the policy networks decoded from it."""
 
     shared_layers: int = setting(-1, "phi_sh, leading layer positions shared by all tasks; -1: every position", low=-1)
-    activation: str = setting("relu_linear", "activations of the policy MLP: relu_linear (ReLU hidden, linear output "
-                              "clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu "
-                              "(hidden; tanh output)", choices=ACTIVATIONS)
+    activation: str = setting("relu_linear", "the policy: relu_linear (ReLU hidden, linear output clipped to the "
+                              "action box, as in the authors' code) | tanh (hidden and output) | relu (hidden; tanh "
+                              "output) | phase (a gated waypoint controller: amfea_ros/policy/phase.py; needs "
+                              "hidden_layers none, obs_norm none, input_frame world)", choices=ACTIVATIONS)
     hidden_layers: str = setting("", "hidden widths of every task's policy network, comma separated (e.g. 64,64); "
                                  "empty: Table I's by the task's complexity (256,128,128 and one or two more "
                                  "128s); none: no hidden layer, a linear policy clipped to the action box")
@@ -96,6 +98,8 @@ class SpaceSettings:
     def __post_init__(self) -> None:
         check_fields(self)
         parse_hidden(self.hidden_layers)  # ValueError naming what is wrong
+        if (problem := phase_settings_problem(self.activation, self.hidden_layers, self.obs_norm, self.input_frame)):
+            raise ValueError(problem)
 
     @property
     def hidden(self) -> tuple[int, ...] | None:
@@ -127,14 +131,13 @@ class EvaluationSettings:
                                             "target_reward x (S - t) for success at step t (0-based), no bonus "
                                             "where the env has no target_reward (0.75 is theirs)", choices=BONUS_FORMS)
     fitness: str = setting("return", "return: an episode is worth its summed reward (the paper); progress: a score "
-                           "that pays for progress and success, each term the best of the episode, which ends at its "
+                           "paying for progress and success, each term the episode's best, the episode ending at its "
                            "first success (amfea_ros.fitness; docs/algorithm.md)", choices=FITNESSES)
     held_out_episodes: int = setting(50, "episodes per task of the held-out evaluation at the end of a run, by "
                                      "Metaworld's own protocol (metaworld.evaluation: its goals, 500-step episodes "
                                      "ending at success); 0: none", low=0, high=10_000)
-    held_out_every: int = setting(20, "every N generations a cheaper held-out evaluation "
-                                  "(held_out_subset_episodes per task) goes into the run log; 0: only at the end",
-                                  low=0, results=False)
+    held_out_every: int = setting(20, "every N generations a cheaper held-out evaluation (held_out_subset_episodes "
+                                  "per task) goes into the run log; 0: only at the end", low=0, results=False)
     held_out_subset_episodes: int = setting(5, "episodes per task of the every-N-generations held-out evaluation",
                                             low=1, high=10_000, results=False)
     held_out_seed: int = setting(1, "seed of Metaworld's held-out goal sets (gym.make_vec(..., seed=...))", low=1)
@@ -144,8 +147,8 @@ class EvaluationSettings:
                                          "policies, final held-out evaluation, policy server; its env steps count); "
                                          "0: the best by fitness, Algorithm 1 line 32", low=0, high=1000)
     validation_episodes: int = setting(20, "episodes per candidate of the validation", low=1, high=10_000)
-    validation_seed: int = setting(10_001, "seed of the validation's goal sets (a Metaworld seed, as "
-                                   "held_out_seed, at least 10,000 from it)", low=1)
+    validation_seed: int = setting(10_001, "seed of the validation's goal sets (a Metaworld seed, as held_out_seed, "
+                                   "at least 10,000 from it)", low=1)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -196,8 +199,7 @@ class TransportSettings:
     lease_timeout_s: float = setting(120.0, "a lease goes back to the queue when its evaluator has not worked on "
                                      "any of its leases for this long (the timeout follows the work)", low=0.1,
                                      read_only=False)
-    evaluator_timeout_s: float = setting(5.0, "an evaluator without a heartbeat for this long is considered gone",
-                                         low=0.1, read_only=False)
+    evaluator_timeout_s: float = setting(5.0, "seconds unheard before an evaluator is gone", low=0.1, read_only=False)
     linger_s: float = setting(2.0, "the evolver stays up this long after the run, and the arm after its last "
                               "episode (max_episodes), serving latched topics to late subscribers", low=0.0,
                               read_only=False)
@@ -470,9 +472,8 @@ def markdown_table() -> str:
 
 
 def write_generated(root: str) -> list[str]:
-    """Rewrite the generated files under the repository ``root``: the parameter file and the tables of
-    docs/ros_api.md (its ``<!-- settings:parameters -->`` block, :mod:`amfea_ros.docblocks`). Returns the paths
-    written."""
+    """Rewrite the generated files under ``root`` (the repository): the parameter file and the tables of
+    docs/ros_api.md (its ``<!-- settings:parameters -->`` block, :mod:`amfea_ros.docblocks`); their paths."""
     docs = os.path.join(root, "docs", "ros_api.md")
     with open(PACKAGE_YAML, "w") as f:
         f.write(yaml_text())

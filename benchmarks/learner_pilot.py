@@ -39,6 +39,8 @@ VARIANTS = {
                     "as td3_sync, the critics learning the progress fitness's step shares in place of the env reward"),
     "td3_many": (["--learner", "td3", "--learner-sync", "centre", "--learner-updates", "1000"],
                  "TD3, 1,000 updates a generation, an actor that lost restarting from its centre"),
+    "phase": (["--activation", "phase", "--hidden-layers", "none", "--obs-norm", "none", "--input-frame", "world"],
+              "the search alone on phase-structured policies (the gated waypoint controller) in place of the network"),
 }
 """Each variant's flags beyond :data:`COMMON`, and what it is."""
 

@@ -8,9 +8,9 @@ evolver:
     checkpoint_every: 10  # checkpoint every N generations (and always at the end and on a stop)
     resume: false  # continue the run in output_dir with the settings recorded in its config.json (given settings must agree, but generations); a folder without a run starts one
     overwrite: false  # replace the run that output_dir holds (its files are deleted first)
-    preset: "demo"  # the preset the run was started from (--preset; recorded in config.json, for the reader: a run is defined by its settings, which the preset only filled in)
+    preset: "demo"  # the preset the run was started from (--preset; in config.json, for the reader: a run is defined by its settings, which the preset only filled in)
     shared_layers: -1  # phi_sh, leading layer positions shared by all tasks; -1: every position
-    activation: "relu_linear"  # activations of the policy MLP: relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu (hidden; tanh output)
+    activation: "relu_linear"  # the policy: relu_linear (ReLU hidden, linear output clipped to the action box, as in the authors' code) | tanh (hidden and output) | relu (hidden; tanh output) | phase (a gated waypoint controller: amfea_ros/policy/phase.py; needs hidden_layers none, obs_norm none, input_frame world)
     hidden_layers: ""  # hidden widths of every task's policy network, comma separated (e.g. 64,64); empty: Table I's by the task's complexity (256,128,128 and one or two more 128s); none: no hidden layer, a linear policy clipped to the action box
     obs_norm: "none"  # input normalisation: none | rollout (each input centred and scaled by the range it takes in rollouts of a random walk of actions on 10 goals per task, measured at the run's start and folded into the first layer of every decoded network: amfea_ros/envs/normaliser.py)
     input_frame: "world"  # coordinates the genes encode the first layer in: world (Metaworld's observation as it is) | relative (objects and goal as offsets from the hand, the previous frame as the change since it; a fixed change of coordinates folded into the first layer of every decoded network, so policies still read raw observations: amfea_ros/envs/normaliser.py)
@@ -47,7 +47,7 @@ evolver:
     reevaluate_survivors: true  # randomized goals: the survivors are evaluated again with every generation's offspring, on the same goals, so that selection compares like with like (each generation costs 2 P evaluations); false: survivors keep the fitness they earned (the authors' code; P evaluations)
     early_success_bonus: 0.0  # 0: the paper's plain return over S steps; > 0: an episode ends at its first success and earns this per step not run (10 is Metaworld's largest per-step reward)
     early_success_bonus_form: "per_step"  # per_step: early_success_bonus for every step not run; authors: the authors' code, early_success_bonus x the env's target_reward x (S - t) for success at step t (0-based), no bonus where the env has no target_reward (0.75 is theirs)
-    fitness: "return"  # return: an episode is worth its summed reward (the paper); progress: a score that pays for progress and success, each term the best of the episode, which ends at its first success (amfea_ros.fitness; docs/algorithm.md)
+    fitness: "return"  # return: an episode is worth its summed reward (the paper); progress: a score paying for progress and success, each term the episode's best, the episode ending at its first success (amfea_ros.fitness; docs/algorithm.md)
     held_out_episodes: 50  # episodes per task of the held-out evaluation at the end of a run, by Metaworld's own protocol (metaworld.evaluation: its goals, 500-step episodes ending at success); 0: none
     held_out_every: 20  # every N generations a cheaper held-out evaluation (held_out_subset_episodes per task) goes into the run log; 0: only at the end
     held_out_subset_episodes: 5  # episodes per task of the every-N-generations held-out evaluation
@@ -73,7 +73,7 @@ evolver:
     lease_size: 128  # most individuals per lease (one message): a host's share of a generation goes out in one lease, in several where it holds more
     individuals_per_worker: 2  # individuals a host may hold at once per worker it announces; its lease is its share of a generation up to that
     lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)
-    evaluator_timeout_s: 5.0  # an evaluator without a heartbeat for this long is considered gone
+    evaluator_timeout_s: 5.0  # seconds unheard before an evaluator is gone
     linger_s: 2.0  # the evolver stays up this long after the run, and the arm after its last episode (max_episodes), serving latched topics to late subscribers
     peer_check_s: 3.0  # a starting evolver listens this long for another evolver's claim on its namespace (other hosts; on one host a lock decides at once), longer while an evolver is listed whose claim has not arrived (0: no wait)
     claim_lease_s: 5.0  # an evolver's namespace claim is alive while heard within this long (DDS liveliness lease, and republished every second); a killed evolver's claim blocks a new run no longer than this

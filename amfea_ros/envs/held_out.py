@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.tasks import MT10, MT50
-from ..policy.mlp import MLPPolicy
+from ..policy import make_policy
 
 SUITES = {"MT10": MT10, "MT50": MT50}
 
@@ -146,7 +146,7 @@ class HeldOutJob:
 
     def run(self, tick=None) -> HeldOutResult:
         policy = (scripted_policy(self.task) if self.params is None
-                  else MLPPolicy(self.architecture, self.params, self.activation))
+                  else make_policy(self.architecture, self.params, self.activation))
         return evaluate_policy(policy, self.protocol, self.task, self.seed, self.episodes, tick, fast=self.fast)
 
 

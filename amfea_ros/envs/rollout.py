@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from ..fitness import ProgressScore
-from ..policy.mlp import MLPPolicy
+from ..policy import Policy, make_policy
 from ..settings import (
     BONUS_FORMS,
     FITNESSES,
@@ -208,7 +208,7 @@ class TaskEvaluator:
         start = time.perf_counter()
         s = self.settings
         try:
-            policy = MLPPolicy(architecture, params, s.activation)
+            policy = make_policy(architecture, params, s.activation)
         except ValueError as exc:
             return EvalResult(FAULT_FITNESS, 0.0, 0, [], time.perf_counter() - start, f"bad parameters: {exc}")
         returns, successes, steps = [], [], 0
@@ -273,7 +273,7 @@ def _instability(env) -> int:
 
 
 def run_episode(
-    env, policy: MLPPolicy, steps: int, early_success_bonus: float = 0.0, bonus_form: str = "per_step",
+    env, policy: Policy, steps: int, early_success_bonus: float = 0.0, bonus_form: str = "per_step",
     fitness: str = "return", trace: Trace | None = None,
 ) -> tuple[float, bool, int]:
     """One episode from a reset: ``(fitness, success at any step, steps run)``, the fitness its return or, with
@@ -315,7 +315,7 @@ def run_episode(
     return total, success, ran
 
 
-def _step(env, policy: MLPPolicy, obs, t: int, trace: Trace | None):
+def _step(env, policy: Policy, obs, t: int, trace: Trace | None):
     """One step of the policy: ``(next_obs, reward, truncated, info)``, checked, and into ``trace``."""
     action = policy(obs)
     next_obs, reward, _, truncated, info = env.step(action)
@@ -326,7 +326,7 @@ def _step(env, policy: MLPPolicy, obs, t: int, trace: Trace | None):
     return next_obs, reward, truncated, info
 
 
-def _progress_episode(env, policy: MLPPolicy, steps: int, trace: Trace | None) -> tuple[float, bool, int]:
+def _progress_episode(env, policy: Policy, steps: int, trace: Trace | None) -> tuple[float, bool, int]:
     """:func:`run_episode` with the progress fitness."""
     obs, _ = env.reset()
     unstable = _instability(env)

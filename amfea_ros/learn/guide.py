@@ -38,6 +38,9 @@ def check_learner(settings, *, over_ros: bool = False) -> None:
     if settings.algorithm.search != "ars":
         raise ValueError(f"learner {settings.learner.learner} needs search ars (it offers its actor to a task's "
                          f"search distribution), got search {settings.algorithm.search}")
+    if settings.space.activation == "phase":
+        raise ValueError(f"learner {settings.learner.learner} trains networks: its actors cannot be phase-structured "
+                         "policies (activation phase)")
 
 
 class CriticGuide:

@@ -15,7 +15,7 @@ from ..core.tasks import ACT_DIM, COMPLEXITY, OBS_DIM
 from ..orchestration import auth
 from ..orchestration.locks import Locked, namespace_lock
 from ..orchestration.policyfile import load_policies, policy_problem
-from ..policy.mlp import MLPPolicy
+from ..policy import Policy, make_policy
 from ..runlog import RunPaths, read_records
 from ..transport import messages, names, qos
 from ..transport.convert import from_field, to_field
@@ -40,7 +40,7 @@ class PolicyServerNode(SuiteNode):
         super().__init__("policy_server")
         settings = declare_settings(self, "policy_server")
         self.prefix = settings.policy_server.topic_prefix.rstrip("/")
-        self.policies: dict[int, tuple[MLPPolicy, object]] = {}
+        self.policies: dict[int, tuple[Policy, object]] = {}
         self.tasks: list[str] = []
         self.streams: dict[int, tuple] = {}
         self.health = Health(self, "policy_server")
@@ -157,7 +157,7 @@ class PolicyServerNode(SuiteNode):
         if problem is not None:  # a wrong count or activation: the parameters do not make the policy
             reason = "bad_parameters" if problem[0] in ("wrong_length", "bad_activation") else problem[0]
             return self.health.reject(reason, f"{where}: {problem[1]}")
-        policy = MLPPolicy(arch, params, msg.activation)
+        policy = make_policy(arch, params, msg.activation)
         old = self.policies.get(msg.task_index)
         if old is not None and old[1].generation > msg.generation:  # replayed, or an older one arriving late
             return self.health.reject("replayed", f"{where}: generation {msg.generation}, older than the held "

@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from ..core.tasks import COMPLEXITY, mlp_shape_problem
-from ..policy.mlp import ACTIVATIONS, MLPPolicy, param_count
+from ..policy import ACTIVATIONS, PhasePolicy, Policy, make_policy
+from ..policy.mlp import param_count
+from ..policy.phase import shape_problem as phase_shape_problem
 from ..runlog import RunPaths
 
 POLICY_FORMAT = 2
@@ -45,8 +47,8 @@ class PolicyFile:
     generation: int
     run_id: str
 
-    def policy(self) -> MLPPolicy:
-        return MLPPolicy(self.architecture, self.params, self.activation)
+    def policy(self) -> Policy:
+        return make_policy(self.architecture, self.params, self.activation)
 
 
 def policy_problem(task: str, arch, params: np.ndarray, activation: str,
@@ -70,6 +72,8 @@ def policy_problem(task: str, arch, params: np.ndarray, activation: str,
         return "non_finite", "NaN or Inf parameters"
     if activation not in ACTIVATIONS:
         return "bad_activation", f"unknown activation {activation[:20]!r} (known: {', '.join(ACTIVATIONS)})"
+    if activation == PhasePolicy.activation and (shape := phase_shape_problem(arch)):
+        return "bad_architecture", shape
     return None
 
 

@@ -16,6 +16,9 @@ def to_torch(architecture: Sequence[int], params: np.ndarray, activation: str = 
     import torch
     from torch import nn
 
+    if activation == "phase":
+        raise ValueError("a phase-structured policy (activation phase) has no torch export: serve it, or run it "
+                         "with amfea_ros.policy.make_policy")
     policy = MLPPolicy(architecture, params, activation, dtype)
     modules: list[nn.Module] = []
     last = len(policy.layers) - 1

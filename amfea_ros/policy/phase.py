@@ -1,0 +1,133 @@
+"""The gated waypoint controller (``activation phase``; beyond the paper, docs/algorithm.md "Phase-structured
+policies"): a policy of a few phases, each steering the hand to a waypoint with a gripper command, the phase chosen
+from the observation alone.
+
+Metaworld's scripted policies have this shape: they read the hand, the gripper's opening, the object and the goal
+from the observation, and decide from distances which move comes next (above the object, down to it, grasp, carry
+to the goal). This class keeps the shape and leaves every number to the search. Phase ``p`` of ``PHASES`` has
+
+- a gate, ``a_p . f + c_p`` over the features ``f`` below: the phase of the largest gate acts (no memory, so a
+  batch of observations, a served stream and a restarted episode all read the same);
+- a waypoint ``o + w_p (g - o) + OFFSET d_p``: the object ``o``, moved toward the goal ``g`` by ``w_p`` in [0, 1],
+  plus an offset ``d_p`` of up to ``OFFSET`` metres an axis;
+- a gain ``k_p`` in [``GAIN_MIN``, ``GAIN_MAX``] and a gripper command ``q_p`` in [-1, 1].
+
+The action is ``clip(k_p (waypoint - hand), -1, 1)`` for the hand and ``q_p`` for the gripper. The features, in
+decimetres where they are distances, are the hand's horizontal distance to the object, its height above it, the
+object's distance to the goal, the hand's distance to the goal, and the gripper's opening (Metaworld's input 3).
+Nothing in it names a task: the object is Metaworld's first object (inputs 4:7), the goal its goal (36:39), the hand
+its hand (0:3), the same inputs in every MT10 and MT50 task.
+
+The parameters are those of a linear policy, ``(39, 4)``: ``W`` is ``PHASES`` rows of 39 and ``b`` their 4 gate
+biases. Row ``p`` holds ``a_p`` (columns 0:5), ``w_p`` (5), ``d_p`` (6:9), ``k_p`` (9) and ``q_p`` (10), each read
+in [-1, 1] (clipped there) and mapped to its range; columns 11:39 are not read. So a phase-structured task is
+one of the unified space's layers like any other, bred, transferred between tasks (a phase's waypoint read in every
+task the same way) and carried in policy files and messages unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..core.tasks import OBS_DIM
+
+PHASES = 4
+"""Phases of the controller: the rows of its ``(39, 4)`` layer."""
+ARCHITECTURE = (OBS_DIM, PHASES)
+"""The one architecture a phase-structured policy has (a linear policy's: no hidden layer)."""
+OFFSET = 0.2
+"""Largest offset of a waypoint from its blend of object and goal, metres an axis."""
+GAIN_MIN, GAIN_MAX = 1.0, 26.0
+"""The range of a phase's gain (action units a metre; Metaworld's scripted policies use 10-25)."""
+FEATURES = 5
+"""Inputs of a gate (the module's docstring)."""
+USED = FEATURES + 6
+"""Columns of a row read: the gate's weights, the blend, the offset, the gain, the gripper command."""
+
+HAND, GRIP, OBJECT, GOAL = slice(0, 3), 3, slice(4, 7), slice(36, 39)
+
+
+def shape_problem(architecture: Sequence[int]) -> str | None:
+    """What is wrong with ``architecture`` for a phase-structured policy (None: nothing)."""
+    if tuple(int(a) for a in architecture) != ARCHITECTURE:
+        return (f"a phase-structured policy has architecture {list(ARCHITECTURE)} (hidden_layers none), "
+                f"got {list(architecture)}")
+    return None
+
+
+class PhasePolicy:
+    """A decoded gated waypoint controller. ``params`` is the flat vector of a ``(39, 4)`` layer, ``W`` (row-major,
+    4 x 39) then ``b``; ``dtype`` the arithmetic precision (float32, the fast rollout path, by default)."""
+
+    activation = "phase"
+
+    def __init__(self, architecture: Sequence[int], params: np.ndarray, dtype: type = np.float32) -> None:
+        if (problem := shape_problem(architecture)) is not None:
+            raise ValueError(problem)
+        self.architecture = ARCHITECTURE
+        self.dtype = np.dtype(dtype)
+        flat = np.ascontiguousarray(params, dtype=np.float64)
+        rows, cols = PHASES, OBS_DIM
+        if flat.shape != (rows * cols + rows,):
+            raise ValueError(f"architecture {list(ARCHITECTURE)} needs {rows * cols + rows} parameters, "
+                             f"got shape {flat.shape}")
+        if not np.all(np.isfinite(flat)):
+            raise ValueError("policy parameters contain NaN or Inf")
+        w = np.clip(flat[: rows * cols].reshape(rows, cols), -1.0, 1.0)
+        self.gate_weights = np.ascontiguousarray(w[:, :FEATURES].T, dtype=self.dtype)  # (features, phases)
+        self.gate_bias = np.clip(flat[rows * cols :], -1.0, 1.0).astype(self.dtype)
+        self.blend = ((w[:, 5] + 1.0) / 2.0).astype(self.dtype)
+        self.offset = (OFFSET * w[:, 6:9]).astype(self.dtype)
+        self.gain = (GAIN_MIN + (GAIN_MAX - GAIN_MIN) * (w[:, 9] + 1.0) / 2.0).astype(self.dtype)
+        self.grip = w[:, 10].astype(self.dtype)
+
+    @property
+    def obs_dim(self) -> int:
+        return OBS_DIM
+
+    @property
+    def act_dim(self) -> int:
+        return 4
+
+    def features(self, obs: np.ndarray) -> np.ndarray:
+        """The gates' inputs of a batch of observations ``(n, 39)``: ``(n, FEATURES)``."""
+        hand, obj, goal = obs[:, HAND], obs[:, OBJECT], obs[:, GOAL]
+        return np.stack([
+            10.0 * np.linalg.norm(obj[:, :2] - hand[:, :2], axis=1),
+            10.0 * (hand[:, 2] - obj[:, 2]),
+            10.0 * np.linalg.norm(goal - obj, axis=1),
+            10.0 * np.linalg.norm(goal - hand, axis=1),
+            obs[:, GRIP],
+        ], axis=1).astype(self.dtype)
+
+    def phase(self, obs: np.ndarray) -> np.ndarray:
+        """The acting phase of each observation of a batch ``(n, 39)`` (the first of equal gates)."""
+        return np.argmax(self.features(obs) @ self.gate_weights + self.gate_bias, axis=1)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions for one observation ``(39,)`` or a batch ``(n, 39)``, in the policy's dtype."""
+        x = np.asarray(obs, dtype=self.dtype)
+        batch = x.reshape(-1, OBS_DIM)
+        p = self.phase(batch)
+        hand, obj, goal = batch[:, HAND], batch[:, OBJECT], batch[:, GOAL]
+        waypoint = obj + self.blend[p, None] * (goal - obj) + self.offset[p]
+        action = np.empty((batch.shape[0], 4), dtype=self.dtype)
+        action[:, :3] = np.clip(self.gain[p, None] * (waypoint - hand), -1.0, 1.0)
+        action[:, 3] = self.grip[p]
+        return action[0] if x.ndim == 1 else action
+
+
+def settings_problem(activation: str, hidden_layers: str, obs_norm: str, input_frame: str) -> str | None:
+    """Why a run's space settings cannot decode phase-structured policies (None: they can, or the policy is a
+    network). The controller reads raw observations and its own columns, so nothing may be folded into them."""
+    if activation != PhasePolicy.activation:
+        return None
+    wrong = [f"{name} {value!r}" for name, value, need in (("hidden_layers", hidden_layers, "none"),
+                                                          ("obs_norm", obs_norm, "none"),
+                                                          ("input_frame", input_frame, "world")) if value != need]
+    if wrong:
+        return (f"activation phase needs hidden_layers none, obs_norm none and input_frame world (its parameters "
+                f"are read as they are, nothing folded into them); got {', '.join(wrong)}")
+    return None
