@@ -17,7 +17,7 @@ from typing import Any
 from ..core.config import VARIANTS
 from ..settings import LINEAR_RELATIVE, PRESETS, RUN_SECTIONS, SPECS, TANH_NETWORK, Settings
 from . import analyses, tables
-from .levers import ARS, ARS_GENERATIONS, ARS_WIDE, LEVERS, PROGRESS, RANDOM, TANH_IMPROVED
+from .levers import ARS, ARS_GENERATIONS, ARS_WIDE, LEVERS, PHASE, PROGRESS, RANDOM, TANH_IMPROVED
 
 
 @dataclass(frozen=True)
@@ -199,6 +199,9 @@ def _generalization_runs() -> tuple[Run, ...]:
     runs += [run(f"ars_progress_s{s}", **progress, seed=s, preset="reference") for s in range(3)]
     runs += [run(f"ars_progress_no_transfer_s{s}", **progress, seed=s, preset="reference", variant="no_transfer")
              for s in range(3)]
+    # that search on phase-structured policies in place of the linear policy (benchmarks.learner_pilot's phase: the
+    # contact tasks alone at 100 generations, 63 % held-out against the 64x64 network's 7 %), genes near the centre
+    runs += [run(f"ars_phase_s{s}", **{**progress, **PHASE}, seed=s, preset="reference") for s in range(3)]
     return tuple(runs)
 
 

@@ -129,6 +129,11 @@ ARS_WIDE = {k: EVOLUTION_STRATEGY[k] for k in ("es_noise", "es_step")}
 PROGRESS = {"fitness": "progress", "early_success_bonus": 0.0}
 """The progress fitness (:mod:`amfea_ros.fitness`) in place of the return and its early-success bonus."""
 
+PHASE = {"activation": "phase", "hidden_layers": "none", "obs_norm": "none", "input_frame": "world",
+         "init_weight_scale": 0.1}
+"""Phase-structured policies (:mod:`amfea_ros.policy.phase`) in place of the linear policy on the relative frame,
+their genes starting near the box centre (± 0.1)."""
+
 ARS_GENERATIONS = {"laptop": LAPTOP_BUDGET["generations"], "demo": 27}
 """Generations that keep an ARS run's evaluations at or under the GA run it is compared with, its validation
 included: laptop 35 + 38 x 233 evaluations per task (the GA's 30 + 60 x 150), demo with 8 pairs 19 + 22 x 27
