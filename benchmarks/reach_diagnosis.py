@@ -21,7 +21,7 @@ import numpy as np
 
 from amfea_ros.envs.held_out import env_seed, held_out_env
 from amfea_ros.orchestration.policyfile import load_policies
-from amfea_ros.policy.mlp import MLPPolicy
+from amfea_ros.policy import make_policy
 
 from .common import ROOT, write_json
 
@@ -68,7 +68,7 @@ def centre_success(run: Path, tasks: list[str], seed: int, count: int) -> float 
         return None
     k = tasks.index(TASK)
     activation = json.loads((run / "config.json").read_text())["space"]["activation"]
-    policy = MLPPolicy(engine.space.architectures[k], engine.space.decode_flat(engine.means[k], k), activation)
+    policy = make_policy(engine.space.architectures[k], engine.space.decode_flat(engine.means[k], k), activation)
     eps = episodes(policy, tasks, seed, count)
     return float(np.mean([e["success_step"] is not None for e in eps]))
 

@@ -441,7 +441,7 @@ RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": wor
           "env_build": env_build,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
           "idle_cpu": idle_cpu, "demo_wall": demo_wall,
-          "run_profile_demo": run_profile, "run_profile_efficient": run_profile}
+          "run_profile_demo": run_profile, "run_profile_efficient": run_profile, "run_profile_laptop": run_profile}
 
 
 def load(name: str) -> dict:

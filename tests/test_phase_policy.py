@@ -41,7 +41,23 @@ def test_one_phase_steers_the_hand_to_its_waypoint_with_its_gain_and_gripper():
     params = controller({0: {"blend": -1.0, "gain": 1.0, "grip": 2.0}})  # out of the box: read clipped to it
     act = make_policy((39, 4), params, "phase", np.float64)(obs)
     np.testing.assert_allclose(act, [1.0, 0.0, -1.0, 1.0])  # GAIN_MAX x (object - hand), clipped
-    assert GAIN_MAX * 0.1 > 1.0
+    params = controller({0: {"blend": 0.0, "gain": 0.0, "grip": 0.25}})  # halfway, the middle gain
+    act = make_policy((39, 4), params, "phase", np.float64)(obs)
+    np.testing.assert_allclose(act[:3], np.clip((GAIN_MIN + GAIN_MAX) / 2 * (np.array([0.1, 0.7, 0.02]) - obs[0:3]),
+                                                -1, 1))
+    assert act[3] == 0.25
+
+
+def test_the_gates_read_the_five_distances_in_their_order():
+    hand, obj, goal = np.array([0.03, 0.6, 0.15]), np.array([0.0, 0.64, 0.02]), np.array([0.1, 0.8, 0.3])
+    obs = observation(hand, 0.7, obj, goal)
+    expected = [10 * 0.05, 10 * 0.13, 10 * np.linalg.norm(goal - obj), 10 * np.linalg.norm(goal - hand), 0.7]
+    policy = make_policy((39, 4), controller({}), "phase", np.float64)
+    np.testing.assert_allclose(policy.features(obs[None])[0], expected)
+    for i in range(5):  # feature i alone (weight 1/4: the biases lie in [-1, 1]) against thresholds just under
+        for bias, phase in ((-expected[i] / 4 + 0.01, 0), (-expected[i] / 4 - 0.01, 1)):  # and just over its value
+            gates = controller({0: {"gate": np.eye(5)[i] / 4}}, bias=np.array([bias, 0.0, -1.0, -1.0]))
+            assert make_policy((39, 4), gates, "phase", np.float64).phase(obs[None])[0] == phase, (i, bias)
 
 
 def test_the_gates_choose_the_phase_from_distances_and_a_batch_reads_as_rows():
@@ -61,9 +77,16 @@ def test_the_gates_choose_the_phase_from_distances_and_a_batch_reads_as_rows():
     assert acts[1, 1] > 0 and acts[0, 0] > 0  # carrying toward the goal (+y); reaching toward the object (+x)
 
 
-def test_the_settings_and_the_consumers_that_cannot_take_it_refuse_it():
-    with pytest.raises(ValueError, match="hidden_layers none, obs_norm none and input_frame world"):
-        Settings.from_flat({"activation": "phase", "hidden_layers": "none", "input_frame": "relative"})
+@pytest.mark.parametrize("wrong", [{"hidden_layers": ""}, {"hidden_layers": "64,64"}, {"obs_norm": "rollout"},
+                                   {"input_frame": "relative"}])
+def test_the_settings_that_would_change_what_the_genes_mean_are_refused(wrong):
+    needs = "needs hidden_layers none, obs_norm none and input_frame world"
+    with pytest.raises(ValueError, match=f"{needs}.*{[*wrong][0]}"):
+        Settings.from_flat({"activation": "phase", "hidden_layers": "none", **wrong})
+    assert Settings.from_flat({"activation": "phase", "hidden_layers": " none"}).space.activation == "phase"
+
+
+def test_the_consumers_that_cannot_take_it_refuse_it():
     ok = Settings.from_flat({"activation": "phase", "hidden_layers": "none", "search": "ars", "learner": "td3"})
     with pytest.raises(ValueError, match="cannot be phase-structured"):
         check_learner(ok)
@@ -74,10 +97,16 @@ def test_the_settings_and_the_consumers_that_cannot_take_it_refuse_it():
         make_policy((39, 8, 4), np.zeros(39 * 8 + 8 + 36), "phase")
     with pytest.raises(ValueError, match="no torch export"):
         to_torch((39, 4), params, "phase")
+    policy = make_policy((39, 4), params, "phase")
+    for shape in ((78,), (39, 40), (2, 3, 39)):
+        with pytest.raises(ValueError, match="observations of 39 inputs"):
+            policy(np.zeros(shape))
+    assert policy(np.zeros(39)).dtype == np.float32 and policy(np.zeros((3, 39))).shape == (3, 4)
 
 
-def test_a_phase_run_writes_policies_that_are_judged_and_served_as_they_were_evolved(tmp_path):
+def test_a_phase_run_writes_policies_that_metaworlds_evaluation_judges_as_the_run_did(tmp_path):
     import amfea_ros.runner as runner
+    from amfea_ros.evaluate import judge
 
     flat = dict(tasks="reach-v3,push-v3", search="ars", activation="phase", hidden_layers="none",
                 init_weight_scale=0.1, pop_per_task=2, es_directions=2, es_migrants=1, steps=40, goals="random",
@@ -92,4 +121,5 @@ def test_a_phase_run_writes_policies_that_are_judged_and_served_as_they_were_evo
     for p in served.policies:
         policy = p.policy()
         assert isinstance(policy, PhasePolicy) and policy(obs).shape == (6, 4)
-        assert np.all(np.abs(policy(obs)) <= 1.0)
+    judged = judge(served, seed=served.held_out_defaults()[0], episodes=2, workers=0)
+    assert judged["held_out_success_per_task"] == summary["held_out_success_per_task"]

@@ -351,7 +351,8 @@ def generalization(payload: dict, budget: str, load) -> str:
         search = s["config"]["algorithm"].get("search", "ga")
         variant = ((f"{search} " if search != "ga" else "") + s["config"]["algorithm"]["variant"]
                    + (f" + early-success bonus {bonus:g}" if bonus else "")
-                   + (" + progress fitness" if evaluation.get("fitness", "return") == "progress" else ""))
+                   + (" + progress fitness" if evaluation.get("fitness", "return") == "progress" else "")
+                   + (" + phase policies" if s["config"]["space"].get("activation") == "phase" else ""))
         out.append(f"| {name} | {evaluation['goals']} | {variant} | {_pct(s['held_out_success'])} | "
                    f"{_pct(s['mean_best_success'])} | {s['generations']} | {s['env_steps']:,} | "
                    f"{s['held_out_episodes']} | {s['wall_s'] / 60:.0f} | "

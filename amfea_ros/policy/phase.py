@@ -31,10 +31,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..core.tasks import OBS_DIM
+from ..core.tasks import ACT_DIM, OBS_DIM, parse_hidden
 
-PHASES = 4
-"""Phases of the controller: the rows of its ``(39, 4)`` layer."""
+PHASES = ACT_DIM
+"""Phases of the controller: the rows of its ``(39, 4)`` layer (as many as a policy's actions, so that the layer has
+the shape of every Metaworld policy's: the architecture checks, files and messages take it as it is)."""
 ARCHITECTURE = (OBS_DIM, PHASES)
 """The one architecture a phase-structured policy has (a linear policy's: no hidden layer)."""
 OFFSET = 0.2
@@ -89,7 +90,7 @@ class PhasePolicy:
 
     @property
     def act_dim(self) -> int:
-        return 4
+        return ACT_DIM
 
     def features(self, obs: np.ndarray) -> np.ndarray:
         """The gates' inputs of a batch of observations ``(n, 39)``: ``(n, FEATURES)``."""
@@ -109,11 +110,14 @@ class PhasePolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Actions for one observation ``(39,)`` or a batch ``(n, 39)``, in the policy's dtype."""
         x = np.asarray(obs, dtype=self.dtype)
+        if x.ndim not in (1, 2) or x.shape[-1] != OBS_DIM:
+            raise ValueError(f"a phase-structured policy reads observations of {OBS_DIM} inputs (one, or a batch of "
+                             f"rows), got shape {x.shape}")
         batch = x.reshape(-1, OBS_DIM)
         p = self.phase(batch)
         hand, obj, goal = batch[:, HAND], batch[:, OBJECT], batch[:, GOAL]
         waypoint = obj + self.blend[p, None] * (goal - obj) + self.offset[p]
-        action = np.empty((batch.shape[0], 4), dtype=self.dtype)
+        action = np.empty((batch.shape[0], ACT_DIM), dtype=self.dtype)
         action[:, :3] = np.clip(self.gain[p, None] * (waypoint - hand), -1.0, 1.0)
         action[:, 3] = self.grip[p]
         return action[0] if x.ndim == 1 else action
@@ -124,9 +128,9 @@ def settings_problem(activation: str, hidden_layers: str, obs_norm: str, input_f
     network). The controller reads raw observations and its own columns, so nothing may be folded into them."""
     if activation != PhasePolicy.activation:
         return None
-    wrong = [f"{name} {value!r}" for name, value, need in (("hidden_layers", hidden_layers, "none"),
-                                                          ("obs_norm", obs_norm, "none"),
-                                                          ("input_frame", input_frame, "world")) if value != need]
+    checks = (("hidden_layers", hidden_layers, parse_hidden(hidden_layers) == ()),
+              ("obs_norm", obs_norm, obs_norm == "none"), ("input_frame", input_frame, input_frame == "world"))
+    wrong = [f"{name} {value!r}" for name, value, ok in checks if not ok]
     if wrong:
         return (f"activation phase needs hidden_layers none, obs_norm none and input_frame world (its parameters "
                 f"are read as they are, nothing folded into them); got {', '.join(wrong)}")

@@ -15,7 +15,7 @@ string[] tasks
 uint32[] group_sizes
 uint32[] layers
 uint32[] architectures
-string activation              # relu_linear (ReLU hidden, linear output clipped to [-1, 1]) | tanh | relu (tanh output)
+string activation              # relu_linear (ReLU hidden, linear output clipped to [-1, 1]) | tanh | relu (tanh output) | phase (the gated waypoint controller of amfea_ros/policy/phase.py: its parameters are no network's)
 uint64[] individual_ids
 float32[] parameters           # every individual's decoded network (W1, b1, W2, ...), in the order of individual_ids,
                                # concatenated: one flat array
