@@ -150,7 +150,7 @@ def _levers_runs(seeds=range(3)) -> tuple[Run, ...]:
     runs += [run(f"{name}_s{s}", tasks="MT10", seed=s, preset="reference", **LEVERS[name], **FINAL)
              for s in (3, 4) for name in ("default", "bonus", "linear_relative_random_bonus_validation", "ars",
                                           "ars_wide", "ars_wide_rank", "ars_wide_no_transfer", "ars_wide_progress",
-                                          "ars_wide_progress_no_transfer")]
+                                          "ars_wide_progress_no_transfer", "ars_wide_progress_phase")]
     return tuple(runs)
 
 

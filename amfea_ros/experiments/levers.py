@@ -176,6 +176,10 @@ _LEVERS.update({
     "ars_wide_progress_no_transfer": ({**_ARS_WIDE_DEMO, **PROGRESS, "variant": "no_transfer"},
                                       "`ars_wide_progress` with no exchange between tasks (`--variant no_transfer`): "
                                       "RQ4 under `--preset efficient_demo`'s search"),
+    "ars_wide_progress_phase": ({**_ARS_WIDE_DEMO, **PROGRESS, **PHASE},
+                                "`ars_wide_progress` on phase-structured policies (`--activation phase`, "
+                                "amfea_ros/policy/phase.py: a gated waypoint controller of 4 phases read from the "
+                                "observation as it is) in place of the linear policy, its genes near the centre"),
     "cma_wide": ({**_ARS_WIDE_DEMO, "search": "cma"},
                  "`ars_wide`'s frame with a separable CMA-ES of pycma per task in place of ARS (`--search cma`: "
                  "16 samples a generation, the evaluations of 8 pairs, initial step 0.1; Ros and Hansen 2008)"),
@@ -196,7 +200,8 @@ LEVER_BASES = {"linear_relative_centre": "linear_relative_norm",
                "ars_no_transfer": "ars", "ars_wide": "ars", "ars_wide_solved": "ars_wide",
                "ars_wide_no_transfer": "ars_wide", "ars_wide_rank": "ars_wide", "ars_wide_h32": "ars_wide",
                "cma_wide": "ars_wide", "ars_wide_rank_no_transfer": "ars_wide_rank",
-               "ars_wide_progress": "ars_wide", "ars_wide_progress_no_transfer": "ars_wide_progress"}
+               "ars_wide_progress": "ars_wide", "ars_wide_progress_no_transfer": "ars_wide_progress",
+               "ars_wide_progress_phase": "ars_wide_progress"}
 """Levers that extend another lever, by that lever: the table also compares them with it."""
 if not set(LEVER_BASES) | set(LEVER_BASES.values()) <= set(_LEVERS):
     raise RuntimeError(f"LEVER_BASES names levers that do not exist: "
