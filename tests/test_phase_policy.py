@@ -123,3 +123,12 @@ def test_a_phase_run_writes_policies_that_metaworlds_evaluation_judges_as_the_ru
         assert isinstance(policy, PhasePolicy) and policy(obs).shape == (6, 4)
     judged = judge(served, seed=served.held_out_defaults()[0], episodes=2, workers=0)
     assert judged["held_out_success_per_task"] == summary["held_out_success_per_task"]
+
+
+def test_one_observation_is_its_row_of_a_batch_to_the_bit():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        policy = make_policy((39, 4), rng.uniform(-1.2, 1.2, 160), "phase")
+        obs = rng.uniform(-0.5, 1.0, (100, 39))
+        np.testing.assert_array_equal(policy(obs), np.stack([policy(row) for row in obs]))
+        assert len(set(policy.phase(obs).tolist())) > 1  # the rows do not all take one phase

@@ -27,6 +27,7 @@ task the same way) and carried in policy files and messages unchanged.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -77,12 +78,17 @@ class PhasePolicy:
         if not np.all(np.isfinite(flat)):
             raise ValueError("policy parameters contain NaN or Inf")
         w = np.clip(flat[: rows * cols].reshape(rows, cols), -1.0, 1.0)
-        self.gate_weights = np.ascontiguousarray(w[:, :FEATURES].T, dtype=self.dtype)  # (features, phases)
-        self.gate_bias = np.clip(flat[rows * cols :], -1.0, 1.0).astype(self.dtype)
-        self.blend = ((w[:, 5] + 1.0) / 2.0).astype(self.dtype)
-        self.offset = (OFFSET * w[:, 6:9]).astype(self.dtype)
-        self.gain = (GAIN_MIN + (GAIN_MAX - GAIN_MIN) * (w[:, 9] + 1.0) / 2.0).astype(self.dtype)
-        self.grip = w[:, 10].astype(self.dtype)
+        # float64 throughout, the action cast to ``dtype`` at the end; one observation goes through Python floats
+        # (a step's policy in microseconds rather than numpy's per-call overhead), a batch through numpy in the same
+        # order of operations, so that a row of a batch is that observation's action to the bit
+        self.gate_weights = np.ascontiguousarray(w[:, :FEATURES].T)  # (features, phases)
+        self.gate_bias = np.clip(flat[rows * cols :], -1.0, 1.0)
+        self.blend = (w[:, 5] + 1.0) / 2.0
+        self.offset = OFFSET * w[:, 6:9]
+        self.gain = GAIN_MIN + (GAIN_MAX - GAIN_MIN) * (w[:, 9] + 1.0) / 2.0
+        self.grip = w[:, 10].copy()
+        self._phases = [(self.gate_weights[:, p].tolist(), float(self.gate_bias[p]), float(self.blend[p]),
+                         self.offset[p].tolist(), float(self.gain[p]), float(self.grip[p])) for p in range(PHASES)]
 
     @property
     def obs_dim(self) -> int:
@@ -93,34 +99,67 @@ class PhasePolicy:
         return ACT_DIM
 
     def features(self, obs: np.ndarray) -> np.ndarray:
-        """The gates' inputs of a batch of observations ``(n, 39)``: ``(n, FEATURES)``."""
-        hand, obj, goal = obs[:, HAND], obs[:, OBJECT], obs[:, GOAL]
+        """The gates' inputs of a batch of observations ``(n, 39)``: ``(n, FEATURES)``, float64."""
+        x = np.asarray(obs, dtype=np.float64)
+        h, o, g = x[:, HAND].T, x[:, OBJECT].T, x[:, GOAL].T
+        dx, dy = o[0] - h[0], o[1] - h[1]
+        og, hg = g - o, g - h
         return np.stack([
-            10.0 * np.linalg.norm(obj[:, :2] - hand[:, :2], axis=1),
-            10.0 * (hand[:, 2] - obj[:, 2]),
-            10.0 * np.linalg.norm(goal - obj, axis=1),
-            10.0 * np.linalg.norm(goal - hand, axis=1),
-            obs[:, GRIP],
-        ], axis=1).astype(self.dtype)
+            10.0 * np.sqrt(dx * dx + dy * dy),
+            10.0 * (h[2] - o[2]),
+            10.0 * np.sqrt(og[0] * og[0] + og[1] * og[1] + og[2] * og[2]),
+            10.0 * np.sqrt(hg[0] * hg[0] + hg[1] * hg[1] + hg[2] * hg[2]),
+            x[:, GRIP],
+        ], axis=1)
+
+    def gates(self, obs: np.ndarray) -> np.ndarray:
+        """Every phase's gate of a batch ``(n, 39)``: ``(n, PHASES)``, summed feature by feature in order."""
+        f = self.features(obs)
+        total = f[:, 0:1] * self.gate_weights[0]
+        for i in range(1, FEATURES):
+            total = total + f[:, i : i + 1] * self.gate_weights[i]
+        return total + self.gate_bias
 
     def phase(self, obs: np.ndarray) -> np.ndarray:
         """The acting phase of each observation of a batch ``(n, 39)`` (the first of equal gates)."""
-        return np.argmax(self.features(obs) @ self.gate_weights + self.gate_bias, axis=1)
+        return np.argmax(self.gates(obs), axis=1)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Actions for one observation ``(39,)`` or a batch ``(n, 39)``, in the policy's dtype."""
-        x = np.asarray(obs, dtype=self.dtype)
+        x = np.asarray(obs, dtype=np.float64)
         if x.ndim not in (1, 2) or x.shape[-1] != OBS_DIM:
             raise ValueError(f"a phase-structured policy reads observations of {OBS_DIM} inputs (one, or a batch of "
                              f"rows), got shape {x.shape}")
-        batch = x.reshape(-1, OBS_DIM)
-        p = self.phase(batch)
-        hand, obj, goal = batch[:, HAND], batch[:, OBJECT], batch[:, GOAL]
+        if x.ndim == 1:
+            return np.array(self._one(x.tolist()), dtype=self.dtype)
+        p = self.phase(x)
+        hand, obj, goal = x[:, HAND], x[:, OBJECT], x[:, GOAL]
         waypoint = obj + self.blend[p, None] * (goal - obj) + self.offset[p]
-        action = np.empty((batch.shape[0], ACT_DIM), dtype=self.dtype)
+        action = np.empty((x.shape[0], ACT_DIM), dtype=self.dtype)
         action[:, :3] = np.clip(self.gain[p, None] * (waypoint - hand), -1.0, 1.0)
         action[:, 3] = self.grip[p]
-        return action[0] if x.ndim == 1 else action
+        return action
+
+    def _one(self, v: list[float]) -> list[float]:
+        """One observation's action, in Python floats (the batch path's operations, in its order)."""
+        h, q, o, g = v[0:3], v[3], v[4:7], v[36:39]
+        dx, dy = o[0] - h[0], o[1] - h[1]
+        og = [g[i] - o[i] for i in range(3)]
+        hg = [g[i] - h[i] for i in range(3)]
+        f = (10.0 * math.sqrt(dx * dx + dy * dy), 10.0 * (h[2] - o[2]),
+             10.0 * math.sqrt(og[0] * og[0] + og[1] * og[1] + og[2] * og[2]),
+             10.0 * math.sqrt(hg[0] * hg[0] + hg[1] * hg[1] + hg[2] * hg[2]), q)
+        best, best_gate = None, -math.inf
+        for phase in self._phases:
+            a = phase[0]
+            gate = f[0] * a[0]
+            for i in range(1, FEATURES):
+                gate = gate + f[i] * a[i]
+            gate = gate + phase[1]
+            if best is None or gate > best_gate:
+                best, best_gate = phase, gate
+        _, _, blend, offset, gain, grip = best
+        return [min(1.0, max(-1.0, gain * ((o[i] + blend * og[i] + offset[i]) - h[i]))) for i in range(3)] + [grip]
 
 
 def settings_problem(activation: str, hidden_layers: str, obs_norm: str, input_frame: str) -> str | None:
