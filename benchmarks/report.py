@@ -84,7 +84,9 @@ def system_throughput(d: dict) -> str:
         f"\nROS / bare: **{d['ratio_eval_phase']:.3f}** (eval phase), {d['ratio_incl_train']:.3f} (including the "
         f"evolver's train time); target {TARGETS['system_throughput'].text} "
         f"{_verdict(TARGETS['system_throughput'].met(d['ratio_eval_phase']))}.", *cpu,
-        _machine(d, f"; {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, {d['evaluators']} evaluators, "
+        _machine(d, f"; {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, "
+                    + (f"one evaluator on {d['evaluators']} workers (bringup's default)" if d.get("layout") == "pool"
+                       else f"{d['evaluators']} evaluator processes") + ", "
                     f"generations 1–{d['generations'] - 1}, {d['repeats']} repeats")])
 
 

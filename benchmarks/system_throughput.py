@@ -1,8 +1,10 @@
 """b) Whole-system env steps/s (bringup: evolver + ROS + N evaluators) against a bare multiprocess loop.
 
 Both sides run the same seed and settings, so they evaluate exactly the same individuals with the same rollouts:
-the ROS side is ``launch_scripts/bringup.py`` (evolver node, N evaluator node processes, policy server), the bare
-side is ``python -m amfea_ros.runner --workers N`` (the engine and N pool processes, no ROS). Throughput per
+the ROS side is ``launch_scripts/bringup.py`` (evolver node, policy server, and with ``--layout pool``, bringup's
+default, one evaluator node on N worker processes; with ``--layout evaluators`` N evaluator node processes, each
+evaluating in itself), the bare side is ``python -m amfea_ros.runner --workers N`` (the engine and N pool
+processes, no ROS). Throughput per
 generation is env_steps / eval_time from each run log (eval_time: from the generation's first lease or job to its
 last result); generation 0, which builds the envs, is left out. Runs alternate, so both see the same machine load.
 
@@ -10,7 +12,8 @@ Where the CPU goes: each side's whole-run CPU time (user + system of every proce
 accounting of waited-for children), and on the ROS side each node's own, which it logs as its last line
 (``nodes.common.CPU_LINE``, DDS threads included).
 
-    python -m benchmarks.system_throughput            # MT10, P_k=10, S=150, 8 generations, 2 evaluators, 2 repeats
+    python -m benchmarks.system_throughput            # MT10, P_k=10, S=150, 8 generations, 2 workers, 2 repeats
+    python -m benchmarks.system_throughput --repeats 3 --json docs/results/bench_system_throughput.json
 """
 
 from __future__ import annotations
@@ -77,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--domain-id", type=int, default=90)
     p.add_argument("--shm", action="store_true", help="bringup with the large shared-memory profile")
+    p.add_argument("--layout", choices=("pool", "evaluators"), default="pool",
+                   help="pool: bringup's default, one evaluator on --evaluators worker processes; evaluators: that "
+                        "many evaluator nodes, each evaluating in its own process")
     p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     a = p.parse_args(argv)
     rates = {"bare": [], "ros": []}
@@ -88,8 +94,9 @@ def main(argv: list[str] | None = None) -> int:
             bare_out, ros_out = Path(tmp) / f"bare{rep}", Path(tmp) / f"ros{rep}"
             cpu["bare"].append(timed_cpu([sys.executable, "-m", "amfea_ros.runner", *common_args(a, bare_out),
                                           "--workers", str(a.evaluators)]))
-            cmd = [sys.executable, str(ROOT / "launch_scripts" / "bringup.py"), *common_args(a, ros_out),
-                   "--evaluators", str(a.evaluators), "--domain-id", str(a.domain_id), "--quiet"]
+            layout = (["--workers", str(a.evaluators)] if a.layout == "pool" else ["--evaluators", str(a.evaluators)])
+            cmd = [sys.executable, str(ROOT / "launch_scripts" / "bringup.py"), *common_args(a, ros_out), *layout,
+                   "--domain-id", str(a.domain_id), "--quiet"]
             cpu["ros"].append(timed_cpu(cmd + (["--shm"] if a.shm else [])))
             nodes.append(node_cpu(ros_out))
             for name, out in (("bare", bare_out), ("ros", ros_out)):
@@ -103,8 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = [(name, len(rates[name]), median(rates[name]), float(np.min(rates[name])), median(whole[name]))
             for name in ("bare", "ros")]
     print()
-    print(f"machine: {machine()}; {a.tasks}, P_k={a.pop_per_task}, S={a.steps}, E=1, {a.evaluators} evaluator "
-          f"processes, generations 1..{a.generations - 1}, {a.repeats} repeats{', SHM' if a.shm else ''}")
+    layout = "workers of one evaluator" if a.layout == "pool" else "evaluator processes"
+    print(f"machine: {machine()}; {a.tasks}, P_k={a.pop_per_task}, S={a.steps}, E=1, {a.evaluators} {layout}, "
+          f"generations 1..{a.generations - 1}, {a.repeats} repeats{', SHM' if a.shm else ''}")
     print(table(["system", "generations", "median env steps/s (eval phase)", "min", "env steps/s incl. train"],
                 rows))
     print(f"\nROS / bare: {rows[1][2] / rows[0][2]:.3f} (eval phase), {rows[1][4] / rows[0][4]:.3f} (incl. train); "
@@ -114,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
           + ", ".join(f"{role} {seconds:.1f}" for role, seconds in node_median.items()))
     write_json(a.json, {
         "tasks": a.tasks, "pop_per_task": a.pop_per_task, "steps": a.steps, "generations": a.generations,
-        "evaluators": a.evaluators, "repeats": a.repeats, "shm": a.shm, "rates": rates, "whole": whole,
+        "evaluators": a.evaluators, "layout": a.layout, "repeats": a.repeats, "shm": a.shm, "rates": rates,
+        "whole": whole,
         "median_rate": {n: median(rates[n]) for n in rates}, "ratio_eval_phase": rows[1][2] / rows[0][2],
         "ratio_incl_train": rows[1][4] / rows[0][4], "cpu_s": cpu, "node_cpu_s": nodes,
         "median_cpu_s": {n: median(cpu[n]) for n in cpu}, "median_node_cpu_s": node_median})
