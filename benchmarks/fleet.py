@@ -38,6 +38,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import statistics
 import sys
 import tempfile
@@ -221,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default="")
     p.add_argument("--keep-logs", default="", help="a folder to keep each row's logs and records in")
     a = p.parse_args(argv)
+    # a SIGTERM (a timeout, a scheduler) unwinds like Ctrl-C, so every process started below is stopped by its PID
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     per_host = a.workers_per_host * len(a.hosts) if len(a.workers_per_host) == 1 else a.workers_per_host
     if len(per_host) != len(a.hosts):
         p.error(f"{len(a.workers_per_host)} --workers-per-host values for {len(a.hosts)} --hosts values")

@@ -65,6 +65,40 @@ def test_a_lease_answers_in_its_order_whatever_order_its_jobs_finish_and_a_given
     assert intake.offer(batch(engine, settings))[0] == "replayed"
 
 
+def test_a_lease_is_answered_a_workers_worth_at_a_time_or_each_period_and_whole_at_its_end():
+    engine, settings = engine_and_settings(goals="fixed", episodes=1)
+    now = [0.0]
+
+    def lease(lease_id):
+        msg = batch(engine, settings, lease_id=lease_id)
+        msg.episode_seeds = []  # fixed goals
+        return msg
+
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6, workers=2, clock=lambda: now[0])
+    assert intake.offer(lease(1)) is None
+    jobs, local = hand_out(intake), LocalEvaluators(fast=True)
+    assert len(jobs) == 4
+    results = {job.ticket: local.run(job) for job in jobs}
+    rows = []
+    for job in (jobs[2], jobs[0], jobs[3], jobs[1]):
+        intake.record(job.ticket, results[job.ticket])
+        now[0] += 0.1
+        rows.append([answer.rows for answer in intake.answers(period_s=1.0)])
+    # two workers: the second row done is a worker's worth (the evolver's room to lease the host more, while its
+    # last two run); the third waits (one row, the period not passed); the fourth ends the lease with the rest
+    assert rows == [[], [[0, 2]], [], [[1, 3]]] and not intake.busy
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6, workers=2, clock=lambda: now[0])
+    assert intake.offer(lease(2)) is None
+    jobs = hand_out(intake)
+    intake.record(jobs[0].ticket, local.run(jobs[0]))
+    assert intake.answers(period_s=1.0) == []
+    now[0] += 1.5  # a period since the lease came: the one row done goes
+    assert [a.rows for a in intake.answers(period_s=1.0)] == [[0]]
+    for job in jobs[1:3]:
+        intake.record(job.ticket, local.run(job))
+    assert intake.completed() == []  # no partial replies from completed(), whatever the rows done
+
+
 def hand_out(intake) -> list:
     jobs = []
     while (job := intake.next_job()) is not None:

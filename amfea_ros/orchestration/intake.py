@@ -317,18 +317,21 @@ class LeaseIntake:
         self.parked.clear()
         return len(dropped)
 
-    def answers(self, period_s: float = 0.0) -> list[Answer]:
+    def answers(self, period_s: float = 0.0, worth: float | None = None) -> list[Answer]:
         """The replies to give now, a lease at a time: the individuals whose evaluation is complete and that were not
-        answered, when the lease is complete (it is then taken out, each lease once) or when ``period_s`` has passed
-        since its last answer (or its start): a lease of many individuals is answered as it goes, and a host that
-        dies mid-lease loses only what it had not answered."""
+        answered, when the lease is complete (it is then taken out, each lease once), when they are a worker's worth
+        (as many as the workers: the room the evolver waits for before it leases this host more, so the next lease
+        comes while the rest of this one runs, not after it), or when ``period_s`` has passed since its last answer
+        (or its start): a lease of many individuals is answered as it goes, and a host that dies mid-lease loses
+        only what it had not answered. ``worth``: that number of rows in place of the workers."""
         now, out = self.clock(), []
+        worth = self.workers if worth is None else worth
         for lease in list(self.active):
             rows = lease.ready()
             if lease.done:
                 self.active.remove(lease)
                 self.done_leases.add(lease.key)
-            elif not rows or now - lease.last_answer < period_s:
+            elif not rows or (len(rows) < worth and now - lease.last_answer < period_s):
                 continue
             if rows:
                 lease.answered.update(rows)
@@ -339,4 +342,4 @@ class LeaseIntake:
     def completed(self) -> list[Answer]:
         """The leases complete now (each once), with the rows not answered before: :meth:`answers` without partial
         replies."""
-        return self.answers(math.inf)
+        return self.answers(math.inf, math.inf)
