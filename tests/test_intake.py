@@ -97,6 +97,14 @@ def test_a_lease_is_answered_a_workers_worth_at_a_time_or_each_period_and_whole_
     for job in jobs[1:3]:
         intake.record(job.ticket, local.run(job))
     assert intake.completed() == []  # no partial replies from completed(), whatever the rows done
+    # one worker holding 4: half of what it holds (2), then half of the 2 left (1), then the lease's end
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6, workers=1, clock=lambda: now[0])
+    assert intake.offer(lease(3)) is None
+    rows = []
+    for job in hand_out(intake):
+        intake.record(job.ticket, local.run(job))
+        rows.append([answer.rows for answer in intake.answers(period_s=1.0)])
+    assert rows == [[], [[0, 1]], [[2]], [[3]]]
 
 
 def hand_out(intake) -> list:

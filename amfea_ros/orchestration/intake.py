@@ -319,13 +319,17 @@ class LeaseIntake:
 
     def answers(self, period_s: float = 0.0, worth: float | None = None) -> list[Answer]:
         """The replies to give now, a lease at a time: the individuals whose evaluation is complete and that were not
-        answered, when the lease is complete (it is then taken out, each lease once), when they are a worker's worth
-        (as many as the workers: the room the evolver waits for before it leases this host more, so the next lease
-        comes while the rest of this one runs, not after it), or when ``period_s`` has passed since its last answer
-        (or its start): a lease of many individuals is answered as it goes, and a host that dies mid-lease loses
-        only what it had not answered. ``worth``: that number of rows in place of the workers."""
+        answered, when the lease is complete (it is then taken out, each lease once), when they are half of what the
+        host holds unanswered and at least a worker's worth (as many as the workers: the room the evolver waits for
+        before it leases this host more; half, so that the next lease comes while the other half runs, in a few
+        messages a generation rather than one an answer), or when ``period_s`` has passed since its last answer (or
+        its start): a lease of many individuals is answered as it goes, and a host that dies mid-lease loses only
+        what it had not answered. ``worth``: that number of rows in place of those."""
         now, out = self.clock(), []
-        worth = self.workers if worth is None else worth
+        if worth is None:
+            held = (sum(len(lease.rows) - len(lease.answered) for lease in self.active)
+                    + sum(len(m.individual_ids) for m in self.queue))
+            worth = max(self.workers, held // 2)
         for lease in list(self.active):
             rows = lease.ready()
             if lease.done:
