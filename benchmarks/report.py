@@ -295,10 +295,12 @@ def demo_wall(d: dict) -> str:
 FLEET_DELIVERY = {"per-host": "a host's share", None: "one task, up to 8"}
 """What a fleet row's leases carried: a host's share of a generation in one lease, or (rows measured before) a
 lease of one task of up to 8 individuals at a time."""
+
+
 def _cell(row: dict, key: str, spec: str, scale: float = 1.0) -> str:
     """A fleet row's figure, or a dash where the row has none (rows measured before the column)."""
     value = row.get(key)
-    return "–" if value is None else format(value * scale, spec)
+    return "–" if value is None else format(value * scale if scale != 1.0 else value, spec)
 
 
 def fleet_rows(d: dict, delivery: str | None) -> list[dict]:
