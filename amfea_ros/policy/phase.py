@@ -33,6 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..core.tasks import ACT_DIM, OBS_DIM, parse_hidden
+from .mlp import param_count
 
 PHASES = ACT_DIM
 """Phases of the controller: the rows of its ``(39, 4)`` layer (as many as a policy's actions, so that the layer has
@@ -72,8 +73,8 @@ class PhasePolicy:
         self.dtype = np.dtype(dtype)
         flat = np.ascontiguousarray(params, dtype=np.float64)
         rows, cols = PHASES, OBS_DIM
-        if flat.shape != (rows * cols + rows,):
-            raise ValueError(f"architecture {list(ARCHITECTURE)} needs {rows * cols + rows} parameters, "
+        if flat.shape != (param_count(ARCHITECTURE),):
+            raise ValueError(f"architecture {list(ARCHITECTURE)} needs {param_count(ARCHITECTURE)} parameters, "
                              f"got shape {flat.shape}")
         if not np.all(np.isfinite(flat)):
             raise ValueError("policy parameters contain NaN or Inf")
