@@ -202,6 +202,9 @@ def _generalization_runs() -> tuple[Run, ...]:
     # that search on phase-structured policies in place of the linear policy (benchmarks.learner_pilot's phase: the
     # contact tasks alone at 100 generations, 63 % held-out against the 64x64 network's 7 %), genes near the centre
     runs += [run(f"ars_phase_s{s}", **{**progress, **PHASE}, seed=s, preset="reference") for s in range(3)]
+    # phase-structured policies without exchange between tasks (RQ4 under that search)
+    runs += [run(f"ars_phase_no_transfer_s{s}", **{**progress, **PHASE}, seed=s, preset="reference",
+                 variant="no_transfer") for s in range(3)]
     return tuple(runs)
 
 
