@@ -227,3 +227,37 @@ def test_validation_deploys_the_most_successful_candidate_the_better_ranked_of_t
     assert record["held_out_success_per_task"] == [0.5, 0.25, 1.0]
     assert record["held_out_success_by_fitness_per_task"] == [0.0, 0.25, 0.75]
     assert record["held_out_success_by_fitness"] == pytest.approx(1 / 3) and record["held_out_env_steps"] == 50
+
+
+def test_the_survivors_known_before_breeding_are_the_rows_ask_gives_them_and_told_first_change_nothing(tmp_path):
+    """With re-evaluation, ``ask_known`` gives P's members under the ids and tasks the bred batch gives them, their
+    networks decoded before the breeding equal after it, and a run that tells them before anything is bred (which
+    breeds then) is the run told in ``ask``'s order, bit for bit, checkpoint included. Without re-evaluation, before
+    P exists and once the batch is made it gives nothing."""
+    space, targets = synthetic()
+    fit, cfg = quadratic_fitness(targets), AMFEAConfig(pop_per_task=6, generations=5)
+    direct = AMFEA(space, cfg, seed=3, reevaluate=True)
+    direct_records = drive(direct, fit)
+    eng = AMFEA(space, cfg, seed=3, reevaluate=True)
+    assert eng.ask_known() == []  # the initial population is bred, not known
+    records = drive(eng, fit, stop_after=0)
+    while not eng.done:
+        known = eng.ask_known()
+        assert len(known) == 18 and all(eng.pending(r.individual_id) for r in known)
+        params = {r.individual_id: eng.decode(r.individual_id).copy() for r in known}
+        assert eng.batch is None  # nothing bred to answer those
+        records += eng.tell([r.individual_id for r in known], [fit(eng, r) for r in known])
+        asked = eng.ask()
+        assert eng.ask_known() == [] and [r for r in asked if r.individual_id in params] == []  # told
+        assert eng.batch.ids[-18:].tolist() == [r.individual_id for r in known] and eng.batch.told[-18:].all()
+        for r in known:
+            np.testing.assert_array_equal(eng.decode(r.individual_id), params[r.individual_id])
+            assert eng.skill_factor(r.individual_id) == r.task and r.generation == eng.next_generation
+        records += eng.tell([r.individual_id for r in asked], [fit(eng, r) for r in asked])
+    assert records == direct_records
+    assert_same_state(state_arrays(eng), state_arrays(direct))
+    a, b = load_engine(eng.save(tmp_path / "a")), load_engine(direct.save(tmp_path / "b"))
+    assert_same_state(state_arrays(a), state_arrays(b))
+    fixed = AMFEA(space, cfg, seed=3)
+    drive(fixed, fit, stop_after=0)
+    assert fixed.ask_known() == []

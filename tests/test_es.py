@@ -55,6 +55,7 @@ def test_a_batch_has_centre_pairs_candidates_and_the_archive_again():
     space, targets = synthetic()
     engine = make_engine(space, es_config(es_migrants=2), seed=0, reevaluate=True)
     drive(engine, quadratic_fitness(targets), stop_after=0)
+    assert engine.ask_known() == []  # the archive's rows follow the shares its generation draws
     engine.ask()
     role, batch = engine.state.search["role"], engine.batch
     for k in range(3):

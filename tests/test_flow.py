@@ -43,9 +43,20 @@ class Folder:
         self.written.append(record["generation"])
 
 
-def flow_of(generations=3):
+class GatedBreeding(AMFEA):
+    """An engine whose breeding after the initial population waits for ``gate`` (on the flow's thread)."""
+
+    gate = threading.Event()
+
+    def _ensure_batch(self):
+        if self.state.batch is None and self.population is not None:
+            assert self.gate.wait(10)
+        return super()._ensure_batch()
+
+
+def flow_of(generations=3, engine_class=AMFEA, reevaluate=False):
     space, cfg, fit = problem(generations)
-    engine = AMFEA(space, cfg, seed=1)
+    engine = engine_class(space, cfg, seed=1, reevaluate=reevaluate)
     settings = Settings.from_flat(dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=generations,
                                        held_out_episodes=0, held_out_every=0))
     sched = Scheduler(engine, TransportSettings(lease_size=4), "run")
@@ -76,9 +87,9 @@ def turn(s, announced):
             s.records.add(record)
 
 
-def test_a_run_through_the_flow_equals_a_direct_run_and_each_record_is_stored_once_in_order():
-    s, announced = flow_of(), []
-    answered: set[int] = set()
+def run_to_the_end(s, announced, answered, reevaluate=False):
+    """Turns, every lease sent answered whole, until the run is done and settled; then the announced records
+    against a direct run's."""
     deadline = time.monotonic() + 60
     while not (s.engine.done and s.flow.settled):
         assert time.monotonic() < deadline
@@ -87,7 +98,7 @@ def test_a_run_through_the_flow_equals_a_direct_run_and_each_record_is_stored_on
             answered.add(lease_id)
             lease = s.sched.leases.get(lease_id)
             taken = s.flow.accept(reply(s, lease))
-            if taken is None:  # it waits for a record's files: given back once they are written
+            if taken is None:  # it waits for a record's files or the breeding: given back once they are done
                 continue
             records, problem_ = taken
             assert problem_ is None, problem_
@@ -95,10 +106,46 @@ def test_a_run_through_the_flow_equals_a_direct_run_and_each_record_is_stored_on
                 s.records.add(record)
         time.sleep(0.001)
     space, cfg, fit = problem()
-    direct = drive(AMFEA(space, cfg, seed=1), fit)
+    direct = drive(AMFEA(space, cfg, seed=1, reevaluate=reevaluate), fit)
     strip = [{k: v for k, v in r.items() if k not in ("recorded_at", "wall_time", "transport_time")}
              for r in announced]
     assert strip == direct and s.folder.written == [0, 1, 2, 3] == [r["generation"] for r in announced]
+
+
+def test_a_run_through_the_flow_equals_a_direct_run_and_each_record_is_stored_once_in_order():
+    s = flow_of()
+    run_to_the_end(s, [], set())
+
+
+def test_the_survivors_re_evaluations_go_out_while_the_children_are_bred_and_their_replies_wait():
+    """With survivors re-evaluated, generation 1's members of P are leased as soon as generation 0 is complete,
+    while its children are still being bred; a reply to them waits for the breeding, and the run is the direct
+    run's."""
+    GatedBreeding.gate.clear()
+    s, announced, answered = flow_of(engine_class=GatedBreeding, reevaluate=True), [], set()
+    deadline = time.monotonic() + 30
+    while True:  # generation 0 out and answered, then generation 1's breeding given to the thread
+        assert time.monotonic() < deadline
+        turn(s, announced)
+        if s.engine.population is not None and s.flow.background.holds("breed"):
+            break
+        for lease in list(s.sched.leases.values()):
+            answered.add(lease.lease_id)
+            for record in s.flow.accept(reply(s, lease))[0]:
+                s.records.add(record)
+        time.sleep(0.001)
+    out = list(s.sched.leases.values())
+    leased = [i for le in out for i in le.individual_ids]
+    known = leased + list(s.sched.unleased)  # what the host's room allows out, the rest queued
+    assert s.engine.batch is None and len(leased) == 8  # nothing bred; 2 workers' room of 4 each
+    assert len(set(known)) == 12 and all(s.engine.pending(i) for i in known)  # P's 12 members again
+    assert sorted(s.engine.skill_factor(i) for i in known) == sorted(s.engine.population.skill.tolist())
+    first = out[0]
+    answered.add(first.lease_id)
+    assert s.flow.accept(reply(s, first)) is None and list(s.flow.deferred) and not s.flow.undeferred()
+    GatedBreeding.gate.set()
+    run_to_the_end(s, announced, answered, reevaluate=True)
+    assert first.lease_id not in s.sched.leases  # the reply that waited was taken
 
 
 def test_breeding_waits_for_nothing_out_and_a_completing_reply_waits_for_the_records_files():

@@ -6,9 +6,11 @@
             params = engine.decode(request.individual_id)  # the network of its task
             engine.tell([request.individual_id], [fitness_of(params, request.task)])
 
-``tell`` accepts results in any order and in any grouping; a generation advances when its last result arrives.
-Everything random is drawn from one generator whose state is part of the checkpoint, and nothing depends on the
-order results arrive in, so the same seed and the same fitness values give the same run bit for bit.
+With survivors re-evaluated (``reevaluate``), ``ask_known`` gives P's members under their batch ids before the batch is
+bred, so that they can be out while it is. ``tell`` accepts results in any order and in any grouping; a generation
+advances when its last result arrives. Everything random is drawn from one generator whose state is part of the
+checkpoint, and nothing depends on the order results arrive in, so the same seed and the same fitness values give the
+same run bit for bit.
 
 The generation loop, with Algorithm 1's line numbers:
 
@@ -75,6 +77,7 @@ class AMFEA:
         self.variant = strategy(self.config.variant)
         self.valid = valid_layers(space.depths, space.shared_layers)
         self._spare_genes: np.ndarray | None = None  # a dead offspring gene block, reused for the next one
+        self._known: dict[int, int] = {}  # ask_known's ids -> their rows of P, until the batch is bred
         if state is None:
             state = self._initial_state(np.random.Generator(np.random.PCG64(self.seed)))
         self.state = state
@@ -130,10 +133,29 @@ class AMFEA:
         gen = self.next_generation
         return [EvalRequest(int(i), int(t), gen) for i, t in zip(batch.ids[waiting], batch.skill[waiting])]
 
+    def ask_known(self) -> list[EvalRequest]:
+        """The individuals of the next batch that breeding does not make, before it is bred: with survivors
+        re-evaluated, P's members, under the ids :meth:`ask` will give them (the batch's last rows). They draw
+        nothing random, so they may be evaluated while the children are bred (on another thread) without changing
+        the run; :meth:`decode`, :meth:`skill_factor` and :meth:`pending` know them, and telling one breeds the
+        batch first. Empty where the batch is already made (``ask`` has them), before P exists, when nothing is
+        re-evaluated or the run is done."""
+        s = self.state
+        if self.done or s.batch is not None or s.population is None or not self.reevaluate:
+            return []
+        n = s.population.ids.size
+        first = s.next_id + n  # after the n children (generation.make_offspring)
+        self._known = {first + row: row for row in range(n)}
+        gen = self.next_generation
+        return [EvalRequest(first + row, int(t), gen) for row, t in enumerate(s.population.skill)]
+
     def pending(self, individual_id: int) -> bool:
-        """Whether ``individual_id`` is in the current batch and still waits for its fitness."""
-        batch = self.batch
-        idx = -1 if batch is None else int(batch.indices(np.asarray([individual_id]))[0])
+        """Whether ``individual_id`` is in the current batch (or :meth:`ask_known`'s) and still waits for its
+        fitness."""
+        known, batch = self._known, self.batch
+        if batch is None:
+            return individual_id in known
+        idx = int(batch.indices(np.asarray([individual_id]))[0])
         return idx >= 0 and not batch.told[idx]
 
     def tell(self, individual_ids: Iterable[int], fitness: Iterable[float], success: Iterable[float] | None = None,
@@ -168,6 +190,7 @@ class AMFEA:
                                      s.next_id, self._spare_genes, self.reevaluate)
             self._spare_genes = None
             s.next_id += s.batch.ids.size
+            self._known = {}  # in the batch now
         return s.batch
 
     def _complete_generation(self) -> dict:
@@ -192,10 +215,13 @@ class AMFEA:
 
     # -- queries ------------------------------------------------------------------------------------------------------
     def _find(self, individual_id: int) -> tuple[Population, int]:
-        if self.batch is not None:
-            idx = int(self.batch.indices(np.asarray([individual_id]))[0])
+        known, batch = self._known, self.batch  # in this order: breeding sets the batch, then empties known
+        if batch is not None:
+            idx = int(batch.indices(np.asarray([individual_id]))[0])
             if idx >= 0:
-                return self.batch, idx
+                return batch, idx
+        elif individual_id in known:  # a member of P to be evaluated again, before the batch is bred
+            return self.population, known[individual_id]
         if self.population is not None:
             hit = np.flatnonzero(self.population.ids == individual_id)
             if hit.size:

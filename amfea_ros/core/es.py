@@ -120,6 +120,10 @@ class ESEngine(AMFEA):
             share[unsolved[: spare % unsolved.size]] += 1
         return share
 
+    def ask_known(self) -> list:
+        """Nothing: a generation's rows, its archive's re-evaluations included, follow the shares it draws."""
+        return []
+
     # -- Algorithm 1 with an ES in place of lines 10-20 -------------------------------------------------------------
     def _ensure_batch(self) -> Offspring:
         s = self.state

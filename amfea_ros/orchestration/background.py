@@ -3,12 +3,12 @@ meanwhile: the next generation's offspring (breeding) and a complete record's fi
 checkpoint). One job at a time, in the order given; their results come back, in that order, to the loop's thread,
 which alone changes the scheduler and publishes.
 
-Why the engine needs no lock: breeding starts only when nothing is out (no lease, no held-out evaluation, no
-record being stored), so nothing else reads or changes the engine meanwhile; a record's files read the population,
-which only the tell completing a generation changes, and that tell (every tell, while a checkpoint is written)
-waits for the store (:mod:`.flow`). Most of both is numpy and file writing, which let the loop's thread run
-between their steps.
-"""
+Why the engine needs no lock: breeding starts only when nothing is out but the survivors' re-evaluations (no held-out
+evaluation, no record being stored), and every reply waits for it to end, so nothing else changes the engine meanwhile;
+the loop reads only the members of P those leases carry, which breeding reads and does not write
+(:meth:`~amfea_ros.core.AMFEA.ask_known`); a record's files read the population, which only the tell completing a
+generation changes, and that tell (every tell, while a checkpoint is written) waits for the store (:mod:`.flow`). Most
+of both is numpy and file writing, which let the loop's thread run between their steps. """
 
 from __future__ import annotations
 

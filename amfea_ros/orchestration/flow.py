@@ -3,7 +3,9 @@ long single steps on a thread of their own (:class:`~.background.Background`) an
 loop goes on reading heartbeats and replies throughout.
 
 - Once nothing is out, the next generation's offspring are bred on that thread (the engine's ask: its order
-  allows nothing earlier, since selection and the RMP update need every result of the generation before).
+  allows nothing earlier, since selection and the RMP update need every result of the generation before). The
+  survivors' re-evaluations, which breeding does not make (``engine.ask_known()``), are queued first and leased
+  while it breeds; their replies wait for the breeding to end.
 - Its individuals are leased (:meth:`~.scheduler.Scheduler.assign`: a host's share in one lease) and each lease's
   message is built, signed and published by the loop, as many a turn as ``slice_s`` allows (on the loop's thread:
   a build is numpy and hashing that would otherwise contend with the loop for the interpreter).
@@ -69,8 +71,11 @@ class GenerationFlow:
                 stored.append(self.storing.popleft())
         breeding = self.background.holds(BREED)
         if sched.idle and not breeding and not self.records.evaluating and not self.engine.done:
+            sched.queue(self.engine.ask_known())  # the survivors' re-evaluations: out while the children are bred
             self.background.submit(BREED, self.clock.asked, self.engine)
-            return stored
+            breeding = True
+            if not sched.unleased:
+                return stored
         self.outbox.extend(sched.assign(ready))
         end = time.perf_counter() + self.slice_s
         while self.outbox and time.perf_counter() < end:
@@ -85,8 +90,9 @@ class GenerationFlow:
 
     def accept(self, msg) -> tuple[list[dict], tuple[str, str] | None] | None:
         """A (MAC-checked) reply taken (:meth:`~.scheduler.Scheduler.accept`, timed as the tell), or None: one that
-        would complete the generation waits while a record is stored (:meth:`undeferred` gives it back)."""
-        if self.storing and (self.checkpointing or self.scheduler.completes(msg)):
+        would complete the generation waits while a record is stored, and every one while the next offspring are
+        bred (the thread is making the batch it would be told into); :meth:`undeferred` gives them back."""
+        if self.background.holds(BREED) or self.storing and (self.checkpointing or self.scheduler.completes(msg)):
             self.deferred.append(msg)
             return None
         with self.clock.tell:
@@ -98,8 +104,8 @@ class GenerationFlow:
         return any(self.rundir.checkpoints(self.engine, record) for record in self.storing)
 
     def undeferred(self) -> list:
-        """The replies that waited, once no record is being stored."""
-        if self.storing or not self.deferred:
+        """The replies that waited, once no record is being stored and nothing bred."""
+        if self.storing or self.background.holds(BREED) or not self.deferred:
             return []
         out, self.deferred = list(self.deferred), deque()
         return out

@@ -183,8 +183,10 @@ class Scheduler:
         self.queue(self.engine.ask())
 
     def queue(self, requests) -> None:
-        """Queue the individuals of ``requests`` (``engine.ask()``'s, made elsewhere: on another thread)."""
-        self.unleased.extend(r.individual_id for r in requests)
+        """Queue the individuals of ``requests`` (``engine.ask()``'s, made elsewhere: on another thread) that are
+        not queued or out already (``engine.ask_known()``'s, queued before the batch was bred)."""
+        have = set(self.unleased).union(*(le.individual_ids for le in self.leases.values() if le.held_out is None))
+        self.unleased.extend(r.individual_id for r in requests if r.individual_id not in have)
 
     def capacity(self, evaluator_id: str) -> int:
         """Individuals an evaluator may hold at once: ``individuals_per_worker`` for each worker it announced."""
