@@ -40,6 +40,11 @@ cores)."""
 PROGRESS_FITNESS = {"fitness": "progress", "early_success_bonus": 0.0}
 """The progress fitness (amfea_ros.fitness) in place of the return and its early-success bonus."""
 
+PHASE_POLICY = {"activation": "phase", "hidden_layers": "none", "obs_norm": "none", "input_frame": "world",
+                "init_weight_scale": 0.1}
+"""Phase-structured policies (:mod:`amfea_ros.policy.phase`: a gated waypoint controller stored as the linear
+policy's layer of the world frame, inputs as they are), their genes starting near the box centre (± 0.1)."""
+
 DEMO_BUDGET = {"goals": "random", "episodes": 1, "es_directions": 8, "es_solved_success": 0.0, "generations": 27}
 """The evolution-strategy search at bringup's demo budget: randomized goals, 8 antithetic pairs a task with equal
 shares, 27 generations (the evaluations of the GA's 30 on randomized goals, validation included)."""
@@ -50,7 +55,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "reference": dict(_REFERENCE),
     "authors": {**_REFERENCE, "early_success_bonus": 0.75, "early_success_bonus_form": "authors",
                 "reevaluate_survivors": False},
-    "efficient": {**_REFERENCE, **LINEAR_RELATIVE, **EVOLUTION_STRATEGY, **LAPTOP_BUDGET},
+    "efficient": {**_REFERENCE, **PHASE_POLICY, **EVOLUTION_STRATEGY, **LAPTOP_BUDGET, **PROGRESS_FITNESS},
     "efficient_demo": {**_REFERENCE, **LINEAR_RELATIVE, **EVOLUTION_STRATEGY, **DEMO_BUDGET, **PROGRESS_FITNESS},
     "tanh": dict(TANH_NETWORK),
 }
@@ -61,12 +66,13 @@ depends on pinned, so that it runs the same whatever the defaults; ``authors`` i
 code where it differs from the paper and this project offers the choice (their early-success bonus, 0.75 x the env's
 target_reward per step left; with randomized goals, survivors keep their fitness; docs/algorithm.md lists the
 differences it cannot reproduce); ``efficient`` is the best configuration measured at the laptop budget, and carries
-that budget (the ``generalization`` experiment's ``ars_solved_wide_s0``-``s2``): ``reference`` with a linear policy
-(``hidden_layers none``) on the relative input frame with inputs normalised by the rollouts' ranges, searched by
-:data:`EVOLUTION_STRATEGY` for :data:`LAPTOP_BUDGET`; ``efficient_demo`` is the best configuration measured at the
-demo budget (the ``levers`` experiment's ``ars_wide_progress``, five seeds): that evolution-strategy search with 8
-antithetic pairs a task and equal shares (:data:`DEMO_BUDGET`) on the same linear policy, paid by the progress
-fitness (:data:`PROGRESS_FITNESS`), 27 generations of S 150; docs/results.md and docs/algorithm.md say lever by lever
+that budget (the ``generalization`` experiment's ``ars_phase_s0``-``s2``): ``reference`` with phase-structured
+policies (:data:`PHASE_POLICY`), searched by :data:`EVOLUTION_STRATEGY` for :data:`LAPTOP_BUDGET` and paid by the
+progress fitness (:data:`PROGRESS_FITNESS`); ``efficient_demo`` is the best configuration measured at the demo
+budget (the ``levers`` experiment's ``ars_wide_progress``, five seeds): that evolution-strategy search with 8
+antithetic pairs a task and equal shares (:data:`DEMO_BUDGET`) on a linear policy (``hidden_layers none``) of the
+relative input frame with inputs normalised by the rollouts' ranges (:data:`LINEAR_RELATIVE`), paid by the progress
+fitness, 27 generations of S 150; docs/results.md and docs/algorithm.md say lever by lever
 what each gave; ``tanh`` is the tanh
 network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
 measured against ``reference`` (docs/results.md)."""

@@ -245,10 +245,11 @@ def test_docs_parameter_tables_are_the_generated_ones():
 
 def test_presets_pin_what_they_say():
     """``reference`` pins the defaults it was measured with (the fixtures hold its runs bit for bit); ``authors``
-    and ``efficient`` are ``reference`` with only their documented changes (``efficient``: a linear policy on the
-    relative input frame with normalised inputs, under the evolution-strategy search at the laptop budget); every
-    preset parses to valid settings."""
-    from amfea_ros.settings import EVOLUTION_STRATEGY, LAPTOP_BUDGET, LINEAR_RELATIVE, PRESETS, SPECS, Settings
+    and ``efficient`` are ``reference`` with only their documented changes (``efficient``: phase-structured
+    policies under the evolution-strategy search at the laptop budget, paid by the progress fitness); every preset
+    parses to valid settings."""
+    from amfea_ros.presets import EVOLUTION_STRATEGY, LAPTOP_BUDGET, PHASE_POLICY, PROGRESS_FITNESS
+    from amfea_ros.settings import PRESETS, SPECS, Settings
 
     for values in PRESETS.values():
         Settings.from_flat(dict(values))
@@ -256,19 +257,22 @@ def test_presets_pin_what_they_say():
     changed = {name: {k for k, v in PRESETS[name].items() if PRESETS["reference"].get(k, SPECS[k].default) != v}
                for name in ("authors", "efficient")}
     assert changed["authors"] == {"early_success_bonus", "early_success_bonus_form", "reevaluate_survivors"}
-    assert changed["efficient"] == {"hidden_layers", "input_frame", "obs_norm", "search", "es_directions", "es_top",
-                                    "es_step", "es_noise", "es_solved_success", "pop_per_task",
-                                    "early_success_bonus", "validation_candidates", "validation_episodes", "goals",
-                                    "steps", "generations"}
-    assert PRESETS["efficient"] == {**PRESETS["reference"], **LINEAR_RELATIVE, **EVOLUTION_STRATEGY, **LAPTOP_BUDGET}
-    assert {k: PRESETS["efficient"][k] for k in ("hidden_layers", "input_frame", "obs_norm", "search")} == \
-        {"hidden_layers": "none", "input_frame": "relative", "obs_norm": "rollout", "search": "ars"}
+    assert changed["efficient"] == {"activation", "hidden_layers", "init_weight_scale", "search", "es_directions",
+                                    "es_top", "es_step", "es_noise", "es_solved_success", "pop_per_task",
+                                    "validation_candidates", "validation_episodes", "goals", "steps", "generations",
+                                    "fitness"}
+    assert PRESETS["efficient"] == {**PRESETS["reference"], **PHASE_POLICY, **EVOLUTION_STRATEGY, **LAPTOP_BUDGET,
+                                    **PROGRESS_FITNESS}
+    assert {k: PRESETS["efficient"][k] for k in ("activation", "hidden_layers", "search", "fitness",
+                                                 "early_success_bonus")} == \
+        {"activation": "phase", "hidden_layers": "none", "search": "ars", "fitness": "progress",
+         "early_success_bonus": 0.0}
     assert set(PRESETS["authors"]) == set(PRESETS["reference"]) <= set(PRESETS["efficient"])
 
 
 @pytest.mark.parametrize("preset, experiment, runs, budget, generations", [
     ("efficient_demo", "levers", "ars_wide_progress", "demo", 27),
-    ("efficient", "generalization", "ars_solved_wide", "laptop", 233),
+    ("efficient", "generalization", "ars_phase", "laptop", 233),
 ])
 def test_a_preset_alone_runs_what_its_experiment_measured(preset, experiment, runs, budget, generations):
     """``--preset P`` with no other flag is, setting for setting, the runs of the experiment that measured it at its

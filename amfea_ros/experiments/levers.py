@@ -7,6 +7,7 @@ from typing import Any
 
 from ..core import MT10, UnifiedSpace, architecture
 from ..core.tasks import parse_hidden
+from ..presets import PHASE_POLICY
 from ..settings import EVOLUTION_STRATEGY, LAPTOP_BUDGET, LINEAR_RELATIVE, TANH_NETWORK
 
 RANDOM = {"goals": "random", "episodes": 1, "generations_divisor": 2}
@@ -129,10 +130,8 @@ ARS_WIDE = {k: EVOLUTION_STRATEGY[k] for k in ("es_noise", "es_step")}
 PROGRESS = {"fitness": "progress", "early_success_bonus": 0.0}
 """The progress fitness (:mod:`amfea_ros.fitness`) in place of the return and its early-success bonus."""
 
-PHASE = {"activation": "phase", "hidden_layers": "none", "obs_norm": "none", "input_frame": "world",
-         "init_weight_scale": 0.1}
-"""Phase-structured policies (:mod:`amfea_ros.policy.phase`) in place of the linear policy on the relative frame,
-their genes starting near the box centre (± 0.1)."""
+PHASE = PHASE_POLICY
+"""Phase-structured policies in place of the linear policy on the relative frame (``--preset efficient``'s)."""
 
 ARS_GENERATIONS = {"laptop": LAPTOP_BUDGET["generations"], "demo": 27}
 """Generations that keep an ARS run's evaluations at or under the GA run it is compared with, its validation
