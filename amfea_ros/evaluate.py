@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     video.add_argument("--task", action="append", help="only this task (repeatable)")
     video.add_argument("--format", choices=("mp4", "gif"), default="mp4")
     video.add_argument("--fps", type=int, default=30)
-    video.add_argument("--size", default="320x240", help="width x height in pixels")
+    video.add_argument("--size", default="320x240", type=_size, help="width x height in pixels (WIDTHxHEIGHT)")
     video.add_argument("--every", type=int, default=2, help="film every n-th step")
     video.add_argument("--camera", default="corner", help="Metaworld's camera (corner, topview, behindGripper, ...)")
     video.add_argument("--max-steps", type=int, default=None, help="cut each episode after this many steps")
@@ -165,12 +165,20 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _size(text: str) -> tuple[int, int]:
+    """``--size``: ``WIDTHxHEIGHT`` in pixels, both positive."""
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() and int(p) > 0 for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT in pixels, such as 320x240")
+    return int(parts[0]), int(parts[1])
+
+
 def film_videos(served: Served, a: argparse.Namespace, seed: int) -> int:
     """``--video``: the videos, one line each; exit 2 with one line saying what is missing or wrong."""
     from .video import VideoError, VideoSettings, film
 
     try:
-        width, height = (int(v) for v in a.size.lower().split("x"))
+        width, height = a.size
         settings = VideoSettings(fps=a.fps, width=width, height=height, every=a.every, camera=a.camera,
                                  format=a.format)
         episodes = 1 if a.episodes is None else a.episodes

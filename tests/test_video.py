@@ -53,6 +53,8 @@ def test_the_command_films_and_refuses_an_unknown_task_in_one_line(tmp_path):
     bad = subprocess.run(base + ["--task", "fly-v3"], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert bad.returncode == 2
     assert bad.stderr.strip().startswith("error: no served policy for ['fly-v3']"), bad.stderr
+    size = subprocess.run(base + ["--size", "64"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert size.returncode == 2 and "'64' is not WIDTHxHEIGHT in pixels" in size.stderr, size.stderr
 
 
 def test_a_finished_run_films_every_task_into_its_folder(tmp_path):
