@@ -326,3 +326,40 @@ def test_a_resumed_runs_second_bag_file_joins_the_first_in_one_bag(tmp_path):
     assert words == ["a", "b", "c"]
     (bag / "start_2.mcap").write_bytes(cut[: len(cut) // 2])  # no summary, no footer
     assert write_metadata(bag)["/amfea/tasks"] >= 2
+
+
+def test_bringup_with_preset_efficient_gives_the_runners_phase_run_and_an_outside_node_gets_its_policies(tmp_path):
+    """``--preset efficient`` through bringup, at a tiny budget: the run the runner makes with the same flags (its
+    phase-structured policies, the evolution strategies, the progress fitness and the validation over leases), and
+    an outside subscriber's /amfea/best_policy messages carry those policies, activation included."""
+    require_ros()
+    from amfea_ros.policy import make_policy
+    from amfea_ros.runner import main as runner_main
+
+    tiny = ["--tasks", "reach-v3,push-v3", "--generations", "2", "--steps", "40", "--pop-per-task", "2",
+            "--es-directions", "2", "--es-top", "2", "--es-migrants", "1", "--validation-candidates", "2",
+            "--validation-episodes", "1", "--held-out-episodes", "2", "--seed", "3"]
+    assert runner_main(["--preset", "efficient", *tiny, "--workers", "0",
+                        "--output-dir", str(tmp_path / "runner")]) == 0
+    procs = Procs(ros_env(124, tmp_path), tmp_path / "logs")
+    try:
+        procs.start("probe", ["tests/ros_probe.py", "listen", str(tmp_path), "2", "120"])
+        wait_for(lambda: "ready" in procs.log("probe"), 60, "the probe to subscribe", procs)
+        bringup = procs.start("bringup", ["launch_scripts/bringup.py", "--preset", "efficient", *tiny,
+                                          "--domain-id", "124", "--output-dir", str(tmp_path / "ros"),
+                                          "--linger-s", "15"])
+        assert bringup.wait(timeout=240) == 0, procs.log("bringup")
+        (tmp_path / "run_ended").touch()
+        wait_for(lambda: procs.procs["probe"].poll() is not None, 60, "the probe to finish", procs)
+    finally:
+        procs.stop_all()
+    runner, ros = (read_records(tmp_path / name / "run_log.jsonl") for name in ("runner", "ros"))
+    assert len(ros) == 3 and strip(ros) == strip(runner)
+    probe = read_json(tmp_path / "probe.json")
+    obs = np.random.default_rng(0).uniform(-0.3, 0.8, (5, 39))
+    for k, path in enumerate(sorted((tmp_path / "ros" / "best").glob("*.npz"))):
+        best, sent = np.load(path), np.load(tmp_path / f"best_{k}.npz")
+        assert probe["best"][str(k)]["activation"] == str(best["activation"]) == "phase"
+        arch = tuple(int(a) for a in sent["architecture"])
+        np.testing.assert_array_equal(make_policy(arch, sent["params"], "phase")(obs),
+                                      make_policy(arch, best["params"], "phase")(obs))
