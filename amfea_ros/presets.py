@@ -56,7 +56,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "authors": {**_REFERENCE, "early_success_bonus": 0.75, "early_success_bonus_form": "authors",
                 "reevaluate_survivors": False},
     "efficient": {**_REFERENCE, **PHASE_POLICY, **EVOLUTION_STRATEGY, **LAPTOP_BUDGET, **PROGRESS_FITNESS},
-    "efficient_demo": {**_REFERENCE, **LINEAR_RELATIVE, **EVOLUTION_STRATEGY, **DEMO_BUDGET, **PROGRESS_FITNESS},
+    "efficient_demo": {**_REFERENCE, **PHASE_POLICY, **EVOLUTION_STRATEGY, **DEMO_BUDGET, **PROGRESS_FITNESS},
     "tanh": dict(TANH_NETWORK),
 }
 """Named sets of values applied before explicit flags. ``demo`` is the defaults (a few minutes on 2 cores); ``paper``
@@ -69,10 +69,9 @@ differences it cannot reproduce); ``efficient`` is the best configuration measur
 that budget (the ``generalization`` experiment's ``ars_phase_s0``-``s2``): ``reference`` with phase-structured
 policies (:data:`PHASE_POLICY`), searched by :data:`EVOLUTION_STRATEGY` for :data:`LAPTOP_BUDGET` and paid by the
 progress fitness (:data:`PROGRESS_FITNESS`); ``efficient_demo`` is the best configuration measured at the demo
-budget (the ``levers`` experiment's ``ars_wide_progress``, five seeds): that evolution-strategy search with 8
-antithetic pairs a task and equal shares (:data:`DEMO_BUDGET`) on a linear policy (``hidden_layers none``) of the
-relative input frame with inputs normalised by the rollouts' ranges (:data:`LINEAR_RELATIVE`), paid by the progress
-fitness, 27 generations of S 150; docs/results.md and docs/algorithm.md say lever by lever
+budget (the ``levers`` experiment's ``ars_wide_progress_phase``, five seeds): that evolution-strategy search with 8
+antithetic pairs a task and equal shares (:data:`DEMO_BUDGET`) on the same phase-structured policies, paid by the
+progress fitness, 27 generations of S 150; docs/results.md and docs/algorithm.md say lever by lever
 what each gave; ``tanh`` is the tanh
 network with genes near the box centre (± 0.1) and the symmetric RMP update, which the ``network`` experiment
 measured against ``reference`` (docs/results.md)."""

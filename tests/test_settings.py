@@ -271,7 +271,7 @@ def test_presets_pin_what_they_say():
 
 
 @pytest.mark.parametrize("preset, experiment, runs, budget, generations", [
-    ("efficient_demo", "levers", "ars_wide_progress", "demo", 27),
+    ("efficient_demo", "levers", "ars_wide_progress_phase", "demo", 27),
     ("efficient", "generalization", "ars_phase", "laptop", 233),
 ])
 def test_a_preset_alone_runs_what_its_experiment_measured(preset, experiment, runs, budget, generations):
