@@ -232,7 +232,8 @@ def test_validation_deploys_the_most_successful_candidate_the_better_ranked_of_t
 def test_the_survivors_known_before_breeding_are_the_rows_ask_gives_them_and_told_first_change_nothing(tmp_path):
     """With re-evaluation, ``ask_known`` gives P's members under the ids and tasks the bred batch gives them, their
     networks decoded before the breeding equal after it, and a run that tells them before anything is bred (which
-    breeds then) is the run told in ``ask``'s order, bit for bit, checkpoint included. Without re-evaluation, before
+    breeds then) is the run told in ``ask``'s order, bit for bit, resumed from a checkpoint taken while they are
+    known included. Without re-evaluation, before
     P exists and once the batch is made it gives nothing."""
     space, targets = synthetic()
     fit, cfg = quadratic_fitness(targets), AMFEAConfig(pop_per_task=6, generations=5)
@@ -244,6 +245,9 @@ def test_the_survivors_known_before_breeding_are_the_rows_ask_gives_them_and_tol
     while not eng.done:
         known = eng.ask_known()
         assert len(known) == 18 and all(eng.pending(r.individual_id) for r in known)
+        if eng.generation == 2:  # a checkpoint while they are known and nothing is bred: the resumed run asks alike
+            eng = load_engine(eng.save(tmp_path / "mid"))
+            assert eng.batch is None and eng.ask_known() == known
         params = {r.individual_id: eng.decode(r.individual_id).copy() for r in known}
         assert eng.batch is None  # nothing bred to answer those
         records += eng.tell([r.individual_id for r in known], [fit(eng, r) for r in known])

@@ -7,9 +7,10 @@ import time
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from helpers import drive, quadratic_fitness
 
-from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace
+from amfea_ros.core import AMFEA, AMFEAConfig, UnifiedSpace, algorithm
 from amfea_ros.orchestration.background import Background
 from amfea_ros.orchestration.flow import GenerationFlow
 from amfea_ros.orchestration.jobs import RecordQueue
@@ -43,20 +44,25 @@ class Folder:
         self.written.append(record["generation"])
 
 
-class GatedBreeding(AMFEA):
-    """An engine whose breeding after the initial population waits for ``gate`` (on the flow's thread)."""
-
+@pytest.fixture
+def gated_breeding(monkeypatch):
+    """Breeding after the initial population held, its offspring made but not yet the engine's batch, until the
+    returned event is set (on the flow's thread: the loop reads the engine meanwhile)."""
     gate = threading.Event()
 
-    def _ensure_batch(self):
-        if self.state.batch is None and self.population is not None:
-            assert self.gate.wait(10)
-        return super()._ensure_batch()
+    def make_offspring(*args, **kwargs):
+        offspring = real(*args, **kwargs)
+        assert gate.wait(10)
+        return offspring
+
+    real = algorithm.make_offspring
+    monkeypatch.setattr(algorithm, "make_offspring", make_offspring)
+    return gate
 
 
-def flow_of(generations=3, engine_class=AMFEA, reevaluate=False):
+def flow_of(generations=3, reevaluate=False):
     space, cfg, fit = problem(generations)
-    engine = engine_class(space, cfg, seed=1, reevaluate=reevaluate)
+    engine = AMFEA(space, cfg, seed=1, reevaluate=reevaluate)
     settings = Settings.from_flat(dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=generations,
                                        held_out_episodes=0, held_out_every=0))
     sched = Scheduler(engine, TransportSettings(lease_size=4), "run")
@@ -82,7 +88,7 @@ def turn(s, announced):
                              lambda lease, msg: s.sent.append(msg) or True)
     for msg in s.flow.undeferred():
         taken = s.flow.accept(msg)
-        assert taken is not None
+        assert taken is not None and taken[1] is None, taken
         for record in taken[0]:
             s.records.add(record)
 
@@ -117,24 +123,27 @@ def test_a_run_through_the_flow_equals_a_direct_run_and_each_record_is_stored_on
     run_to_the_end(s, [], set())
 
 
-def test_the_survivors_re_evaluations_go_out_while_the_children_are_bred_and_their_replies_wait():
-    """With survivors re-evaluated, generation 1's members of P are leased as soon as generation 0 is complete,
-    while its children are still being bred; a reply to them waits for the breeding, and the run is the direct
-    run's."""
-    GatedBreeding.gate.clear()
-    s, announced, answered = flow_of(engine_class=GatedBreeding, reevaluate=True), [], set()
+def survivors_out_while_breeding(s, announced, answered):
+    """Turns until generation 0 is answered and generation 1's breeding is on the thread; its leases then."""
     deadline = time.monotonic() + 30
-    while True:  # generation 0 out and answered, then generation 1's breeding given to the thread
+    while True:
         assert time.monotonic() < deadline
         turn(s, announced)
         if s.engine.population is not None and s.flow.background.holds("breed"):
-            break
+            return list(s.sched.leases.values())
         for lease in list(s.sched.leases.values()):
             answered.add(lease.lease_id)
             for record in s.flow.accept(reply(s, lease))[0]:
                 s.records.add(record)
         time.sleep(0.001)
-    out = list(s.sched.leases.values())
+
+
+def test_the_survivors_re_evaluations_go_out_while_the_children_are_bred_and_their_replies_wait(gated_breeding):
+    """With survivors re-evaluated, generation 1's members of P are leased as soon as generation 0 is complete,
+    while its children are still being bred; a reply to them waits for the breeding and is taken once it ends,
+    and the run is the direct run's."""
+    s, announced, answered = flow_of(reevaluate=True), [], set()
+    out = survivors_out_while_breeding(s, announced, answered)
     leased = [i for le in out for i in le.individual_ids]
     known = leased + list(s.sched.unleased)  # what the host's room allows out, the rest queued
     assert s.engine.batch is None and len(leased) == 8  # nothing bred; 2 workers' room of 4 each
@@ -143,9 +152,34 @@ def test_the_survivors_re_evaluations_go_out_while_the_children_are_bred_and_the
     first = out[0]
     answered.add(first.lease_id)
     assert s.flow.accept(reply(s, first)) is None and list(s.flow.deferred) and not s.flow.undeferred()
-    GatedBreeding.gate.set()
+    gated_breeding.set()
+    deadline = time.monotonic() + 30
+    while s.flow.deferred:  # the breeding ends, and the reply that waited is taken
+        assert time.monotonic() < deadline
+        time.sleep(0.001)
+        turn(s, announced)
+    assert first.lease_id not in s.sched.leases and not any(s.engine.pending(i) for i in first.individual_ids)
+    assert s.engine.batch.told.sum() == len(first.individual_ids)
     run_to_the_end(s, announced, answered, reevaluate=True)
-    assert first.lease_id not in s.sched.leases  # the reply that waited was taken
+
+
+def test_survivors_leased_before_the_breeding_and_taken_back_are_leased_once_more(gated_breeding):
+    """A host that restarts while the survivors it holds wait for the breeding: they go back to the queue, pending,
+    the bred batch adds none of them twice, and the run is the direct run's."""
+    s, announced, answered = flow_of(reevaluate=True), [], set()
+    out = survivors_out_while_breeding(s, announced, answered)
+    answered.update(le.lease_id for le in out)  # the restarted host never answers them
+    s.sched.heartbeat("e0", "h", 2, workers=2)  # the same id from another process
+    assert not s.sched.leases and len(s.sched.unleased) == 12 and all(s.engine.pending(i) for i in s.sched.unleased)
+    gated_breeding.set()
+    deadline = time.monotonic() + 30
+    while s.flow.background.holds("breed"):
+        assert time.monotonic() < deadline
+        time.sleep(0.001)
+        turn(s, announced)
+    queued = list(s.sched.unleased) + [i for le in s.sched.leases.values() for i in le.individual_ids]
+    assert len(queued) == len(set(queued)) == 24  # the 12 children and P's 12, each once
+    run_to_the_end(s, announced, answered, reevaluate=True)
 
 
 def test_breeding_waits_for_nothing_out_and_a_completing_reply_waits_for_the_records_files():

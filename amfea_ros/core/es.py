@@ -121,7 +121,8 @@ class ESEngine(AMFEA):
         return share
 
     def ask_known(self) -> list:
-        """Nothing: a generation's rows, its archive's re-evaluations included, follow the shares it draws."""
+        """Nothing: how many rows come before the archive's re-evaluations (centres, pairs, migrants, each task's
+        share of the directions) is known only once the batch is built."""
         return []
 
     # -- Algorithm 1 with an ES in place of lines 10-20 -------------------------------------------------------------

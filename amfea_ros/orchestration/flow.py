@@ -71,7 +71,10 @@ class GenerationFlow:
                 stored.append(self.storing.popleft())
         breeding = self.background.holds(BREED)
         if sched.idle and not breeding and not self.records.evaluating and not self.engine.done:
-            sched.queue(self.engine.ask_known())  # the survivors' re-evaluations: out while the children are bred
+            known = self.engine.ask_known()  # the survivors' re-evaluations: out while the children are bred
+            if known:
+                sched.queue(known)
+                self.clock.begin()
             self.background.submit(BREED, self.clock.asked, self.engine)
             breeding = True
             if not sched.unleased:
@@ -104,10 +107,17 @@ class GenerationFlow:
         return any(self.rundir.checkpoints(self.engine, record) for record in self.storing)
 
     def undeferred(self) -> list:
-        """The replies that waited, once no record is being stored and nothing bred."""
-        if self.storing or self.background.holds(BREED) or not self.deferred:
+        """The replies that waited and need not wait any longer: every one once nothing is bred, but, while a
+        record is stored, those that would complete the generation or meet a checkpoint being written."""
+        if self.background.holds(BREED) or not self.deferred:
             return []
-        out, self.deferred = list(self.deferred), deque()
+        if not self.storing:
+            out, self.deferred = list(self.deferred), deque()
+            return out
+        checkpointing, out, wait = self.checkpointing, [], deque()
+        for msg in self.deferred:
+            (wait if checkpointing or self.scheduler.completes(msg) else out).append(msg)
+        self.deferred = wait
         return out
 
     def close(self) -> list[dict]:

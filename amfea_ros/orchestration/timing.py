@@ -55,8 +55,10 @@ class GenerationClock:
     """The evolver's clocks, into each generation's record with the runner's meaning:
 
     - ``train_time``: the generation's ask (its offspring built) and the tell that completed it;
-    - ``eval_time``: from the ask's end to the generation's completion, that tell aside;
-    - ``evaluator_wait_time``: from the ask's end to its first lease out (no evaluator ready to take one: the start
+    - ``eval_time``: from the ask's end to the generation's completion, that tell aside; where work of the
+      generation is out before its ask ends (the survivors' re-evaluations, :meth:`begin`), from that work's start,
+      so that the ask overlaps it;
+    - ``evaluator_wait_time``: from that start to its first lease out (no evaluator ready to take one: the start
       of a run waits here for its evaluators);
     - at logging, ``wall_time`` (since the run's loop started) and ``transport_time`` (:attr:`transport`: leases
       built, signed and sent, results' MACs checked, for the generation and the evaluations after it).
@@ -67,13 +69,21 @@ class GenerationClock:
         self.ask, self.tell, self.transport = Stopwatch(clock), Stopwatch(clock), Stopwatch(clock)
         self.loop_started = self.started = clock()
         self.first_out: float | None = None
+        self._begun = False  # the generation's evaluation started before its ask ended
+
+    def begin(self) -> None:
+        """Work of the next generation is ready before its ask (its survivors' re-evaluations): its evaluation, and
+        its wait for an evaluator, start now rather than at the ask's end. Called before that ask starts."""
+        self.started, self.first_out, self._begun = self.clock(), None, True
 
     @contextmanager
     def asking(self) -> Iterator[None]:
-        """Times the generation's ask; its evaluation starts when the ask ends."""
+        """Times the generation's ask; its evaluation starts when the ask ends, unless it began before."""
         with self.ask:
             yield
-        self.started, self.first_out = self.clock(), None
+        if not self._begun:
+            self.started, self.first_out = self.clock(), None
+        self._begun = False
 
     def asked(self, engine) -> list:
         """``engine.ask()`` (the next offspring built, on whatever thread), timed as the generation's ask."""
