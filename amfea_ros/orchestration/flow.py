@@ -95,7 +95,7 @@ class GenerationFlow:
         """A (MAC-checked) reply taken (:meth:`~.scheduler.Scheduler.accept`, timed as the tell), or None: one that
         would complete the generation waits while a record is stored, and every one while the next offspring are
         bred (the thread is making the batch it would be told into); :meth:`undeferred` gives them back."""
-        if self.background.holds(BREED) or self.storing and (self.checkpointing or self.scheduler.completes(msg)):
+        if self.waits(msg):
             self.deferred.append(msg)
             return None
         with self.clock.tell:
@@ -106,17 +106,17 @@ class GenerationFlow:
         """Whether a record being stored brings a checkpoint with it (``checkpoint_every``, the run's end)."""
         return any(self.rundir.checkpoints(self.engine, record) for record in self.storing)
 
+    def waits(self, msg) -> bool:
+        """Whether a reply must wait: while the next offspring are bred, and, while a record is stored, one that
+        would complete the generation or meet a checkpoint being written."""
+        return self.background.holds(BREED) or bool(self.storing) and (self.checkpointing or
+                                                                       self.scheduler.completes(msg))
+
     def undeferred(self) -> list:
-        """The replies that waited and need not wait any longer: every one once nothing is bred, but, while a
-        record is stored, those that would complete the generation or meet a checkpoint being written."""
-        if self.background.holds(BREED) or not self.deferred:
-            return []
-        if not self.storing:
-            out, self.deferred = list(self.deferred), deque()
-            return out
-        checkpointing, out, wait = self.checkpointing, [], deque()
+        """The replies that waited and need not wait any longer (:meth:`waits`)."""
+        out, wait = [], deque()
         for msg in self.deferred:
-            (wait if checkpointing or self.scheduler.completes(msg) else out).append(msg)
+            (wait if self.waits(msg) else out).append(msg)
         self.deferred = wait
         return out
 
