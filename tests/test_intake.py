@@ -107,6 +107,30 @@ def test_a_lease_is_answered_a_workers_worth_at_a_time_or_each_period_and_whole_
     assert rows == [[], [[0, 1]], [[2]], [[3]]]
 
 
+def test_a_workers_worth_is_counted_over_all_the_leases_a_host_holds():
+    """Two workers holding two leases of two: one row done of each is a worker's worth (half of the four held), so
+    both are answered at once, each lease its own reply; a lease at a time, neither had it, and the evolver, seeing
+    the host full, leased nothing more while its workers ran dry."""
+    engine, settings = engine_and_settings(goals="fixed", episodes=1)
+    now = [0.0]
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6, workers=2, clock=lambda: now[0])
+    for lease_id, ids in ((1, (0, 1)), (2, (2, 3))):
+        msg = batch(engine, settings, lease_id=lease_id, ids=ids)
+        msg.episode_seeds = []
+        assert intake.offer(msg) is None
+    jobs, local = hand_out(intake), LocalEvaluators(fast=True)
+    assert [job.ticket[1:3] for job in jobs] == [(1, 0), (1, 1), (2, 0), (2, 1)]
+    intake.record(jobs[0].ticket, local.run(jobs[0]))
+    assert intake.answers(period_s=1.0) == []  # one row of four: less than a worker's worth
+    intake.record(jobs[2].ticket, local.run(jobs[2]))
+    assert [(a.msg.lease_id, a.rows) for a in intake.answers(period_s=1.0)] == [(1, [0]), (2, [0])]
+    assert intake.answers(period_s=1.0) == []
+    for job in (jobs[1], jobs[3]):
+        intake.record(job.ticket, local.run(job))
+    assert [(a.msg.lease_id, a.rows) for a in intake.answers(period_s=1.0)] == [(1, [1]), (2, [1])]
+    assert not intake.busy
+
+
 def hand_out(intake) -> list:
     jobs = []
     while (job := intake.next_job()) is not None:
@@ -266,13 +290,13 @@ def test_worker_processes_lose_nothing_when_one_is_killed_mid_episode():
     woken = []
     with WorkerProcesses(2, wake=lambda: woken.append(1)) as pool:
         pids = pool.pids
-        assert len(set(pids)) == 2 and os.getpid() not in pids
-        for _ in range(2):
+        assert len(set(pids)) == 2 and os.getpid() not in pids and pool.depth == 2
+        for _ in range(4):
             assert pool.submit(intake.next_job())
-        third = intake.next_job()
-        assert not pool.submit(third)  # both workers hold one
-        intake.give_back(third)
-        victim, ticket = next(iter(pool.holding().items()))
+        assert pool.free == 0 and pool.busy == 2
+        held = pool.holding()
+        assert sorted(len(tickets) for tickets in held.values()) == [2, 2]  # an idle worker is given a job first
+        victim, tickets = next(iter(held.items()))
         os.kill(victim, signal.SIGKILL)
         results, lost = {}, []
         deadline = time.monotonic() + 120
@@ -292,7 +316,8 @@ def test_worker_processes_lose_nothing_when_one_is_killed_mid_episode():
                     break
                 assert pool.submit(job)
             time.sleep(0.01)
-        assert lost == [ticket] and pool.restarts == 1 and victim not in pool.pids and woken
+        # both of its jobs come back, the one it ran and the one waiting in its pipe (unless it had ended the first)
+        assert lost in (tickets, tickets[1:]) and pool.restarts == 1 and victim not in pool.pids and woken
     [(_, _, answers, _)] = intake.completed()
     assert [r.fitness for r in answers] == direct(engine, settings, [0, 1, 2, 3])
 
@@ -331,3 +356,28 @@ def test_worker_processes_start_with_one_blas_thread_each_and_the_parent_keeps_i
         assert env.get("OMP_NUM_THREADS") == "1" and env.get("OPENBLAS_NUM_THREADS") == "3", \
             {k: v for k, v in env.items() if "THREADS" in k}
     assert "OMP_NUM_THREADS" not in os.environ and os.environ["OPENBLAS_NUM_THREADS"] == "3"
+
+
+def test_simulated_workers_are_a_schedule_each_next_job_started_as_the_one_before_it_ends():
+    """The fleet benchmark's workers: no thread a worker. Two workers of depth 2 take four jobs and refuse a fifth;
+    the third and fourth start the instant the first two end; every result comes back with its ticket."""
+    from amfea_ros.envs.pool import EvalJob
+    from amfea_ros.envs.workers import SimulatedWorkers, WorkerJob
+
+    settings, woken = EvalSettings(steps=5, episodes=2), []
+    jobs = [WorkerJob(("lease", 1, row), EvalJob(row, TASK, (39, 4), np.full(160, float(row))), settings)
+            for row in range(5)]
+    pool = SimulatedWorkers(2, 0.05, wake=lambda: woken.append(1))
+    try:
+        assert all(pool.submit(job) for job in jobs[:4]) and pool.free == 0 and pool.busy == 2
+        assert not pool.submit(jobs[4])
+        results = {}
+        wait_until(lambda: results.update(pool.collect()[0]) or len(results) == 4, 10, "four simulated jobs")
+        assert sorted(results) == [job.ticket for job in jobs[:4]] and len(woken) == 4
+        assert [results[job.ticket].fitness for job in jobs[:4]] == [-160.0 * row ** 2 for row in range(4)]
+        assert all(r.steps == 10 and r.seconds == pytest.approx(0.1) for r in results.values())
+        first, second = sorted(pool.intervals)[:2], sorted(pool.intervals)[2:]
+        assert sorted(end for _, end in first) == sorted(start for start, _ in second)  # no gap between jobs
+        assert pool.busy == 0 and pool.free == 4
+    finally:
+        pool.close()

@@ -1,26 +1,32 @@
-"""Worker processes for one evaluator: a pool that is not a DDS participant, with one job per worker in flight.
+"""Worker processes for one evaluator: a pool that is not a DDS participant, with a few jobs per worker in flight.
 
 An evaluator node with ``workers`` W > 0 runs its leases' individuals on W processes of this pool (a host is then one
 participant however many cores it has). Unlike :class:`.pool.EvaluatorPool` (the runner's, one evaluation setting
 per pool, blocking), this one
 
 - takes jobs of any lease's settings (each worker keeps a :class:`.rollout.TaskEvaluator` per setting, and its envs);
-- never blocks its caller: :meth:`WorkerProcesses.submit` hands a job to a free worker, :meth:`collect` returns what
-  finished, and a reader thread calls ``wake`` when something did (the node's spin loop then wakes at once);
-- knows which job each worker holds: a worker that dies (kill -9, out of memory) is replaced, and its one job is
-  returned by :meth:`collect` as lost, to be run again; the other workers go on.
+- never blocks its caller: :meth:`WorkerProcesses.submit` hands a job to a worker with room, :meth:`collect` returns
+  what finished, and a reader thread calls ``wake`` when something did (the node's spin loop then wakes at once);
+- keeps ``depth`` jobs a worker in flight (2 by default): a worker's next job already waits in it when it finishes
+  one, so it steps on while its result goes to the node and the node hands it another. With one job a
+  worker, every worker waited through that round trip after each job, which is much of a short episode's time;
+- knows which jobs each worker holds: a worker that dies (kill -9, out of memory) is replaced, and the jobs it held
+  are returned by :meth:`collect` as lost, to be run again; the other workers go on.
 
 Workers ignore SIGINT (a terminal's Ctrl-C is the node's to handle) and die with the process that made them.
 """
 
 from __future__ import annotations
 
+import heapq
 import multiprocessing as mp
 import os
 import queue
 import signal
 import threading
-from dataclasses import dataclass
+import time
+from collections import deque
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 
 import numpy as np
@@ -69,14 +75,24 @@ class LocalEvaluators:
 
 
 def _worker_main(jobs: Connection, results: Connection, fast: bool, parent: int) -> None:
+    """A worker: its jobs in the order they come, a result back for each. A thread of its own takes them off the
+    pipe as they come, so that the node that sends one never waits for the job before it to end (a job is larger
+    than a pipe's buffer: a send to a worker that read only between jobs blocked the node for a whole episode)."""
     _die_with(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     local = LocalEvaluators(fast)
-    while True:
-        try:
-            work = jobs.recv()
-        except EOFError:  # the pool closed
-            return
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+
+    def receive() -> None:
+        while True:
+            try:
+                inbox.put(jobs.recv())
+            except (EOFError, OSError):  # the pool closed
+                inbox.put(None)
+                return
+
+    threading.Thread(target=receive, name="jobs", daemon=True).start()
+    while (work := inbox.get()) is not None:
         results.send((work.ticket, local.run(work), local.cached_envs))
 
 
@@ -85,7 +101,8 @@ class _Worker:
     process: mp.Process
     jobs: Connection
     results: Connection
-    job: WorkerJob | None = None
+    held: deque[WorkerJob] = field(default_factory=deque)
+    """The jobs sent to it and not answered, in the order it runs them (it answers them in that order)."""
     envs: int = 0
     """The envs it has built (it reports the count with each result)."""
 
@@ -93,10 +110,10 @@ class _Worker:
 class WorkerProcesses:
     """``count`` worker processes; see the module docstring. Use as a context manager or :meth:`close` it."""
 
-    def __init__(self, count: int, *, fast: bool = True, wake=lambda: None) -> None:
-        if count < 1:
-            raise ValueError(f"a worker pool needs at least one worker, got {count}")
-        self.fast, self.wake = fast, wake
+    def __init__(self, count: int, *, fast: bool = True, wake=lambda: None, depth: int = 2) -> None:
+        if count < 1 or depth < 1:
+            raise ValueError(f"a worker pool needs at least one worker and one job a worker, got {count}, {depth}")
+        self.fast, self.wake, self.depth = fast, wake, depth
         self._ctx = WORKER_CONTEXT
         self._done: queue.SimpleQueue = queue.SimpleQueue()
         self._lock = threading.Lock()
@@ -125,10 +142,10 @@ class WorkerProcesses:
         """The worker processes' ids, in worker order."""
         return [w.process.pid for w in self._workers]
 
-    def holding(self) -> dict[int, tuple]:
-        """Worker pid -> the ticket of the job it holds."""
+    def holding(self) -> dict[int, list[tuple]]:
+        """Worker pid -> the tickets of the jobs it holds, the one it runs first."""
         with self._lock:
-            return {w.process.pid: w.job.ticket for w in self._workers if w.job is not None}
+            return {w.process.pid: [job.ticket for job in w.held] for w in self._workers if w.held}
 
     @property
     def cached_envs(self) -> int:
@@ -137,26 +154,30 @@ class WorkerProcesses:
 
     @property
     def busy(self) -> int:
-        """Workers holding a job."""
+        """Workers holding a job (running one)."""
         with self._lock:
-            return sum(w.job is not None for w in self._workers)
+            return sum(bool(w.held) for w in self._workers)
 
     @property
     def free(self) -> int:
-        return self.count - self.busy
+        """Jobs the workers have room for."""
+        with self._lock:
+            return sum(self.depth - len(w.held) for w in self._workers)
 
     def submit(self, work: WorkerJob) -> bool:
-        """Give ``work`` to a free worker; False (and nothing done) when every worker holds a job."""
+        """Give ``work`` to the live worker that holds fewest jobs, an idle one first; False (and nothing done)
+        when every worker holds ``depth``."""
         with self._lock:
-            for w in self._workers:
-                if w.job is None and w.process.is_alive():
-                    w.job = work
-                    try:
-                        w.jobs.send(work)
-                    except (BrokenPipeError, OSError):  # died just now: the reader reports the job lost
-                        pass
-                    return True
-        return False
+            alive = [w for w in self._workers if len(w.held) < self.depth and w.process.is_alive()]
+            if not alive:
+                return False
+            w = min(alive, key=lambda w: len(w.held))
+            w.held.append(work)
+            try:
+                w.jobs.send(work)
+            except (BrokenPipeError, OSError):  # died just now: the reader reports its jobs lost
+                pass
+            return True
 
     def collect(self) -> tuple[list[tuple[tuple, EvalResult]], list[WorkerJob]]:
         """What finished since the last call: ``(ticket, result)`` pairs, and the jobs of workers that died (each
@@ -189,7 +210,9 @@ class WorkerProcesses:
                         self._replace(worker)
                         continue
                     with self._lock:
-                        worker.job, worker.envs = None, envs
+                        worker.envs = envs
+                        if worker.held and worker.held[0].ticket == ticket:
+                            worker.held.popleft()
                     self._done.put(("done", (ticket, result)))
                     self.wake()
                 elif not worker.process.is_alive() and not worker.results.poll():
@@ -200,13 +223,13 @@ class WorkerProcesses:
             if worker not in self._workers or self._closed:
                 return
             index = self._workers.index(worker)
-            job, worker.job = worker.job, None
+            jobs, worker.held = list(worker.held), deque()
             for conn in (worker.jobs, worker.results):
                 conn.close()
             worker.process.join(timeout=1)
             self._workers[index] = self._start()
             self.restarts += 1
-        if job is not None:
+        for job in jobs:
             self._done.put(("lost", job))
         self.wake()
 
@@ -234,62 +257,90 @@ class WorkerProcesses:
 
 
 class SimulatedWorkers:
-    """:class:`WorkerProcesses`' interface on ``count`` threads whose episodes are waits of ``episode_s`` seconds,
-    with a made-up fitness (minus the squared norm of the parameters: deterministic, cheap). For measuring a
+    """:class:`WorkerProcesses`' interface for ``count`` simulated workers whose episodes are waits of ``episode_s``
+    seconds, with a made-up fitness (minus the squared norm of the parameters: deterministic, cheap). For measuring a
     fleet's scheduling, traffic and utilisation without Metaworld (``benchmarks/fleet.py``); never for a run's
-    results. Each job's busy interval (wall-clock start and end) is kept in :attr:`intervals`."""
+    results. Each job's busy interval (wall-clock start and end) is kept in :attr:`intervals`.
+
+    The workers are a schedule, not threads: one thread ends each job at its time, and a worker that ends one starts
+    the next one waiting for it at that instant (as a worker process with its next job in hand). So a host of a
+    hundred workers costs one thread, and 10,000 workers fit on a small machine. Each worker holds up to ``depth``
+    jobs, as :class:`WorkerProcesses`."""
 
     restarts = 0
     cached_envs = 0
 
-    def __init__(self, count: int, episode_s: float, *, wake=lambda: None) -> None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        if count < 1 or episode_s <= 0:
-            raise ValueError(f"simulated workers need count >= 1 and episode_s > 0, got {count}, {episode_s}")
-        self.count, self.episode_s, self.wake = count, episode_s, wake
-        self._executor = ThreadPoolExecutor(count, thread_name_prefix="simulated-worker")
+    def __init__(self, count: int, episode_s: float, *, wake=lambda: None, depth: int = 2) -> None:
+        if count < 1 or episode_s <= 0 or depth < 1:
+            raise ValueError(f"simulated workers need count >= 1, episode_s > 0 and depth >= 1, got {count}, "
+                             f"{episode_s}, {depth}")
+        self.count, self.episode_s, self.wake, self.depth = count, episode_s, wake, depth
         self._done: queue.SimpleQueue = queue.SimpleQueue()
-        self._lock = threading.Lock()
-        self._busy = 0
+        self._changed = threading.Condition()
+        self._running: list[tuple[float, int, float, WorkerJob]] = []  # a heap: (end, sequence, start, job)
+        self._waiting: deque[WorkerJob] = deque()
+        self._sequence = 0
+        self._closed = False
         self.intervals: list[tuple[float, float]] = []
+        self._clock = threading.Thread(target=self._end_jobs, name="simulated-workers", daemon=True)
+        self._clock.start()
 
     @property
     def busy(self) -> int:
-        with self._lock:
-            return self._busy
+        with self._changed:
+            return len(self._running)
 
     @property
     def free(self) -> int:
-        return self.count - self.busy
+        """Jobs the workers have room for: ``depth`` a worker."""
+        with self._changed:
+            return self.count * self.depth - len(self._running) - len(self._waiting)
 
     def submit(self, work: WorkerJob) -> bool:
-        with self._lock:
-            if self._busy >= self.count:
+        with self._changed:
+            if len(self._running) + len(self._waiting) >= self.count * self.depth:
                 return False
-            self._busy += 1
-        self._executor.submit(self._run, work)
+            if len(self._running) < self.count:
+                self._start(work, time.time())
+            else:
+                self._waiting.append(work)
+            self._changed.notify()
         return True
 
-    def _run(self, work: WorkerJob) -> None:
-        import time
+    def _seconds(self, work: WorkerJob) -> float:
+        job = work.job
+        if isinstance(job, HeldOutJob):
+            return self.episode_s * job.episodes
+        return self.episode_s * (job.episodes[1] if job.episodes is not None else work.settings.episodes)
 
+    def _start(self, work: WorkerJob, start: float) -> None:
+        heapq.heappush(self._running, (start + self._seconds(work), self._sequence, start, work))
+        self._sequence += 1
+
+    def _end_jobs(self) -> None:
+        """The clock: ends each job when its time comes, and starts a worker's next job at that instant."""
+        while True:
+            with self._changed:
+                while not self._closed and (not self._running or self._running[0][0] > time.time()):
+                    self._changed.wait(self._running[0][0] - time.time() if self._running else None)
+                if self._closed:
+                    return
+                end, _, start, work = heapq.heappop(self._running)
+                self.intervals.append((start, end))
+                if self._waiting:
+                    self._start(self._waiting.popleft(), end)
+            self._done.put(("done", (work.ticket, self._result(work, end - start))))
+            self.wake()
+
+    def _result(self, work: WorkerJob, seconds: float) -> EvalResult:
         job = work.job
         if isinstance(job, HeldOutJob):
             episodes, steps, params = job.episodes, 500, job.params
         else:
             episodes = job.episodes[1] if job.episodes is not None else work.settings.episodes
             steps, params = work.settings.steps, job.params
-        start = time.time()
-        time.sleep(self.episode_s * episodes)
         fitness = -float(np.sum(np.square(params, dtype=np.float64))) if params is not None else 0.0
-        result = EvalResult(fitness, 0.0, steps * episodes, [fitness] * episodes, time.time() - start, "",
-                            [False] * episodes)
-        with self._lock:
-            self._busy -= 1
-            self.intervals.append((start, time.time()))
-        self._done.put(("done", (work.ticket, result)))
-        self.wake()
+        return EvalResult(fitness, 0.0, steps * episodes, [fitness] * episodes, seconds, "", [False] * episodes)
 
     def collect(self) -> tuple[list[tuple[tuple, EvalResult]], list[WorkerJob]]:
         finished = []
@@ -300,4 +351,7 @@ class SimulatedWorkers:
                 return finished, []
 
     def close(self) -> None:
-        self._executor.shutdown(wait=False, cancel_futures=True)
+        with self._changed:
+            self._closed = True
+            self._changed.notify()
+        self._clock.join(timeout=2)

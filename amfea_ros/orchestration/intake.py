@@ -319,23 +319,30 @@ class LeaseIntake:
 
     def answers(self, period_s: float = 0.0, worth: float | None = None) -> list[Answer]:
         """The replies to give now, a lease at a time: the individuals whose evaluation is complete and that were not
-        answered, when the lease is complete (it is then taken out, each lease once), when they are half of what the
-        host holds unanswered and at least a worker's worth (as many as the workers: the room the evolver waits for
-        before it leases this host more; half, so that the next lease comes while the other half runs, in a few
-        messages a generation rather than one an answer), or when ``period_s`` has passed since its last answer (or
-        its start): a lease of many individuals is answered as it goes, and a host that dies mid-lease loses only
-        what it had not answered. ``worth``: that number of rows in place of those."""
+        answered, when their lease is complete (it is then taken out, each lease once), when the host's complete
+        unanswered individuals, over all its leases, are half of what it holds unanswered and at least a worker's
+        worth (as many as the workers: the room the evolver waits for before it leases this host more; half, so that
+        the next lease comes while the other half runs, in a few messages a generation rather than one an answer),
+        or when ``period_s`` has passed since the lease's last answer (or its start): a lease of many individuals is
+        answered as it goes, and a host that dies mid-lease loses only what it had not answered. ``worth``: that
+        number of rows in place of those.
+
+        The worth is counted over all the leases: a host holding several small leases, each partly done, has its
+        workers' room to offer as much as one holding a single large lease (counted a lease at a time, none
+        reached it, and the evolver leased nothing while the workers ran dry)."""
         now, out = self.clock(), []
         if worth is None:
             held = (sum(len(lease.rows) - len(lease.answered) for lease in self.active)
                     + sum(len(m.individual_ids) for m in self.queue))
             worth = max(self.workers, held // 2)
+        ready = {lease.key: lease.ready() for lease in self.active}
+        enough = sum(map(len, ready.values())) >= worth
         for lease in list(self.active):
-            rows = lease.ready()
+            rows = ready[lease.key]
             if lease.done:
                 self.active.remove(lease)
                 self.done_leases.add(lease.key)
-            elif not rows or (len(rows) < worth and now - lease.last_answer < period_s):
+            elif not rows or (not enough and now - lease.last_answer < period_s):
                 continue
             if rows:
                 lease.answered.update(rows)
