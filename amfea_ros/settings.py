@@ -194,7 +194,7 @@ class TransportSettings:
 
     lease_size: int = setting(128, "most individuals per lease (one message): a host's share of a generation goes "
                               "out in one lease, in several where it holds more", low=1, read_only=False)
-    individuals_per_worker: int = setting(4, "individuals a host may hold at once per worker it announces; its "
+    individuals_per_worker: int = setting(16, "individuals a host may hold at once per worker it announces; its "
                                           "lease is its share of a generation up to that", low=1, read_only=False)
     lease_timeout_s: float = setting(120.0, "a lease goes back to the queue when its evaluator has not worked on "
                                      "any of its leases for this long (the timeout follows the work)", low=0.1,

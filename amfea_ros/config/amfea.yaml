@@ -71,7 +71,7 @@ evolver:
     learner_reward_scale: 0.1  # the factor of that reward in the critics' targets
     learner_threads: 2  # torch CPU threads while the agents train (the evaluation workers wait then); fixed, so that a run stays deterministic on one machine
     lease_size: 128  # most individuals per lease (one message): a host's share of a generation goes out in one lease, in several where it holds more
-    individuals_per_worker: 4  # individuals a host may hold at once per worker it announces; its lease is its share of a generation up to that
+    individuals_per_worker: 16  # individuals a host may hold at once per worker it announces; its lease is its share of a generation up to that
     lease_timeout_s: 120.0  # a lease goes back to the queue when its evaluator has not worked on any of its leases for this long (the timeout follows the work)
     evaluator_timeout_s: 5.0  # seconds unheard before an evaluator is gone
     linger_s: 2.0  # the evolver stays up this long after the run, and the arm after its last episode (max_episodes), serving latched topics to late subscribers
