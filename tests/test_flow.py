@@ -65,7 +65,7 @@ def flow_of(generations=3, reevaluate=False):
     engine = AMFEA(space, cfg, seed=1, reevaluate=reevaluate)
     settings = Settings.from_flat(dict(tasks="reach-v3,push-v3", pop_per_task=6, generations=generations,
                                        held_out_episodes=0, held_out_every=0))
-    sched = Scheduler(engine, TransportSettings(lease_size=4), "run")
+    sched = Scheduler(engine, TransportSettings(lease_size=4, individuals_per_worker=4), "run")
     sched.heartbeat("e0", "h", 1, workers=2)
     clock = GenerationClock()
     records, folder = RecordQueue(engine, settings, sched, clock), Folder()
