@@ -245,7 +245,9 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         out.errors = [r.error for r in results]
         out.seconds = answer.seconds
         self.pub_fitness.publish(auth.sign(out, self.key))
-        self.get_logger().info(f"lease {msg.lease_id} (generation {msg.generation}, {', '.join(msg.tasks)}): "
+        # debug: a line an answer, tens a second on a busy host, and rclpy's logger looks up its caller's source
+        # for each line it writes (--ros-args --log-level debug shows them)
+        self.get_logger().debug(f"lease {msg.lease_id} (generation {msg.generation}, {', '.join(msg.tasks)}): "
                                f"{len(results)} of {len(msg.individual_ids)} individuals answered, "
                                f"{answer.seconds:.2f} s")
 
