@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,11 +80,15 @@ def system_throughput(d: dict) -> str:
         nodes = ", ".join(f"{role} {seconds:.1f} s" for role, seconds in d["median_node_cpu_s"].items())
         cpu = [f"\nCPU per run (median, every process): bare {d['median_cpu_s']['bare']:.1f} s, ROS "
                f"{d['median_cpu_s']['ros']:.1f} s; on the ROS side by node: {nodes}."]
+    per = len(d["rates"]["ros"]) // d["repeats"]
+    repeats = [statistics.median(d["rates"]["ros"][i:i + per]) / statistics.median(d["rates"]["bare"][i:i + per])
+               for i in range(0, per * d["repeats"], per)]
     return "\n".join([
         _table(["system", "generations measured", "median env steps/s (eval phase)", "min"], rows),
         f"\nROS / bare: **{d['ratio_eval_phase']:.3f}** (eval phase), {d['ratio_incl_train']:.3f} (including the "
         f"evolver's train time); target {TARGETS['system_throughput'].text} "
-        f"{_verdict(TARGETS['system_throughput'].met(d['ratio_eval_phase']))}.", *cpu,
+        f"{_verdict(TARGETS['system_throughput'].met(d['ratio_eval_phase']))}. Each repeat's own (its runs' medians): "
+        + ", ".join(f"{r:.2f}" for r in repeats) + ".", *cpu,
         _machine(d, f"; {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, "
                     + (f"one evaluator on {d['evaluators']} workers (bringup's default)" if d.get("layout") == "pool"
                        else f"{d['evaluators']} evaluator processes") + ", "
