@@ -92,7 +92,7 @@ def system_throughput(d: dict) -> str:
         _machine(d, f"; {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, "
                     + (f"one evaluator on {d['evaluators']} workers (bringup's default)" if d.get("layout") == "pool"
                        else f"{d['evaluators']} evaluator processes") + ", "
-                    f"generations 1–{d['generations'] - 1}, {d['repeats']} repeats")])
+                    f"generations 1–{d['generations']}, {d['repeats']} repeats")])
 
 
 def idle_cpu(d: dict) -> str:
@@ -450,7 +450,7 @@ RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": wor
           "env_build": env_build,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
           "idle_cpu": idle_cpu, "demo_wall": demo_wall,
-          "run_profile_demo": run_profile, "run_profile_efficient": run_profile, "run_profile_laptop": run_profile}
+          "run_profile_demo": run_profile, "run_profile_laptop": run_profile}
 
 
 def load(name: str) -> dict:

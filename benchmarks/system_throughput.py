@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     layout = "workers of one evaluator" if a.layout == "pool" else "evaluator processes"
     print(f"machine: {machine()}; {a.tasks}, P_k={a.pop_per_task}, S={a.steps}, E=1, {a.evaluators} {layout}, "
-          f"generations 1..{a.generations - 1}, {a.repeats} repeats{', SHM' if a.shm else ''}")
+          f"generations 1..{a.generations}, {a.repeats} repeats{', SHM' if a.shm else ''}")
     print(table(["system", "generations", "median env steps/s (eval phase)", "min", "env steps/s incl. train"],
                 rows))
     print(f"\nROS / bare: {rows[1][2] / rows[0][2]:.3f} (eval phase), {rows[1][4] / rows[0][4]:.3f} (incl. train); "

@@ -381,3 +381,28 @@ def test_simulated_workers_are_a_schedule_each_next_job_started_as_the_one_befor
         assert pool.busy == 0 and pool.free == 4
     finally:
         pool.close()
+
+
+def test_a_long_job_goes_only_to_an_idle_worker():
+    """A job of more than PIPELINED_STEPS env steps never waits behind another in a worker (a generation's tail, or
+    held-out policies, would be left on one worker while another idles); short ones do, up to the depth."""
+    from amfea_ros.envs.pool import EvalJob
+    from amfea_ros.envs.workers import PIPELINED_STEPS, SimulatedWorkers, WorkerJob
+
+    long_settings = EvalSettings(steps=500, episodes=PIPELINED_STEPS // 500 + 1)
+    short_settings = EvalSettings(steps=5, episodes=1)
+
+    def job(row, settings):
+        return WorkerJob(("lease", 1, row), EvalJob(row, TASK, (39, 4), np.zeros(160)), settings)
+
+    with WorkerProcesses(2) as pool:
+        assert pool.submit(job(0, long_settings)) and pool.submit(job(1, long_settings))
+        assert not pool.submit(job(2, long_settings)) and pool.free == 2  # room, but only behind a running job
+        assert pool.submit(job(3, short_settings)) and pool.submit(job(4, short_settings)) and pool.free == 0
+    simulated = SimulatedWorkers(2, 10.0)
+    try:
+        assert simulated.submit(job(0, long_settings)) and simulated.submit(job(1, long_settings))
+        assert not simulated.submit(job(2, long_settings)) and simulated.free == 2
+        assert simulated.submit(job(3, short_settings)) and simulated.free == 1
+    finally:
+        simulated.close()

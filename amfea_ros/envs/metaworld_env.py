@@ -42,7 +42,11 @@ def individual_seeds(seeds: list[int], individual: int) -> list[int]:
     return [int(np.random.SeedSequence([int(s), int(individual), 11]).generate_state(1)[0]) for s in seeds]
 
 
-def make_env(task_name: str, *, max_steps: int = 500, fast: bool = True):
+EPISODE_STEPS = 500
+"""Metaworld's episode length (its ``max_path_length``), which the held-out protocol runs."""
+
+
+def make_env(task_name: str, *, max_steps: int = EPISODE_STEPS, fast: bool = True):
     """A raw Metaworld v3 env of ``task_name`` configured as in the MT benchmarks (goal in the observation).
 
     ``fast`` gives the same task class with its hot Python replaced (:mod:`.fast`, bit-identical results);

@@ -32,6 +32,7 @@ from multiprocessing.connection import Connection, wait
 import numpy as np
 
 from .held_out import HeldOutJob
+from .metaworld_env import EPISODE_STEPS
 from .pool import WORKER_CONTEXT, EvalJob, _die_with, evaluate_job
 from .rollout import FAULT_FITNESS, EvalResult, EvalSettings, TaskEvaluator
 
@@ -45,6 +46,26 @@ class WorkerJob:
     job: EvalJob | HeldOutJob
     settings: EvalSettings | None = None
     """The lease's evaluation settings (None for a held-out job, which carries its protocol)."""
+
+
+PIPELINED_STEPS = 2_000
+"""A job of at most this many env steps may wait in a worker behind the one it runs (a few tens of milliseconds
+here, the order of a round trip through the node); a longer one goes only to an idle worker, so that a generation's
+tail, or a set of held-out policies, is not left queued on one worker while another idles for a job's length."""
+
+
+def job_episodes(work: WorkerJob) -> tuple[int, int]:
+    """The episodes ``work`` runs (a chunk's or all of them) and the steps each runs at most."""
+    job = work.job
+    if isinstance(job, HeldOutJob):
+        return job.episodes, EPISODE_STEPS
+    return (job.episodes[1] if job.episodes is not None else work.settings.episodes), work.settings.steps
+
+
+def job_steps(work: WorkerJob) -> int:
+    """The env steps ``work`` runs at most."""
+    episodes, steps = job_episodes(work)
+    return episodes * steps
 
 
 class LocalEvaluators:
@@ -166,12 +187,14 @@ class WorkerProcesses:
 
     def submit(self, work: WorkerJob) -> bool:
         """Give ``work`` to the live worker that holds fewest jobs, an idle one first; False (and nothing done)
-        when every worker holds ``depth``."""
+        when every worker holds ``depth``, or is busy and ``work`` is longer than :data:`PIPELINED_STEPS`."""
         with self._lock:
             alive = [w for w in self._workers if len(w.held) < self.depth and w.process.is_alive()]
             if not alive:
                 return False
             w = min(alive, key=lambda w: len(w.held))
+            if w.held and job_steps(work) > PIPELINED_STEPS:
+                return False
             w.held.append(work)
             try:
                 w.jobs.send(work)
@@ -211,8 +234,10 @@ class WorkerProcesses:
                         continue
                     with self._lock:
                         worker.envs = envs
-                        if worker.held and worker.held[0].ticket == ticket:
-                            worker.held.popleft()
+                        for k, job in enumerate(worker.held):  # the first, as it runs them in order
+                            if job.ticket == ticket:
+                                del worker.held[k]
+                                break
                     self._done.put(("done", (ticket, result)))
                     self.wake()
                 elif not worker.process.is_alive() and not worker.results.poll():
@@ -302,19 +327,16 @@ class SimulatedWorkers:
                 return False
             if len(self._running) < self.count:
                 self._start(work, time.time())
-            else:
+            elif job_steps(work) <= PIPELINED_STEPS:
                 self._waiting.append(work)
+            else:  # as WorkerProcesses: a long job only to an idle worker
+                return False
             self._changed.notify()
         return True
 
-    def _seconds(self, work: WorkerJob) -> float:
-        job = work.job
-        if isinstance(job, HeldOutJob):
-            return self.episode_s * job.episodes
-        return self.episode_s * (job.episodes[1] if job.episodes is not None else work.settings.episodes)
-
     def _start(self, work: WorkerJob, start: float) -> None:
-        heapq.heappush(self._running, (start + self._seconds(work), self._sequence, start, work))
+        end = start + self.episode_s * job_episodes(work)[0]
+        heapq.heappush(self._running, (end, self._sequence, start, work))
         self._sequence += 1
 
     def _end_jobs(self) -> None:
@@ -333,12 +355,7 @@ class SimulatedWorkers:
             self.wake()
 
     def _result(self, work: WorkerJob, seconds: float) -> EvalResult:
-        job = work.job
-        if isinstance(job, HeldOutJob):
-            episodes, steps, params = job.episodes, 500, job.params
-        else:
-            episodes = job.episodes[1] if job.episodes is not None else work.settings.episodes
-            steps, params = work.settings.steps, job.params
+        (episodes, steps), params = job_episodes(work), work.job.params
         fitness = -float(np.sum(np.square(params, dtype=np.float64))) if params is not None else 0.0
         return EvalResult(fitness, 0.0, steps * episodes, [fitness] * episodes, seconds, "", [False] * episodes)
 
