@@ -169,10 +169,9 @@ class EvaluatorSettings:
                              "false: the stock classes", read_only=True)
     workers: int = setting(-1, "worker processes the runner or an evaluator node evaluates on (not DDS "
                            "participants: a host is one evaluator); -1: one per core; 0: in the process itself", low=-1)
-    simulated_episode_s: float = setting(0.0, "benchmarks only: > 0 makes an evaluator node's workers a schedule (one "
-                                         "thread) whose episodes are waits of this many seconds with a made-up "
-                                         "fitness (a fleet's scheduling and traffic without Metaworld: "
-                                         "benchmarks/fleet.py)", low=0.0,
+    simulated_episode_s: float = setting(0.0, "benchmarks only: > 0 makes an evaluator node's workers a schedule whose "
+                                         "episodes are waits of this many seconds with a made-up fitness (a fleet's "
+                                         "scheduling and traffic without Metaworld: benchmarks/fleet.py)", low=0.0,
                                          results=False)
     simulation_log: str = setting("", "benchmarks only: with simulated_episode_s, the JSON file of its workers' busy "
                                   "intervals, its leases and its heartbeats' gaps, written as it ends", results=False)

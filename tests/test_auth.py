@@ -131,7 +131,8 @@ def test_a_run_keeps_its_key_across_a_resume(tmp_path):
         procs.node("second", "evolver", output_dir=str(out), resume=True)
         wait_for(lambda: READY in procs.log("second"), 60, "the resumed evolver", procs)
         procs.node("e0", "evaluator", evaluator_id="e0", key_file=str(out / "run.key"))
-        wait_for(lambda: "lease" in procs.log("e0").split("ready", 1)[-1], 60, "work for the run's key", procs)
+        wait_for(lambda: "at work for run" in procs.log("e0").split("ready", 1)[-1], 60, "work for the run's key",
+                 procs)
     finally:
         procs.stop_all()
     assert (out / "run.key").read_bytes() == key

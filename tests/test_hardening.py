@@ -60,7 +60,7 @@ def test_evaluator_killed_mid_generation_run_completes_exactly_once_and_restart_
         evolver = procs.node("evolver", "evolver", output_dir=str(out), lease_size=2, evaluator_timeout_s=1.5,
                              **SETTINGS)
         wait_for(lambda: log_generations(out / "run_log.jsonl") >= 2, 120, "generation 1", procs)
-        wait_for(lambda: "lease" in procs.log("e0").split("ready", 1)[-1], 30, "e0 at work", procs)
+        wait_for(lambda: "at work for run" in procs.log("e0").split("ready", 1)[-1], 30, "e0 at work", procs)
         procs.procs["e0"].send_signal(signal.SIGKILL)  # mid-generation: leases in flight are lost with it
         procs.procs["e0"].wait()
         wait_for(lambda: "vanished" in procs.log("evolver"), 30, "the evolver to notice", procs)
@@ -71,7 +71,7 @@ def test_evaluator_killed_mid_generation_run_completes_exactly_once_and_restart_
         procs.stop_all()
     log = procs.log("evolver")
     assert "evaluator e0 vanished" in log and "individuals back in the queue" in log
-    assert "lease" in restarted_log.split("ready", 1)[-1], "the restarted evaluator got no work"
+    assert "at work for run" in restarted_log.split("ready", 1)[-1], "the restarted evaluator got no work"
     summary = read_json(out / "summary.json")
     assert sum(summary["evaluations_by_evaluator"].values()) == total_individuals()  # none lost, none twice
     assert summary["reassigned"] > 0

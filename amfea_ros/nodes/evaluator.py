@@ -64,6 +64,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         self.create_timer(p.heartbeat_period_s, self.heartbeat)
         self.heartbeat_period_s, self.last_beat = p.heartbeat_period_s, 0.0
         self.evaluations = 0
+        self.answered_run = ""  # the run whose first answer was logged
         self.env_steps = 0
         self.episode_seconds, self.jobs_run = 0.0, 0  # every job's own clock, summed over workers (EPISODE_LINE)
         self.counter = 0
@@ -245,6 +246,9 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         out.errors = [r.error for r in results]
         out.seconds = answer.seconds
         self.pub_fitness.publish(auth.sign(out, self.key))
+        if msg.run_id != self.answered_run:  # at work for a run: said once, at its first answer
+            self.answered_run = msg.run_id
+            self.get_logger().info(f"at work for run {msg.run_id}: lease {msg.lease_id} answered")
         # debug: a line an answer, tens a second on a busy host, and rclpy's logger looks up its caller's source
         # for each line it writes (--ros-args --log-level debug shows them)
         self.get_logger().debug(f"lease {msg.lease_id} (generation {msg.generation}, {', '.join(msg.tasks)}): "
