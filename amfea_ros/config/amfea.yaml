@@ -85,7 +85,7 @@ evaluator:
   ros__parameters:
     fast_env: true  # step Metaworld through amfea_ros.envs.fast (bit-identical results, faster); false: the stock classes
     workers: -1  # worker processes the runner or an evaluator node evaluates on (not DDS participants: a host is one evaluator); -1: one per core; 0: in the process itself
-    simulated_episode_s: 0.0  # benchmarks only: > 0 makes an evaluator node's workers a schedule (one thread) whose episodes are waits of this many seconds with a made-up fitness (a fleet's scheduling and traffic without Metaworld: benchmarks/fleet.py)
+    simulated_episode_s: 0.0  # benchmarks only: > 0 makes an evaluator node's workers a schedule whose episodes are waits of this many seconds with a made-up fitness (a fleet's scheduling and traffic without Metaworld: benchmarks/fleet.py)
     simulation_log: ""  # benchmarks only: with simulated_episode_s, the JSON file of its workers' busy intervals, its leases and its heartbeats' gaps, written as it ends
     evaluator_id: ""  # evaluator node: its id in leases and heartbeats; empty: <hostname>-<pid>
     heartbeat_period_s: 0.5  # evaluator node: seconds between heartbeats
