@@ -244,7 +244,9 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         padded = [list(r.returns) + [np.nan] * (msg.episodes - len(r.returns)) for r in results]
         out.episode_returns = to_field(np.asarray(padded, dtype=np.float64).ravel(), np.float64)
         out.errors = [r.error for r in results]
-        out.seconds = answer.seconds
+        # a held-out policy's: its evaluation's own clock (the evolver sums them as the phase's episode seconds; the
+        # lease may have waited here for an idle worker since it was taken up)
+        out.seconds = results[0].seconds if msg.held_out_protocol else answer.seconds
         self.pub_fitness.publish(auth.sign(out, self.key))
         if msg.run_id != self.answered_run:  # at work for a run: said once, at its first answer
             self.answered_run = msg.run_id
