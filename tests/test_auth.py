@@ -5,6 +5,7 @@ and the MAC itself (sign, verify, a flipped bit)."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import stat
 import subprocess
@@ -89,7 +90,9 @@ def test_a_node_without_the_key_cannot_change_the_run_or_the_served_policy(tmp_p
     assert rejected.get("bad_mac", 0) > 0 and rejected.get("duplicate", 0) + rejected.get("unknown_lease", 0) > 0, \
         rejected  # forged results, heartbeats and flipped bits; replayed genuine results
     log = procs.log("evolver")
-    assert "rejected (bad_mac" in log and "claiming evaluator 'e0'" in log
+    # the first rejections are logged with the evaluator they claim; one host may hold a whole generation (16
+    # individuals a worker), so the forger may have answered and replayed only e1's leases by then
+    assert "rejected (bad_mac" in log and re.search(r"claiming evaluator 'e[01]'", log), log[-3000:]
     for evaluator in ("e0", "e1"):
         assert "rejected (bad_mac" in procs.log(evaluator), procs.log(evaluator)[-2000:]
     server = procs.log("policy_server")
