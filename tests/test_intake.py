@@ -1,6 +1,7 @@
 """An evaluator's side of a lease without ROS: what it refuses, the jobs a lease becomes, answers assembled in lease
 order whoever ran them, and worker processes that survive a kill -9 of one of them mid-episode."""
 
+import math
 import os
 import signal
 import time
@@ -396,13 +397,48 @@ def test_a_long_job_goes_only_to_an_idle_worker():
         return WorkerJob(("lease", 1, row), EvalJob(row, TASK, (39, 4), np.zeros(160)), settings)
 
     with WorkerProcesses(2) as pool:
+        assert pool.room() == math.inf
         assert pool.submit(job(0, long_settings)) and pool.submit(job(1, long_settings))
         assert not pool.submit(job(2, long_settings)) and pool.free == 2  # room, but only behind a running job
+        assert pool.room() == PIPELINED_STEPS
         assert pool.submit(job(3, short_settings)) and pool.submit(job(4, short_settings)) and pool.free == 0
+        assert pool.room() == 0
     simulated = SimulatedWorkers(2, 10.0)
     try:
+        assert simulated.room() == math.inf
         assert simulated.submit(job(0, long_settings)) and simulated.submit(job(1, long_settings))
         assert not simulated.submit(job(2, long_settings)) and simulated.free == 2
+        assert simulated.room() == PIPELINED_STEPS
         assert simulated.submit(job(3, short_settings)) and simulated.free == 1
+        assert simulated.submit(job(4, short_settings)) and simulated.room() == 0
     finally:
         simulated.close()
+
+
+def test_a_lease_is_taken_up_only_when_the_workers_take_its_job_and_its_seconds_count_from_then():
+    """The intake hands out only a job the workers take now (``next_job(room)``): a lease of long individuals
+    waits whole in the queue while the workers are busy, and its answer's seconds count from its first job's hand-out,
+    not from when the evaluator first looked at it."""
+    from amfea_ros.envs.workers import PIPELINED_STEPS
+
+    now = [0.0]
+    engine, settings = engine_and_settings(steps=500, episodes=PIPELINED_STEPS // 500 + 1)
+    intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6, clock=lambda: now[0])
+    msg = genotype_batch(MSG_TYPES, Lease(1, "e0", [0, 1], 0.0, generation=0), engine, settings, "run#1",
+                         list(range(settings.evaluation.episodes)))
+    assert intake.offer(msg) is None
+    assert intake.next_job(PIPELINED_STEPS) is None and intake.next_job(0) is None
+    assert len(intake.queue) == 0 and intake.active[0].started is None  # looked at, nothing handed out
+    now[0] = 7.0
+    first = intake.next_job(math.inf)
+    assert first.ticket[2] == 0 and intake.active[0].started == 7.0
+    assert intake.next_job(PIPELINED_STEPS) is None  # its second individual waits for an idle worker, untaken
+    now[0] = 9.0
+    second = intake.next_job(math.inf)
+    assert second.ticket[2] == 1 and intake.next_job(math.inf) is None
+    local = LocalEvaluators(fast=True)
+    for job in (first, second):
+        assert intake.record(job.ticket, local.run(job))
+    now[0] = 12.0
+    [answer] = intake.completed()
+    assert answer.rows == [0, 1] and answer.seconds == 5.0

@@ -19,6 +19,7 @@ Workers ignore SIGINT (a terminal's Ctrl-C is the node's to handle) and die with
 from __future__ import annotations
 
 import heapq
+import math
 import multiprocessing as mp
 import os
 import queue
@@ -185,6 +186,15 @@ class WorkerProcesses:
         with self._lock:
             return sum(self.depth - len(w.held) for w in self._workers)
 
+    def room(self) -> float:
+        """The longest job (env steps) :meth:`submit` takes now: any while a live worker is idle,
+        :data:`PIPELINED_STEPS` while one has room behind its job, else 0."""
+        with self._lock:
+            held = [len(w.held) for w in self._workers if w.process.is_alive()]
+        if 0 in held:
+            return math.inf
+        return PIPELINED_STEPS if any(n < self.depth for n in held) else 0
+
     def submit(self, work: WorkerJob) -> bool:
         """Give ``work`` to the live worker that holds fewest jobs, an idle one first; False (and nothing done)
         when every worker holds ``depth``, or is busy and ``work`` is longer than :data:`PIPELINED_STEPS`."""
@@ -320,6 +330,14 @@ class SimulatedWorkers:
         """Jobs the workers have room for: ``depth`` a worker."""
         with self._changed:
             return self.count * self.depth - len(self._running) - len(self._waiting)
+
+    def room(self) -> float:
+        """As :meth:`WorkerProcesses.room` (the waiting jobs spread over the busy workers)."""
+        with self._changed:
+            running, waiting = len(self._running), len(self._waiting)
+        if running < self.count:
+            return math.inf
+        return PIPELINED_STEPS if running + waiting < self.count * self.depth else 0
 
     def submit(self, work: WorkerJob) -> bool:
         with self._changed:

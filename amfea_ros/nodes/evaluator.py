@@ -206,11 +206,10 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
                                           f"({job.ticket[4]} episodes from {job.ticket[3]}): replaced, and its "
                                           "episodes run again")
                 self.intake.give_back(job)
-            while self.pool.free:
-                job = self.intake.next_job()
-                if job is None or not self.pool.submit(job):
-                    if job is not None:
-                        self.intake.give_back(job)
+            # only a job the workers take now is taken from the intake (a lease's clock starts with its first job)
+            while (room := self.pool.room()) and (job := self.intake.next_job(room)) is not None:
+                if not self.pool.submit(job):  # its worker died just now
+                    self.intake.give_back(job)
                     break
         # the individuals a lease has complete, together at most every heartbeat period, the rest at its end
         for answer in self.intake.answers(self.heartbeat_period_s):
@@ -244,9 +243,7 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         padded = [list(r.returns) + [np.nan] * (msg.episodes - len(r.returns)) for r in results]
         out.episode_returns = to_field(np.asarray(padded, dtype=np.float64).ravel(), np.float64)
         out.errors = [r.error for r in results]
-        # a held-out policy's: its evaluation's own clock (the evolver sums them as the phase's episode seconds; the
-        # lease may have waited here for an idle worker since it was taken up)
-        out.seconds = results[0].seconds if msg.held_out_protocol else answer.seconds
+        out.seconds = answer.seconds
         self.pub_fitness.publish(auth.sign(out, self.key))
         if msg.run_id != self.answered_run:  # at work for a run: said once, at its first answer
             self.answered_run = msg.run_id

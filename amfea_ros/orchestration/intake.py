@@ -22,7 +22,7 @@ import numpy as np
 
 from ..envs import EvalJob, EvalResult, EvalSettings, HeldOutJob
 from ..envs.rollout import assemble
-from ..envs.workers import WorkerJob
+from ..envs.workers import WorkerJob, job_steps
 from ..policy.mlp import param_count
 from ..transport.convert import from_field
 from .leases import Problem, lease_groups, validate_lease
@@ -54,7 +54,7 @@ def lease_jobs(msg, fast: bool) -> list[WorkerJob]:
 
 class Answer(NamedTuple):
     """A reply to give: rows ``rows`` of lease ``msg`` (some or all of its individuals), their ``results``, and the
-    seconds since the lease was taken up."""
+    seconds since the lease's first job went to a worker."""
 
     msg: object
     rows: list[int]
@@ -90,12 +90,23 @@ class _Row:
     def done(self) -> bool:
         return not self.unassigned and not self.out
 
+    def _whole_next(self, size: int) -> bool:
+        """Whether the next take of ``size`` episodes is the whole job, untouched."""
+        return self.unassigned[0] == (0, self.episodes) and (size >= self.episodes or not self.cuttable)
+
+    def next_steps(self, size: int) -> int:
+        """The env steps (at most) of the job the next take of ``size`` episodes hands out."""
+        if self._whole_next(size):
+            return job_steps(self.whole)
+        return min(size, self.unassigned[0][1]) * self.whole.settings.steps
+
     def take(self, size: int) -> WorkerJob:
         """The next ``size`` episodes (at least one; the whole job when that is all of them, untouched)."""
-        first, count = self.unassigned.popleft()
-        if (first, count) == (0, self.episodes) and (size >= count or not self.cuttable):
-            self.out[0] = count
+        if self._whole_next(size):
+            self.unassigned.popleft()
+            self.out[0] = self.episodes
             return self.whole
+        first, count = self.unassigned.popleft()
         n = min(size, count)
         if n < count:
             self.unassigned.appendleft((first + n, count - n))
@@ -130,17 +141,14 @@ class _Row:
 
 @dataclass
 class LeaseInProgress:
-    """A lease taken from the queue: per individual, what is handed out and what came back, and which rows were
-    answered (and when last)."""
+    """A lease taken from the queue: per individual, what is handed out and what came back, which rows were
+    answered (and when last), and when its first job was handed out (None: not yet; its clock starts then)."""
 
     msg: object
     rows: list[_Row]
-    started: float
+    started: float | None = None
     answered: set[int] = field(default_factory=set)
     last_answer: float = 0.0
-
-    def __post_init__(self) -> None:
-        self.last_answer = self.started
 
     @property
     def key(self) -> tuple[str, int]:
@@ -154,9 +162,15 @@ class LeaseInProgress:
     def left(self) -> int:
         return sum(row.left for row in self.rows)
 
-    def take(self, size: int) -> WorkerJob | None:
+    def take(self, size: int, max_steps: float, now: float) -> WorkerJob | None:
+        """The next job of ``size`` episodes, or None when every row is handed out or that job is longer than
+        ``max_steps`` (nothing taken)."""
         row = next((r for r in self.rows if r.unassigned), None)
-        return None if row is None else row.take(size)
+        if row is None or row.next_steps(size) > max_steps:
+            return None
+        if self.started is None:
+            self.started = self.last_answer = now
+        return row.take(size)
 
     def ready(self) -> list[int]:
         """Rows whose every episode is back and that were not answered yet."""
@@ -265,24 +279,25 @@ class LeaseIntake:
         """The oldest lease being evaluated (0: none), for the heartbeat."""
         return int(self.active[0].msg.lease_id) if self.active else 0
 
-    def next_job(self) -> WorkerJob | None:
+    def next_job(self, max_steps: float = math.inf) -> WorkerJob | None:
         """The next job to run: rows of the leases in progress first, in lease order; else a queued lease's. Its
         size is the episodes left to hand out (queued leases included) over the workers, at least one episode; a
-        whole individual when that covers it."""
+        whole individual when that covers it. None when there is none, or when the next one is longer than
+        ``max_steps`` env steps (what the workers take now): nothing is taken then, so a lease's clock starts when
+        its first job goes to a worker, never while it waits for one."""
         if self.parked:
             self._unpark()
-        size = max(1, -(-self.episodes_left // self.workers))
+        size, now = max(1, -(-self.episodes_left // self.workers)), self.clock()
         for lease in self.active:
-            job = lease.take(size)
-            if job is not None:
-                return job
+            if any(row.unassigned for row in lease.rows):
+                return lease.take(size, max_steps, now)
         if not self.queue:
             return None
         msg = self.queue.popleft()
         rows = [_Row(job, int(msg.episodes) if job.settings is not None else 1) for job in lease_jobs(msg, self.fast)]
-        lease = LeaseInProgress(msg, rows, self.clock())
+        lease = LeaseInProgress(msg, rows)
         self.active.append(lease)
-        return lease.take(size)
+        return lease.take(size, max_steps, now)
 
     @property
     def episodes_left(self) -> int:
