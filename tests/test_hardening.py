@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_helpers import ROOT, Procs, log_generations, read_json, require_ros, ros_env, wait_for
+from ros_helpers import PY, ROOT, Procs, log_generations, read_json, require_ros, ros_env, wait_for
 
 from amfea_ros.core import load_engine
 from amfea_ros.runlog import DEPLOYMENT_KEYS, read_records
@@ -220,6 +220,38 @@ def test_signal_stops_bringup_within_5_s_without_orphans_or_shm_leaks(tmp_path, 
     engine = load_engine(out / "checkpoint")  # flushed on stop, although checkpoint_every is 1000
     assert engine.generation >= logged - 1
     assert "interrupted by" in procs.log("bringup")
+
+
+def test_a_teardown_that_hangs_ends_with_the_nodes_code_and_removes_its_shared_memory_segments(tmp_path):
+    """rclpy's teardown may not return (a recorder held a stopped bringup for 5 s, until its SIGKILL): once the
+    node has closed, its process exits with its code within TEARDOWN_S, its DDS segments removed, its ports' lock
+    files kept. Here the teardown is a sleep, and the segments files this process maps as Fast DDS maps them."""
+    pid_tag = f"{os.getpid()}_{time.monotonic_ns()}"
+    segment, port = f"/dev/shm/fastrtps_test{pid_tag}", f"/dev/shm/fastrtps_port_test{pid_tag}"
+    script = f"""
+import mmap, time
+from amfea_ros.nodes.common import TeardownWatchdog, own_shm_segments
+maps = []
+for path in ({segment!r}, {port!r}):
+    with open(path, "wb") as f:
+        f.write(b"x" * 4096)
+    with open(path, "r+b") as f:
+        maps.append(mmap.mmap(f.fileno(), 4096))
+assert own_shm_segments() == [{segment!r}], own_shm_segments()
+with TeardownWatchdog(lambda: 130, seconds=0.5):
+    time.sleep(60)
+"""
+    try:
+        started = time.monotonic()
+        done = subprocess.run([PY, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=30)
+        took = time.monotonic() - started
+        assert done.returncode == 130, done.stderr
+        assert "teardown did not end within 0.5 s" in done.stderr and took < 20
+        assert not os.path.exists(segment) and os.path.exists(port)
+    finally:
+        for path in (segment, port):
+            if os.path.exists(path):
+                os.unlink(path)
 
 
 def test_isolation_defaults_keep_the_graph_on_localhost_and_a_nonzero_domain():

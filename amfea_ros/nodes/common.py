@@ -19,6 +19,7 @@ import signal
 import socket
 import string
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -237,7 +238,8 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
             print(f"error: {exc}", file=sys.stderr, flush=True)
             if node is not None:  # (refused in configure: what close() records says so)
                 node.stop_reason = f"error: refused: {exc}"
-            return 2
+            code = 2
+            return code
         node.get_logger().info(f"on ROS_DOMAIN_ID={domain}, discovery range {discovery}")
         executor = SingleThreadedExecutor()
         executor.add_node(node)  # once: rclpy.spin_once adds and removes it on every call, waking twice a turn
@@ -246,6 +248,7 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
             spin_ready(executor, 0.0 if node.busy else node.idle_wait_s)
             node.step()
         executor.remove_node(node)
+        executor.shutdown()
         # Stopped by a signal with work in hand: the shell convention 128 + signal (130 for SIGINT, 143 for SIGTERM);
         # a node with nothing to interrupt (an idle evaluator, the policy server) stopped cleanly: 0.
         if stopper.requested:
@@ -263,9 +266,56 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
         if node is not None:
             node.close()
             node.get_logger().info(cpu_line())
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with TeardownWatchdog(lambda: code):
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
+
+
+TEARDOWN_S = 2.0
+"""The longest rclpy's teardown (the node destroyed, the context shut down) may take once the node has closed."""
+
+
+class TeardownWatchdog:
+    """Bounds rclpy's teardown: once a node has closed (all it writes is written) its process exits with its code
+    even where ``destroy_node`` or the context's shutdown does not return (seen: a recorder of a stopped bringup held
+    for 5 s, until its SIGKILL, on a loaded machine). The shared-memory segments its DDS participant made are
+    removed first, as the participant would have (the lock files of its ports are kept: Fast DDS reuses them)."""
+
+    def __init__(self, code: Callable[[], int], seconds: float = TEARDOWN_S) -> None:
+        self.code, self.seconds = code, seconds
+        self.done = threading.Event()
+
+    def __enter__(self) -> TeardownWatchdog:
+        threading.Thread(target=self._watch, name="teardown-watchdog", daemon=True).start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.done.set()
+
+    def _watch(self) -> None:
+        if self.done.wait(self.seconds):
+            return
+        print(f"rclpy's teardown did not end within {self.seconds:g} s; exiting", file=sys.stderr, flush=True)
+        for path in own_shm_segments():
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
+        sys.stdout.flush()
+        os._exit(self.code())
+
+
+def own_shm_segments(maps: str = "/proc/self/maps") -> list[str]:
+    """The Fast DDS shared-memory segments this process maps (its ports' lock files left out)."""
+    try:
+        lines = open(maps).read().splitlines()
+    except OSError:
+        return []
+    paths = {line.split(None, 5)[5] for line in lines if len(line.split(None, 5)) == 6}
+    return sorted(p for p in paths if p.startswith("/dev/shm/") and ("fastrtps_" in p or "fast_datasharing" in p)
+                  and "fastrtps_port" not in p)
 
 
 DRAIN_S = 0.1
