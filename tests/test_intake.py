@@ -289,7 +289,7 @@ def test_worker_processes_lose_nothing_when_one_is_killed_mid_episode():
     intake = LeaseIntake("e0", max_queue=4, max_parameters=10**6)
     assert intake.offer(batch(engine, settings)) is None
     woken = []
-    with WorkerProcesses(2, wake=lambda: woken.append(1)) as pool:
+    with WorkerProcesses(2, wake=lambda: woken.append(1), waiting_per_worker=0) as pool:  # every job on a worker
         pids = pool.pids
         assert len(set(pids)) == 2 and os.getpid() not in pids and pool.depth == 2
         for _ in range(4):
@@ -396,13 +396,16 @@ def test_a_long_job_goes_only_to_an_idle_worker():
     def job(row, settings):
         return WorkerJob(("lease", 1, row), EvalJob(row, TASK, (39, 4), np.zeros(160)), settings)
 
-    with WorkerProcesses(2) as pool:
+    with WorkerProcesses(2, waiting_per_worker=1) as pool:
         assert pool.room() == math.inf
         assert pool.submit(job(0, long_settings)) and pool.submit(job(1, long_settings))
-        assert not pool.submit(job(2, long_settings)) and pool.free == 2  # room, but only behind a running job
+        assert not pool.submit(job(2, long_settings)) and pool.free == 4  # room, but only behind a running job
         assert pool.room() == PIPELINED_STEPS
-        assert pool.submit(job(3, short_settings)) and pool.submit(job(4, short_settings)) and pool.free == 0
-        assert pool.room() == 0
+        assert pool.submit(job(3, short_settings)) and pool.submit(job(4, short_settings)) and pool.free == 2
+        assert pool.waiting == 0 and pool.room() == PIPELINED_STEPS  # in the workers, behind their long jobs
+        assert pool.submit(job(5, short_settings)) and pool.submit(job(6, short_settings)) and pool.free == 0
+        assert pool.waiting == 2 and pool.room() == 0 and not pool.submit(job(7, short_settings))
+        assert not pool.submit(job(8, long_settings))
     simulated = SimulatedWorkers(2, 10.0)
     try:
         assert simulated.room() == math.inf
@@ -413,6 +416,36 @@ def test_a_long_job_goes_only_to_an_idle_worker():
         assert simulated.submit(job(4, short_settings)) and simulated.room() == 0
     finally:
         simulated.close()
+
+
+def test_a_pools_queue_feeds_its_workers_and_wakes_the_node_only_when_it_is_needed():
+    """Beyond the 2 jobs a worker holds, the pool queues short jobs of its own (4 a worker) and its reader thread
+    hands each to the first worker with room. The node is woken when the queue is down to one a worker (to refill
+    it) or a worker has nothing to do, not for every result: 12 jobs on 2 workers wake it 7 times (the results that
+    leave 2, 1 and 0 in the queue, and the 4 that follow). What no worker holds yet is given back on request."""
+    engine, settings = engine_and_settings()
+    intake = LeaseIntake("e0", max_queue=5, max_parameters=10**6)
+    for lease_id in (1, 2, 3, 4, 5):
+        assert intake.offer(batch(engine, settings, lease_id=lease_id)) is None
+    woken = []
+    with WorkerProcesses(2, wake=lambda: woken.append(1)) as pool:
+        assert pool.free == 12 and pool.waiting_limit == 8
+        jobs = [intake.next_job(pool.room()) for _ in range(12)]
+        assert all(pool.submit(job) for job in jobs) and pool.room() == 0 and pool.free == 0
+        assert pool.waiting == 8 and sorted(len(t) for t in pool.holding().values()) == [2, 2]
+        results = {}
+        wait_until(lambda: results.update(pool.collect()[0]) or len(results) == 12, 120, "12 results")
+        assert sorted(results) == sorted(job.ticket for job in jobs) and len(woken) == 7, len(woken)
+        for ticket, result in results.items():
+            assert intake.record(ticket, result)
+        assert pool.busy == 0 and pool.free == 12
+        queued = [intake.next_job(pool.room()) for _ in range(6)]  # more, and a stop before the last two run
+        assert all(pool.submit(job) for job in queued)
+        assert [job.ticket for job in pool.drop_waiting()] == [job.ticket for job in queued[4:]]
+        assert pool.waiting == 0
+    answers = intake.completed()
+    assert [a.rows for a in answers] == [[0, 1, 2, 3]] * 3
+    assert [r.fitness for r in answers[0].results] == direct(engine, settings, [0, 1, 2, 3])
 
 
 def test_a_lease_is_taken_up_only_when_the_workers_take_its_job_and_its_seconds_count_from_then():

@@ -10,6 +10,10 @@ per pool, blocking), this one
 - keeps ``depth`` jobs a worker in flight (2 by default): a worker's next job already waits in it when it finishes
   one, so it steps on while its result goes to the node and the node hands it another. With one job a
   worker, every worker waited through that round trip after each job, which is much of a short episode's time;
+- keeps a queue of short jobs of its own (:data:`WAITING_PER_WORKER` a worker) that its reader thread hands to a
+  worker the moment one has room, and wakes the node only when the queue runs low, a worker has nothing to do, or
+  a worker was lost: the node's loop turns once for several results instead of once for each (each turn rebuilds
+  rclpy's wait set, in Python, on the cores the workers step on);
 - knows which jobs each worker holds: a worker that dies (kill -9, out of memory) is replaced, and the jobs it held
   are returned by :meth:`collect` as lost, to be run again; the other workers go on.
 
@@ -53,6 +57,12 @@ PIPELINED_STEPS = 2_000
 """A job of at most this many env steps may wait in a worker behind the one it runs (a few tens of milliseconds
 here, the order of a round trip through the node); a longer one goes only to an idle worker, so that a generation's
 tail, or a set of held-out policies, is not left queued on one worker while another idles for a job's length."""
+
+
+WAITING_PER_WORKER = 4
+"""Short jobs (at most :data:`PIPELINED_STEPS`) a pool of worker processes queues a worker, beyond the ``depth`` its
+workers hold: the node refills the queue when it is down to one a worker, so it is woken about once for every
+``WAITING_PER_WORKER - 1`` results a worker."""
 
 
 def job_episodes(work: WorkerJob) -> tuple[int, int]:
@@ -132,13 +142,18 @@ class _Worker:
 class WorkerProcesses:
     """``count`` worker processes; see the module docstring. Use as a context manager or :meth:`close` it."""
 
-    def __init__(self, count: int, *, fast: bool = True, wake=lambda: None, depth: int = 2) -> None:
-        if count < 1 or depth < 1:
-            raise ValueError(f"a worker pool needs at least one worker and one job a worker, got {count}, {depth}")
+    def __init__(self, count: int, *, fast: bool = True, wake=lambda: None, depth: int = 2,
+                 waiting_per_worker: int = WAITING_PER_WORKER) -> None:
+        if count < 1 or depth < 1 or waiting_per_worker < 0:
+            raise ValueError(f"a worker pool needs at least one worker and one job a worker, and a queue of zero or "
+                             f"more, got {count}, {depth}, {waiting_per_worker}")
         self.fast, self.wake, self.depth = fast, wake, depth
+        self.waiting_limit = waiting_per_worker * count
         self._ctx = WORKER_CONTEXT
         self._done: queue.SimpleQueue = queue.SimpleQueue()
         self._lock = threading.Lock()
+        self._waiting: deque[WorkerJob] = deque()
+        """Short jobs given to the pool and not yet to a worker, in the order they came."""
         self._closed = False
         self.restarts = 0
         self._workers = [self._start() for _ in range(count)]
@@ -182,35 +197,68 @@ class WorkerProcesses:
 
     @property
     def free(self) -> int:
-        """Jobs the workers have room for."""
+        """Jobs the pool has room for: in its workers and in its queue."""
         with self._lock:
-            return sum(self.depth - len(w.held) for w in self._workers)
+            return sum(self.depth - len(w.held) for w in self._workers) + self.waiting_limit - len(self._waiting)
+
+    @property
+    def waiting(self) -> int:
+        """Jobs in the pool's queue, for no worker yet."""
+        with self._lock:
+            return len(self._waiting)
 
     def room(self) -> float:
         """The longest job (env steps) :meth:`submit` takes now: any while a live worker is idle,
-        :data:`PIPELINED_STEPS` while one has room behind its job, else 0."""
+        :data:`PIPELINED_STEPS` while a worker or the queue has room for it, else 0."""
         with self._lock:
             held = [len(w.held) for w in self._workers if w.process.is_alive()]
+            queued = len(self._waiting)
         if 0 in held:
             return math.inf
-        return PIPELINED_STEPS if any(n < self.depth for n in held) else 0
+        roomy = any(n < self.depth for n in held) or queued < self.waiting_limit
+        return PIPELINED_STEPS if roomy else 0
 
     def submit(self, work: WorkerJob) -> bool:
-        """Give ``work`` to the live worker that holds fewest jobs, an idle one first; False (and nothing done)
-        when every worker holds ``depth``, or is busy and ``work`` is longer than :data:`PIPELINED_STEPS`."""
+        """Give ``work`` to the live worker that holds fewest jobs, an idle one first, or queue it for the first
+        worker with room; False (and nothing done) when there is no room for it (:meth:`room`)."""
         with self._lock:
-            alive = [w for w in self._workers if len(w.held) < self.depth and w.process.is_alive()]
-            if not alive:
+            if self._closed:
                 return False
-            w = min(alive, key=lambda w: len(w.held))
-            if w.held and job_steps(work) > PIPELINED_STEPS:
-                return False
+            idle = any(not w.held and w.process.is_alive() for w in self._workers)
+            if not idle:
+                if job_steps(work) > PIPELINED_STEPS:  # a long job goes only to an idle worker
+                    return False
+                if len(self._waiting) >= self.waiting_limit and not self._roomy_worker():
+                    return False
+            self._waiting.append(work)
+            self._dispatch()
+        return True
+
+    def drop_waiting(self) -> list[WorkerJob]:
+        """Take back the jobs that no worker holds yet (the node leaves the run: their leases are dropped)."""
+        with self._lock:
+            jobs, self._waiting = list(self._waiting), deque()
+        return jobs
+
+    def _roomy_worker(self) -> bool:
+        return any(len(w.held) < self.depth and w.process.is_alive() for w in self._workers)
+
+    def _dispatch(self) -> None:
+        """Under the lock: the queue's jobs to the live workers with room, fewest held first (a job longer than
+        :data:`PIPELINED_STEPS` only to an idle one)."""
+        while self._waiting:
+            roomy = [w for w in self._workers if len(w.held) < self.depth and w.process.is_alive()]
+            if not roomy:
+                return
+            w = min(roomy, key=lambda w: len(w.held))
+            if w.held and job_steps(self._waiting[0]) > PIPELINED_STEPS:
+                return
+            work = self._waiting.popleft()
             w.held.append(work)
             try:
                 w.jobs.send(work)
             except (BrokenPipeError, OSError):  # died just now: the reader reports its jobs lost
                 pass
-            return True
 
     def collect(self) -> tuple[list[tuple[tuple, EvalResult]], list[WorkerJob]]:
         """What finished since the last call: ``(ticket, result)`` pairs, and the jobs of workers that died (each
@@ -248,8 +296,13 @@ class WorkerProcesses:
                             if job.ticket == ticket:
                                 del worker.held[k]
                                 break
+                        self._dispatch()
+                        # the node is needed when the queue is low (to refill it) or a worker has nothing to do
+                        # (the work in hand is ending: its answers are due); otherwise the results wait for then
+                        needed = len(self._waiting) <= len(self._workers) or any(not w.held for w in self._workers)
                     self._done.put(("done", (ticket, result)))
-                    self.wake()
+                    if needed:
+                        self.wake()
                 elif not worker.process.is_alive() and not worker.results.poll():
                     self._replace(worker)
 
@@ -264,6 +317,7 @@ class WorkerProcesses:
             worker.process.join(timeout=1)
             self._workers[index] = self._start()
             self.restarts += 1
+            self._dispatch()
         for job in jobs:
             self._done.put(("lost", job))
         self.wake()
@@ -351,6 +405,12 @@ class SimulatedWorkers:
                 return False
             self._changed.notify()
         return True
+
+    def drop_waiting(self) -> list[WorkerJob]:
+        """As :meth:`WorkerProcesses.drop_waiting`."""
+        with self._changed:
+            jobs, self._waiting = list(self._waiting), deque()
+        return jobs
 
     def _start(self, work: WorkerJob, start: float) -> None:
         end = start + self.episode_s * job_episodes(work)[0]

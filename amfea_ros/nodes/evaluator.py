@@ -111,6 +111,8 @@ class EvaluatorNode(LifecycleNodeMixin, SuiteNode):
         """Out of the run: no heartbeat, no lease taken, the leases held dropped unanswered (how many)."""
         self.taking = False
         dropped = self.intake.withdraw()
+        if self.pool is not None:  # what no worker runs yet: a worker's job in hand runs on, its result unwanted
+            self.pool.drop_waiting()
         self.health.count("withdrawn_leases", dropped)
         return dropped
 
