@@ -22,6 +22,7 @@ Workers ignore SIGINT (a terminal's Ctrl-C is the node's to handle) and die with
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import multiprocessing as mp
@@ -33,6 +34,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
+from multiprocessing.heap import Arena
 
 import numpy as np
 
@@ -106,10 +108,33 @@ class LocalEvaluators:
         return evaluate_job(evaluator, job, tick)
 
 
-def _worker_main(jobs: Connection, results: Connection, fast: bool, parent: int) -> None:
+PARAMETER_SLOT_BYTES = 4 << 20
+"""A worker's room for one job's parameters (1 M float32) in memory it shares with the node, ``depth`` of them: a
+job's parameters are copied there and only the rest of the job (a few hundred bytes) goes through the pipe, instead
+of a network's weights pickled, written through a pipe in 64 KiB pieces and read by a thread that waits for the
+worker's lock between each. Larger parameters go whole through the pipe. Pages never written take no memory."""
+
+
+def _in_slot(work: WorkerJob, slots: Arena, index: int) -> tuple[WorkerJob, tuple | None]:
+    """``work`` to send and where its parameters are: without them, copied into slot ``index``, where they fit."""
+    params = getattr(work.job, "params", None)
+    if not isinstance(params, np.ndarray) or params.nbytes > PARAMETER_SLOT_BYTES:
+        return work, None
+    where = (index * PARAMETER_SLOT_BYTES, params.dtype.str, params.shape)
+    np.copyto(_slot_view(slots, where), params)
+    return dataclasses.replace(work, job=dataclasses.replace(work.job, params=None)), where
+
+
+def _slot_view(slots: Arena, where: tuple) -> np.ndarray:
+    offset, dtype, shape = where
+    return np.ndarray(shape, dtype=np.dtype(dtype), buffer=slots.buffer, offset=offset)
+
+
+def _worker_main(jobs: Connection, results: Connection, fast: bool, parent: int, slots: Arena) -> None:
     """A worker: its jobs in the order they come, a result back for each. A thread of its own takes them off the
-    pipe as they come, so that the node that sends one never waits for the job before it to end (a job is larger
-    than a pipe's buffer: a send to a worker that read only between jobs blocked the node for a whole episode)."""
+    pipe as they come, so that the node that sends one never waits for the job before it to end (a job whose
+    parameters do not fit a slot is larger than a pipe's buffer: a send to a worker that read only between jobs
+    blocked the node for a whole episode). A job's parameters are copied out of its slot when it starts."""
     _die_with(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     local = LocalEvaluators(fast)
@@ -124,7 +149,10 @@ def _worker_main(jobs: Connection, results: Connection, fast: bool, parent: int)
                 return
 
     threading.Thread(target=receive, name="jobs", daemon=True).start()
-    while (work := inbox.get()) is not None:
+    while (item := inbox.get()) is not None:
+        work, where = item
+        if where is not None:
+            work = dataclasses.replace(work, job=dataclasses.replace(work.job, params=_slot_view(slots, where).copy()))
         results.send((work.ticket, local.run(work), local.cached_envs))
 
 
@@ -133,8 +161,12 @@ class _Worker:
     process: mp.Process
     jobs: Connection
     results: Connection
+    slots: Arena
+    """Its :data:`PARAMETER_SLOT_BYTES` slots, ``depth`` of them."""
     held: deque[WorkerJob] = field(default_factory=deque)
     """The jobs sent to it and not answered, in the order it runs them (it answers them in that order)."""
+    slot_of: deque[int] = field(default_factory=deque)
+    """The slot each of :attr:`held` uses, in the same order."""
     envs: int = 0
     """The envs it has built (it reports the count with each result)."""
 
@@ -163,12 +195,13 @@ class WorkerProcesses:
     def _start(self) -> _Worker:
         jobs_r, jobs_w = self._ctx.Pipe(duplex=False)
         results_r, results_w = self._ctx.Pipe(duplex=False)
-        process = self._ctx.Process(target=_worker_main, args=(jobs_r, results_w, self.fast, os.getpid()),
+        slots = Arena(self.depth * PARAMETER_SLOT_BYTES)  # a file unlinked at once: nothing left by a kill -9
+        process = self._ctx.Process(target=_worker_main, args=(jobs_r, results_w, self.fast, os.getpid(), slots),
                                     name="amfea-worker", daemon=True)
         process.start()
         jobs_r.close()
         results_w.close()
-        return _Worker(process, jobs_w, results_r)
+        return _Worker(process, jobs_w, results_r, slots)
 
     @property
     def count(self) -> int:
@@ -254,9 +287,11 @@ class WorkerProcesses:
             if w.held and job_steps(self._waiting[0]) > PIPELINED_STEPS:
                 return
             work = self._waiting.popleft()
+            slot = min(set(range(self.depth)) - set(w.slot_of))
             w.held.append(work)
+            w.slot_of.append(slot)
             try:
-                w.jobs.send(work)
+                w.jobs.send(_in_slot(work, w.slots, slot))
             except (BrokenPipeError, OSError):  # died just now: the reader reports its jobs lost
                 pass
 
@@ -295,6 +330,7 @@ class WorkerProcesses:
                         for k, job in enumerate(worker.held):  # the first, as it runs them in order
                             if job.ticket == ticket:
                                 del worker.held[k]
+                                del worker.slot_of[k]
                                 break
                         self._dispatch()
                         # the node is needed when the queue is low (to refill it) or a worker has nothing to do
@@ -311,7 +347,7 @@ class WorkerProcesses:
             if worker not in self._workers or self._closed:
                 return
             index = self._workers.index(worker)
-            jobs, worker.held = list(worker.held), deque()
+            jobs, worker.held, worker.slot_of = list(worker.held), deque(), deque()
             for conn in (worker.jobs, worker.results):
                 conn.close()
             worker.process.join(timeout=1)
