@@ -14,6 +14,10 @@ accounting of waited-for children), and on the ROS side each node's own, which i
 
     python -m benchmarks.system_throughput            # MT10, P_k=10, S=150, 8 generations, 2 workers, 2 repeats
     python -m benchmarks.system_throughput --repeats 3 --json docs/results/bench_system_throughput.json
+
+With ``--before DIR`` (a checkout of other code, e.g. ``git worktree add DIR REV``), each repeat also runs the ROS
+side of DIR's code (its package first on ``PYTHONPATH``, its bringup), between the other two: a change measured
+side by side with the code before it, on the same machine load.
 """
 
 from __future__ import annotations
@@ -54,10 +58,12 @@ def children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def timed_cpu(cmd: list[str]) -> float:
-    """Run ``cmd`` to its end; the CPU seconds it and every process it waited for used."""
+def timed_cpu(cmd: list[str], root: Path = ROOT) -> float:
+    """Run ``cmd`` in ``root`` (its package first on the path) to its end; the CPU seconds it and every process it
+    waited for used."""
     before = children_cpu()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")]))}
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=root, env=env)
     return children_cpu() - before
 
 
@@ -83,32 +89,41 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--layout", choices=("pool", "evaluators"), default="pool",
                    help="pool: bringup's default, one evaluator on --evaluators worker processes; evaluators: that "
                         "many evaluator nodes, each evaluating in its own process")
+    p.add_argument("--before", default="", metavar="DIR",
+                   help="also run the ROS side of the code checked out in DIR, side by side (ros_before)")
     p.add_argument("--json", default="", help="also write the measurements to this JSON file")
     a = p.parse_args(argv)
-    rates = {"bare": [], "ros": []}
-    whole = {"bare": [], "ros": []}
-    cpu = {"bare": [], "ros": []}  # CPU seconds of the whole run, every process
+    sides = ["bare", "ros"] + (["ros_before"] if a.before else [])
+    rates: dict[str, list[float]] = {name: [] for name in sides}
+    whole: dict[str, list[float]] = {name: [] for name in sides}
+    cpu: dict[str, list[float]] = {name: [] for name in sides}  # CPU seconds of the whole run, every process
     nodes: list[dict[str, float]] = []
+    layout = (["--workers", str(a.evaluators)] if a.layout == "pool" else ["--evaluators", str(a.evaluators)])
+
+    def ros_cmd(root: Path, out: Path) -> list[str]:
+        return [sys.executable, str(root / "launch_scripts" / "bringup.py"), *common_args(a, out), *layout,
+                "--domain-id", str(a.domain_id), "--quiet", *(["--shm"] if a.shm else [])]
+
     with tempfile.TemporaryDirectory(prefix="amfea_sys_") as tmp:
         for rep in range(a.repeats):
-            bare_out, ros_out = Path(tmp) / f"bare{rep}", Path(tmp) / f"ros{rep}"
-            cpu["bare"].append(timed_cpu([sys.executable, "-m", "amfea_ros.runner", *common_args(a, bare_out),
+            outs = {name: Path(tmp) / f"{name}{rep}" for name in sides}
+            cpu["bare"].append(timed_cpu([sys.executable, "-m", "amfea_ros.runner", *common_args(a, outs["bare"]),
                                           "--workers", str(a.evaluators)]))
-            layout = (["--workers", str(a.evaluators)] if a.layout == "pool" else ["--evaluators", str(a.evaluators)])
-            cmd = [sys.executable, str(ROOT / "launch_scripts" / "bringup.py"), *common_args(a, ros_out), *layout,
-                   "--domain-id", str(a.domain_id), "--quiet"]
-            cpu["ros"].append(timed_cpu(cmd + (["--shm"] if a.shm else [])))
-            nodes.append(node_cpu(ros_out))
-            for name, out in (("bare", bare_out), ("ros", ros_out)):
+            if a.before:  # between the two others: neither gains from running next to it
+                before = Path(a.before).resolve()
+                cpu["ros_before"].append(timed_cpu(ros_cmd(before, outs["ros_before"]), before))
+            cpu["ros"].append(timed_cpu(ros_cmd(ROOT, outs["ros"])))
+            nodes.append(node_cpu(outs["ros"]))
+            for name, out in outs.items():
                 r, w, records = throughput(out)
                 rates[name] += r
                 whole[name].append(w)
-            same = [b["best_fitness"] for b in throughput(bare_out)[2]] == [
-                r["best_fitness"] for r in throughput(ros_out)[2]]
-            print(f"repeat {rep}: bare {median(rates['bare'][-len(r):]):.0f}, ros {median(rates['ros'][-len(r):]):.0f}"
-                  f" env steps/s; identical fitness in both logs: {same}", flush=True)
+            fitness = {name: [r["best_fitness"] for r in throughput(out)[2]] for name, out in outs.items()}
+            same = all(f == fitness["bare"] for f in fitness.values())
+            print(f"repeat {rep}: " + ", ".join(f"{name} {median(rates[name][-len(r):]):.0f}" for name in sides)
+                  + f" env steps/s; identical fitness in every log: {same}", flush=True)
     rows = [(name, len(rates[name]), median(rates[name]), float(np.min(rates[name])), median(whole[name]))
-            for name in ("bare", "ros")]
+            for name in sides]
     print()
     layout = "workers of one evaluator" if a.layout == "pool" else "evaluator processes"
     print(f"machine: {machine()}; {a.tasks}, P_k={a.pop_per_task}, S={a.steps}, E=1, {a.evaluators} {layout}, "
@@ -117,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
                 rows))
     print(f"\nROS / bare: {rows[1][2] / rows[0][2]:.3f} (eval phase), {rows[1][4] / rows[0][4]:.3f} (incl. train); "
           "target >= 0.95")
+    if a.before:
+        print(f"the code before ({a.before}) / bare: {rows[2][2] / rows[0][2]:.3f} (eval phase), "
+              f"{rows[2][4] / rows[0][4]:.3f} (incl. train); ROS / before: {rows[1][2] / rows[2][2]:.3f} (eval phase)")
     node_median = {role: median([n.get(role, 0.0) for n in nodes]) for role in sorted({r for n in nodes for r in n})}
     print(f"CPU s per run (median): bare {median(cpu['bare']):.1f}, ros {median(cpu['ros']):.1f}; ros by node: "
           + ", ".join(f"{role} {seconds:.1f}" for role, seconds in node_median.items()))
@@ -126,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
         "whole": whole,
         "median_rate": {n: median(rates[n]) for n in rates}, "ratio_eval_phase": rows[1][2] / rows[0][2],
         "ratio_incl_train": rows[1][4] / rows[0][4], "cpu_s": cpu, "node_cpu_s": nodes,
+        **({"before": a.before, "ratio_before_eval_phase": rows[2][2] / rows[0][2],
+            "ratio_before_incl_train": rows[2][4] / rows[0][4]} if a.before else {}),
         "median_cpu_s": {n: median(cpu[n]) for n in cpu}, "median_node_cpu_s": node_median})
     return 0
 
