@@ -73,13 +73,19 @@ def genotype_delivery(d: dict) -> str:
 
 
 def system_throughput(d: dict) -> str:
-    rows = [(name, len(d["rates"][name]), f"{d['median_rate'][name]:.0f}", f"{min(d['rates'][name]):.0f}")
-            for name in ("bare", "ros")]
+    sides = ("bare", "ros", "ros_before") if "ros_before" in d["rates"] else ("bare", "ros")
+    rows = [(name if name != "ros_before" else f"ros, the code at {d['before']}", len(d["rates"][name]),
+             f"{d['median_rate'][name]:.0f}", f"{min(d['rates'][name]):.0f}") for name in sides]
     cpu = []
     if "median_cpu_s" in d:
         nodes = ", ".join(f"{role} {seconds:.1f} s" for role, seconds in d["median_node_cpu_s"].items())
         cpu = [f"\nCPU per run (median, every process): bare {d['median_cpu_s']['bare']:.1f} s, ROS "
                f"{d['median_cpu_s']['ros']:.1f} s; on the ROS side by node: {nodes}."]
+    before = []
+    if "ros_before" in d["rates"]:
+        before = [f"\nSide by side in the same repeats, the code at {d['before']}: ROS / bare "
+                  f"{d['ratio_before_eval_phase']:.3f} (eval phase), {d['ratio_before_incl_train']:.3f} (including "
+                  f"train time); this code over it: {d['median_rate']['ros'] / d['median_rate']['ros_before']:.3f}."]
     per = len(d["rates"]["ros"]) // d["repeats"]
     repeats = [statistics.median(d["rates"]["ros"][i:i + per]) / statistics.median(d["rates"]["bare"][i:i + per])
                for i in range(0, per * d["repeats"], per)]
@@ -88,7 +94,7 @@ def system_throughput(d: dict) -> str:
         f"\nROS / bare: **{d['ratio_eval_phase']:.3f}** (eval phase), {d['ratio_incl_train']:.3f} (including the "
         f"evolver's train time); target {TARGETS['system_throughput'].text} "
         f"{_verdict(TARGETS['system_throughput'].met(d['ratio_eval_phase']))}. Each repeat's own (its runs' medians): "
-        + ", ".join(f"{r:.2f}" for r in repeats) + ".", *cpu,
+        + ", ".join(f"{r:.2f}" for r in repeats) + ".", *cpu, *before,
         _machine(d, f"; {d['tasks']}, P_k = {d['pop_per_task']}, S = {d['steps']}, "
                     + (f"one evaluator on {d['evaluators']} workers (bringup's default)" if d.get("layout") == "pool"
                        else f"{d['evaluators']} evaluator processes") + ", "

@@ -53,6 +53,12 @@ def throughput(out: Path) -> tuple[list[float], float, list[dict]]:
     return rates, whole, records
 
 
+def revision(root: Path) -> str:
+    """The commit checked out in ``root`` (its path where it is not a git checkout)."""
+    found = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return found.stdout.strip() if found.returncode == 0 else str(root)
+
+
 def children_cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
@@ -133,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nROS / bare: {rows[1][2] / rows[0][2]:.3f} (eval phase), {rows[1][4] / rows[0][4]:.3f} (incl. train); "
           "target >= 0.95")
     if a.before:
-        print(f"the code before ({a.before}) / bare: {rows[2][2] / rows[0][2]:.3f} (eval phase), "
+        print(f"the code before ({revision(Path(a.before))}) / bare: {rows[2][2] / rows[0][2]:.3f} (eval phase), "
               f"{rows[2][4] / rows[0][4]:.3f} (incl. train); ROS / before: {rows[1][2] / rows[2][2]:.3f} (eval phase)")
     node_median = {role: median([n.get(role, 0.0) for n in nodes]) for role in sorted({r for n in nodes for r in n})}
     print(f"CPU s per run (median): bare {median(cpu['bare']):.1f}, ros {median(cpu['ros']):.1f}; ros by node: "
@@ -144,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         "whole": whole,
         "median_rate": {n: median(rates[n]) for n in rates}, "ratio_eval_phase": rows[1][2] / rows[0][2],
         "ratio_incl_train": rows[1][4] / rows[0][4], "cpu_s": cpu, "node_cpu_s": nodes,
-        **({"before": a.before, "ratio_before_eval_phase": rows[2][2] / rows[0][2],
+        **({"before": revision(Path(a.before)), "ratio_before_eval_phase": rows[2][2] / rows[0][2],
             "ratio_before_incl_train": rows[2][4] / rows[0][4]} if a.before else {}),
         "median_cpu_s": {n: median(cpu[n]) for n in cpu}, "median_node_cpu_s": node_median})
     return 0
