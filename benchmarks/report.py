@@ -101,6 +101,37 @@ def system_throughput(d: dict) -> str:
                     f"generations 1–{d['generations']}, {d['repeats']} repeats")])
 
 
+CPU_WINDOWS = {"bare loop": "cpu_window_bare", "ROS, before": "cpu_window_before_queue",
+               "ROS, now": "cpu_window_queue_and_slots"}
+"""The runs of ``benchmarks.cpu_window`` in docs/results/system_throughput_layouts/ that the cpu_window block
+sets side by side (column -> file)."""
+
+
+def cpu_windows() -> str:
+    runs = {column: json.loads((RESULTS / "system_throughput_layouts" / f"{name}.json").read_text())
+            for column, name in CPU_WINDOWS.items()}
+    roles = ["runner", "evolver", "evaluator", "policy_server", "recorder", "worker"]
+
+    def cores(run: dict, role: str) -> str:
+        found = [p["cores"] for p in run["processes"] if p["role"] == role]
+        return f"{sum(found):.3f}" if found else "—"
+
+    def busiest(run: dict) -> str:
+        [evaluator] = [p for p in run["processes"] if p["role"] == "evaluator"] or [None]
+        return "—" if evaluator is None else ", ".join(f"{t['cores']:.3f}" for t in evaluator["threads"][:2])
+
+    rows = [(role if role != "worker" else "workers (all)", *(cores(run, role) for run in runs.values()))
+            for role in roles]
+    rows.append(("evaluator's two busiest threads", *(busiest(run) for run in runs.values())))
+    rows.append(("every process", *(f"{run['total_cores']:.2f}" for run in runs.values())))
+    first = next(iter(runs.values()))
+    return "\n".join([
+        _table(["cores over the window", *runs], rows),
+        _machine(first, f"; {first['window_s']:g} s from generation {first['generations'][0]} of each run (MT10, "
+                        "P_k = 10, S = 150, 2 workers); files "
+                        + ", ".join(f"`{name}.json`" for name in CPU_WINDOWS.values()))])
+
+
 def idle_cpu(d: dict) -> str:
     default = str(d["default"])
     rows = [(node, wait, f"{100 * share:.2f} %", f"{share / by[default]:.1f}×")
@@ -467,6 +498,8 @@ def regenerate(text: str) -> str:
     def block(name: str) -> str:
         if name.startswith("run_profile_") and not (RESULTS / f"bench_{name}.json").exists():
             return pending(name) + "\n"
+        if name == "cpu_window":
+            return cpu_windows() + "\n"
         return (summary(load) if name == "summary" else RENDER[name](load(name))) + "\n"
 
     return docblocks.rewrite(text, "bench", block)
