@@ -40,6 +40,11 @@ class Counters:
 MAX_WORKERS = 4096
 """The most worker processes one evaluator may announce."""
 
+FIRST_LEASE_PER_WORKER = 2
+"""Individuals a worker in a host's first lease of a round, when it holds nothing (a generation's start): the rest of
+its share follows at once, in the next lease. A small message is built, signed, sent and checked in a few
+milliseconds, so the host's workers start on it while the larger one is on its way, instead of waiting for the
+whole share's bytes to be hashed twice and sent."""
 STALL_S = 1.0
 """A gap between two turns of the owner's loop longer than this is a stall of its own (:meth:`Scheduler.turn`)."""
 
@@ -204,7 +209,8 @@ class Scheduler:
         held-out evaluations first, one policy a lease; then to each its share of the queue, in proportion to its
         workers among the ready ones, in one lease (several of ``lease_size`` where its share is larger), as far as
         its :meth:`capacity` allows. An evaluator gets more once it has room for a worker's worth of its share
-        (partial replies free it), so a generation goes out in one lease a host, not a lease an answer."""
+        (partial replies free it), so a generation goes out in a few leases a host, not a lease an answer; a host
+        that holds nothing gets a small lease first (:data:`FIRST_LEASE_PER_WORKER`)."""
         if not self.held_out_queue and not self.unleased:
             return []
         hosts = [e for e in self.evaluators if ready(e)]
@@ -223,8 +229,12 @@ class Scheduler:
             share = min(room[ev], fair, len(self.unleased))
             if share < 1 or share < min(fair, self.workers.get(ev, 1), len(self.unleased)):
                 continue  # room for less than a worker's worth of its share: more answers first
+            first = held[ev] == 0  # its workers wait: a small lease first (FIRST_LEASE_PER_WORKER)
             while share > 0:
-                lease = self._lease(ev, min(share, self.settings.lease_size))
+                size = min(share, self.settings.lease_size)
+                if first:
+                    size, first = min(size, FIRST_LEASE_PER_WORKER * self.workers.get(ev, 1)), False
+                lease = self._lease(ev, size)
                 share -= len(lease.individual_ids)
                 out.append(lease)
         return out
