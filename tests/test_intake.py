@@ -386,8 +386,7 @@ def test_simulated_workers_are_a_schedule_each_next_job_started_as_the_one_befor
 
 def test_a_long_job_goes_only_to_an_idle_worker():
     """A job of more than PIPELINED_STEPS env steps never waits behind another in a worker (a generation's tail, or
-    held-out policies, would be left on one worker while another idles); short ones do, up to the depth, while more
-    wait in the pool's queue than there are workers."""
+    held-out policies, would be left on one worker while another idles); short ones do, up to the depth."""
     from amfea_ros.envs.pool import EvalJob
     from amfea_ros.envs.workers import PIPELINED_STEPS, SimulatedWorkers, WorkerJob
 
@@ -403,12 +402,9 @@ def test_a_long_job_goes_only_to_an_idle_worker():
         assert not pool.submit(job(2, long_settings)) and pool.free == 4  # room, but only behind a running job
         assert pool.room() == PIPELINED_STEPS
         assert pool.submit(job(3, short_settings)) and pool.submit(job(4, short_settings)) and pool.free == 2
-        # no more waiting than workers: in the pool's queue, for whichever worker ends first
-        assert pool.waiting == 2 and pool.room() == PIPELINED_STEPS
-        assert all(len(tickets) == 1 for tickets in pool.holding().values())
+        assert pool.waiting == 0 and pool.room() == PIPELINED_STEPS  # in the workers, behind their long jobs
         assert pool.submit(job(5, short_settings)) and pool.submit(job(6, short_settings)) and pool.free == 0
         assert pool.waiting == 2 and pool.room() == 0 and not pool.submit(job(7, short_settings))
-        assert sorted(t[2] for tickets in pool.holding().values() for t in tickets) == [0, 1, 3, 4]  # behind them
         assert not pool.submit(job(8, long_settings))
     simulated = SimulatedWorkers(2, 10.0)
     try:

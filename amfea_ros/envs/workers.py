@@ -278,17 +278,13 @@ class WorkerProcesses:
 
     def _dispatch(self) -> None:
         """Under the lock: the queue's jobs to the live workers with room, fewest held first (a job longer than
-        :data:`PIPELINED_STEPS` only to an idle one). With a queue of its own, the pool gives a busy worker a job
-        to hold behind its own only while more wait than there are workers: the last few stay in the queue for
-        whichever worker ends first, instead of one worker holding two while the other runs dry (a generation's
-        tail)."""
+        :data:`PIPELINED_STEPS` only to an idle one)."""
         while self._waiting:
             roomy = [w for w in self._workers if len(w.held) < self.depth and w.process.is_alive()]
             if not roomy:
                 return
             w = min(roomy, key=lambda w: len(w.held))
-            if w.held and (job_steps(self._waiting[0]) > PIPELINED_STEPS
-                           or self.waiting_limit and len(self._waiting) <= len(self._workers)):
+            if w.held and job_steps(self._waiting[0]) > PIPELINED_STEPS:
                 return
             work = self._waiting.popleft()
             slot = min(set(range(self.depth)) - set(w.slot_of))
