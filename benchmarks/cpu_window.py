@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import time
@@ -72,6 +73,14 @@ def sample(pid: int) -> dict | None:
             pass
         threads[tid] = {"name": stat[0], "cpu_s": (int(stat[1][11]) + int(stat[1][12])) / HZ, "switches": switches}
     return {"command": command, "threads": threads}
+
+
+ABSOLUTE_PATH = re.compile(r"(?<![\w.])/(?:[\w.+-]+/)*([\w.+-]+)")
+
+
+def portable(command: str) -> str:
+    """``command`` with each absolute path cut to its last part (a result names no folder of the machine)."""
+    return ABSOLUTE_PATH.sub(lambda m: m.group(1), command)
 
 
 def role(command: str) -> str:
@@ -132,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
                                 "voluntary_switches_per_s": (t["switches"][0] - s["switches"][0]) / a.window,
                                 "involuntary_switches_per_s": (t["switches"][1] - s["switches"][1]) / a.window})
         threads.sort(key=lambda t: -t["cores"])
-        processes.append({"pid": pid, "role": role(end["command"]), "command": end["command"],
+        processes.append({"pid": pid, "role": role(end["command"]), "command": portable(end["command"]),
                           "cores": sum(t["cores"] for t in threads), "threads": threads})
     total = sum(p_["cores"] for p_ in processes)
     for p_ in processes:
@@ -142,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"      {t['cores']:5.3f}  thread {t['name']}")
     print(f"total {total:.2f} cores over {a.window:g} s, generations {first_generation} to {last_generation}; "
           f"the command's exit code {code}")
-    write_json(a.json, {"command": " ".join(command), "window_s": a.window, "generations": [first_generation,
+    write_json(a.json, {"command": portable(" ".join(command)), "window_s": a.window, "generations": [first_generation,
                         last_generation], "total_cores": total, "processes": processes, "exit_code": code})
     return 0 if code == 0 else 1
 

@@ -487,7 +487,9 @@ RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": wor
           "env_build": env_build,
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
           "idle_cpu": idle_cpu, "demo_wall": demo_wall,
-          "run_profile_demo": run_profile, "run_profile_laptop": run_profile}
+          "run_profile_demo": run_profile, "run_profile_laptop": run_profile,
+          "cpu_window": lambda _: cpu_windows()}
+"""Each generated block's renderer, given its JSON file (cpu_window reads its own files: :data:`CPU_WINDOWS`)."""
 
 
 def load(name: str) -> dict:

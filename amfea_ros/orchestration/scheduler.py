@@ -4,7 +4,8 @@ exactly-once acceptance (what a lease and a reply must be: :mod:`.leases`).
 The evolver leases the engine's pending individuals to evaluators, a host at a time: each evaluator (a host, one DDS
 participant whatever its workers) gets its share of the generation's queue, of any tasks, as far as its workers can
 take (``individuals_per_worker`` a worker, ``lease_size`` a message), in one lease, or two where it held nothing (a
-small one first, :data:`FIRST_LEASE_PER_WORKER`); what it answers frees room for more. An evaluator is alive while its heartbeats arrive; when it goes silent, restarts (same id, new pid) or a
+small one first, :data:`FIRST_LEASE_PER_WORKER`); what it answers frees room for more. An evaluator is alive while
+its heartbeats arrive; when it goes silent, restarts (same id, new pid) or a
 lease runs past its timeout, the lease's individuals not answered yet go back to the queue. A reply answers some or
 all of a lease's individuals, each exactly once, only from the evaluator holding the lease, for the generation it
 was leased in, with clean numbers; everything else is rejected with a reason and changes nothing. Messages are read
