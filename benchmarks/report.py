@@ -107,7 +107,7 @@ CPU_WINDOWS = {"bare loop": "cpu_window_bare", "ROS, before": "cpu_window_before
 sets side by side (column -> file)."""
 
 
-def cpu_windows() -> str:
+def cpu_windows(_: None = None) -> str:
     runs = {column: json.loads((RESULTS / "system_throughput_layouts" / f"{name}.json").read_text())
             for column, name in CPU_WINDOWS.items()}
     roles = ["runner", "evolver", "evaluator", "policy_server", "recorder", "worker"]
@@ -488,8 +488,10 @@ RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": wor
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
           "idle_cpu": idle_cpu, "demo_wall": demo_wall,
           "run_profile_demo": run_profile, "run_profile_laptop": run_profile,
-          "cpu_window": lambda _: cpu_windows()}
-"""Each generated block's renderer, given its JSON file (cpu_window reads its own files: :data:`CPU_WINDOWS`)."""
+          "cpu_window": cpu_windows}
+"""Each generated block's renderer, given its JSON file (those of :data:`READS_ITS_OWN`: nothing)."""
+READS_ITS_OWN = {"cpu_window"}
+"""Blocks whose renderer reads files of its own (:data:`CPU_WINDOWS`), not a ``bench_<name>.json``."""
 
 
 def load(name: str) -> dict:
@@ -500,9 +502,9 @@ def regenerate(text: str) -> str:
     def block(name: str) -> str:
         if name.startswith("run_profile_") and not (RESULTS / f"bench_{name}.json").exists():
             return pending(name) + "\n"
-        if name == "cpu_window":
-            return cpu_windows() + "\n"
-        return (summary(load) if name == "summary" else RENDER[name](load(name))) + "\n"
+        if name == "summary":
+            return summary(load) + "\n"
+        return RENDER[name](None if name in READS_ITS_OWN else load(name)) + "\n"
 
     return docblocks.rewrite(text, "bench", block)
 

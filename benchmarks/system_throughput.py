@@ -120,13 +120,14 @@ def main(argv: list[str] | None = None) -> int:
                 cpu["ros_before"].append(timed_cpu(ros_cmd(before, outs["ros_before"]), before))
             cpu["ros"].append(timed_cpu(ros_cmd(ROOT, outs["ros"])))
             nodes.append(node_cpu(outs["ros"]))
+            fitness, measured = {}, {}
             for name, out in outs.items():
-                r, w, records = throughput(out)
-                rates[name] += r
+                measured[name], w, records = throughput(out)
+                rates[name] += measured[name]
                 whole[name].append(w)
-            fitness = {name: [r["best_fitness"] for r in throughput(out)[2]] for name, out in outs.items()}
+                fitness[name] = [r["best_fitness"] for r in records]
             same = all(f == fitness["bare"] for f in fitness.values())
-            print(f"repeat {rep}: " + ", ".join(f"{name} {median(rates[name][-len(r):]):.0f}" for name in sides)
+            print(f"repeat {rep}: " + ", ".join(f"{name} {median(measured[name]):.0f}" for name in sides)
                   + f" env steps/s; identical fitness in every log: {same}", flush=True)
     rows = [(name, len(rates[name]), median(rates[name]), float(np.min(rates[name])), median(whole[name]))
             for name in sides]

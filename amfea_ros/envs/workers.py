@@ -122,7 +122,11 @@ def _in_slot(work: WorkerJob, slots: Arena, index: int) -> tuple[WorkerJob, tupl
         return work, None
     where = (index * PARAMETER_SLOT_BYTES, params.dtype.str, params.shape)
     np.copyto(_slot_view(slots, where), params)
-    return dataclasses.replace(work, job=dataclasses.replace(work.job, params=None)), where
+    return _with_params(work, None), where
+
+
+def _with_params(work: WorkerJob, params: np.ndarray | None) -> WorkerJob:
+    return dataclasses.replace(work, job=dataclasses.replace(work.job, params=params))
 
 
 def _slot_view(slots: Arena, where: tuple) -> np.ndarray:
@@ -152,7 +156,7 @@ def _worker_main(jobs: Connection, results: Connection, fast: bool, parent: int,
     while (item := inbox.get()) is not None:
         work, where = item
         if where is not None:
-            work = dataclasses.replace(work, job=dataclasses.replace(work.job, params=_slot_view(slots, where).copy()))
+            work = _with_params(work, _slot_view(slots, where).copy())
         results.send((work.ticket, local.run(work), local.cached_envs))
 
 
@@ -261,7 +265,7 @@ class WorkerProcesses:
             if not idle:
                 if job_steps(work) > PIPELINED_STEPS:  # a long job goes only to an idle worker
                     return False
-                if len(self._waiting) >= self.waiting_limit and not self._roomy_worker():
+                if len(self._waiting) >= self.waiting_limit and not self._roomy():
                     return False
             self._waiting.append(work)
             self._dispatch()
@@ -273,14 +277,15 @@ class WorkerProcesses:
             jobs, self._waiting = list(self._waiting), deque()
         return jobs
 
-    def _roomy_worker(self) -> bool:
-        return any(len(w.held) < self.depth and w.process.is_alive() for w in self._workers)
+    def _roomy(self) -> list[_Worker]:
+        """Under the lock: the live workers that hold fewer than ``depth`` jobs."""
+        return [w for w in self._workers if len(w.held) < self.depth and w.process.is_alive()]
 
     def _dispatch(self) -> None:
         """Under the lock: the queue's jobs to the live workers with room, fewest held first (a job longer than
         :data:`PIPELINED_STEPS` only to an idle one)."""
         while self._waiting:
-            roomy = [w for w in self._workers if len(w.held) < self.depth and w.process.is_alive()]
+            roomy = self._roomy()
             if not roomy:
                 return
             w = min(roomy, key=lambda w: len(w.held))

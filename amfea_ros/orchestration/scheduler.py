@@ -46,6 +46,7 @@ FIRST_LEASE_PER_WORKER = 2
 its share follows at once, in the next lease. A small message is built, signed, sent and checked in a few
 milliseconds, so the host's workers start on it while the larger one is on its way, instead of waiting for the
 whole share's bytes to be hashed twice and sent."""
+
 STALL_S = 1.0
 """A gap between two turns of the owner's loop longer than this is a stall of its own (:meth:`Scheduler.turn`)."""
 
