@@ -21,10 +21,17 @@ the evaluators' own records (written as they stop):
   beside it), ``train_s_per_generation`` (the engine's ask and tell, which do not depend on the fleet) and
   ``transport_s_per_generation`` (leases built, signed and sent, results' MACs: by bytes, flat in the fleet);
 - ``leases_per_generation`` (messages) and ``lease_bytes_per_generation`` (the parameters delivered);
+- ``hosts_cores``: the cores the hosts' processes used together over the generations after the first (their /proc
+  CPU times), against the machine's; with ``evolver_cores``, what the simulation itself takes of the cores that the
+  evolver and every host's loop share here, and a real fleet's hosts do not;
 - liveness: the heartbeats the evolver read a second, the largest gap and the 99th percentile of the gaps between
   two heartbeats of one host as the evolver read them, and as each host sent them (the slowest host), the evolver
   loop's longest turn, and ``vanished``: hosts the evolver took for gone (``evaluator_timeout_s``, the setting's
   default unless ``--evaluator-timeout``).
+
+Before each row, ``fastdds shm clean`` removes the shared-memory ports and segments of dead processes (a process
+killed mid-send leaves its port's lock held, and a later participant's sends to that port then wait on it: seen as an
+evolver wedged in its first publisher for minutes); what it removed is in the row (``shm_clean``).
 
 Rows are appended to an existing ``--json`` file's rows of other sizes (rows measured before leases went out a host
 at a time, which lack ``delivery``, are dropped). From the largest row it also prints the wall time of the budget's
@@ -40,6 +47,7 @@ import re
 import shutil
 import signal
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -93,6 +101,27 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
+def clean_shared_memory() -> str:
+    """``fastdds shm clean`` (beside this interpreter): Fast DDS's shared-memory files of dead processes removed, those
+    in use kept; its report, or why it did not run."""
+    binary = Path(sys.executable).parent / "fastdds"
+    if not binary.exists():
+        return f"{binary.name} not found"
+    done = subprocess.run([str(binary), "shm", "clean"], capture_output=True, text=True, timeout=120)
+    return " / ".join(line.strip() for line in done.stdout.splitlines() if line.strip()) or f"exit {done.returncode}"
+
+
+def cpu_sum(pids: list[int]) -> float:
+    """The CPU seconds of the processes of ``pids`` still running."""
+    total = 0.0
+    for pid in pids:
+        try:
+            total += cpu_s(pid)
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
+
 def log_times(text: str, pattern: str) -> dict[str, float]:
     """ROS log lines ``[INFO] [epoch] [node]: ... pattern(group id) ...``: the epoch of the first line per id."""
     out = {}
@@ -122,6 +151,7 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
     server = f"127.0.0.1:{PORT}"
     env = {**ros_environment(DOMAIN_ID, "LOCALHOST", tmp / "ros_log", discovery_server=server),
            auth.KEY_ENV: str(key)}
+    shm_clean = clean_shared_memory()
     procs = Children(env, tmp / "logs")
     out = tmp / "run"
     try:
@@ -132,26 +162,27 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
             if time.monotonic() > deadline:
                 raise RuntimeError(f"the discovery server did not start:\n{procs.log('discovery_server')}")
             time.sleep(0.1)
-        started = {}
+        started, host_pids = {}, []
         for i in range(hosts):
             started[f"host{i}"] = time.time()
-            procs.start(f"host{i}", [sys.executable, "-m", "amfea_ros.nodes.evaluator", "--ros-args",
+            host_pids.append(procs.start(f"host{i}", [sys.executable, "-m", "amfea_ros.nodes.evaluator", "--ros-args",
                                      "-p", f"evaluator_id:=host{i}", "-p", f"workers:={workers}",
                                      "-p", f"simulated_episode_s:={episode_s!r}",
-                                     "-p", f"simulation_log:={tmp / f'host{i}.json'}"], cwd=ROOT)
+                                     "-p", f"simulation_log:={tmp / f'host{i}.json'}"], cwd=ROOT).pid)
         evolver = procs.start("evolver", [
             sys.executable, "-m", "amfea_ros.nodes.evolver", "--ros-args", "-p", "tasks:=MT10",
             "-p", f"pop_per_task:={b.pop_per_task}", "-p", f"generations:={generations}", "-p", f"steps:={b.steps}",
             "-p", f"episodes:={episodes}", "-p", "goals:=random", "-p", "held_out_episodes:=0",
             "-p", "checkpoint_every:=1000", "-p", f"output_dir:={out}", "-p", "linger_s:=0.5",
             "-p", f"evaluator_timeout_s:={timeout!r}"], cwd=ROOT)
-        records_at, cpu_at = [], []
+        records_at, cpu_at, hosts_cpu_at = [], [], []
         log = RunPaths(out).log
         while evolver.poll() is None:
             n = len(read_records(log)) if log.exists() else 0
             if n > len(records_at):
                 records_at += [time.time()] * (n - len(records_at))
                 cpu_at += [cpu_s(evolver.pid)] * (n - len(cpu_at))
+                hosts_cpu_at += [cpu_sum(host_pids)] * (n - len(hosts_cpu_at))
             time.sleep(0.05)
         if evolver.returncode != 0:
             raise RuntimeError(f"the evolver failed:\n{procs.log('evolver')[-3000:]}")
@@ -180,6 +211,8 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
     beats = liveness(evolver_log) or {}
     sent = [s["heartbeat_gaps"] for s in sims if "heartbeat_gaps" in s]
     cpu = per_generation(list(np.diff(cpu_at)))
+    hosts_cpu = per_generation(list(np.diff(hosts_cpu_at)))
+    generation_s = statistics.median(np.diff(records_at)) if gens_after_first else None
     return {
         "delivery": DELIVERY, "budget": budget, "hosts": hosts, "hosts_joined": len(joined),
         "workers_per_host": workers, "workers": hosts * workers, "generations": generations, "episodes": episodes,
@@ -187,10 +220,14 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
         "individuals_per_generation": 10 * b.pop_per_task, "episode_s": episode_s, "evaluator_timeout_s": timeout,
         "utilisation": busy / available if available else 0.0,
         "join_s": max(join_s) if join_s else None, "join_s_median": statistics.median(join_s) if join_s else None,
-        "generation_s": statistics.median(np.diff(records_at)) if gens_after_first else None,
+        "generation_s": generation_s,
         "lease_latency_s": statistics.median(latencies) if latencies else None,
         "evolver_cpu_s_per_generation": cpu,
         "evolver_cpu_s_per_generation_per_1000_workers": None if cpu is None else 1000 * cpu / (hosts * workers),
+        "hosts_cpu_s_per_generation": hosts_cpu,
+        "hosts_cores": None if hosts_cpu is None or not generation_s else hosts_cpu / generation_s,
+        "evolver_cores": None if cpu is None or not generation_s else cpu / generation_s,
+        "machine_cores": os.cpu_count(), "shm_clean": shm_clean,
         "train_s_per_generation": per_generation([r["train_time"] for r in records]),
         "transport_s_per_generation": per_generation([r["transport_time"] for r in records if "transport_time" in r]),
         "leases_per_generation": len(leases) / gens_after_first if gens_after_first else None,
@@ -247,11 +284,12 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(json.dumps(row), flush=True)
     headers = ["hosts", "joined", "workers", "utilisation", "join s (max)", "generation s", "lease latency s",
-               "evolver CPU s / gen", "per 1,000 workers", "leases / gen", "MB / gen", "beat gap p99 s",
+               "evolver CPU s / gen", "per 1,000 workers", "hosts' cores", "leases / gen", "MB / gen", "beat gap p99 s",
                "beat gap max s", "vanished"]
     print(table(headers, [[r["hosts"], r["hosts_joined"], r["workers"], r["utilisation"], r["join_s"],
                            r["generation_s"], r["lease_latency_s"], r["evolver_cpu_s_per_generation"],
-                           r["evolver_cpu_s_per_generation_per_1000_workers"], r["leases_per_generation"],
+                           r["evolver_cpu_s_per_generation_per_1000_workers"], r["hosts_cores"],
+                           r["leases_per_generation"],
                            (r["lease_bytes_per_generation"] or 0) / 1e6, r["heartbeat_gap_p99_s"],
                            r["heartbeat_gap_max_s"], r["vanished"]] for r in rows]))
     big = max(rows, key=lambda r: r["workers"])

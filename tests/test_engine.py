@@ -265,3 +265,25 @@ def test_the_survivors_known_before_breeding_are_the_rows_ask_gives_them_and_tol
     fixed = AMFEA(space, cfg, seed=3)
     drive(fixed, fit, stop_after=0)
     assert fixed.ask_known() == []
+
+
+def test_a_generations_children_are_views_of_its_batch_and_the_survivors_carry_their_own_genotypes():
+    """Completing a generation copies no child's genotype but into the rows of the population it takes."""
+    space, targets = synthetic()
+    fit = quadratic_fitness(targets)
+    eng = AMFEA(space, AMFEAConfig(pop_per_task=6, generations=3), seed=2, reevaluate=True)
+    drive(eng, fit, stop_after=0)
+    before = {int(i): row.copy() for i, row in zip(eng.population.ids, eng.population.genes)}
+    requests = eng.ask()
+    batch = eng.state.batch
+    children = batch.children()
+    assert np.shares_memory(children.genes, batch.genes)
+    assert children.ids.tolist() == batch.ids[batch.source_row < 0].tolist()
+    born = {int(i): row.copy() for i, row in zip(children.ids, children.genes)}
+    eng.tell([r.individual_id for r in requests], [fit(eng, r) for r in requests])
+    pop = eng.population
+    assert not np.shares_memory(pop.genes, batch.genes)
+    kept = [int(i) for i in pop.ids]
+    assert any(i in born for i in kept) and any(i in before for i in kept)  # both children and parents survived
+    for i, row in zip(kept, pop.genes):
+        np.testing.assert_array_equal(row, born[i] if i in born else before[i])

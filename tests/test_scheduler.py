@@ -292,3 +292,26 @@ def test_the_reply_that_would_complete_a_generation_is_known_before_it_is_taken(
     assert s.sched.completes(reply(s, last)) and not s.sched.completes(part)
     records, problem = s.sched.accept(reply(s, last))
     assert problem is None and [r["generation"] for r in records] == [0]
+
+
+def test_hosts_starting_together_get_one_small_lease_each_first_then_leases_that_double_a_round_at_a_time():
+    """Table II's 300 episodes: one individual covers a 100-worker host's first lease (2 episodes a worker); the rest
+    of each host's share follows in leases of 2, 4, 8, ... individuals, every host served before any gets its next."""
+    space, _, _ = problem_setup()
+    engine = AMFEA(space, AMFEAConfig(pop_per_task=30), seed=1)  # 60 individuals
+    sched = Scheduler(engine, TransportSettings(lease_size=8), "run", episodes=300)
+    for host in ("a", "b", "c"):
+        sched.heartbeat(host, "h", 1, workers=100)
+    sched.refill()
+    sent = [(le.evaluator_id, len(le.individual_ids)) for le in sched.assign()]
+    assert sent == [(h, 1) for h in "abc"] + [(h, 2) for h in "abc"] + [(h, 4) for h in "abc"] \
+        + [(h, 8) for h in "abc"] + [(h, 5) for h in "abc"]  # 20 each; lease_size 8 caps the doubling
+    assert not sched.unleased
+    alone = Scheduler(AMFEA(space, AMFEAConfig(pop_per_task=30), seed=1), TransportSettings(), "run", episodes=300)
+    alone.heartbeat("a", "h", 1, workers=100)
+    alone.refill()  # no other host waits: the small lease, then the rest at once
+    assert [len(le.individual_ids) for le in alone.assign()] == [1, 59]
+    one_episode = Scheduler(AMFEA(space, AMFEAConfig(pop_per_task=30), seed=1), TransportSettings(), "run")
+    one_episode.heartbeat("a", "h", 1, workers=4)
+    one_episode.refill()  # E = 1: 2 individuals a worker first
+    assert [len(le.individual_ids) for le in one_episode.assign()] == [8, 52]

@@ -207,4 +207,8 @@ def select_survivors(pop: Population, batch: Population, variant: Adaptive, size
     from_new = keep[keep >= n_old] - n_old
     dropped = np.setdiff1d(np.arange(n_old), keep[keep < n_old], assume_unique=True)
     for key, value in pop.arrays().items():
-        value[dropped] = getattr(batch, key)[from_new]
+        if key == "genes":  # row by row: no temporary copy of every surviving child's genotype
+            for row, new in zip(dropped.tolist(), from_new.tolist()):
+                value[row] = batch.genes[new]
+        else:
+            value[dropped] = getattr(batch, key)[from_new]

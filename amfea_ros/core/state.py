@@ -78,10 +78,13 @@ class Offspring(Population):
                    told=np.zeros(n, dtype=bool), **transfer)
 
     def children(self) -> Population:
-        """The new individuals of the batch (all rows but the re-evaluations), as a population."""
+        """The new individuals of the batch (all rows but the re-evaluations), as a population: views of the batch's
+        arrays where they are its first rows (as breeding lays them out), so no genotype is copied."""
         if not np.any(self.source_row >= 0):
             return self
         rows = np.flatnonzero(self.source_row < 0)
+        if rows.size == 0 or rows[-1] == rows.size - 1:  # rows 0..m-1
+            rows = slice(0, rows.size)
         return Population(**{f.name: getattr(self, f.name)[rows] for f in fields(Population)})
 
     def indices(self, ids: np.ndarray) -> np.ndarray:

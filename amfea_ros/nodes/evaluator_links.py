@@ -28,7 +28,7 @@ class EvaluatorLinks:
         # process's heartbeat is refused instead of being taken for a restart
         self.counters: dict[tuple[str, str], int] = {}
         self.last_seen, self.last_warning = time.monotonic(), 0.0
-        node.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status, qos.STATUS)
+        node.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status, qos.HEARTBEATS)
 
     def on_status(self, msg) -> None:
         if not auth.verify(msg, self.key):

@@ -46,7 +46,8 @@ class EvolverNode(SuiteNode):
         self.engine = self.rundir.open(run_id=self.claim.own.run_id) or new_engine(self.settings)
         self.run_id = self.claim.own.wire_run_id
         self.health = Health(self, "evolver")
-        self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log_line)
+        self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log_line,
+                                   episodes=self.settings.evaluation.episodes)
         self.clock = GenerationClock()  # the run's loop starts here
         self.links = EvaluatorLinks(self, self.scheduler, self.health, self.key, self.clock.transport)
         self.records = RecordQueue(self.engine, self.settings, self.scheduler, self.clock)  # complete generations

@@ -4,7 +4,8 @@ exactly-once acceptance (what a lease and a reply must be: :mod:`.leases`).
 The evolver leases the engine's pending individuals to evaluators, a host at a time: each evaluator (a host, one DDS
 participant whatever its workers) gets its share of the generation's queue, of any tasks, as far as its workers can
 take (``individuals_per_worker`` a worker, ``lease_size`` a message), in one lease, or two where it held nothing (a
-small one first, :data:`FIRST_LEASE_PER_WORKER`); what it answers frees room for more. An evaluator is alive while
+small one first, :data:`FIRST_LEASE_EPISODES_PER_WORKER`, and where several hosts wait, the rest in leases that double,
+a round across the hosts at a time); what it answers frees room for more. An evaluator is alive while
 its heartbeats arrive; when it goes silent, restarts (same id, new pid) or a
 lease runs past its timeout, the lease's individuals not answered yet go back to the queue. A reply answers some or
 all of a lease's individuals, each exactly once, only from the evaluator holding the lease, for the generation it
@@ -19,6 +20,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import zip_longest
 from typing import NamedTuple
 
 import numpy as np
@@ -41,11 +43,12 @@ class Counters:
 MAX_WORKERS = 4096
 """The most worker processes one evaluator may announce."""
 
-FIRST_LEASE_PER_WORKER = 2
-"""Individuals a worker in a host's first lease of a round, when it holds nothing (a generation's start): the rest of
-its share follows at once, in the next lease. A small message is built, signed, sent and checked in a few
-milliseconds, so the host's workers start on it while the larger one is on its way, instead of waiting for the
-whole share's bytes to be hashed twice and sent."""
+FIRST_LEASE_EPISODES_PER_WORKER = 2
+"""Episodes a worker in a host's first lease of a round, when it holds nothing (a generation's start), in whole
+individuals (at least one): 2 individuals a worker at one episode each; one individual of Table II's 300 episodes
+covers 150 workers, whose host cuts it into chunks. A small message is built, signed, sent and checked in a few
+milliseconds, so the host's workers start on it while the rest of its share is on its way, instead of waiting for
+the whole share's bytes to be hashed twice and sent."""
 
 STALL_S = 1.0
 """A gap between two turns of the owner's loop longer than this is a stall of its own (:meth:`Scheduler.turn`)."""
@@ -66,14 +69,16 @@ class Scheduler:
         engine: the ask/tell engine whose pending individuals are leased.
         settings: lease sizes and timeouts (read on every call, so a new value applies at once).
         run_id: the id replies must carry.
+        episodes: episodes of one training evaluation (E).
         log: ``log(level, text)`` for joins, departures and reassignments (level ``info`` or ``warning``).
         clock: seconds, monotonic.
     """
 
-    def __init__(self, engine: AMFEA, settings: TransportSettings, run_id: str, *,
+    def __init__(self, engine: AMFEA, settings: TransportSettings, run_id: str, *, episodes: int = 1,
                  log: Callable[[str, str], None] = lambda level, text: None,
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.engine, self.settings, self.run_id, self.log, self.clock = engine, settings, run_id, log, clock
+        self.episodes = episodes  # of a training evaluation: what a first lease is counted in
         self.evaluators: dict[str, float] = {}  # id -> last heartbeat
         self.processes: dict[str, EvaluatorProcess] = {}  # id -> the process its heartbeats come from
         self.workers: dict[str, int] = {}  # id -> the worker processes it announces (its leases scale with them)
@@ -209,10 +214,15 @@ class Scheduler:
     def assign(self, ready: Callable[[str], bool] = lambda evaluator_id: True) -> list[Lease]:
         """New leases for the evaluators that are ``ready`` (their work topic matched), least loaded first: the
         held-out evaluations first, one policy a lease; then to each its share of the queue, in proportion to its
-        workers among the ready ones, in one lease (several of ``lease_size`` where its share is larger), as far as
-        its :meth:`capacity` allows. An evaluator gets more once it has room for a worker's worth of its share
-        (partial replies free it), so a generation goes out in a few leases a host, not a lease an answer; a host
-        that holds nothing gets a small lease first (:data:`FIRST_LEASE_PER_WORKER`)."""
+        workers among the ready ones, as far as its :meth:`capacity` allows, in one lease (several of ``lease_size``
+        where its share is larger). An evaluator gets more once it has room for a worker's worth of its share
+        (partial replies free it), so a generation goes out in a few leases a host, not a lease an answer.
+
+        A host that holds nothing gets a small lease first (:data:`FIRST_LEASE_EPISODES_PER_WORKER`). Where several
+        such hosts wait, the rest of each share follows in leases that double in size, sent a round across the
+        hosts at a time: every host starts within a round of small messages, and each next round's bytes go out
+        while the hosts work on the rounds before (each twice the last), instead of the last host waiting for every
+        other host's whole share to be built, signed and sent."""
         if not self.held_out_queue and not self.unleased:
             return []
         hosts = [e for e in self.evaluators if ready(e)]
@@ -226,20 +236,32 @@ class Scheduler:
         if self.held_out_queue or not self.unleased or not hosts:
             return out
         queued, workers = len(self.unleased), sum(self.workers.get(e, 1) for e in hosts)
+        left, plans = queued, []
         for ev in sorted(hosts, key=lambda e: 1 - room[e] / self.capacity(e)):
             fair = -(-queued * self.workers.get(ev, 1) // workers)  # its share of the queue
-            share = min(room[ev], fair, len(self.unleased))
-            if share < 1 or share < min(fair, self.workers.get(ev, 1), len(self.unleased)):
+            share = min(room[ev], fair, left)
+            if share < 1 or share < min(fair, self.workers.get(ev, 1), left):
                 continue  # room for less than a worker's worth of its share: more answers first
-            first = held[ev] == 0  # its workers wait: a small lease first (FIRST_LEASE_PER_WORKER)
-            while share > 0:
-                size = min(share, self.settings.lease_size)
-                if first:
-                    size, first = min(size, FIRST_LEASE_PER_WORKER * self.workers.get(ev, 1)), False
-                lease = self._lease(ev, size)
-                share -= len(lease.individual_ids)
-                out.append(lease)
+            plans.append((ev, share, held[ev] == 0))  # holding nothing, its workers wait: a small lease first
+            left -= share
+        starting = sum(first for _, _, first in plans)
+        rounds = [self._sizes(share, self.workers.get(ev, 1), first, starting > 1) for ev, share, first in plans]
+        for sizes in zip_longest(*rounds):  # a round across the hosts at a time
+            for (ev, _, _), size in zip(plans, sizes):
+                if size:
+                    out.append(self._lease(ev, size))
         return out
+
+    def _sizes(self, share: int, workers: int, first: bool, doubling: bool) -> list[int]:
+        """The leases of a host's ``share``: a small first one where it holds nothing, then (``doubling``, other
+        hosts waiting too) each twice the last, else the rest at once; none over ``lease_size``."""
+        cap, sizes = self.settings.lease_size, []
+        size = max(1, -(-FIRST_LEASE_EPISODES_PER_WORKER * workers // max(1, self.episodes))) if first else share
+        while share > 0:
+            sizes.append(min(share, size, cap))
+            share -= sizes[-1]
+            size = 2 * sizes[-1] if doubling else share
+        return sizes
 
     def _held_out_lease(self, evaluator_id: str) -> Lease:
         job = self.held_out_queue.popleft()
