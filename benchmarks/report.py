@@ -264,8 +264,8 @@ def summary(load) -> str:
     g = load("growth")["rows"]
     demo = load("demo_wall")
     fleet_data = load("fleet")
-    fleet_1000 = next((r for r in fleet_rows(fleet_data, "per-host") + fleet_rows(fleet_data, None)
-                       if r["workers"] == 1000), None) or fleet_rows(fleet_data, None)[-1]
+    fleet_1000 = [r for r in fleet_rows(fleet_data, "per-host") if r["workers"] == 1000] or \
+        [next(r for r in fleet_rows(fleet_data, None) if r["workers"] == 1000)]
     growth = fleet_growth(fleet_data)
     unit = g[-1]["eval_us_per_unit"] / g[0]["eval_us_per_unit"]
     step, system, evolver, latency = (TARGETS[n] for n in ("env_step", "system_throughput", "evolver_overhead",
@@ -291,10 +291,10 @@ def summary(load) -> str:
         ("g) the demo, bringup start to exit (2 cores)", TARGETS["demo_wall"].text,
          ", ".join(f"{side} {m['wall_s']:.0f} s" for side, m in demo["median"].items()),
          "; ".join(f"{side} {_verdict(TARGETS['demo_wall'].met(m['wall_s']))}" for side, m in demo["median"].items())),
-        (f"h) fleet utilisation, {fleet_1000['workers']} simulated workers, the paper's budget",
-         TARGETS["fleet"].text, f"**{fleet_1000['utilisation']:.2f}** ({fleet_1000['hosts']} hosts, leases of "
-         f"{FLEET_DELIVERY[fleet_1000.get('delivery')]}), all on 2 cores",
-         _verdict(TARGETS["fleet"].met(fleet_1000["utilisation"]))),
+        ("h) fleet utilisation, 1000 simulated workers, the paper's budget", TARGETS["fleet"].text,
+         ", ".join(f"**{r['utilisation']:.2f}** ({r['hosts']} hosts)" for r in fleet_1000)
+         + f", leases of {FLEET_DELIVERY[fleet_1000[0].get('delivery')]}, all on 2 cores",
+         "; ".join(f"{r['hosts']} hosts {_verdict(TARGETS['fleet'].met(r['utilisation']))}" for r in fleet_1000)),
         ("h) evolver CPU per generation, 10,000 against 1,000 workers on 50 hosts", "< 10× (less than linear)",
          "not measured yet" if growth is None else f"**{growth:.2f}×**", "–" if growth is None else
          _verdict(growth < 10)),
@@ -380,6 +380,7 @@ def fleet(d: dict) -> str:
                 _cell(r, "evolver_cpu_s_per_generation", ".1f"),
                 _cell(r, "evolver_cpu_s_per_generation_per_1000_workers", ".2f"),
                 _cell(r, "train_s_per_generation", ".2f"), _cell(r, "transport_s_per_generation", ".2f"),
+                _cell(r, "evolver_cores", ".2f"), _cell(r, "hosts_cores", ".2f"),
                 _cell(r, "heartbeats_read_per_s", ".0f"), _cell(r, "heartbeat_gap_p99_s", ".2f"),
                 _cell(r, "heartbeat_gap_max_s", ".2f"), _cell(r, "heartbeat_sent_gap_max_s", ".2f"),
                 _cell(r, "evolver_turn_max_s", ".2f"), f"{r['evaluator_timeout_s']:g}", _cell(r, "vanished", "d"))
@@ -389,7 +390,8 @@ def fleet(d: dict) -> str:
                    "lease latency s (median)", "leases per generation", "MB of leases per generation"], work),
            "",
            _table(["leases", "hosts", "workers", "evolver CPU s per generation", "per 1,000 workers",
-                   "engine s per generation (ask, tell)", "transport s per generation", "heartbeats read a second",
+                   "engine s per generation (ask, tell)", "transport s per generation", "evolver's cores",
+                   "hosts' cores (together)", "heartbeats read a second",
                    "heartbeat gap s, p99 (as read)", "largest (as read)", "largest (as sent)",
                    "evolver's longest turn s", "evaluator_timeout_s", "hosts taken for gone"], evolver)]
     for delivery in ("per-host", None):

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import time
 
+from rclpy.event_handler import PublisherEventCallbacks
+
 from ..orchestration import auth
 from ..orchestration.jobs import training_seeds
 from ..orchestration.timing import Stopwatch
@@ -52,8 +54,11 @@ class EvaluatorLinks:
             if known is not None:
                 self.matched.discard(known[1])
                 self.node.destroy_publisher(known[1])
-            self.work[msg.evaluator_id] = (msg.instance,
-                                           self.node.create_publisher(msg_types.GenotypeBatch, topic, qos.WORK))
+            # without rclpy's default QoS-event handlers (a warning where a reader's QoS does not match, which the
+            # evaluator's own subscription gives too): two waitables a host, each in every wait of the evolver's loop
+            quiet = PublisherEventCallbacks(use_default_callbacks=False)
+            self.work[msg.evaluator_id] = (msg.instance, self.node.create_publisher(
+                msg_types.GenotypeBatch, topic, qos.WORK, event_callbacks=quiet))
             self.made[msg.evaluator_id] = (msg.instance, time.monotonic())
 
     def ready(self, evaluator_id: str) -> bool:
