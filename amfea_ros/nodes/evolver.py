@@ -44,8 +44,7 @@ class EvolverNode(SuiteNode):
         self.namespace_lock, self.claim, self.key, self.settings, self.rundir = (
             run.namespace_lock, run.claim, run.key, run.settings, run.rundir)
         self.engine = self.rundir.open(run_id=self.claim.own.run_id) or new_engine(self.settings)
-        self.run_id = self.claim.own.wire_run_id
-        self.health = Health(self, "evolver")
+        self.run_id, self.health = self.claim.own.wire_run_id, Health(self, "evolver")
         self.scheduler = Scheduler(self.engine, self.settings.transport, self.run_id, log=self.log_line,
                                    episodes=self.settings.evaluation.episodes)
         self.clock = GenerationClock()  # the run's loop starts here
