@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import time
 
-from rclpy.event_handler import PublisherEventCallbacks
-
 from ..orchestration import auth
 from ..orchestration.jobs import training_seeds
 from ..orchestration.timing import Stopwatch
@@ -54,11 +52,9 @@ class EvaluatorLinks:
             if known is not None:
                 self.matched.discard(known[1])
                 self.node.destroy_publisher(known[1])
-            # without rclpy's default QoS-event handlers (a warning where a reader's QoS does not match, which the
-            # evaluator's own subscription gives too): two waitables a host, each in every wait of the evolver's loop
-            quiet = PublisherEventCallbacks(use_default_callbacks=False)
+            # without rclpy's default event handlers (qos.quiet): otherwise two waitables a host in every wait
             self.work[msg.evaluator_id] = (msg.instance, self.node.create_publisher(
-                msg_types.GenotypeBatch, topic, qos.WORK, event_callbacks=quiet))
+                msg_types.GenotypeBatch, topic, qos.WORK, event_callbacks=qos.quiet()))
             self.made[msg.evaluator_id] = (msg.instance, time.monotonic())
 
     def ready(self, evaluator_id: str) -> bool:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from rclpy.duration import Duration
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 # Work and results must all arrive: reliable, keep everything until acknowledged.
@@ -26,6 +26,15 @@ HEARTBEATS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability
 # Control streams (observation -> action): reliable, shallow, lowest latency.
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
+
+
+def quiet() -> PublisherEventCallbacks:
+    """A publisher's event callbacks without rclpy's default handlers (a warning where a reader's QoS or type does
+    not match), for the suite's own traffic whose reader keeps its own default handlers and so still warns: the two
+    handlers are waitables in every wait of the node's loop, which rclpy builds again in Python each time. The
+    evolver's work topics, one a host, use it; on the evaluator's two publishers it made no measurable difference to
+    the evaluator's CPU in an MT10 run (benchmarks.cpu_window), so they keep the defaults."""
+    return PublisherEventCallbacks(use_default_callbacks=False)
 
 
 def claim(lease_s: float) -> QoSProfile:
