@@ -12,7 +12,9 @@ Table I networks), every process a client of the discovery server. ``--hosts`` a
 the evaluators' own records (written as they stop):
 
 - ``join_s``: from an evaluator's start to the evolver's "joined" line for it (the slowest, and the median);
-- ``generation_s``: the wall time of each generation after the first (median);
+- ``generation_s``: the wall time of a generation after the first, over them all (from the end of generation 0 to
+  the end of the run, over their count; a record's time carries the varying delay of its writing, which a median
+  of the intervals between two records does not cancel), and ``generation_s_median`` that median;
 - ``utilisation``: the busy worker-seconds over the available ones between the end of generation 0 and the end of
   the run (the gaps between generations, when the evolver selects and breeds, included);
 - ``lease_latency_s``: from the end of a generation to the first episode its successor starts on each host
@@ -104,10 +106,14 @@ def cpu_s(pid: int) -> float:
 def clean_shared_memory() -> str:
     """``fastdds shm clean`` (beside this interpreter): Fast DDS's shared-memory files of dead processes removed, those
     in use kept; its report, or why it did not run."""
-    binary = Path(sys.executable).parent / "fastdds"
-    if not binary.exists():
-        return f"{binary.name} not found"
-    done = subprocess.run([str(binary), "shm", "clean"], capture_output=True, text=True, timeout=120)
+    beside = Path(sys.executable).parent / "fastdds"
+    binary = str(beside) if beside.exists() else shutil.which("fastdds")  # the venv's, or a ROS install's
+    if binary is None:
+        return "fastdds not found"
+    try:
+        done = subprocess.run([binary, "shm", "clean"], capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        return "fastdds shm clean did not end within 120 s"
     return " / ".join(line.strip() for line in done.stdout.splitlines() if line.strip()) or f"exit {done.returncode}"
 
 
@@ -212,7 +218,8 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
     sent = [s["heartbeat_gaps"] for s in sims if "heartbeat_gaps" in s]
     cpu = per_generation(list(np.diff(cpu_at)))
     hosts_cpu = per_generation(list(np.diff(hosts_cpu_at)))
-    generation_s = statistics.median(np.diff(records_at)) if gens_after_first else None
+    generation_s = (records_at[-1] - records_at[0]) / gens_after_first if gens_after_first else None
+    generation_median = statistics.median(np.diff(records_at)) if gens_after_first else None
     return {
         "delivery": DELIVERY, "budget": budget, "hosts": hosts, "hosts_joined": len(joined),
         "workers_per_host": workers, "workers": hosts * workers, "generations": generations, "episodes": episodes,
@@ -220,7 +227,7 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
         "individuals_per_generation": 10 * b.pop_per_task, "episode_s": episode_s, "evaluator_timeout_s": timeout,
         "utilisation": busy / available if available else 0.0,
         "join_s": max(join_s) if join_s else None, "join_s_median": statistics.median(join_s) if join_s else None,
-        "generation_s": generation_s,
+        "generation_s": generation_s, "generation_s_median": generation_median,
         "lease_latency_s": statistics.median(latencies) if latencies else None,
         "evolver_cpu_s_per_generation": cpu,
         "evolver_cpu_s_per_generation_per_1000_workers": None if cpu is None else 1000 * cpu / (hosts * workers),
@@ -254,6 +261,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=0, help="episodes per evaluation (0: the budget's)")
     p.add_argument("--evaluator-timeout", type=float, default=0.0,
                    help="the evolver's evaluator_timeout_s (0: the setting's default)")
+    p.add_argument("--episode-s", type=float, default=0.0,
+                   help="the simulated episode's length in seconds (0: the time one of the budget's episodes takes "
+                   "here, measured at the start; a fixed one compares two checkouts side by side)")
     p.add_argument("--generations", type=int, default=3, help="generations of the run (the first is left out of "
                    "the per-generation figures: it carries the joins)")
     p.add_argument("--json", default="")
@@ -265,8 +275,11 @@ def main(argv: list[str] | None = None) -> int:
     if len(per_host) != len(a.hosts):
         p.error(f"{len(a.workers_per_host)} --workers-per-host values for {len(a.hosts)} --hosts values")
     steps = BUDGETS[a.budget].steps
-    episode_s = episode_seconds(steps)
-    print(f"one {steps}-step episode here: {episode_s * 1000:.1f} ms (median over MT10's tasks)", flush=True)
+    if a.episode_s < 0:
+        p.error(f"--episode-s must be 0 or more, got {a.episode_s}")
+    episode_s = a.episode_s or episode_seconds(steps)
+    print(f"one {steps}-step episode: {episode_s * 1000:.1f} ms"
+          + (" (given)" if a.episode_s else " (measured here, the median over MT10's tasks)"), flush=True)
     rows = []
     for hosts, workers in zip(a.hosts, per_host):
         with tempfile.TemporaryDirectory(prefix="amfea_fleet_") as tmp:
@@ -279,6 +292,7 @@ def main(argv: list[str] | None = None) -> int:
         row["command"] = (f"python -m benchmarks.fleet --hosts {hosts} --workers-per-host {workers} "
                           f"--budget {a.budget} --generations {a.generations}"
                           + (f" --episodes {a.episodes}" if a.episodes else "")
+                          + (f" --episode-s {a.episode_s:g}" if a.episode_s else "")
                           + (f" --evaluator-timeout {a.evaluator_timeout:g}" if a.evaluator_timeout else ""))
         row["loadavg_after"] = os.getloadavg()
         rows.append(row)

@@ -264,8 +264,9 @@ def summary(load) -> str:
     g = load("growth")["rows"]
     demo = load("demo_wall")
     fleet_data = load("fleet")
-    fleet_1000 = [r for r in fleet_rows(fleet_data, "per-host") if r["workers"] == 1000] or \
-        [next(r for r in fleet_rows(fleet_data, None) if r["workers"] == 1000)]
+    per_host, one_task = fleet_rows(fleet_data, "per-host"), fleet_rows(fleet_data, None)
+    fleet_1000 = ([r for r in per_host if r["workers"] == 1000] or [r for r in one_task if r["workers"] == 1000]
+                  or (per_host or one_task)[-1:])
     growth = fleet_growth(fleet_data)
     unit = g[-1]["eval_us_per_unit"] / g[0]["eval_us_per_unit"]
     step, system, evolver, latency = (TARGETS[n] for n in ("env_step", "system_throughput", "evolver_overhead",

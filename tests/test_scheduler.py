@@ -307,6 +307,13 @@ def test_hosts_starting_together_get_one_small_lease_each_first_then_leases_that
     assert sent == [(h, 1) for h in "abc"] + [(h, 2) for h in "abc"] + [(h, 4) for h in "abc"] \
         + [(h, 8) for h in "abc"] + [(h, 5) for h in "abc"]  # 20 each; lease_size 8 caps the doubling
     assert not sched.unleased
+    uneven = Scheduler(AMFEA(space, AMFEAConfig(pop_per_task=30), seed=1), TransportSettings(), "run", episodes=300)
+    for host, workers in (("a", 100), ("b", 100), ("c", 50)):
+        uneven.heartbeat(host, "h", 1, workers=workers)
+    uneven.refill()  # shares 24, 24 and 12 (in proportion to the workers); rounds go on while any host has more
+    sent = [(le.evaluator_id, len(le.individual_ids)) for le in uneven.assign()]
+    assert sent == [("a", 1), ("b", 1), ("c", 1), ("a", 2), ("b", 2), ("c", 2), ("a", 4), ("b", 4), ("c", 4),
+                    ("a", 8), ("b", 8), ("c", 5), ("a", 9), ("b", 9)]
     alone = Scheduler(AMFEA(space, AMFEAConfig(pop_per_task=30), seed=1), TransportSettings(), "run", episodes=300)
     alone.heartbeat("a", "h", 1, workers=100)
     alone.refill()  # no other host waits: the small lease, then the rest at once

@@ -195,7 +195,7 @@ class AMFEA:
 
     def _complete_generation(self) -> dict:
         s, batch = self.state, self.state.batch
-        children = batch.children()  # the new individuals (a copy only when the batch also re-evaluates P)
+        children = batch.children()  # the new individuals (views of the batch's rows, no copy)
         if s.population is None:  # line 7: the initial population is evaluated
             transfers = count_transfers(batch, None)  # (none: nothing is crossed in the initial population)
             s.population = batch.copy()

@@ -3,11 +3,11 @@ exactly-once acceptance (what a lease and a reply must be: :mod:`.leases`).
 
 The evolver leases the engine's pending individuals to evaluators, a host at a time: each evaluator (a host, one DDS
 participant whatever its workers) gets its share of the generation's queue, of any tasks, as far as its workers can
-take (``individuals_per_worker`` a worker, ``lease_size`` a message), in one lease, or two where it held nothing (a
-small one first, :data:`FIRST_LEASE_EPISODES_PER_WORKER`, and where several hosts wait, the rest in leases that double,
-a round across the hosts at a time); what it answers frees room for more. An evaluator is alive while
-its heartbeats arrive; when it goes silent, restarts (same id, new pid) or a
-lease runs past its timeout, the lease's individuals not answered yet go back to the queue. A reply answers some or
+take (``individuals_per_worker`` a worker, ``lease_size`` a message), in one lease, or several where it held nothing
+(a small one first, :data:`FIRST_LEASE_EPISODES_PER_WORKER`, then the rest at once, or where several hosts start
+together, in leases that double, a round across the hosts at a time); what it answers frees room for more. An
+evaluator is alive while its heartbeats arrive; when it goes silent, restarts (same id, new pid) or a lease runs past
+its timeout, the lease's individuals not answered yet go back to the queue. A reply answers some or
 all of a lease's individuals, each exactly once, only from the evaluator holding the lease, for the generation it
 was leased in, with clean numbers; everything else is rejected with a reason and changes nothing. Messages are read
 by their fields only (any object with the fields of ``amfea_msgs``' FitnessBatch will do), so all of this is tested
@@ -233,6 +233,7 @@ class Scheduler:
             ev = min((e for e in hosts if room[e] > 0), key=lambda e: 1 - room[e] / self.capacity(e))
             out.append(self._held_out_lease(ev))
             room[ev] -= 1
+            held[ev] += 1  # it holds work now: no small first lease for it below
         if self.held_out_queue or not self.unleased or not hosts:
             return out
         queued, workers = len(self.unleased), sum(self.workers.get(e, 1) for e in hosts)

@@ -20,7 +20,8 @@ STATUS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Relia
                     durability=DurabilityPolicy.VOLATILE)
 # The evolver's reader of every host's heartbeats (one topic, a writer a host): deep enough to keep each host's
 # heartbeats over a long turn of its loop (100 hosts at 2 a second for 5 s). At STATUS's depth of 10, 50 hosts'
-# heartbeats of a 0.7 s turn pushed one another out, and a host heard from every 0.5 s was read 4.5 s apart.
+# heartbeats over a turn of a few tenths of a second pushed one another out, and a host heard from every 0.5 s was
+# read seconds apart.
 HEARTBEATS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 # Control streams (observation -> action): reliable, shallow, lowest latency.
