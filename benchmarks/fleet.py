@@ -15,8 +15,10 @@ the evaluators' own records (written as they stop):
 - ``generation_s``: the wall time of a generation after the first, over them all (from the end of generation 0 to
   the end of the run, over their count; a record's time carries the varying delay of its writing, which a median
   of the intervals between two records does not cancel), and ``generation_s_median`` that median;
-- ``utilisation``: the busy worker-seconds over the available ones between the end of generation 0 and the end of
-  the run (the gaps between generations, when the evolver selects and breeds, included);
+- ``utilisation``: the busy worker-seconds over the available ones from generation 0's record to the end of the run
+  (the gaps between generations, when the evolver selects and breeds, included). A record is written once the next
+  generation's offspring are bred, so the window opens with generation 1 under way: the gap into generation 1 is not
+  in it, the later ones are (and ``generation_s``, over the same window, is that much shorter than a generation);
 - ``lease_latency_s``: from the end of a generation to the first episode its successor starts on each host
   (median over hosts and generations: the evolver's selection, breeding, decoding, MAC and the leases' delivery);
 - ``evolver_cpu_s_per_generation`` (median over the generations after the first; its share per 1,000 workers

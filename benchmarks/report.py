@@ -387,7 +387,7 @@ def fleet(d: dict) -> str:
                 _cell(r, "evolver_turn_max_s", ".2f"), f"{r['evaluator_timeout_s']:g}", _cell(r, "vanished", "d"))
                for r in rows]
     out = [_table(["leases", "budget", "hosts", "joined", "workers", "episodes", "episode ms (simulated)",
-                   "utilisation", f"utilisation {target.text}", "join s (slowest)", "generation s (median)",
+                   "utilisation", f"utilisation {target.text}", "join s (slowest)", "generation s (mean)",
                    "lease latency s (median)", "leases per generation", "MB of leases per generation"], work),
            "",
            _table(["leases", "hosts", "workers", "evolver CPU s per generation", "per 1,000 workers",
@@ -408,10 +408,9 @@ def fleet(d: dict) -> str:
     if big:
         per_generation = (big["evaluations"] - big["individuals_per_generation"]) / big["generations"]  # after gen 0
         busy_h = 1000 * per_generation * big["episodes"] * big["episode_s"] / big["workers"] / 3600
-        out.append(f"\nTable II's whole budget (1,000 generations) at {big['generation_s']:.1f} s a generation on "
-                   f"{big['workers']} workers ({big['hosts']} hosts, leases of {FLEET_DELIVERY[big.get('delivery')]}): "
-                   f"**{1000 * big['generation_s'] / 3600:.1f} h** (its episodes alone, every worker busy: "
-                   f"{busy_h:.1f} h).")
+        out.append(f"\nTable II's whole budget (1,000 generations) on {big['workers']} workers ({big['hosts']} hosts, "
+                   f"leases of {FLEET_DELIVERY[big.get('delivery')]}): its episodes alone, every worker busy, "
+                   f"{busy_h:.1f} h; at the row's utilisation, **{busy_h / big['utilisation']:.1f} h**.")
     out.append(_machine(d, f"; each episode a wait of the time one {d['rows'][0]['steps']}-step MT10 episode took "
                            "here at the row's start"))
     return "\n".join(out)
