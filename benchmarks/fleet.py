@@ -12,8 +12,8 @@ Table I networks), every process a client of the discovery server. ``--hosts`` a
 the evaluators' own records (written as they stop):
 
 - ``join_s``: from an evaluator's start to the evolver's "joined" line for it (the slowest, and the median);
-- ``generation_s``: the wall time of a generation after the first, over them all (from the end of generation 0 to
-  the end of the run, over their count; a record's time carries the varying delay of its writing, which a median
+- ``generation_s``: the wall time of a generation after the first, over them all (from generation 0's record to the
+  end of the run, over their count; a record's time carries the varying delay of its writing, which a median
   of the intervals between two records does not cancel), and ``generation_s_median`` that median;
 - ``utilisation``: the busy worker-seconds over the available ones from generation 0's record to the end of the run
   (the gaps between generations, when the evolver selects and breeds, included). A record is written once the next
@@ -173,10 +173,11 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
         started, host_pids = {}, []
         for i in range(hosts):
             started[f"host{i}"] = time.time()
-            host_pids.append(procs.start(f"host{i}", [sys.executable, "-m", "amfea_ros.nodes.evaluator", "--ros-args",
-                                     "-p", f"evaluator_id:=host{i}", "-p", f"workers:={workers}",
-                                     "-p", f"simulated_episode_s:={episode_s!r}",
-                                     "-p", f"simulation_log:={tmp / f'host{i}.json'}"], cwd=ROOT).pid)
+            host = procs.start(f"host{i}", [sys.executable, "-m", "amfea_ros.nodes.evaluator", "--ros-args",
+                                            "-p", f"evaluator_id:=host{i}", "-p", f"workers:={workers}",
+                                            "-p", f"simulated_episode_s:={episode_s!r}",
+                                            "-p", f"simulation_log:={tmp / f'host{i}.json'}"], cwd=ROOT)
+            host_pids.append(host.pid)
         evolver = procs.start("evolver", [
             sys.executable, "-m", "amfea_ros.nodes.evolver", "--ros-args", "-p", "tasks:=MT10",
             "-p", f"pop_per_task:={b.pop_per_task}", "-p", f"generations:={generations}", "-p", f"steps:={b.steps}",

@@ -264,9 +264,8 @@ def summary(load) -> str:
     g = load("growth")["rows"]
     demo = load("demo_wall")
     fleet_data = load("fleet")
-    per_host, one_task = fleet_rows(fleet_data, "per-host"), fleet_rows(fleet_data, None)
-    fleet_1000 = ([r for r in per_host if r["workers"] == 1000] or [r for r in one_task if r["workers"] == 1000]
-                  or (per_host or one_task)[-1:])
+    fleet_1000 = (fleet_1000_rows(fleet_data)
+                  or (fleet_rows(fleet_data, "per-host") or fleet_rows(fleet_data, None))[-1:])
     growth = fleet_growth(fleet_data)
     unit = g[-1]["eval_us_per_unit"] / g[0]["eval_us_per_unit"]
     step, system, evolver, latency = (TARGETS[n] for n in ("env_step", "system_throughput", "evolver_overhead",
@@ -352,6 +351,12 @@ def fleet_rows(d: dict, delivery: str | None) -> list[dict]:
                   key=lambda r: (r["workers"], r["hosts"]))
 
 
+def fleet_1000_rows(d: dict) -> list[dict]:
+    """The rows of 1,000 workers, a host's share a lease (else those of one task a lease, measured before)."""
+    return next((rows for rows in ([r for r in fleet_rows(d, delivery) if r["workers"] == 1000]
+                                   for delivery in ("per-host", None)) if rows), [])
+
+
 def fleet_pairs(d: dict, delivery: str | None) -> list[tuple[dict, dict]]:
     """Rows of the same hosts and budget, fewest and most workers: what the workers alone change."""
     by_hosts: dict[int, list[dict]] = {}
@@ -404,7 +409,7 @@ def fleet(d: dict) -> str:
     if not fleet_rows(d, "per-host"):
         out.append("\n**Not measured yet**: the rows of a host's share in one lease, at 1,000 workers (10 and 50 "
                    "hosts) and 10,000 (50 and 100 hosts), come from the two commands above.")
-    big = next((r for r in fleet_rows(d, "per-host") + fleet_rows(d, None) if r["workers"] == 1000), None)
+    big = next(iter(fleet_1000_rows(d)), None)
     if big:
         per_generation = (big["evaluations"] - big["individuals_per_generation"]) / big["generations"]  # after gen 0
         busy_h = 1000 * per_generation * big["episodes"] * big["episode_s"] / big["workers"] / 3600
