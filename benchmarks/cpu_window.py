@@ -3,8 +3,9 @@
 Runs a command that writes a run folder (bringup, or the bare runner), waits until the folder's run log has reached
 ``--from-generation``, then reads the kernel's CPU accounting (``/proc/<pid>/task/<tid>/stat``) of every process the
 command started, and of each of their threads, at both ends of a ``--window`` of seconds: the cores each used, and
-their context switches a second. What it shows is the share of the cores that each node and each worker had while
-the run stepped MuJoCo, which the whole run's CPU seconds (``benchmarks.system_throughput``) mix with start-up.
+their context switches and minor page faults a second. What it shows is the share of the cores that each node and
+each worker had while the run stepped MuJoCo, which the whole run's CPU seconds (``benchmarks.system_throughput``)
+mix with start-up.
 
     python -m benchmarks.cpu_window --out /tmp/w --json w.json -- python launch_scripts/bringup.py --tasks MT10 \\
         --pop-per-task 10 --generations 30 --steps 150 --seed 0 --output-dir /tmp/w --checkpoint-every 1000 \\
@@ -51,7 +52,7 @@ def descendants(root: int) -> list[int]:
 
 
 def sample(pid: int) -> dict | None:
-    """A process's command line and, per thread, its name, CPU seconds and context switches."""
+    """A process's command line and, per thread, its name, CPU seconds, context switches and minor page faults."""
     try:
         command = Path(f"/proc/{pid}/cmdline").read_text().replace("\0", " ").strip()
         tids = os.listdir(f"/proc/{pid}/task")
@@ -71,7 +72,8 @@ def sample(pid: int) -> dict | None:
                     switches[1] = int(line.split()[1])
         except OSError:
             pass
-        threads[tid] = {"name": stat[0], "cpu_s": (int(stat[1][11]) + int(stat[1][12])) / HZ, "switches": switches}
+        threads[tid] = {"name": stat[0], "cpu_s": (int(stat[1][11]) + int(stat[1][12])) / HZ, "switches": switches,
+                        "minor_faults": int(stat[1][7])}
     return {"command": command, "threads": threads}
 
 
@@ -139,13 +141,16 @@ def main(argv: list[str] | None = None) -> int:
             if s is not None:
                 threads.append({"name": t["name"], "cores": (t["cpu_s"] - s["cpu_s"]) / a.window,
                                 "voluntary_switches_per_s": (t["switches"][0] - s["switches"][0]) / a.window,
-                                "involuntary_switches_per_s": (t["switches"][1] - s["switches"][1]) / a.window})
+                                "involuntary_switches_per_s": (t["switches"][1] - s["switches"][1]) / a.window,
+                                "minor_faults_per_s": (t["minor_faults"] - s["minor_faults"]) / a.window})
         threads.sort(key=lambda t: -t["cores"])
         processes.append({"pid": pid, "role": role(end["command"]), "command": portable(end["command"]),
-                          "cores": sum(t["cores"] for t in threads), "threads": threads})
+                          "cores": sum(t["cores"] for t in threads),
+                          "minor_faults_per_s": sum(t["minor_faults_per_s"] for t in threads), "threads": threads})
     total = sum(p_["cores"] for p_ in processes)
     for p_ in processes:
-        print(f"{p_['cores']:5.3f} cores  {p_['role']:<16} pid {p_['pid']}")
+        print(f"{p_['cores']:5.3f} cores  {p_['role']:<16} pid {p_['pid']}, {p_['minor_faults_per_s']:.0f} minor page "
+              "faults a second")
         for t in p_["threads"]:
             if t["cores"] >= 0.003:
                 print(f"      {t['cores']:5.3f}  thread {t['name']}")

@@ -72,6 +72,23 @@ def genotype_delivery(d: dict) -> str:
     return "\n".join(out)
 
 
+def lease_receive(d: dict) -> str:
+    rows = [(f"{r['mb']:g}", "kept" if r["retain"] else "handed back (glibc's default)",
+             f"{r['cpu_ms_per_message']:.2f}", f"{r['faults_per_message']:.0f}", f"{r['max_rss_mb']:.0f}",
+             f"{r['publish_cpu_ms']:.2f}") for r in d["rows"]]
+    out = [_table(["MB a message", "freed heap memory", "subscriber CPU ms a message", "minor page faults a message",
+                   "subscriber peak RSS MB", "publish CPU ms"], rows)]
+    by = {(r["mb"], r["retain"]): r for r in d["rows"]}
+    for mb in sorted({r["mb"] for r in d["rows"]}):
+        if (mb, True) in by and (mb, False) in by:
+            out.append(f"- {mb:g} MB: receiving a message costs the subscriber "
+                       f"{by[(mb, True)]['cpu_ms_per_message'] / by[(mb, False)]['cpu_ms_per_message']:.2f}× the "
+                       "CPU with its freed memory kept.")
+    out.append(_machine(d, f"; {d['messages']} messages a run, the first {d['warmup']} left out, medians of "
+                           f"{d['repeats']} runs of each"))
+    return "\n".join(out)
+
+
 def system_throughput(d: dict) -> str:
     sides = ("bare", "ros", "ros_before") if "ros_before" in d["rates"] else ("bare", "ros")
     rows = [(name if name != "ros_before" else f"ros, the code at {d['before']}", len(d["rates"][name]),
@@ -101,8 +118,9 @@ def system_throughput(d: dict) -> str:
                     f"generations 1–{d['generations']}, {d['repeats']} repeats")])
 
 
-CPU_WINDOWS = {"bare loop": "cpu_window_bare", "ROS, before": "cpu_window_before_queue",
-               "ROS, now": "cpu_window_queue_and_slots"}
+CPU_WINDOWS = {"bare loop": "cpu_window_bare", "ROS, before the pool's queue": "cpu_window_before_queue",
+               "ROS, its queue and slots": "cpu_window_queue_and_slots", "ROS at 259de77": "cpu_window_before_heap",
+               "ROS, freed heap memory kept": "cpu_window_heap_kept"}
 """The runs of ``benchmarks.cpu_window`` in docs/results/system_throughput_layouts/ that the cpu_window block
 sets side by side (column -> file)."""
 
@@ -120,9 +138,15 @@ def cpu_windows(_: None = None) -> str:
         [evaluator] = [p for p in run["processes"] if p["role"] == "evaluator"] or [None]
         return "—" if evaluator is None else ", ".join(f"{t['cores']:.3f}" for t in evaluator["threads"][:2])
 
+    def faults(run: dict, role: str) -> str:  # (runs measured before faults were recorded: none)
+        found = [p["minor_faults_per_s"] for p in run["processes"] if p["role"] == role and "minor_faults_per_s" in p]
+        return f"{sum(found):.0f}" if found else "—"
+
     rows = [(role if role != "worker" else "workers (all)", *(cores(run, role) for run in runs.values()))
             for role in roles]
     rows.append(("evaluator's two busiest threads", *(busiest(run) for run in runs.values())))
+    rows += [(f"{role}'s minor page faults a second", *(faults(run, role) for run in runs.values()))
+             for role in ("evaluator", "evolver")]
     rows.append(("every process", *(f"{run['total_cores']:.2f}" for run in runs.values())))
     first = next(iter(runs.values()))
     return "\n".join([
@@ -488,7 +512,7 @@ def pending(name: str) -> str:
 
 
 RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": workers, "mac_cost": mac_cost,
-          "genotype_delivery": genotype_delivery,
+          "genotype_delivery": genotype_delivery, "lease_receive": lease_receive,
           "system_throughput": system_throughput,
           "paper_budget": paper_budget, "env_step_mt10": env_step, "env_step_mt50": env_step,
           "env_build": env_build,

@@ -32,6 +32,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ..settings import NODE_SETTINGS, SPECS, Settings
+from ..transport.heap import retain_freed_memory
 from ..transport.names import DEFAULT_DISCOVERY, DEFAULT_DOMAIN_ID
 from ..transport.profiles import DEFAULT_PROFILE
 
@@ -227,6 +228,7 @@ def run_node(make_node: Callable[[], SuiteNode], argv: list[str] | None = None) 
     global STOP
     stopper = STOP = Stopper()
     domain, discovery = isolation_defaults()
+    retain_freed_memory()  # before the participant: each message's buffers reuse the last one's pages
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
