@@ -4,10 +4,11 @@ kept for the next message (``amfea_ros.transport.heap.retain_freed_memory``, whi
     python -m benchmarks.lease_receive --json docs/results/bench_lease_receive.json
 
 Two processes on their own domain with the suite's Fast DDS profile: one publishes ``--messages`` GenotypeBatch
-messages of each ``--mb`` size (a lease's parameters) with the evolver's work QoS, one takes them as an evaluator
-does. Measured in the subscriber from its ``--warmup``-th message on: its CPU (every thread: Fast DDS's receive
-threads and the take), its minor page faults, per message, and its peak resident memory; in the publisher, the CPU of
-each publish call. The two settings alternate over ``--repeats`` rounds; the medians are reported.
+messages of each ``--mb`` size (a lease's parameters) with the evolver's work QoS, 50 ms apart, one takes them as an
+evaluator does. Measured in the subscriber from its ``--warmup``-th message on: its CPU (every thread: Fast DDS's
+receive threads, the take, and whatever the process does between messages) and its minor page faults, per message;
+and its peak resident memory over its whole life. In the publisher: the CPU of each publish call. The two settings
+alternate over ``--repeats`` rounds; the medians are reported.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import time
 from .common import ROOT, median, table, write_json
 
 ROLE_TIMEOUT_S = 60.0
+"""The longest either side waits: for its match, for its messages, for their acknowledgement."""
 
 
 def _usage() -> tuple[float, int, int]:
@@ -63,7 +65,9 @@ def role(name: str, retain: bool, count: int, mb: float, warmup: int) -> dict:
             return {"retained": retained, "cpu_ms_per_message": 1e3 * (cpu1 - cpu0) / n,
                     "faults_per_message": (faults1 - faults0) / n, "max_rss_mb": _usage()[2] / 1024}
         publisher = node.create_publisher(msg_types.GenotypeBatch, "leases", qos.WORK)
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+        while publisher.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no subscriber matched within {ROLE_TIMEOUT_S:g} s")
             time.sleep(0.05)
         msg = msg_types.GenotypeBatch()
         msg.parameters = array.array("f", bytes(int(mb * 1e6) // 4 * 4))
@@ -73,7 +77,10 @@ def role(name: str, retain: bool, count: int, mb: float, warmup: int) -> dict:
             publisher.publish(msg)
             cpu.append(1e3 * (time.process_time() - before))
             time.sleep(0.05)  # the subscriber takes each before the next (as an evaluator between leases)
-        time.sleep(2.0)  # reliable: the last ones repaired if need be before the writer goes
+        from rclpy.duration import Duration
+
+        if not publisher.wait_for_all_acked(Duration(seconds=ROLE_TIMEOUT_S)):  # reliable: all in before it goes
+            raise RuntimeError(f"the messages were not all acknowledged within {ROLE_TIMEOUT_S:g} s")
         return {"retained": retained, "publish_cpu_ms": median(cpu)}
     finally:
         node.destroy_node()
@@ -81,11 +88,14 @@ def role(name: str, retain: bool, count: int, mb: float, warmup: int) -> dict:
 
 
 def measure(retain: bool, count: int, mb: float, warmup: int, domain: int, tmp: str) -> dict:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "ROS_LOG_DIR": tmp, "PYTHONPATH": str(ROOT)}
-    from amfea_ros.transport.profiles import DEFAULT_PROFILE
+    """One run of both sides (each a process of its own, on ``domain``); the subscriber's and the publisher's
+    measurements together."""
+    if count <= warmup:
+        raise ValueError(f"--messages ({count}) must exceed --warmup ({warmup})")
+    from amfea_ros.orchestration.processes import ros_environment
 
-    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(DEFAULT_PROFILE))
+    env = ros_environment(domain, "LOCALHOST", tmp)  # the suite's profile unless the environment names one
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     out = {}
     cmd = [sys.executable, "-m", "benchmarks.lease_receive", "--retain", str(int(retain)), "--messages", str(count),
            "--mb", str(mb), "--warmup", str(warmup), "--role"]
@@ -93,7 +103,9 @@ def measure(retain: bool, count: int, mb: float, warmup: int, domain: int, tmp: 
         sub = subprocess.Popen([*cmd, "sub"], env=env, cwd=ROOT, stdout=sub_out)
         try:
             pub = subprocess.run([*cmd, "pub"], env=env, cwd=ROOT, capture_output=True, text=True,
-                                 timeout=2 * ROLE_TIMEOUT_S, check=True)
+                                 timeout=3 * ROLE_TIMEOUT_S)
+            if pub.returncode != 0:
+                raise RuntimeError(f"the publisher exited {pub.returncode}: {pub.stderr[-2000:]}")
             sub.wait(timeout=2 * ROLE_TIMEOUT_S)
         finally:
             if sub.poll() is None:
@@ -101,7 +113,8 @@ def measure(retain: bool, count: int, mb: float, warmup: int, domain: int, tmp: 
                 sub.wait()
     if sub.returncode != 0:
         raise RuntimeError(f"the subscriber exited {sub.returncode}")
-    out.update(json.loads(open(os.path.join(tmp, "sub.json")).read().strip().splitlines()[-1]))
+    with open(os.path.join(tmp, "sub.json")) as f:
+        out.update(json.loads(f.read().strip().splitlines()[-1]))
     out.update(json.loads(pub.stdout.strip().splitlines()[-1]))
     return out
 
@@ -109,11 +122,12 @@ def measure(retain: bool, count: int, mb: float, warmup: int, domain: int, tmp: 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--mb", type=float, nargs="+", default=[3.4, 6.5],
-                   help="message sizes in MB (the mean lease of the demo run and of the fleet benchmark's 10-host row)")
+                   help="message sizes in MB (6.5: the mean lease of the fleet benchmark's 10-host row, 357 MB in 55 "
+                        "leases)")
     p.add_argument("--messages", type=int, default=40)
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--domain-id", type=int, default=93)
+    p.add_argument("--domain-id", type=int, default=136)
     p.add_argument("--json", default="")
     p.add_argument("--role", choices=["sub", "pub"], help=argparse.SUPPRESS)
     p.add_argument("--retain", type=int, default=1, help=argparse.SUPPRESS)

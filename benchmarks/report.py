@@ -147,13 +147,24 @@ def cpu_windows(_: None = None) -> str:
     rows.append(("evaluator's two busiest threads", *(busiest(run) for run in runs.values())))
     rows += [(f"{role}'s minor page faults a second", *(faults(run, role) for run in runs.values()))
              for role in ("evaluator", "evolver")]
+    def per_generation(run: dict, role: str) -> str:  # CPU seconds over the generations the window spanned
+        found = [p["cores"] for p in run["processes"] if p["role"] == role]
+        spanned = run["generations"][1] - run["generations"][0]
+        return f"{sum(found) * run['window_s'] / spanned:.3f}" if found and spanned > 0 else "—"
+
     rows.append(("every process", *(f"{run['total_cores']:.2f}" for run in runs.values())))
+    rows.append(("generations logged in the window", *(f"{r['generations'][0]}–{r['generations'][1]}"
+                                                       for r in runs.values())))
+    rows += [(f"{role}'s CPU s a generation", *(per_generation(run, role) for run in runs.values()))
+             for role in ("evaluator", "evolver")]
     first = next(iter(runs.values()))
+    windows = "; ".join(f"`{name}.json` {runs[column]['window_s']:g} s, "
+                        + ", ".join(f"{x:.2f}" for x in runs[column]["loadavg"]) for column, name in CPU_WINDOWS.items())
     return "\n".join([
         _table(["cores over the window", *runs], rows),
-        _machine(first, f"; {first['window_s']:g} s from generation {first['generations'][0]} of each run (MT10, "
-                        "P_k = 10, S = 150, 2 workers); files "
-                        + ", ".join(f"`{name}.json`" for name in CPU_WINDOWS.values()))])
+        f"\nMachine: {first['machine']}; MT10, P_k = 10, S = 150, 2 workers, each run's window from generation "
+        f"{first['generations'][0]}; each file's window and the load average at its run's end (1, 5, 15 min): "
+        f"{windows}."])
 
 
 def idle_cpu(d: dict) -> str:
