@@ -159,7 +159,8 @@ def cpu_windows(_: None = None) -> str:
              for role in ("evaluator", "evolver")]
     first = next(iter(runs.values()))
     windows = "; ".join(f"`{name}.json` {runs[column]['window_s']:g} s, "
-                        + ", ".join(f"{x:.2f}" for x in runs[column]["loadavg"]) for column, name in CPU_WINDOWS.items())
+                        + ", ".join(f"{x:.2f}" for x in runs[column]["loadavg"])
+                        for column, name in CPU_WINDOWS.items())
     return "\n".join([
         _table(["cores over the window", *runs], rows),
         f"\nMachine: {first['machine']}; MT10, P_k = 10, S = 150, 2 workers, each run's window from generation "
