@@ -40,6 +40,7 @@ def role(name: str, retain: bool, count: int, mb: float, warmup: int) -> dict:
 
     retained = retain_freed_memory() if retain else False
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
 
     from amfea_ros.transport import qos
@@ -77,8 +78,6 @@ def role(name: str, retain: bool, count: int, mb: float, warmup: int) -> dict:
             publisher.publish(msg)
             cpu.append(1e3 * (time.process_time() - before))
             time.sleep(0.05)  # the subscriber takes each before the next (as an evaluator between leases)
-        from rclpy.duration import Duration
-
         if not publisher.wait_for_all_acked(Duration(seconds=ROLE_TIMEOUT_S)):  # reliable: all in before it goes
             raise RuntimeError(f"the messages were not all acknowledged within {ROLE_TIMEOUT_S:g} s")
         return {"retained": retained, "publish_cpu_ms": median(cpu)}

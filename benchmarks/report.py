@@ -130,28 +130,32 @@ def cpu_windows(_: None = None) -> str:
             for column, name in CPU_WINDOWS.items()}
     roles = ["runner", "evolver", "evaluator", "policy_server", "recorder", "worker"]
 
+    def summed(run: dict, role: str, key: str) -> float | None:
+        """``key`` summed over the run's processes of ``role``; None where none has it (faults: older runs)."""
+        found = [p[key] for p in run["processes"] if p["role"] == role and key in p]
+        return sum(found) if found else None
+
     def cores(run: dict, role: str) -> str:
-        found = [p["cores"] for p in run["processes"] if p["role"] == role]
-        return f"{sum(found):.3f}" if found else "—"
+        value = summed(run, role, "cores")
+        return "—" if value is None else f"{value:.3f}"
 
     def busiest(run: dict) -> str:
         [evaluator] = [p for p in run["processes"] if p["role"] == "evaluator"] or [None]
         return "—" if evaluator is None else ", ".join(f"{t['cores']:.3f}" for t in evaluator["threads"][:2])
 
-    def faults(run: dict, role: str) -> str:  # (runs measured before faults were recorded: none)
-        found = [p["minor_faults_per_s"] for p in run["processes"] if p["role"] == role and "minor_faults_per_s" in p]
-        return f"{sum(found):.0f}" if found else "—"
+    def faults(run: dict, role: str) -> str:
+        value = summed(run, role, "minor_faults_per_s")
+        return "—" if value is None else f"{value:.0f}"
+
+    def per_generation(run: dict, role: str) -> str:  # CPU seconds over the generations the window spanned
+        value, spanned = summed(run, role, "cores"), run["generations"][1] - run["generations"][0]
+        return "—" if value is None or spanned <= 0 else f"{value * run['window_s'] / spanned:.3f}"
 
     rows = [(role if role != "worker" else "workers (all)", *(cores(run, role) for run in runs.values()))
             for role in roles]
     rows.append(("evaluator's two busiest threads", *(busiest(run) for run in runs.values())))
     rows += [(f"{role}'s minor page faults a second", *(faults(run, role) for run in runs.values()))
              for role in ("evaluator", "evolver")]
-    def per_generation(run: dict, role: str) -> str:  # CPU seconds over the generations the window spanned
-        found = [p["cores"] for p in run["processes"] if p["role"] == role]
-        spanned = run["generations"][1] - run["generations"][0]
-        return f"{sum(found) * run['window_s'] / spanned:.3f}" if found and spanned > 0 else "—"
-
     rows.append(("every process", *(f"{run['total_cores']:.2f}" for run in runs.values())))
     rows.append(("generations logged in the window", *(f"{r['generations'][0]}–{r['generations'][1]}"
                                                        for r in runs.values())))
