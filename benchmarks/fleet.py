@@ -29,8 +29,9 @@ the evaluators' own records (written as they stop):
   CPU times), against the machine's; with ``evolver_cores``, what the simulation itself takes of the cores that the
   evolver and every host's loop share here, and a real fleet's hosts do not;
 - liveness: the heartbeats the evolver read a second, the largest gap and the 99th percentile of the gaps between
-  two heartbeats of one host as the evolver read them, and as each host sent them (the slowest host), the evolver
-  loop's longest turn, and ``vanished``: hosts the evolver took for gone (``evaluator_timeout_s``, the setting's
+  two heartbeats of one host as the evolver read them, and as each host sent them (the slowest host), how long a
+  heartbeat waited in the evolver to be read (its 99th percentile and largest), the evolver loop's longest turn,
+  and ``vanished``: hosts the evolver took for gone (``evaluator_timeout_s``, the setting's
   default unless ``--evaluator-timeout``).
 
 Before each row, ``fastdds shm clean`` removes the shared-memory ports and segments of dead processes (a process
@@ -248,6 +249,7 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
         "heartbeat_sent_gap_max_s": max((s["max"] for s in sent), default=None),
         "heartbeat_sent_gap_p99_s": max((s["p99"] for s in sent), default=None),
         "evolver_turn_max_s": beats.get("turn_max"),
+        "heartbeat_read_lag_p99_s": beats.get("lag_p99"), "heartbeat_read_lag_max_s": beats.get("lag_max"),
         "vanished": len(re.findall(r"evaluator host\d+ vanished", evolver_log)),
         "reassigned": summary.get("reassigned", 0),
         "evaluations_by_evaluator": len(summary.get("evaluations_by_evaluator", {})),

@@ -22,6 +22,9 @@
         # a member of the run (AMFEA_KEY_FILE) on the evaluator's work topic: one lease of two tasks signed once,
         # after a copy of it whose parameters were changed after signing (another lease id); records every reply
         # and the evaluator's /diagnostics counters
+    python tests/ros_probe.py backlog OUT.json TIMEOUT
+        # the evolver's heartbeat reader held unread for 2 s while a host beats: what the scheduler takes for silent
+        # before the backlog is taken, and after (evaluator_links.take_heartbeats)
 """
 
 import json
@@ -482,6 +485,54 @@ def batch(evaluator_id, out_path, timeout):
     Path(out_path).write_text(json.dumps(got))
 
 
+def backlog(out_path, timeout):
+    """An evolver's EvaluatorLinks and scheduler (evaluator_timeout_s 1 s) and a host node that beats at 20 Hz; once
+    the host has joined, only the host spins for 2 s, so its heartbeats wait unread in the evolver's reader."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from amfea_ros.nodes.common import Health
+    from amfea_ros.nodes.evaluator_links import EvaluatorLinks
+    from amfea_ros.orchestration.scheduler import Scheduler
+    from amfea_ros.settings import TransportSettings
+    from amfea_ros.transport import names
+
+    key = auth.given_key("")
+    evolver, host = rclpy.create_node("probe_backlog_evolver"), rclpy.create_node("probe_backlog_host")
+    scheduler = Scheduler(None, TransportSettings(evaluator_timeout_s=1.0), "backlog-run#1")
+    links = EvaluatorLinks(evolver, scheduler, Health(evolver, "evolver"), key)
+    pub = host.create_publisher(msgs.EvaluatorStatus, "/amfea/evaluator_status", qos.STATUS)
+    counter, instance = [0], names.new_instance()
+
+    def beat():
+        m = msgs.EvaluatorStatus()
+        m.evaluator_id, m.hostname, m.pid, m.instance, m.workers = "e0", "h", 1, instance, 1
+        counter[0] += 1
+        m.counter = counter[0]
+        pub.publish(auth.sign(m, key))
+
+    host.create_timer(0.05, beat)
+    both, alone = SingleThreadedExecutor(), SingleThreadedExecutor()
+    both.add_node(evolver)
+    both.add_node(host)
+    deadline = time.monotonic() + timeout
+    while "e0" not in scheduler.evaluators and time.monotonic() < deadline:
+        both.spin_once(timeout_sec=0.1)
+    joined = "e0" in scheduler.evaluators
+    both.remove_node(host)
+    alone.add_node(host)
+    held = time.monotonic() + 2.0
+    while time.monotonic() < held:
+        alone.spin_once(timeout_sec=0.05)
+    now = scheduler.clock()
+    silent_as_read = sorted(e for e, seen in scheduler.evaluators.items() if now - seen > 1.0)
+    taken = links.take_heartbeats()
+    scheduler.expire()
+    Path(out_path).write_text(json.dumps({
+        "joined": joined, "silent_as_read": silent_as_read, "taken": taken,
+        "kept": "e0" in scheduler.evaluators, "heard_s_ago": scheduler.clock() - scheduler.evaluators.get("e0", 0.0),
+        "lag_max": max(scheduler.read_lag), "sent": counter[0]}))
+
+
 if __name__ == "__main__":
     rclpy.init()
     mode, *args = sys.argv[1:]
@@ -504,6 +555,8 @@ if __name__ == "__main__":
             camera(args[0], int(args[1]), args[2], float(args[3]))
         elif mode == "batch":
             batch(args[0], args[1], float(args[2]))
+        elif mode == "backlog":
+            backlog(args[0], float(args[1]))
         else:
             arm(args[0], float(args[1]))
     finally:

@@ -130,3 +130,21 @@ def test_an_evaluator_answers_a_lease_of_two_tasks_once_per_individual_and_refus
     diag = got["diagnostics"]
     assert int(diag["rejected.bad_mac"]) == 1 and int(diag["leases"]) == 1, diag
     assert "rejected (bad_mac" in procs.log("host")
+
+
+def test_heartbeats_that_waited_unread_in_the_evolver_keep_their_host_and_count_from_their_arrival(tmp_path):
+    require_ros()
+    procs = Procs(ros_env(137, tmp_path), tmp_path / "logs")
+    out = tmp_path / "backlog.json"
+    try:
+        probe = procs.start("probe", ["tests/ros_probe.py", "backlog", str(out), "60"])
+        assert probe.wait(timeout=90) == 0, procs.log("probe")
+    finally:
+        procs.stop_all()
+    got = read_json(out)
+    assert got["joined"], got
+    # 2 s unread at a 1 s timeout: by the reading alone the host is silent (the control) ...
+    assert got["silent_as_read"] == ["e0"], got
+    # ... but its heartbeats of those 2 s are taken before any silence is counted, each from its arrival
+    assert got["taken"] >= 20 and got["kept"] and got["heard_s_ago"] < 0.5, got
+    assert got["lag_max"] >= 1.5, got  # the oldest waited about the whole 2 s

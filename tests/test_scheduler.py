@@ -279,6 +279,39 @@ def test_a_stall_of_the_evolvers_own_loop_is_not_the_evaluators_silence(setup):
     assert "e0" not in s.sched.evaluators and lease.lease_id not in s.sched.leases
 
 
+def test_a_heartbeat_read_late_counts_from_its_arrival_and_keeps_its_evaluator_and_leases(setup):
+    s = setup
+    assert s.sched.heartbeat("e0", "h", 1) is None
+    s.sched.refill()
+    [lease, *_] = s.sched.assign()
+    # heartbeats at 2, 4 and 6 s sat unread in the evolver's queue (a burst of joins); read at 6.5 s, each counts
+    # from its arrival, and the lease it names is active since then
+    s.clock.t = 6.5
+    for arrived in (2.0, 4.0, 6.0):
+        assert s.sched.heartbeat("e0", "h", 1, lease_id=lease.lease_id, received=arrived) is None
+    assert s.sched.evaluators["e0"] == 6.0 and lease.active_at == 6.0
+    assert sorted(s.sched.read_lag)[-1] == pytest.approx(4.5)  # (its first, read as it arrived, waited 0)
+    s.clock.t = 10.5  # 4.5 s after the last arrival, within evaluator_timeout_s (5 s)
+    s.sched.expire()
+    assert "e0" in s.sched.evaluators and lease.lease_id in s.sched.leases
+    # an arrival never counts later than its reading, nor an older arrival over a newer one
+    assert s.sched.heartbeat("e0", "h", 1, received=99.0) is None and s.sched.evaluators["e0"] == 10.5
+    assert s.sched.heartbeat("e0", "h", 1, received=3.0) is None and s.sched.evaluators["e0"] == 10.5
+    s.clock.t = 15.6  # truly silent past the timeout: gone
+    s.sched.expire()
+    assert "e0" not in s.sched.evaluators and lease.lease_id not in s.sched.leases
+
+
+def test_a_departed_evaluators_heartbeat_older_than_the_timeout_does_not_bring_it_back(setup):
+    s = setup
+    s.clock.t = 20.0
+    problem = s.sched.heartbeat("e0", "h", 1, received=14.0)  # arrived 6 s ago (timeout 5 s), read only now
+    assert problem is not None and problem[0] == "stale_heartbeat" and "e0" not in s.sched.evaluators
+    assert not any("joined" in text for _, text in s.logs)
+    assert s.sched.heartbeat("e0", "h", 1, received=19.0) is None and s.sched.evaluators["e0"] == 19.0
+    assert any("e0 joined" in text for _, text in s.logs)
+
+
 def test_the_reply_that_would_complete_a_generation_is_known_before_it_is_taken(setup):
     s = setup
     s.sched.heartbeat("e0", "h", 1, workers=6)

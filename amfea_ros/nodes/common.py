@@ -374,9 +374,11 @@ def cpu_seconds(log: str) -> float | None:
 
 
 LIVENESS_LINE = ("liveness: {heartbeats} heartbeats read from {evaluators} evaluators, gap p50 {gap_p50:.3f} s, "
-                 "p99 {gap_p99:.3f} s, max {gap_max:.3f} s; loop turns p99 {turn_p99:.3f} s, max {turn_max:.3f} s")
-"""The evolver's line as it exits: the intervals between two heartbeats of one evaluator as its loop read them, and
-between two turns of its loop (benchmarks/fleet.py reads it from the evolver's log)."""
+                 "p99 {gap_p99:.3f} s, max {gap_max:.3f} s; loop turns p99 {turn_p99:.3f} s, max {turn_max:.3f} s; "
+                 "a heartbeat read after its arrival p99 {lag_p99:.3f} s, max {lag_max:.3f} s")
+"""The evolver's line as it exits: the intervals between two heartbeats of one evaluator as its loop read them,
+between two turns of its loop, and how long a heartbeat waited in the process to be read (benchmarks/fleet.py reads
+it from the evolver's log)."""
 
 
 def liveness(log: str) -> dict[str, float] | None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from ..orchestration import auth
 from ..orchestration.jobs import training_seeds
 from ..orchestration.timing import Stopwatch
@@ -28,9 +30,27 @@ class EvaluatorLinks:
         # process's heartbeat is refused instead of being taken for a restart
         self.counters: dict[tuple[str, str], int] = {}
         self.last_seen, self.last_warning = time.monotonic(), 0.0
-        node.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status, qos.HEARTBEATS)
+        self.sub_status = node.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status,
+                                                   qos.HEARTBEATS)
 
-    def on_status(self, msg) -> None:
+    def take_heartbeats(self, most: int = 10_000) -> int:
+        """The heartbeats that wait unread, taken now (up to ``most``; how many): called before the scheduler counts
+        silences, so that an evaluator is never taken for gone while its heartbeats wait in this process (a turn of
+        the loop takes callbacks for a bounded time, and a burst, such as 50 hosts joining, outlasts it)."""
+        sub, taken = self.sub_status, 0
+        while taken < most:
+            with sub.handle:
+                sample = sub.handle.take_message(sub.msg_type, sub.raw)
+            if sample is None:
+                return taken
+            self.on_status(*sample)  # (message, message info), as rclpy's executor passes them
+            taken += 1
+        return taken
+
+    def on_status(self, msg, info: dict | None) -> None:
+        """A heartbeat, with rclpy's message info (two parameters, so rclpy passes it): its ``received_timestamp``
+        (this process's system clock, set by DDS as the sample arrived) tells the scheduler when the evaluator was
+        heard, however long the sample then waited to be read."""
         if not auth.verify(msg, self.key):
             return self.health.reject("bad_mac", f"heartbeat claiming evaluator {msg.evaluator_id[:80]!r} "
                                                  f"(pid {msg.pid} on {msg.hostname[:80]!r})")
@@ -44,7 +64,7 @@ class EvaluatorLinks:
                                                   f"{last}")
         self.counters[(msg.evaluator_id, msg.instance)] = msg.counter
         problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id), msg.instance,
-                                           int(msg.workers))
+                                           int(msg.workers), received=self.received(info))
         if problem:
             return self.health.reject(*problem)
         known = self.work.get(msg.evaluator_id)
@@ -56,6 +76,14 @@ class EvaluatorLinks:
             self.work[msg.evaluator_id] = (msg.instance, self.node.create_publisher(
                 msg_types.GenotypeBatch, topic, qos.WORK, event_callbacks=qos.quiet()))
             self.made[msg.evaluator_id] = (msg.instance, time.monotonic())
+
+    def received(self, info: dict | None) -> float | None:
+        """When a sample arrived, on the scheduler's clock, from its message info (None where DDS gave no time)."""
+        stamp = (info or {}).get("received_timestamp") or 0
+        if stamp <= 0:
+            return None
+        waited = max(0.0, (time.time_ns() - stamp) / 1e9)  # a clock stepped back reads as no wait
+        return self.scheduler.clock() - waited
 
     def ready(self, evaluator_id: str) -> bool:
         """An evaluator gets leases once the work topic of its process has matched its subscription (a lease sent
@@ -129,9 +157,11 @@ class EvaluatorLinks:
     def liveness_line(self) -> str:
         """The heartbeats' and the loop's intervals, for the log (:data:`amfea_ros.nodes.common.LIVENESS_LINE`)."""
         beats, turns = self.scheduler.heartbeat_gaps.summary(), self.scheduler.turn_gaps.summary()
+        lag = np.asarray(self.scheduler.read_lag or [0.0])
         return LIVENESS_LINE.format(heartbeats=beats["events"], evaluators=len({e for e, _ in self.counters}),
                                     gap_p50=beats["p50"], gap_p99=beats["p99"], gap_max=beats["max"],
-                                    turn_p99=turns["p99"], turn_max=turns["max"])
+                                    turn_p99=turns["p99"], turn_max=turns["max"],
+                                    lag_p99=float(np.percentile(lag, 99)), lag_max=float(lag.max()))
 
     def watch(self, limit: float, work_waits: bool) -> None:
         """A warning, in the log every ``limit`` seconds and as a standing WARN on /diagnostics, while work waits

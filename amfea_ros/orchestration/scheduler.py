@@ -92,19 +92,30 @@ class Scheduler:
         self.last_turn = clock()  # the owner's loop's last turn (:meth:`turn`)
         self.heartbeat_gaps = Gaps()  # between two heartbeats of one evaluator, as they were read
         self.turn_gaps = Gaps()  # between two turns of the owner's loop
+        self.read_lag: deque[float] = deque(maxlen=100_000)  # a heartbeat's seconds from its arrival to its reading
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
     def heartbeat(self, evaluator_id: str, hostname: str, pid: int, lease_id: int = 0,
-                  instance: str = "", workers: int = 1) -> Problem | None:
+                  instance: str = "", workers: int = 1, received: float | None = None) -> Problem | None:
         """An evaluator is alive; ``lease_id`` is the oldest lease it is evaluating (0: idle), ``workers`` the
         individuals it runs at once (0, not announced, counts as 1). While it works on one of ours, none of its
         leases times out (those queued behind wait their turn). A heartbeat of the same id from another process
-        (host, pid or instance token) is a restart."""
+        (host, pid or instance token) is a restart.
+
+        ``received`` (this scheduler's clock) is when the heartbeat reached this process, where it is read later:
+        it was alive then. A heartbeat that waited in this process's queue (a burst of joins, a long turn of the
+        owner's loop) is not its evaluator's silence; without it, a backlog longer than ``evaluator_timeout_s``
+        takes every evaluator for gone, and their leases go out again into the same backlog."""
         if not evaluator_id or len(evaluator_id) > 256:
             return "bad_heartbeat", f"heartbeat with evaluator id {evaluator_id[:40]!r}"
         workers = workers or 1
         if not 1 <= workers <= MAX_WORKERS:
             return "bad_heartbeat", f"evaluator {evaluator_id[:40]!r} announces {workers} workers"
+        now = self.clock()
+        seen = now if received is None else min(now, received)
+        if evaluator_id not in self.evaluators and now - seen > self.settings.evaluator_timeout_s:
+            return "stale_heartbeat", (f"heartbeat of evaluator {evaluator_id[:40]!r} read {now - seen:.1f} s after "
+                                       "it arrived: too old to count it back (a fresher one will)")
         process = EvaluatorProcess(hostname, pid, instance)
         known = self.processes.get(evaluator_id)
         if evaluator_id not in self.evaluators:
@@ -113,16 +124,16 @@ class Scheduler:
         elif known is not None and known != process:
             # the same id from a new process: whatever the old one held is gone with it
             self.withdraw(evaluator_id, f"restarted (pid {known.pid} -> {pid})")
-        now = self.clock()
-        self.heartbeat_gaps.event(evaluator_id, now)
-        self.evaluators[evaluator_id] = now
+        self.heartbeat_gaps.event(evaluator_id, now)  # as read
+        self.read_lag.append(now - seen)
+        self.evaluators[evaluator_id] = max(seen, self.evaluators.get(evaluator_id, seen))
         self.processes[evaluator_id] = process
         self.workers[evaluator_id] = workers
         current = self.leases.get(lease_id)
         if current is not None and current.evaluator_id == evaluator_id:
             for lease in self.leases.values():
                 if lease.evaluator_id == evaluator_id:
-                    lease.active_at = now
+                    lease.active_at = max(lease.active_at, seen)
         return None
 
     def withdraw(self, evaluator_id: str, why: str) -> None:
