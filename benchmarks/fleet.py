@@ -34,7 +34,13 @@ the evaluators' own records (written as they stop):
   and ``vanished``: hosts the evolver took for gone (``evaluator_timeout_s``, the setting's
   default unless ``--evaluator-timeout``).
 
-Before each row, ``fastdds shm clean`` removes the shared-memory ports and segments of dead processes (a process
+Every process uses Fast DDS's built-in transports: shared memory between the processes of this machine, and UDP.
+``--udp`` keeps them on UDPv4 only (``FASTDDS_BUILTIN_TRANSPORTS``), as between hosts that share no memory: a host's
+receive then costs a loopback copy in the kernel, on the same 2 cores, and no shared-memory port can wedge (on Fast
+DDS 2.14 a simulated host once spun its asynchronous writer thread, ``dds.asyn``, for the rest of a row, while its
+other DDS threads waited on locks, one on a shared-memory port's interprocess lock, one on a writer's; it never
+joined, and took a core from the rest). Before each row,
+``fastdds shm clean`` removes the shared-memory ports and segments of dead processes (a process
 killed mid-send leaves its port's lock held, and a later participant's sends to that port then wait on it: seen as an
 evolver wedged in its first publisher for minutes); what it removed is in the row (``shm_clean``).
 
@@ -82,6 +88,17 @@ DELIVERY = "per-host"
 """What the rows measure: a host's share of a generation in one lease (rows without it measured a lease of one
 task at a time, up to 8 individuals)."""
 CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def transport_name(udp: bool) -> str:
+    """A row's transport between the simulated hosts (rows without one used Fast DDS's built-in transports)."""
+    return "UDPv4" if udp else "shared memory and UDPv4"
+
+
+def row_key(row: dict) -> tuple:
+    """What a new row replaces in the JSON file: the row of the same size and transport."""
+    return (row["budget"], row["hosts"], row["workers_per_host"], row["episodes"],
+            row.get("transport", transport_name(False)))
 
 
 def episode_seconds(steps: int, repeats: int = 2) -> float:
@@ -152,7 +169,8 @@ def clipped(intervals, start: float, end: float) -> float:
 
 
 def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s: float, tmp: Path, *,
-              episodes: int | None = None, evaluator_timeout_s: float | None = None) -> dict:
+              episodes: int | None = None, evaluator_timeout_s: float | None = None,
+              udp: bool = False) -> dict:
     b = BUDGETS[budget]
     episodes = episodes or b.random_episodes
     timeout = evaluator_timeout_s or SPECS["evaluator_timeout_s"].default
@@ -160,6 +178,10 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
     server = f"127.0.0.1:{PORT}"
     env = {**ros_environment(DOMAIN_ID, "LOCALHOST", tmp / "ros_log", discovery_server=server),
            auth.KEY_ENV: str(key)}
+    if udp:  # as between hosts: UDP only, no shared-memory port between the simulated hosts
+        env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+    else:  # Fast DDS's own choice, as between the processes of one machine: shared memory, and UDP
+        env.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
     shm_clean = clean_shared_memory()
     procs = Children(env, tmp / "logs")
     out = tmp / "run"
@@ -225,7 +247,8 @@ def run_fleet(hosts: int, workers: int, budget: str, generations: int, episode_s
     generation_s = (records_at[-1] - records_at[0]) / gens_after_first if gens_after_first else None
     generation_median = statistics.median(np.diff(records_at)) if gens_after_first else None
     return {
-        "delivery": DELIVERY, "budget": budget, "hosts": hosts, "hosts_joined": len(joined),
+        "delivery": DELIVERY, "transport": transport_name(udp),
+        "budget": budget, "hosts": hosts, "hosts_joined": len(joined),
         "workers_per_host": workers, "workers": hosts * workers, "generations": generations, "episodes": episodes,
         "steps": b.steps,
         "individuals_per_generation": 10 * b.pop_per_task, "episode_s": episode_s, "evaluator_timeout_s": timeout,
@@ -273,6 +296,9 @@ def main(argv: list[str] | None = None) -> int:
                    "the per-generation figures: it carries the joins)")
     p.add_argument("--json", default="")
     p.add_argument("--keep-logs", default="", help="a folder to keep each row's logs and records in")
+    p.add_argument("--udp", action="store_true",
+                   help="every process on UDPv4 only, as between hosts that share no memory (default: Fast DDS's "
+                   "built-in transports, shared memory between the processes of this machine, and UDP)")
     a = p.parse_args(argv)
     # a SIGTERM (a timeout, a scheduler) unwinds like Ctrl-C, so every process started below is stopped by its PID
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
@@ -290,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="amfea_fleet_") as tmp:
             try:
                 row = run_fleet(hosts, workers, a.budget, a.generations, episode_s, Path(tmp), episodes=a.episodes,
-                                evaluator_timeout_s=a.evaluator_timeout)
+                                evaluator_timeout_s=a.evaluator_timeout, udp=a.udp)
             finally:
                 if a.keep_logs:  # every process's log, the evolver's run log and the hosts' records
                     shutil.copytree(tmp, Path(a.keep_logs) / f"hosts{hosts}_workers{workers}", dirs_exist_ok=True)
@@ -298,7 +324,8 @@ def main(argv: list[str] | None = None) -> int:
                           f"--budget {a.budget} --generations {a.generations}"
                           + (f" --episodes {a.episodes}" if a.episodes else "")
                           + (f" --episode-s {a.episode_s:g}" if a.episode_s else "")
-                          + (f" --evaluator-timeout {a.evaluator_timeout:g}" if a.evaluator_timeout else ""))
+                          + (f" --evaluator-timeout {a.evaluator_timeout:g}" if a.evaluator_timeout else "")
+                          + (" --udp" if a.udp else ""))
         row["loadavg_after"] = os.getloadavg()
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -319,9 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         path = Path(a.json)
         old = json.loads(path.read_text()).get("rows", []) if path.exists() else []
-        fresh = {(n["budget"], n["hosts"], n["workers_per_host"], n["episodes"]) for n in rows}
-        keep = [r for r in old if r.get("delivery") == DELIVERY
-                and (r["budget"], r["hosts"], r["workers_per_host"], r["episodes"]) not in fresh]
+        fresh = {row_key(n) for n in rows}
+        keep = [r for r in old if r.get("delivery") == DELIVERY and row_key(r) not in fresh]
         write_json(a.json, {"rows": sorted(keep + rows, key=lambda r: (r["budget"], r["workers"], r["hosts"]))})
     return 0
 

@@ -385,10 +385,15 @@ def _cell(row: dict, key: str, spec: str, scale: float = 1.0) -> str:
     return "–" if value is None else format(value * scale if scale != 1.0 else value, spec)
 
 
-def fleet_rows(d: dict, delivery: str | None) -> list[dict]:
-    """The fleet rows of one delivery on Table II's budget, by workers, then hosts."""
-    return sorted((r for r in d["rows"] if r.get("delivery") == delivery and r["budget"] == "paper"),
-                  key=lambda r: (r["workers"], r["hosts"]))
+FLEET_TRANSPORT = "shared memory and UDPv4"
+"""The transport of the fleet rows the summary and the growth read: Fast DDS's built-in ones (rows without a
+``transport`` were measured so); rows of UDPv4 only are in the tables beside them."""
+
+
+def fleet_rows(d: dict, delivery: str | None, transport: str = FLEET_TRANSPORT) -> list[dict]:
+    """The fleet rows of one delivery and transport on Table II's budget, by workers, then hosts."""
+    return sorted((r for r in d["rows"] if r.get("delivery") == delivery and r["budget"] == "paper"
+                   and r.get("transport", FLEET_TRANSPORT) == transport), key=lambda r: (r["workers"], r["hosts"]))
 
 
 def fleet_1000_rows(d: dict) -> list[dict]:
@@ -416,30 +421,35 @@ def fleet_growth(d: dict) -> float | None:
 
 def fleet(d: dict) -> str:
     target = TARGETS["fleet"]
-    rows = sorted(d["rows"], key=lambda r: (r.get("delivery") is None, r["budget"], r["workers"], r["hosts"]))
-    work = [(FLEET_DELIVERY[r.get("delivery")], r["budget"], r["hosts"], r["hosts_joined"], r["workers"],
+    rows = sorted(d["rows"], key=lambda r: (r.get("delivery") is None,
+                                            r.get("transport", FLEET_TRANSPORT) != FLEET_TRANSPORT,
+                                            r["budget"], r["workers"], r["hosts"]))
+    work = [(FLEET_DELIVERY[r.get("delivery")], r.get("transport", FLEET_TRANSPORT), r["budget"], r["hosts"],
+             r["hosts_joined"], r["workers"],
              r["episodes"], f"{r['episode_s'] * 1e3:.1f}", f"{r['utilisation']:.3f}",
              _verdict(target.met(r["utilisation"])), _cell(r, "join_s", ".1f"), _cell(r, "generation_s", ".1f"),
              _cell(r, "lease_latency_s", ".2f"), _cell(r, "leases_per_generation", ".0f"),
              _cell(r, "lease_bytes_per_generation", ".0f", 1e-6)) for r in rows]
-    evolver = [(FLEET_DELIVERY[r.get("delivery")], r["hosts"], r["workers"],
+    evolver = [(FLEET_DELIVERY[r.get("delivery")], r.get("transport", FLEET_TRANSPORT), r["hosts"], r["workers"],
                 _cell(r, "evolver_cpu_s_per_generation", ".1f"),
                 _cell(r, "evolver_cpu_s_per_generation_per_1000_workers", ".2f"),
                 _cell(r, "train_s_per_generation", ".2f"), _cell(r, "transport_s_per_generation", ".2f"),
                 _cell(r, "evolver_cores", ".2f"), _cell(r, "hosts_cores", ".2f"),
                 _cell(r, "heartbeats_read_per_s", ".0f"), _cell(r, "heartbeat_gap_p99_s", ".2f"),
                 _cell(r, "heartbeat_gap_max_s", ".2f"), _cell(r, "heartbeat_sent_gap_max_s", ".2f"),
-                _cell(r, "evolver_turn_max_s", ".2f"), f"{r['evaluator_timeout_s']:g}", _cell(r, "vanished", "d"))
+                _cell(r, "evolver_turn_max_s", ".2f"), _cell(r, "heartbeat_read_lag_max_s", ".2f"),
+                f"{r['evaluator_timeout_s']:g}", _cell(r, "vanished", "d"))
                for r in rows]
-    out = [_table(["leases", "budget", "hosts", "joined", "workers", "episodes", "episode ms (simulated)",
+    out = [_table(["leases", "transport", "budget", "hosts", "joined", "workers", "episodes", "episode ms (simulated)",
                    "utilisation", f"utilisation {target.text}", "join s (slowest)", "generation s (mean)",
                    "lease latency s (median)", "leases per generation", "MB of leases per generation"], work),
            "",
-           _table(["leases", "hosts", "workers", "evolver CPU s per generation", "per 1,000 workers",
+           _table(["leases", "transport", "hosts", "workers", "evolver CPU s per generation", "per 1,000 workers",
                    "engine s per generation (ask, tell)", "transport s per generation", "evolver's cores",
                    "hosts' cores (together)", "heartbeats read a second",
                    "heartbeat gap s, p99 (as read)", "largest (as read)", "largest (as sent)",
-                   "evolver's longest turn s", "evaluator_timeout_s", "hosts taken for gone"], evolver)]
+                   "evolver's longest turn s", "a heartbeat's wait to be read s, largest", "evaluator_timeout_s",
+                   "hosts taken for gone"], evolver)]
     for delivery in ("per-host", None):
         for a, b in fleet_pairs(d, delivery):
             out.append(f"\nEvolver CPU per generation, {b['hosts']} hosts, leases of {FLEET_DELIVERY[delivery]}: "
@@ -459,6 +469,38 @@ def fleet(d: dict) -> str:
     out.append(_machine(d, f"; each episode a wait of the time one {d['rows'][0]['steps']}-step MT10 episode took "
                            "here at the row's start"))
     return "\n".join(out)
+
+
+FLEET_SIDES = ("fleet_heartbeats_side_by_side", {"this code": "this_code", "the code at 3f47c4f": "code_at_3f47c4f"})
+"""The folder of docs/results/ with the 50-host row run alternately on two checkouts, and each side's file prefix
+(``<prefix>_<n>.json``, one row each)."""
+
+
+def fleet_sides(_: None = None) -> str:
+    folder, sides = FLEET_SIDES
+    runs = {side: [json.loads(f.read_text())["rows"][0] for f in sorted((RESULTS / folder).glob(f"{prefix}_*.json"))]
+            for side, prefix in sides.items()}
+
+    def busy(r: dict) -> str:  # a run stopped by hand mid-stall has no utilisation: what it had done by then
+        return (f"stalled: {r['records_written']} of {r['generations']} records in {r['stopped_s_after_ready']:.0f} s"
+                if r.get("stalled") else f"{r['utilisation']:.3f}")
+
+    rows = [(side, i + 1, busy(r), _cell(r, "generation_s", ".1f"), _cell(r, "heartbeat_gap_p99_s", ".2f"),
+             _cell(r, "heartbeat_gap_max_s", ".2f"), _cell(r, "heartbeat_read_lag_max_s", ".2f"),
+             _cell(r, "evolver_turn_max_s", ".2f"), _cell(r, "vanished", "d"),
+             "–" if "loadavg_after" not in r else f"{r['loadavg_after'][0]:.2f}")
+            for side, rs in runs.items() for i, r in enumerate(rs)]
+    medians = ", ".join(f"{side} {statistics.median(r['utilisation'] for r in rs if not r.get('stalled')):.3f} "
+                        f"({sum(not r.get('stalled') for r in rs)} of {len(rs)} runs)" for side, rs in runs.items())
+    first = next(iter(runs.values()))[0]
+    return "\n".join([
+        _table(["code", "run", "utilisation", "generation s (mean)", "heartbeat gap s, p99 (as read)",
+                "largest (as read)", "a heartbeat's wait to be read s, largest", "evolver's longest turn s",
+                "hosts taken for gone", "load average (1 min) at the end"], rows),
+        f"\nUtilisation, median of each side's runs that completed: {medians}.",
+        f"\n{first['hosts']} hosts of {first['workers_per_host']} simulated workers, Table II's budget, "
+        f"{first['generations']} generations, each episode a wait of {first['episode_s'] * 1e3:.0f} ms, the sides "
+        "alternating, one command at a time."])
 
 
 def workers(d: dict) -> str:
@@ -535,10 +577,11 @@ RENDER = {"discovery_restart": discovery_restart, "fleet": fleet, "workers": wor
           "evolver_overhead": evolver_overhead, "policy_latency": policy_latency, "growth": growth,
           "idle_cpu": idle_cpu, "demo_wall": demo_wall,
           "run_profile_demo": run_profile, "run_profile_laptop": run_profile,
-          "cpu_window": cpu_windows}
+          "cpu_window": cpu_windows, "fleet_sides": fleet_sides}
 """Each generated block's renderer, given its JSON file (those of :data:`READS_ITS_OWN`: nothing)."""
-READS_ITS_OWN = {"cpu_window"}
-"""Blocks whose renderer reads files of its own (:data:`CPU_WINDOWS`), not a ``bench_<name>.json``."""
+READS_ITS_OWN = {"cpu_window", "fleet_sides"}
+"""Blocks whose renderer reads files of its own (:data:`CPU_WINDOWS`, :data:`FLEET_SIDES`), not a
+``bench_<name>.json``."""
 
 
 def load(name: str) -> dict:

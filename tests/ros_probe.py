@@ -23,8 +23,8 @@
         # after a copy of it whose parameters were changed after signing (another lease id); records every reply
         # and the evaluator's /diagnostics counters
     python tests/ros_probe.py backlog OUT.json TIMEOUT
-        # the evolver's heartbeat reader held unread for 2 s while a host beats: what the scheduler takes for silent
-        # before the backlog is taken, and after (evaluator_links.take_heartbeats)
+        # the evolver's heartbeat reader held unread for 2.6 s while a host beats for 2: what the scheduler takes for
+        # silent before the backlog is taken, and after (evaluator_links.take_heartbeats)
 """
 
 import json
@@ -487,7 +487,8 @@ def batch(evaluator_id, out_path, timeout):
 
 def backlog(out_path, timeout):
     """An evolver's EvaluatorLinks and scheduler (evaluator_timeout_s 1 s) and a host node that beats at 20 Hz; once
-    the host has joined, only the host spins for 2 s, so its heartbeats wait unread in the evolver's reader."""
+    the host has joined, only the host spins for 2 s, so its heartbeats wait unread in the evolver's reader, then
+    nothing spins for 0.6 s."""
     from rclpy.executors import SingleThreadedExecutor
 
     from amfea_ros.nodes.common import Health
@@ -523,6 +524,7 @@ def backlog(out_path, timeout):
     held = time.monotonic() + 2.0
     while time.monotonic() < held:
         alone.spin_once(timeout_sec=0.05)
+    time.sleep(0.6)  # nothing spins: the host's last heartbeat arrived about this long before it is taken
     now = scheduler.clock()
     silent_as_read = sorted(e for e, seen in scheduler.evaluators.items() if now - seen > 1.0)
     taken = links.take_heartbeats()
@@ -530,7 +532,7 @@ def backlog(out_path, timeout):
     Path(out_path).write_text(json.dumps({
         "joined": joined, "silent_as_read": silent_as_read, "taken": taken,
         "kept": "e0" in scheduler.evaluators, "heard_s_ago": scheduler.clock() - scheduler.evaluators.get("e0", 0.0),
-        "lag_max": max(scheduler.read_lag), "sent": counter[0]}))
+        "lag_max": scheduler.read_lag_max, "sent": counter[0]}))
 
 
 if __name__ == "__main__":

@@ -143,8 +143,48 @@ def test_heartbeats_that_waited_unread_in_the_evolver_keep_their_host_and_count_
         procs.stop_all()
     got = read_json(out)
     assert got["joined"], got
-    # 2 s unread at a 1 s timeout: by the reading alone the host is silent (the control) ...
+    # 2.6 s unread at a 1 s timeout: by the reading alone the host is silent (the control) ...
     assert got["silent_as_read"] == ["e0"], got
-    # ... but its heartbeats of those 2 s are taken before any silence is counted, each from its arrival
-    assert got["taken"] >= 20 and got["kept"] and got["heard_s_ago"] < 0.5, got
-    assert got["lag_max"] >= 1.5, got  # the oldest waited about the whole 2 s
+    # ... but its heartbeats of those 2 s are taken before any silence is counted, each from its arrival: the last
+    # about 0.6 s before it was read (counted from its reading, it would read 0), the first about 2.6 s
+    assert got["taken"] >= 20 and got["kept"], got
+    assert 0.4 < got["heard_s_ago"] < 1.0, got
+    assert 2.2 < got["lag_max"] < 3.5, got
+
+
+def test_a_heartbeats_arrival_is_read_from_its_message_info_on_the_schedulers_clock_or_not_at_all():
+    import time
+
+    from amfea_ros.nodes.evaluator_links import IMPLAUSIBLE_WAIT_S, EvaluatorLinks
+
+    logged = []
+    links = EvaluatorLinks.__new__(EvaluatorLinks)  # only what received() reads: the scheduler's clock, the logger
+    links.scheduler = SimpleNamespace(clock=lambda: 100.0)
+    links.node = SimpleNamespace(get_logger=lambda: SimpleNamespace(warning=logged.append))
+    links.told_clock = False
+    now = time.time_ns()
+    assert links.received(None) is None and links.received({}) is None
+    assert links.received({"received_timestamp": 0}) is None  # DDS gave no time: read as it is read
+    assert links.received({"received_timestamp": now - 2_000_000_000}) == pytest.approx(98.0, abs=0.2)
+    assert links.received({"received_timestamp": now + 5_000_000_000}) == 100.0  # a clock stepped back: no wait
+    stamp = now - int((IMPLAUSIBLE_WAIT_S + 60) * 1e9)  # on some other clock: not believed, said once
+    assert links.received({"received_timestamp": stamp}) is None
+    assert links.received({"received_timestamp": stamp}) is None
+    assert len(logged) == 1 and "not this process's system clock" in logged[0]
+
+
+def test_the_evolver_takes_the_waiting_heartbeats_before_it_counts_silences():
+    from amfea_ros.nodes.evolver import EvolverNode
+
+    calls = []
+    node = SimpleNamespace(
+        finished=False, done_at=None, claim=SimpleNamespace(rival=lambda: None),
+        records=SimpleNamespace(poll=lambda: None, evaluating=False), engine=SimpleNamespace(done=False),
+        flow=SimpleNamespace(settled=False, step=lambda *a: [], undeferred=lambda: []),
+        links=SimpleNamespace(take_heartbeats=lambda: calls.append("take"), upkeep=lambda *a: None, ready=None,
+                              build=lambda *a, **k: None, publish=None),
+        scheduler=SimpleNamespace(turn=lambda: calls.append("turn")),
+        state=SimpleNamespace(rmp_image=SimpleNamespace(poll=lambda: None)),
+        settings=SimpleNamespace(transport=SimpleNamespace(no_evaluator_warning_s=30.0)), run_id="r")
+    EvolverNode.step(node)
+    assert calls == ["take", "turn"]

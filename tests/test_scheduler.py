@@ -290,7 +290,7 @@ def test_a_heartbeat_read_late_counts_from_its_arrival_and_keeps_its_evaluator_a
     for arrived in (2.0, 4.0, 6.0):
         assert s.sched.heartbeat("e0", "h", 1, lease_id=lease.lease_id, received=arrived) is None
     assert s.sched.evaluators["e0"] == 6.0 and lease.active_at == 6.0
-    assert sorted(s.sched.read_lag)[-1] == pytest.approx(4.5)  # (its first, read as it arrived, waited 0)
+    assert max(s.sched.read_lag) == s.sched.read_lag_max == pytest.approx(4.5)  # (the first waited 0)
     s.clock.t = 10.5  # 4.5 s after the last arrival, within evaluator_timeout_s (5 s)
     s.sched.expire()
     assert "e0" in s.sched.evaluators and lease.lease_id in s.sched.leases

@@ -9,11 +9,15 @@ import numpy as np
 
 from ..orchestration import auth
 from ..orchestration.jobs import training_seeds
+from ..orchestration.scheduler import STALE
 from ..orchestration.timing import Stopwatch
 from ..transport import messages, names, qos
 from .common import LIVENESS_LINE
 
 msg_types, _ = messages.import_messages()
+
+IMPLAUSIBLE_WAIT_S = 600.0
+"""A heartbeat's wait to be read above this is not believed: its arrival time is on another clock."""
 
 
 class EvaluatorLinks:
@@ -30,6 +34,7 @@ class EvaluatorLinks:
         # process's heartbeat is refused instead of being taken for a restart
         self.counters: dict[tuple[str, str], int] = {}
         self.last_seen, self.last_warning = time.monotonic(), 0.0
+        self.told_clock = False  # a heartbeat's arrival time not on this process's clock was said in the log
         self.sub_status = node.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status,
                                                    qos.HEARTBEATS)
 
@@ -65,6 +70,12 @@ class EvaluatorLinks:
         self.counters[(msg.evaluator_id, msg.instance)] = msg.counter
         problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id), msg.instance,
                                            int(msg.workers), received=self.received(info))
+        if problem and problem[0] == STALE:  # no fault of anyone's (a start-up, a backlog): counted, not rejected
+            self.health.count("stale_heartbeats")
+            n = self.health.counts["stale_heartbeats"]
+            if n <= 10 or n % 100 == 0:
+                self.node.get_logger().info(f"{problem[1]} (#{n})")
+            return None
         if problem:
             return self.health.reject(*problem)
         known = self.work.get(msg.evaluator_id)
@@ -78,11 +89,20 @@ class EvaluatorLinks:
             self.made[msg.evaluator_id] = (msg.instance, time.monotonic())
 
     def received(self, info: dict | None) -> float | None:
-        """When a sample arrived, on the scheduler's clock, from its message info (None where DDS gave no time)."""
+        """When a sample arrived, on the scheduler's clock, from its message info: None (read as it is read) where
+        DDS gave no time, or one more than :data:`IMPLAUSIBLE_WAIT_S` ago (a stamp on some other clock; said once
+        in the log)."""
         stamp = (info or {}).get("received_timestamp") or 0
         if stamp <= 0:
             return None
         waited = max(0.0, (time.time_ns() - stamp) / 1e9)  # a clock stepped back reads as no wait
+        if waited > IMPLAUSIBLE_WAIT_S:
+            if not self.told_clock:
+                self.told_clock = True
+                self.node.get_logger().warning(
+                    f"a heartbeat's arrival time reads {waited:.0f} s ago: not this process's system clock, so "
+                    "heartbeats are counted from when they are read")
+            return None
         return self.scheduler.clock() - waited
 
     def ready(self, evaluator_id: str) -> bool:
@@ -161,7 +181,7 @@ class EvaluatorLinks:
         return LIVENESS_LINE.format(heartbeats=beats["events"], evaluators=len({e for e, _ in self.counters}),
                                     gap_p50=beats["p50"], gap_p99=beats["p99"], gap_max=beats["max"],
                                     turn_p99=turns["p99"], turn_max=turns["max"],
-                                    lag_p99=float(np.percentile(lag, 99)), lag_max=float(lag.max()))
+                                    lag_p99=float(np.percentile(lag, 99)), lag_max=self.scheduler.read_lag_max)
 
     def watch(self, limit: float, work_waits: bool) -> None:
         """A warning, in the log every ``limit`` seconds and as a standing WARN on /diagnostics, while work waits

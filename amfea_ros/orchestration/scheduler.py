@@ -50,6 +50,10 @@ covers 150 workers, whose host cuts it into chunks. A small message is built, si
 milliseconds, so the host's workers start on it while the rest of its share is on its way, instead of waiting for
 the whole share's bytes to be hashed twice and sent."""
 
+STALE = "stale_heartbeat"
+"""What :meth:`Scheduler.heartbeat` returns for a heartbeat that waited too long to be read to count its evaluator
+in: no fault of anyone's (the owner's start-up, a backlog), so its owner counts it rather than rejecting it."""
+
 STALL_S = 1.0
 """A gap between two turns of the owner's loop longer than this is a stall of its own (:meth:`Scheduler.turn`)."""
 
@@ -93,6 +97,7 @@ class Scheduler:
         self.heartbeat_gaps = Gaps()  # between two heartbeats of one evaluator, as they were read
         self.turn_gaps = Gaps()  # between two turns of the owner's loop
         self.read_lag: deque[float] = deque(maxlen=100_000)  # a heartbeat's seconds from its arrival to its reading
+        self.read_lag_max = 0.0  # the largest of the run (the deque keeps the latest)
 
     # -- evaluators ---------------------------------------------------------------------------------------------------
     def heartbeat(self, evaluator_id: str, hostname: str, pid: int, lease_id: int = 0,
@@ -113,9 +118,10 @@ class Scheduler:
             return "bad_heartbeat", f"evaluator {evaluator_id[:40]!r} announces {workers} workers"
         now = self.clock()
         seen = now if received is None else min(now, received)
+        self.waited(now - seen)
         if evaluator_id not in self.evaluators and now - seen > self.settings.evaluator_timeout_s:
-            return "stale_heartbeat", (f"heartbeat of evaluator {evaluator_id[:40]!r} read {now - seen:.1f} s after "
-                                       "it arrived: too old to count it back (a fresher one will)")
+            return STALE, (f"heartbeat of evaluator {evaluator_id[:40]!r} read {now - seen:.1f} s after it arrived: "
+                           "too old to count it in (a fresher one will)")
         process = EvaluatorProcess(hostname, pid, instance)
         known = self.processes.get(evaluator_id)
         if evaluator_id not in self.evaluators:
@@ -125,7 +131,6 @@ class Scheduler:
             # the same id from a new process: whatever the old one held is gone with it
             self.withdraw(evaluator_id, f"restarted (pid {known.pid} -> {pid})")
         self.heartbeat_gaps.event(evaluator_id, now)  # as read
-        self.read_lag.append(now - seen)
         self.evaluators[evaluator_id] = max(seen, self.evaluators.get(evaluator_id, seen))
         self.processes[evaluator_id] = process
         self.workers[evaluator_id] = workers
@@ -135,6 +140,11 @@ class Scheduler:
                 if lease.evaluator_id == evaluator_id:
                     lease.active_at = max(lease.active_at, seen)
         return None
+
+    def waited(self, seconds: float) -> None:
+        """A heartbeat was read ``seconds`` after it arrived."""
+        self.read_lag.append(seconds)
+        self.read_lag_max = max(self.read_lag_max, seconds)
 
     def withdraw(self, evaluator_id: str, why: str) -> None:
         """Put every lease of ``evaluator_id`` back in the queue."""
