@@ -36,10 +36,10 @@ the evaluators' own records (written as they stop):
 
 Every process uses Fast DDS's built-in transports: shared memory between the processes of this machine, and UDP.
 ``--udp`` keeps them on UDPv4 only (``FASTDDS_BUILTIN_TRANSPORTS``), as between hosts that share no memory: a host's
-receive then costs a loopback copy in the kernel, on the same 2 cores, and no shared-memory port can wedge (on Fast
-DDS 2.14 a simulated host once spun its asynchronous writer thread, ``dds.asyn``, for the rest of a row, while its
-other DDS threads waited on locks, one on a shared-memory port's interprocess lock, one on a writer's; it never
-joined, and took a core from the rest). Before each row,
+receive is then a copy through the kernel's loopback, and no shared-memory port is shared (on Fast DDS 2.14 a
+simulated host once spun its asynchronous writer thread, ``dds.asyn``, while its other DDS threads waited, one on a
+shared-memory port's interprocess lock, one on a writer's; it never joined, and took CPU from the rest). Before each
+row,
 ``fastdds shm clean`` removes the shared-memory ports and segments of dead processes (a process
 killed mid-send leaves its port's lock held, and a later participant's sends to that port then wait on it: seen as an
 evolver wedged in its first publisher for minutes); what it removed is in the row (``shm_clean``).

@@ -473,12 +473,16 @@ def fleet(d: dict) -> str:
 
 FLEET_SIDES = ("fleet_heartbeats_side_by_side", {"this code": "this_code", "the code at 3f47c4f": "code_at_3f47c4f"})
 """The folder of docs/results/ with the 50-host row run alternately on two checkouts, and each side's file prefix
-(``<prefix>_<n>.json``, one row each)."""
+(``<prefix>_<n>.json``, one row each; ``this_code`` was measured at ea6afd0)."""
 
 
 def fleet_sides(_: None = None) -> str:
     folder, sides = FLEET_SIDES
-    runs = {side: [json.loads(f.read_text())["rows"][0] for f in sorted((RESULTS / folder).glob(f"{prefix}_*.json"))]
+    def number(path: Path) -> int:  # <prefix>_<n>.json, in the order of n
+        return int(path.stem.rsplit("_", 1)[1])
+
+    runs = {side: [json.loads(f.read_text())["rows"][0]
+                   for f in sorted((RESULTS / folder).glob(f"{prefix}_[0-9]*.json"), key=number)]
             for side, prefix in sides.items()}
 
     def busy(r: dict) -> str:  # a run stopped by hand mid-stall has no utilisation: what it had done by then
@@ -490,8 +494,11 @@ def fleet_sides(_: None = None) -> str:
              _cell(r, "evolver_turn_max_s", ".2f"), _cell(r, "vanished", "d"),
              "–" if "loadavg_after" not in r else f"{r['loadavg_after'][0]:.2f}")
             for side, rs in runs.items() for i, r in enumerate(rs)]
-    medians = ", ".join(f"{side} {statistics.median(r['utilisation'] for r in rs if not r.get('stalled')):.3f} "
-                        f"({sum(not r.get('stalled') for r in rs)} of {len(rs)} runs)" for side, rs in runs.items())
+    def median(rs: list[dict]) -> str:
+        done = [r["utilisation"] for r in rs if not r.get("stalled")]
+        return f"{statistics.median(done):.3f} ({len(done)} of {len(rs)} runs)" if done else f"none of {len(rs)} runs"
+
+    medians = ", ".join(f"{side} {median(rs)}" for side, rs in runs.items())
     first = next(iter(runs.values()))[0]
     return "\n".join([
         _table(["code", "run", "utilisation", "generation s (mean)", "heartbeat gap s, p99 (as read)",
