@@ -174,17 +174,22 @@ def test_a_heartbeats_arrival_is_read_from_its_message_info_on_the_schedulers_cl
 
 
 def test_the_evolver_takes_the_waiting_heartbeats_before_it_counts_silences():
+    from amfea_ros.nodes.evaluator_links import EvaluatorLinks
     from amfea_ros.nodes.evolver import EvolverNode
 
     calls = []
+    links = SimpleNamespace(take_heartbeats=lambda: calls.append("take"),
+                            scheduler=SimpleNamespace(turn=lambda: calls.append("turn")))
+    EvaluatorLinks.turn(links)
+    assert calls == ["take", "turn"]
     node = SimpleNamespace(
         finished=False, done_at=None, claim=SimpleNamespace(rival=lambda: None),
         records=SimpleNamespace(poll=lambda: None, evaluating=False), engine=SimpleNamespace(done=False),
         flow=SimpleNamespace(settled=False, step=lambda *a: [], undeferred=lambda: []),
-        links=SimpleNamespace(take_heartbeats=lambda: calls.append("take"), upkeep=lambda *a: None, ready=None,
+        links=SimpleNamespace(turn=lambda: calls.append("links.turn"), upkeep=lambda *a: None, ready=None,
                               build=lambda *a, **k: None, publish=None),
-        scheduler=SimpleNamespace(turn=lambda: calls.append("turn")),
+        scheduler=SimpleNamespace(turn=lambda: calls.append("scheduler.turn alone")),
         state=SimpleNamespace(rmp_image=SimpleNamespace(poll=lambda: None)),
         settings=SimpleNamespace(transport=SimpleNamespace(no_evaluator_warning_s=30.0)), run_id="r")
-    EvolverNode.step(node)
-    assert calls == ["take", "turn"]
+    EvolverNode.step(node)  # the evolver's turn is the links' (heartbeats first), not the scheduler's alone
+    assert calls[2:] == ["links.turn"]

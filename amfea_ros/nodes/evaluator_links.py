@@ -38,6 +38,12 @@ class EvaluatorLinks:
         self.sub_status = node.create_subscription(msg_types.EvaluatorStatus, names.EVALUATOR_STATUS, self.on_status,
                                                    qos.HEARTBEATS)
 
+    def turn(self) -> None:
+        """Each turn of the evolver's loop: every heartbeat waiting taken (:meth:`take_heartbeats`), then the
+        scheduler's turn (its own stalls, then the silences and the leases' timeouts)."""
+        self.take_heartbeats()
+        self.scheduler.turn()
+
     def take_heartbeats(self, most: int = 10_000) -> int:
         """The heartbeats that wait unread, taken now (up to ``most``; how many): called before the scheduler counts
         silences, so that an evaluator is never taken for gone while its heartbeats wait in this process (a turn of

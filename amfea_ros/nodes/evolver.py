@@ -100,8 +100,7 @@ class EvolverNode(SuiteNode):
         self.records.poll()
         if self.engine.done and not self.records.evaluating and self.flow.settled:
             return self.finish()
-        self.links.take_heartbeats()  # every heartbeat that arrived is counted before any silence is
-        self.scheduler.turn()  # a stall of this loop is not the evaluators' silence
+        self.links.turn()  # neither a stall of this loop nor a backlog in its reader is the evaluators' silence
         self.state.rmp_image.poll()
         self.links.upkeep(self.settings.transport.no_evaluator_warning_s, not self.engine.done)
         build = partial(self.links.build, engine=self.engine, settings=self.settings, run_id=self.run_id)
