@@ -38,9 +38,9 @@ Every process uses Fast DDS's built-in transports: shared memory between the pro
 ``--udp`` keeps them on UDPv4 only (``FASTDDS_BUILTIN_TRANSPORTS``), as between hosts that share no memory: a host's
 receive is then a copy through the kernel's loopback, and no shared-memory port is shared (on Fast DDS 2.14 a
 simulated host once spun its asynchronous writer thread, ``dds.asyn``, while its other DDS threads waited, one on a
-shared-memory port's interprocess lock, one on a writer's; it never joined, and took CPU from the rest). Before each
-row,
-``fastdds shm clean`` removes the shared-memory ports and segments of dead processes (a process
+shared-memory port's interprocess lock, one on a writer's; it never joined, and took CPU from the rest).
+
+Before each row, ``fastdds shm clean`` removes the shared-memory ports and segments of dead processes (a process
 killed mid-send leaves its port's lock held, and a later participant's sends to that port then wait on it: seen as an
 evolver wedged in its first publisher for minutes); what it removed is in the row (``shm_clean``).
 

@@ -390,10 +390,15 @@ FLEET_TRANSPORT = "shared memory and UDPv4"
 ``transport`` were measured so); rows of UDPv4 only are in the tables beside them."""
 
 
+def fleet_transport(row: dict) -> str:
+    """A fleet row's transport (:data:`FLEET_TRANSPORT` for rows measured before the field)."""
+    return row.get("transport", FLEET_TRANSPORT)
+
+
 def fleet_rows(d: dict, delivery: str | None, transport: str = FLEET_TRANSPORT) -> list[dict]:
     """The fleet rows of one delivery and transport on Table II's budget, by workers, then hosts."""
     return sorted((r for r in d["rows"] if r.get("delivery") == delivery and r["budget"] == "paper"
-                   and r.get("transport", FLEET_TRANSPORT) == transport), key=lambda r: (r["workers"], r["hosts"]))
+                   and fleet_transport(r) == transport), key=lambda r: (r["workers"], r["hosts"]))
 
 
 def fleet_1000_rows(d: dict) -> list[dict]:
@@ -421,16 +426,15 @@ def fleet_growth(d: dict) -> float | None:
 
 def fleet(d: dict) -> str:
     target = TARGETS["fleet"]
-    rows = sorted(d["rows"], key=lambda r: (r.get("delivery") is None,
-                                            r.get("transport", FLEET_TRANSPORT) != FLEET_TRANSPORT,
+    rows = sorted(d["rows"], key=lambda r: (r.get("delivery") is None, fleet_transport(r) != FLEET_TRANSPORT,
                                             r["budget"], r["workers"], r["hosts"]))
-    work = [(FLEET_DELIVERY[r.get("delivery")], r.get("transport", FLEET_TRANSPORT), r["budget"], r["hosts"],
+    work = [(FLEET_DELIVERY[r.get("delivery")], fleet_transport(r), r["budget"], r["hosts"],
              r["hosts_joined"], r["workers"],
              r["episodes"], f"{r['episode_s'] * 1e3:.1f}", f"{r['utilisation']:.3f}",
              _verdict(target.met(r["utilisation"])), _cell(r, "join_s", ".1f"), _cell(r, "generation_s", ".1f"),
              _cell(r, "lease_latency_s", ".2f"), _cell(r, "leases_per_generation", ".0f"),
              _cell(r, "lease_bytes_per_generation", ".0f", 1e-6)) for r in rows]
-    evolver = [(FLEET_DELIVERY[r.get("delivery")], r.get("transport", FLEET_TRANSPORT), r["hosts"], r["workers"],
+    evolver = [(FLEET_DELIVERY[r.get("delivery")], fleet_transport(r), r["hosts"], r["workers"],
                 _cell(r, "evolver_cpu_s_per_generation", ".1f"),
                 _cell(r, "evolver_cpu_s_per_generation_per_1000_workers", ".2f"),
                 _cell(r, "train_s_per_generation", ".2f"), _cell(r, "transport_s_per_generation", ".2f"),
@@ -478,6 +482,7 @@ FLEET_SIDES = ("fleet_heartbeats_side_by_side", {"this code": "this_code", "the 
 
 def fleet_sides(_: None = None) -> str:
     folder, sides = FLEET_SIDES
+
     def number(path: Path) -> int:  # <prefix>_<n>.json, in the order of n
         return int(path.stem.rsplit("_", 1)[1])
 
@@ -494,6 +499,7 @@ def fleet_sides(_: None = None) -> str:
              _cell(r, "evolver_turn_max_s", ".2f"), _cell(r, "vanished", "d"),
              "–" if "loadavg_after" not in r else f"{r['loadavg_after'][0]:.2f}")
             for side, rs in runs.items() for i, r in enumerate(rs)]
+
     def median(rs: list[dict]) -> str:
         done = [r["utilisation"] for r in rs if not r.get("stalled")]
         return f"{statistics.median(done):.3f} ({len(done)} of {len(rs)} runs)" if done else f"none of {len(rs)} runs"

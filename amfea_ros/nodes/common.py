@@ -126,11 +126,15 @@ class Health:
             self.node.get_logger().warning(f"{where}: {faults} individuals faulted "
                                            f"({next(e for e in errors if e)[:200]}); they keep the fault fitness")
 
-    def reject(self, reason: str, text: str) -> None:
-        key = f"rejected.{reason}"
+    def tally(self, key: str) -> int | None:
+        """Count one more ``key``; its count where this one is to be logged (the first 10, then every 100th: a
+        flood of one kind stays readable), else None."""
         self.count(key)
         n = self.counts[key]
-        if n <= 10 or n % 100 == 0:
+        return n if n <= 10 or n % 100 == 0 else None
+
+    def reject(self, reason: str, text: str) -> None:
+        if (n := self.tally(f"rejected.{reason}")) is not None:
             self.node.get_logger().warning(f"rejected ({reason}, #{n}): {text}")
 
     @property

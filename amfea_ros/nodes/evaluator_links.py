@@ -77,9 +77,7 @@ class EvaluatorLinks:
         problem = self.scheduler.heartbeat(msg.evaluator_id, msg.hostname, msg.pid, int(msg.lease_id), msg.instance,
                                            int(msg.workers), received=self.received(info))
         if problem and problem[0] == STALE:  # no fault of anyone's (a start-up, a backlog): counted, not rejected
-            self.health.count("stale_heartbeats")
-            n = self.health.counts["stale_heartbeats"]
-            if n <= 10 or n % 100 == 0:
+            if (n := self.health.tally("stale_heartbeats")) is not None:
                 self.node.get_logger().info(f"{problem[1]} (#{n})")
             return None
         if problem:
